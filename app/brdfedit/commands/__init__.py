@@ -1,0 +1,1 @@
+"""Subcommands of the ``brdfedit`` command line (one module each)."""
