@@ -1,0 +1,535 @@
+"""The perceptual functionals: 14 radial-basis-function networks on the control space.
+
+Each attribute (``plastic`` … ``reftint``, the keys of ``attributes.txt``) is predicted
+from the five lightness coordinates of a material, ``x = L / 100`` (one L per principal
+component of the control space), by the released form of Serrano et al. (2016)::
+
+    phi(x) = theta_0 + sum_i theta_i * g_i(x) / sum_j g_j(x),
+    g_i(x) = exp(-beta_i * ||x - c_i||^2),   beta_i = 1 / (2 sigma^2),  sigma = 10
+
+with ten centres ``c_i`` found by k-means on the training inputs and ``theta`` fitted by
+least squares. The output is a mean opinion score on the study's scale mapped to
+``[0, 1]`` (``(rating - 1) / 4``); the networks may extrapolate slightly outside it.
+
+:func:`load_released` reads the authors' trained networks; :func:`fit_rbf` and
+:func:`fit_all` retrain them with the paper's recipe (see :mod:`brdfedit.survey` for the
+training data and the cross-validation).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import scipy.io
+from numpy.typing import ArrayLike, NDArray
+
+from . import config
+from .errors import DatasetError, InputError
+
+__all__ = [
+    "ATTRIBUTES",
+    "DISPLAY_NAMES",
+    "N_INPUTS",
+    "TOOLTIPS",
+    "RBFNetworks",
+    "attribute_index",
+    "check_attributes_file",
+    "fit_all",
+    "fit_rbf",
+    "load_released",
+]
+
+#: Number of inputs of a functional: the L coordinate of each of the 5 components, / 100.
+N_INPUTS: int = 5
+
+#: The 14 attribute keys, in the order of ``serrano2016/attributes.txt`` (and of the
+#: released networks ``RBFN_att_01`` … ``RBFN_att_14``).
+ATTRIBUTES: tuple[str, ...] = (
+    "plastic",
+    "rubber",
+    "metallic",
+    "fabric",
+    "ceramic",
+    "soft",
+    "hard",
+    "matte",
+    "glossy",
+    "bright",
+    "rough",
+    "refstrng",
+    "refsharp",
+    "reftint",
+)
+
+#: The names the paper uses for the attributes (for labels in a user interface).
+DISPLAY_NAMES: dict[str, str] = {
+    "plastic": "Plastic-like",
+    "rubber": "Rubber-like",
+    "metallic": "Metallic-like",
+    "fabric": "Fabric-like",
+    "ceramic": "Ceramic-like",
+    "soft": "Soft",
+    "hard": "Hard",
+    "matte": "Matte",
+    "glossy": "Glossy",
+    "bright": "Bright",
+    "rough": "Rough",
+    "refstrng": "Strength of reflections",
+    "refsharp": "Sharpness of reflections",
+    "reftint": "Tint of reflections",
+}
+
+#: One short line per attribute, explaining it to a user.
+TOOLTIPS: dict[str, str] = {
+    "plastic": "How much the material looks like plastic.",
+    "rubber": "How much the material looks like rubber.",
+    "metallic": "How much the material looks like metal.",
+    "fabric": "How much the material looks like cloth or textile.",
+    "ceramic": "How much the material looks like glazed ceramic or porcelain.",
+    "soft": "How soft the material would feel to the touch.",
+    "hard": "How hard the material would feel to the touch.",
+    "matte": "How flat and non-shiny the surface looks.",
+    "glossy": "How shiny and polished the surface looks.",
+    "bright": "How light the material looks overall.",
+    "rough": "How rough (not smooth) the surface looks.",
+    "refstrng": "How strong the mirror-like reflections of the surroundings are.",
+    "refsharp": "How crisp (not blurred) the reflections of the surroundings are.",
+    "reftint": "How much the reflections take on the material's own colour.",
+}
+
+
+def attribute_index(attribute: int | str) -> int:
+    """The position of an attribute in :data:`ATTRIBUTES`.
+
+    Parameters
+    ----------
+    attribute
+        A key of :data:`ATTRIBUTES` or an index 0–13.
+
+    Raises
+    ------
+    InputError
+        If the key is unknown or the index is out of range.
+    """
+    if isinstance(attribute, str):
+        try:
+            return ATTRIBUTES.index(attribute)
+        except ValueError:
+            raise InputError(
+                f"unknown attribute {attribute!r} (known: {', '.join(ATTRIBUTES)})"
+            ) from None
+    index = int(attribute)
+    if not 0 <= index < len(ATTRIBUTES):
+        raise InputError(f"attribute index {attribute} out of range 0..{len(ATTRIBUTES) - 1}")
+    return index
+
+
+# Points processed at once by the vectorised evaluation (bounds the temporary of shape
+# (chunk, networks, centres, 5)).
+_CHUNK = 4096
+
+
+@dataclass(frozen=True, eq=False)
+class RBFNetworks:
+    """A stack of ``m`` normalised RBF networks sharing the input space (``m`` = 14 normally).
+
+    Parameters
+    ----------
+    centers
+        ``(m, k, 5)`` centres ``c_i`` in input units (``L / 100``).
+    betas
+        ``(m, k)`` widths ``beta_i`` (``1 / (2 sigma^2)``), > 0.
+    theta
+        ``(m, k + 1)`` weights; ``theta[:, 0]`` is the bias ``theta_0``.
+
+    Notes
+    -----
+    Arrays are stored as read-only float64 copies, so an instance can be shared (and is
+    cached by :func:`load_released`).
+    """
+
+    centers: NDArray[np.float64]
+    betas: NDArray[np.float64]
+    theta: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        centers = np.array(self.centers, dtype=np.float64)
+        betas = np.array(self.betas, dtype=np.float64)
+        theta = np.array(self.theta, dtype=np.float64)
+        if centers.ndim != 3 or centers.shape[2] != N_INPUTS:
+            raise InputError(f"centers must have shape (m, k, {N_INPUTS}), got {centers.shape}")
+        m, k, _ = centers.shape
+        if betas.shape != (m, k):
+            raise InputError(f"betas must have shape {(m, k)}, got {betas.shape}")
+        if theta.shape != (m, k + 1):
+            raise InputError(f"theta must have shape {(m, k + 1)}, got {theta.shape}")
+        if not (np.all(np.isfinite(centers)) and np.all(np.isfinite(theta))):
+            raise InputError("centers and theta must be finite")
+        if not np.all(np.isfinite(betas) & (betas > 0)):
+            raise InputError("betas must be finite and > 0")
+        for name, array in (("centers", centers), ("betas", betas), ("theta", theta)):
+            array.setflags(write=False)
+            object.__setattr__(self, name, array)
+
+    @property
+    def n_networks(self) -> int:
+        """Number of networks ``m``."""
+        return int(self.centers.shape[0])
+
+    @property
+    def n_centers(self) -> int:
+        """Number of centres ``k`` per network."""
+        return int(self.centers.shape[1])
+
+    def __getitem__(self, index: int | slice | Sequence[int]) -> RBFNetworks:
+        """The sub-stack of the networks at ``index`` (an int keeps one network)."""
+        sel = [index] if isinstance(index, int | np.integer) else index
+        return RBFNetworks(self.centers[sel], self.betas[sel], self.theta[sel])
+
+    @staticmethod
+    def stack(networks: Sequence[RBFNetworks]) -> RBFNetworks:
+        """Concatenate stacks of networks with the same number of centres."""
+        return RBFNetworks(
+            np.concatenate([n.centers for n in networks]),
+            np.concatenate([n.betas for n in networks]),
+            np.concatenate([n.theta for n in networks]),
+        )
+
+    # -- vectorised evaluation ------------------------------------------------------------
+
+    def _weights(self, x2: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+        """Normalised activations for flat ``x2`` (n, 5): (w (n,m,k), diff (n,m,k,5))."""
+        diff = self.centers[None, :, :, :] - x2[:, None, None, :]
+        exponent = -self.betas[None] * np.einsum("nmkd,nmkd->nmk", diff, diff)
+        # Subtracting the largest exponent keeps sum_j g_j >= 1: no 0/0 far from the centres.
+        with np.errstate(invalid="ignore"):
+            exponent -= exponent.max(axis=2, keepdims=True)
+            g = np.exp(exponent)
+            w = g / g.sum(axis=2, keepdims=True)
+        return w, diff
+
+    @staticmethod
+    def _flatten(x: ArrayLike) -> tuple[NDArray[np.float64], tuple[int, ...]]:
+        arr = np.asarray(x, dtype=np.float64)
+        if arr.ndim == 0 or arr.shape[-1] != N_INPUTS:
+            raise InputError(f"x must have shape (..., {N_INPUTS}), got {arr.shape}")
+        return arr.reshape(-1, N_INPUTS), arr.shape[:-1]
+
+    def evaluate(self, x: ArrayLike) -> NDArray[np.float64]:
+        """Values of all networks.
+
+        Parameters
+        ----------
+        x
+            ``(..., 5)`` inputs ``L / 100``.
+
+        Returns
+        -------
+        ndarray
+            ``(..., m)`` attribute values (MOS units, about ``[0, 1]``). A point with a
+            NaN (or infinite) coordinate gives NaN for every network.
+        """
+        x2, lead = self._flatten(x)
+        out = np.empty((x2.shape[0], self.n_networks))
+        for start in range(0, x2.shape[0], _CHUNK):
+            w, _ = self._weights(x2[start : start + _CHUNK])
+            out[start : start + _CHUNK] = self.theta[:, 0] + np.einsum(
+                "nmk,mk->nm", w, self.theta[:, 1:]
+            )
+        return out.reshape(*lead, self.n_networks)
+
+    def value_and_gradient(self, x: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Values ``(..., m)`` and analytic gradients ``(..., m, 5)`` with respect to ``x``.
+
+        With ``w_i = g_i / sum_j g_j`` and ``u_i = 2 beta_i (c_i - x)`` (the gradient of
+        ``log g_i``), ``d phi / dx = sum_i w_i (theta_i - tbar) u_i`` where
+        ``tbar = sum_i w_i theta_i``.
+        """
+        x2, lead = self._flatten(x)
+        n, m = x2.shape[0], self.n_networks
+        values = np.empty((n, m))
+        grads = np.empty((n, m, N_INPUTS))
+        th = self.theta[:, 1:]
+        for start in range(0, n, _CHUNK):
+            sl = slice(start, start + _CHUNK)
+            w, diff = self._weights(x2[sl])
+            tbar = np.einsum("nmk,mk->nm", w, th)
+            values[sl] = self.theta[:, 0] + tbar
+            coeff = w * (th[None] - tbar[:, :, None]) * (2.0 * self.betas)[None]
+            grads[sl] = np.einsum("nmk,nmkd->nmd", coeff, diff)
+        return values.reshape(*lead, m), grads.reshape(*lead, m, N_INPUTS)
+
+    def gradient(self, x: ArrayLike) -> NDArray[np.float64]:
+        """Analytic gradients ``(..., m, 5)`` of all networks at ``x`` ``(..., 5)``."""
+        return self.value_and_gradient(x)[1]
+
+    # -- single network, low overhead (for the solver's inner loop) ------------------------
+
+    def evaluate_one(self, x: ArrayLike, index: int) -> float | NDArray[np.float64]:
+        """Value of network ``index`` at ``x``.
+
+        ``x`` of shape ``(5,)`` takes a fast path and returns a float; ``(..., 5)`` returns
+        an array of shape ``(...)``.
+        """
+        arr = np.asarray(x, dtype=np.float64)
+        if arr.shape != (N_INPUTS,):
+            return self.evaluate(arr)[..., index]
+        diff = self.centers[index] - arr
+        exponent = -self.betas[index] * np.einsum("kd,kd->k", diff, diff)
+        with np.errstate(invalid="ignore"):
+            g = np.exp(exponent - exponent.max())
+            w = g / g.sum()
+        theta = self.theta[index]
+        return float(theta[0] + w @ theta[1:])
+
+    def value_and_gradient_one(self, x: ArrayLike, index: int) -> tuple[float, NDArray[np.float64]]:
+        """Value (float) and gradient ``(5,)`` of network ``index`` at one point ``x`` ``(5,)``."""
+        arr = np.asarray(x, dtype=np.float64)
+        if arr.shape != (N_INPUTS,):
+            raise InputError(f"x must have shape ({N_INPUTS},), got {arr.shape}")
+        diff = self.centers[index] - arr
+        exponent = -self.betas[index] * np.einsum("kd,kd->k", diff, diff)
+        with np.errstate(invalid="ignore"):
+            g = np.exp(exponent - exponent.max())
+            w = g / g.sum()
+        theta = self.theta[index]
+        tbar = float(w @ theta[1:])
+        coeff = w * (theta[1:] - tbar) * (2.0 * self.betas[index])
+        return float(theta[0] + tbar), coeff @ diff
+
+    def gradient_one(self, x: ArrayLike, index: int) -> NDArray[np.float64]:
+        """Gradient of network ``index``: ``(5,)`` for ``x`` ``(5,)``, else ``(..., 5)``."""
+        arr = np.asarray(x, dtype=np.float64)
+        if arr.shape == (N_INPUTS,):
+            return self.value_and_gradient_one(arr, index)[1]
+        return self[index].gradient(arr)[..., 0, :]
+
+
+# -- the released networks ------------------------------------------------------------------
+
+
+def _serrano(datasets: str | os.PathLike[str] | None) -> Path:
+    if datasets is None:
+        return config.serrano_dir()
+    path = Path(datasets) / "serrano2016"
+    if not path.is_dir():
+        raise DatasetError(f"{path}: folder not found in the datasets folder")
+    return path
+
+
+def check_attributes_file(serrano: Path) -> None:
+    """Check that ``serrano/attributes.txt`` lists :data:`ATTRIBUTES` in order.
+
+    Raises
+    ------
+    DatasetError
+        If the file is missing or lists other keys.
+    """
+    path = serrano / "attributes.txt"
+    try:
+        keys = tuple(line.strip() for line in path.read_text().splitlines() if line.strip())
+    except OSError as exc:
+        raise DatasetError(f"{path}: cannot read ({exc.strerror})") from None
+    if keys != ATTRIBUTES:
+        raise DatasetError(f"{path}: expected attributes {list(ATTRIBUTES)}, found {list(keys)}")
+
+
+def _load_mat(path: Path) -> dict[str, NDArray[np.float64]]:
+    try:
+        data = scipy.io.loadmat(path)
+    except (OSError, ValueError, TypeError) as exc:
+        raise DatasetError(f"{path}: not a readable .mat file ({exc})") from None
+    return data
+
+
+def _read_network(path: Path) -> tuple[NDArray[np.float64], ...]:
+    data = _load_mat(path)
+    expected = {"Centers": (10, N_INPUTS), "betas": (10, 1), "Theta": (11, 1)}
+    out = []
+    for name, shape in expected.items():
+        if name not in data:
+            raise DatasetError(f"{path}: variable {name!r} missing")
+        value = np.asarray(data[name], dtype=np.float64)
+        if value.shape != shape:
+            raise DatasetError(f"{path}: {name} has shape {value.shape}, expected {shape}")
+        if not np.all(np.isfinite(value)):
+            raise DatasetError(f"{path}: {name} has non-finite entries")
+        out.append(value)
+    centers, betas, theta = out
+    if not np.all(betas > 0):
+        raise DatasetError(f"{path}: betas must be > 0")
+    return centers, betas[:, 0], theta[:, 0]
+
+
+@lru_cache(maxsize=4)
+def _load_released_cached(serrano: Path) -> RBFNetworks:
+    check_attributes_file(serrano)
+    folder = serrano / "trained_RBF"
+    if not folder.is_dir():
+        raise DatasetError(f"{folder}: folder of the trained networks not found")
+    parts = []
+    for number in range(1, len(ATTRIBUTES) + 1):
+        matches = sorted(folder.glob(f"RBFN_att_{number:02d}_*.mat"))
+        if len(matches) != 1:
+            raise DatasetError(
+                f"{folder}: expected one file RBFN_att_{number:02d}_*.mat, found {len(matches)}"
+            )
+        parts.append(_read_network(matches[0]))
+    return RBFNetworks(
+        centers=np.stack([p[0] for p in parts]),
+        betas=np.stack([p[1] for p in parts]),
+        theta=np.stack([p[2] for p in parts]),
+    )
+
+
+def load_released(datasets: str | os.PathLike[str] | None = None) -> RBFNetworks:
+    """The 14 networks the authors trained (``serrano2016/trained_RBF``).
+
+    Parameters
+    ----------
+    datasets
+        The datasets folder (the one holding ``serrano2016``); default
+        :func:`brdfedit.config.datasets_dir`.
+
+    Returns
+    -------
+    RBFNetworks
+        Network ``i`` predicts ``ATTRIBUTES[i]``. The ``betas`` are used as stored (in the
+        released files they equal ``1 / (2 sigma^2) = 0.005`` for the stored
+        ``sigma = 10``); the result is cached per folder and read-only.
+
+    Raises
+    ------
+    DatasetError
+        If a file is missing, unreadable or has the wrong shapes (the message names it),
+        or ``attributes.txt`` disagrees with :data:`ATTRIBUTES`.
+    """
+    return _load_released_cached(_serrano(datasets).resolve())
+
+
+# -- training with the paper's recipe ------------------------------------------------------
+
+
+def _design_matrix(
+    x: NDArray[np.float64], centers: NDArray[np.float64], beta: float
+) -> NDArray[np.float64]:
+    """``[1, w_1(x), ..., w_k(x)]`` rows for inputs ``x`` (n, 5)."""
+    net = RBFNetworks(
+        centers[None], np.full((1, centers.shape[0]), beta), np.zeros((1, 1 + len(centers)))
+    )
+    w, _ = net._weights(x)
+    return np.hstack([np.ones((x.shape[0], 1)), w[:, 0, :]])
+
+
+def _check_training(
+    x: ArrayLike, y: ArrayLike, n_centers: int, sigma: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    xa = np.asarray(x, dtype=np.float64)
+    ya = np.asarray(y, dtype=np.float64)
+    if xa.ndim != 2 or xa.shape[1] != N_INPUTS:
+        raise InputError(f"x must have shape (n, {N_INPUTS}), got {xa.shape}")
+    if ya.ndim not in (1, 2) or ya.shape[0] != xa.shape[0]:
+        raise InputError(f"targets must have {xa.shape[0]} rows, got shape {ya.shape}")
+    if not 1 <= n_centers <= xa.shape[0]:
+        raise InputError(f"n_centers must be in 1..{xa.shape[0]}, got {n_centers}")
+    if not sigma > 0:
+        raise InputError(f"sigma must be > 0, got {sigma}")
+    if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
+        raise InputError("training data must be finite")
+    return xa, ya
+
+
+def _fit(
+    xa: NDArray[np.float64],
+    ya: NDArray[np.float64],
+    n_centers: int,
+    sigma: float,
+    seed: int,
+    n_init: int,
+    ridge: float,
+) -> RBFNetworks:
+    """Fit the columns of ``ya`` (n, m), sharing the k-means centres (same inputs, same seed)."""
+    from sklearn.cluster import KMeans  # only training needs scikit-learn
+
+    kmeans = KMeans(n_clusters=n_centers, n_init=n_init, random_state=seed).fit(xa)
+    centers = np.asarray(kmeans.cluster_centers_, dtype=np.float64)
+    beta = 1.0 / (2.0 * sigma**2)
+    a = _design_matrix(xa, centers, beta)
+    normal = a.T @ a
+    if ridge > 0:
+        normal = normal + ridge * np.eye(normal.shape[0])
+    # MATLAB's pinv tolerance, max(size) * eps(norm), as in the authors' code.
+    rcond = max(normal.shape) * np.finfo(np.float64).eps
+    theta = (np.linalg.pinv(normal, rcond=rcond) @ (a.T @ ya)).T  # (m, k + 1)
+    m = ya.shape[1]
+    return RBFNetworks(
+        np.broadcast_to(centers, (m, *centers.shape)), np.full((m, n_centers), beta), theta
+    )
+
+
+def fit_rbf(
+    x: ArrayLike,
+    y: ArrayLike,
+    n_centers: int = 10,
+    sigma: float = 10.0,
+    seed: int = 0,
+    n_init: int = 10,
+    ridge: float = 0.0,
+) -> RBFNetworks:
+    """Train one network with the paper's recipe.
+
+    1. ``n_centers`` centres by k-means on the inputs (:class:`sklearn.cluster.KMeans`,
+       k-means++ start, ``n_init`` restarts, ``random_state=seed``: deterministic);
+    2. normalised activations ``w_i(x)`` with ``beta = 1 / (2 sigma^2)``, plus a bias column;
+    3. ``theta = pinv(A^T A) A^T y`` as in the authors' code (normal equations solved with
+       a pseudo-inverse whose cut-off is MATLAB's, ``max(size) * eps * ||A^T A||``).
+       The bias column is the sum of the activation columns, so ``A`` is rank deficient
+       by construction; the pseudo-inverse picks the minimum-norm solution.
+
+    Parameters
+    ----------
+    x
+        ``(n, 5)`` training inputs ``L / 100``.
+    y
+        ``(n,)`` targets (MOS in ``[0, 1]``).
+    n_centers, sigma
+        Number of centres and the width ``sigma`` (input units).
+    seed, n_init
+        k-means seed and number of restarts.
+    ridge
+        Optional Tikhonov term ``ridge * I`` added to ``A^T A`` (0 = the paper's recipe).
+
+    Returns
+    -------
+    RBFNetworks
+        A stack of one network.
+    """
+    xa, ya = _check_training(x, y, n_centers, sigma)
+    if ya.ndim != 1:
+        raise InputError(f"y must have shape ({xa.shape[0]},), got {ya.shape}")
+    return _fit(xa, ya[:, None], n_centers, sigma, seed, n_init, ridge)
+
+
+def fit_all(
+    x: ArrayLike,
+    scores: ArrayLike,
+    n_centers: int = 10,
+    sigma: float = 10.0,
+    seed: int = 0,
+    n_init: int = 10,
+    ridge: float = 0.0,
+) -> RBFNetworks:
+    """Train one network per column of ``scores`` ``(n, m)``, as :func:`fit_rbf` would.
+
+    The k-means step depends on the inputs and the seed only, so it runs once and the
+    ``m`` networks share their centres (identical to ``m`` calls of :func:`fit_rbf`).
+    """
+    xa, ya = _check_training(x, scores, n_centers, sigma)
+    if ya.ndim != 2:
+        raise InputError(f"scores must have shape (n, m), got {ya.shape}")
+    return _fit(xa, ya, n_centers, sigma, seed, n_init, ridge)
