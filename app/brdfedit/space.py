@@ -1,0 +1,706 @@
+"""The perceptual PCA control space (Serrano et al. 2016, after Nielsen et al. 2015).
+
+Per valid entry e and channel c of a table with physical values ρ:
+
+1. cosine weight ``w_e = cosθi·cosθo`` at the bin reference angles (φh = 0); valid
+   entries have both cosines > 0 (1,111,432 of 1,458,000);
+2. median reference ``m_e`` = median of ρ·w over the 300 training observations
+   (100 materials × 3 channels);
+3. log-relative mapping ``z = ln((ρ·w + ε)/(m + ε))``, ε = 0.001;
+4. PCA of the 300 mapped observations: ``z ≈ Q·α + μ`` where the columns of Q are the
+   first principal directions scaled by their singular values, so the training
+   coefficients have unit norm per component;
+5. per component i, (α_R[i], α_G[i], α_B[i]) is read as a linear RGB colour and turned
+   into CIE 1976 L*a*b* with the authors' constants ("Lab-like" coordinates);
+6. an affine map, fitted on the 94 MERL materials that the paper also published,
+   aligns our basis (which differs by signs and a small rotation) with the authors'
+   coordinates; everything downstream uses the aligned coordinates.
+
+The space is built once from the neural BRDFs and cached in the user cache directory,
+keyed by a hash of the input files and of the code that builds it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import scipy.io
+
+from . import config, merl, nbrdf
+from .errors import DatasetError, InputError
+
+__all__ = [
+    "EPSILON",
+    "N_COMPONENTS",
+    "RGB_TO_XYZ",
+    "TIKHONOV_ETA",
+    "WHITE_XYZ",
+    "Projection",
+    "Space",
+    "build_space",
+    "lab_to_rgb",
+    "load_space",
+    "published_merl_coordinates",
+    "rgb_to_lab",
+    "space_cache_key",
+]
+
+EPSILON = 0.001
+N_COMPONENTS = 5
+#: The authors' damping of the least-squares projection (on the singular values).
+TIKHONOV_ETA = 40.0
+RGB_TO_XYZ: npt.NDArray[np.float64] = np.array(
+    [
+        [0.412453, 0.357580, 0.180423],
+        [0.212671, 0.715160, 0.072169],
+        [0.019334, 0.119193, 0.950227],
+    ]
+)
+XYZ_TO_RGB: npt.NDArray[np.float64] = np.linalg.inv(RGB_TO_XYZ)
+WHITE_XYZ: npt.NDArray[np.float64] = np.array([0.950456, 1.0, 1.088754])
+_DELTA_T = 0.008856
+_KAPPA = 7.787
+_BUILD_VERSION = "space-v1"
+ProgressFn = Callable[[str, float], None]
+
+
+# --------------------------------------------------------------------------- Lab
+
+
+def _f(t: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    # The linear branch also covers negative t, as in the authors' code.
+    return np.where(t > _DELTA_T, np.cbrt(np.maximum(t, _DELTA_T)), _KAPPA * t + 16.0 / 116.0)
+
+
+def _f_inv(f: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    f_delta = _DELTA_T ** (1.0 / 3.0)
+    return np.where(f > f_delta, f**3, (f - 16.0 / 116.0) / _KAPPA)
+
+
+def rgb_to_lab(rgb: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """The "Lab-like" transform of linear RGB triples.
+
+    Parameters
+    ----------
+    rgb
+        Array of shape (..., 3): linear RGB (here, PCA coefficients per channel).
+
+    Returns
+    -------
+    ndarray
+        CIE 1976 L*a*b* with the authors' constants, shape (..., 3); L in [0, 100]
+        for colours in [0, 1], but any real value is accepted.
+    """
+    xyz = np.asarray(rgb, dtype=np.float64) @ RGB_TO_XYZ.T / WHITE_XYZ
+    fx, fy, fz = _f(xyz[..., 0]), _f(xyz[..., 1]), _f(xyz[..., 2])
+    return np.stack([116.0 * fy - 16.0, 500.0 * (fx - fy), 200.0 * (fy - fz)], axis=-1)
+
+
+def lab_to_rgb(lab: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Inverse of :func:`rgb_to_lab`, shape (..., 3) → (..., 3)."""
+    lab_arr = np.asarray(lab, dtype=np.float64)
+    fy = (lab_arr[..., 0] + 16.0) / 116.0
+    fx = fy + lab_arr[..., 1] / 500.0
+    fz = fy - lab_arr[..., 2] / 200.0
+    xyz = np.stack([_f_inv(fx), _f_inv(fy), _f_inv(fz)], axis=-1) * WHITE_XYZ
+    return xyz @ XYZ_TO_RGB.T
+
+
+def _y_from_l(lightness: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    return _f_inv((np.asarray(lightness, dtype=np.float64) + 16.0) / 116.0)
+
+
+def _l_from_y(y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    return 116.0 * _f(np.asarray(y, dtype=np.float64)) - 16.0
+
+
+# ------------------------------------------------------------------ published data
+
+
+def published_merl_coordinates() -> tuple[list[str], npt.NDArray[np.float64]]:
+    """The paper's published L coordinates of the MERL materials.
+
+    Returns
+    -------
+    names, L
+        Sorted material names and their 5 achromatic coordinates, shape (94, 5).
+    """
+    folder = config.serrano_dir() / "projections_Lab"
+    files = sorted(folder.glob("* _5PCs.mat"))
+    if not files:
+        raise DatasetError(f"{folder}: no '<name> _5PCs.mat' files found")
+    names, rows = [], []
+    for path in files:
+        try:
+            value = np.asarray(scipy.io.loadmat(path)["L"], dtype=np.float64).reshape(-1)
+        except (OSError, KeyError, ValueError) as exc:
+            raise DatasetError(f"{path}: cannot read variable L ({exc})") from None
+        if value.shape != (N_COMPONENTS,):
+            raise DatasetError(f"{path}: bad L: expected 5 values, found {value.shape}")
+        names.append(path.name[: -len(" _5PCs.mat")])
+        rows.append(value)
+    return names, np.stack(rows)
+
+
+# ------------------------------------------------------------------------ Space
+
+
+@dataclass(frozen=True, eq=False)
+class Projection:
+    """A table's coordinates in the space, with what it takes to rebuild it exactly.
+
+    Attributes
+    ----------
+    lab
+        (L, a, b) per component, shape (5, 3), in the authors' aligned coordinates.
+    residual
+        z − Q·α − μ per channel on the space's entries, shape (3, n), float64 (0 on
+        entries the source did not measure).
+    valid
+        Which of the space's entries the source measured, shape (n,).
+    rho
+        The source's physical values on the space's entries, shape (3, n); entries it
+        did not measure hold the 5-component reconstruction instead.
+    """
+
+    lab: npt.NDArray[np.float64]
+    residual: npt.NDArray[np.float64]
+    valid: npt.NDArray[np.bool_]
+    rho: npt.NDArray[np.float64]
+
+    @property
+    def x(self) -> npt.NDArray[np.float64]:
+        """The functional input L/100, shape (5,)."""
+        return self.lab[:, 0] / 100.0
+
+
+@dataclass(eq=False)
+class Space:
+    """A built control space.
+
+    Attributes
+    ----------
+    mask
+        Entries of the MERL grid used (both cosines > 0), shape (90, 90, 180).
+    weights
+        cosθi·cosθo on those entries, shape (n,).
+    median
+        Median reference m, shape (n,).
+    mean
+        PCA offset μ, shape (n,).
+    basis
+        Q, shape (n, k): principal directions scaled by their singular values.
+    singular_values
+        All singular values of the centred training matrix, shape (300,).
+    align_matrix, align_offset
+        The affine map of our α (per channel) to the authors': α' = α·M + t, with M of
+        shape (5, 5) and t of shape (5,).
+    training_names
+        The 100 material names; ``training_alpha`` has shape (100, 3, k).
+    report
+        Figures measured while building (see :meth:`report_dict`).
+    """
+
+    mask: npt.NDArray[np.bool_]
+    weights: npt.NDArray[np.float64]
+    median: npt.NDArray[np.float64]
+    mean: npt.NDArray[np.float64]
+    basis: npt.NDArray[np.float64]
+    singular_values: npt.NDArray[np.float64]
+    align_matrix: npt.NDArray[np.float64]
+    align_offset: npt.NDArray[np.float64]
+    training_names: list[str]
+    training_alpha: npt.NDArray[np.float64]
+    report: dict[str, Any] = field(default_factory=dict)
+    key: str = ""
+    _fast: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    # ---------------------------------------------------------------- properties
+    @property
+    def n_entries(self) -> int:
+        """Number of entries of the space (valid entries of the grid)."""
+        return int(self.weights.shape[0])
+
+    @property
+    def explained_variance(self) -> npt.NDArray[np.float64]:
+        """Fraction of the variance explained by each kept component, shape (k,)."""
+        s2 = self.singular_values**2
+        return s2[: self.basis.shape[1]] / s2.sum()
+
+    @property
+    def align_inverse(self) -> npt.NDArray[np.float64]:
+        """M⁻¹ of the alignment."""
+        if "align_inv" not in self._fast:
+            self._fast["align_inv"] = np.linalg.inv(self.align_matrix)
+        return self._fast["align_inv"]  # type: ignore[no-any-return]
+
+    # ---------------------------------------------------------------- mapping
+    def to_z(self, rho: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Log-relative mapping of physical values on the space's entries, (..., n)."""
+        values = np.asarray(rho, dtype=np.float64)
+        return np.log((values * self.weights + EPSILON) / (self.median + EPSILON))
+
+    def from_z(self, z: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Inverse of :meth:`to_z`, clamped at 0, (..., n)."""
+        zz = np.asarray(z, dtype=np.float64)
+        rho = (np.exp(zz) * (self.median + EPSILON) - EPSILON) / self.weights
+        return np.maximum(rho, 0.0)
+
+    def alpha_to_lab(self, alpha: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Unaligned coefficients (..., 3, k) → aligned (L, a, b) per component (..., k, 3)."""
+        aligned = np.asarray(alpha, dtype=np.float64) @ self.align_matrix + self.align_offset
+        return rgb_to_lab(np.swapaxes(aligned, -1, -2))
+
+    def lab_to_alpha(self, lab: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """Inverse of :meth:`alpha_to_lab`: (..., k, 3) → (..., 3, k)."""
+        aligned = np.swapaxes(lab_to_rgb(lab), -1, -2)
+        return (aligned - self.align_offset) @ self.align_inverse
+
+    # ---------------------------------------------------------------- projection
+    def project_alpha(
+        self, rho: npt.NDArray[np.float64], valid: npt.NDArray[np.bool_] | None = None
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Damped least-squares coefficients of one table.
+
+        Parameters
+        ----------
+        rho
+            Physical values on the space's entries, shape (3, n).
+        valid
+            Entries to use, shape (n,); default all.
+
+        Returns
+        -------
+        alpha, z
+            Unaligned coefficients (3, k) and the mapped values z (3, n).
+        """
+        z = self.to_z(np.maximum(rho, 0.0))
+        centred = z - self.mean
+        if valid is None or bool(np.all(valid)):
+            q = self.basis
+            gram = self._gram_full()
+            rhs = centred @ q
+        else:
+            q = self.basis[valid]
+            gram = q.T @ q
+            rhs = centred[:, valid] @ q
+        damped = gram + TIKHONOV_ETA**2 * np.eye(gram.shape[0])
+        alpha = np.linalg.solve(damped, rhs.T).T
+        return alpha, z
+
+    def _gram_full(self) -> npt.NDArray[np.float64]:
+        if "gram" not in self._fast:
+            self._fast["gram"] = self.basis.T @ self.basis
+        return self._fast["gram"]  # type: ignore[no-any-return]
+
+    def project(self, brdf: merl.MerlBRDF) -> Projection:
+        """Coordinates of a table, its invalid entries excluded.
+
+        Raises
+        ------
+        InputError
+            If the table has too few valid entries on the space's grid to project.
+        """
+        rho = brdf.rgb.reshape(3, -1)[:, self.mask.reshape(-1)]
+        valid = brdf.valid.reshape(-1)[self.mask.reshape(-1)]
+        n_valid = int(np.count_nonzero(valid))
+        if n_valid < 1000:
+            where = f"{brdf.path}: " if brdf.path else ""
+            raise InputError(
+                f"{where}too few measured entries to project: expected >= 1000, found {n_valid}"
+            )
+        alpha, z = self.project_alpha(rho, valid)
+        lab = self.alpha_to_lab(alpha)
+        z_hat = alpha @ self.basis.T + self.mean
+        residual = z - z_hat
+        residual[:, ~valid] = 0.0
+        filled = np.where(valid, np.maximum(rho, 0.0), self.from_z(z_hat))
+        return Projection(lab=lab, residual=residual, valid=valid, rho=filled)
+
+    # ------------------------------------------------------------ reconstruction
+    def reconstruct_entries(
+        self,
+        lab: npt.ArrayLike,
+        source: Projection | None = None,
+        residual_weight: float = 1.0,
+    ) -> npt.NDArray[np.float64]:
+        """Physical values on the space's entries from coordinates, float64, (3, n).
+
+        Parameters
+        ----------
+        lab
+            (L, a, b) per component, shape (5, 3).
+        source
+            The projection of the material being edited. With it, the result keeps
+            ``residual_weight`` × the source's residual (1: all of it, 0: none), and is
+            computed relative to the source, ρ = ρ_src·e^Δ + (ε/w)·(e^Δ − 1) with
+            Δ = Q·(α − α_src) − (1 − weight)·r. This equals the plain formula
+            (e^z·(m + ε) − ε)/w but gives the source back exactly when Δ = 0, where the
+            plain one loses digits on entries with ρ·w ≪ ε.
+        residual_weight
+            In [0, 1].
+        """
+        alpha = self.lab_to_alpha(lab)
+        if source is None:
+            return self.from_z(alpha @ self.basis.T + self.mean)
+        delta = (alpha - self.lab_to_alpha(source.lab)) @ self.basis.T
+        if residual_weight != 1.0:
+            delta -= (1.0 - residual_weight) * source.residual
+        rho = source.rho * np.exp(delta) + (EPSILON / self.weights) * np.expm1(delta)
+        return np.maximum(rho, 0.0)
+
+    def reconstruct(
+        self,
+        lab: npt.ArrayLike,
+        source: Projection | None = None,
+        residual_weight: float = 1.0,
+        carry: merl.MerlBRDF | None = None,
+    ) -> merl.MerlBRDF:
+        """A full MERL table from (L, a, b) coordinates.
+
+        Parameters
+        ----------
+        lab
+            Shape (5, 3).
+        source
+            Projection of the edited material (see :meth:`reconstruct_entries`); its
+            unmeasured entries stay unmeasured (−1).
+        residual_weight
+            Share of the source's residual kept, in [0, 1].
+        carry
+            Entries outside the space's mask are carried over from this table (else 0).
+        """
+        rho = self.reconstruct_entries(lab, source, residual_weight)
+        flat_mask = self.mask.reshape(-1)
+        if carry is not None:
+            stored = carry.stored.reshape(3, -1).copy()
+        else:
+            stored = np.zeros((3, merl.N_ENTRIES))
+        values = rho / merl.SCALE[:, None]
+        if source is not None:
+            values[:, ~source.valid] = -1.0
+        stored[:, flat_mask] = values
+        return merl.MerlBRDF(stored=stored.reshape(3, *merl.SHAPE))
+
+    def fast_reconstructor(self, source: Projection | None = None) -> FastReconstructor:
+        """A float32 reconstructor for interactive display (see :class:`FastReconstructor`)."""
+        return FastReconstructor(self, source)
+
+    # ------------------------------------------------------------------ report
+    def report_dict(self) -> dict[str, Any]:
+        """The figures of the build (see ``brdfedit space report``)."""
+        out: dict[str, Any] = {
+            "valid_entries": self.n_entries,
+            "n_components": int(self.basis.shape[1]),
+            "explained_variance": [float(v) for v in self.explained_variance],
+        }
+        out.update(self.report)
+        return out
+
+    # ------------------------------------------------------------ persistence
+    def save(self, path: Path) -> None:
+        """Save to an ``.npz`` file atomically."""
+        arrays = {
+            "mask": np.packbits(self.mask.reshape(-1)),
+            "weights": self.weights,
+            "median": self.median,
+            "mean": self.mean,
+            "basis": self.basis,
+            "singular_values": self.singular_values,
+            "align_matrix": self.align_matrix,
+            "align_offset": self.align_offset,
+            "training_alpha": self.training_alpha,
+            "meta": np.frombuffer(
+                json.dumps(
+                    {"names": self.training_names, "report": self.report, "key": self.key}
+                ).encode(),
+                dtype=np.uint8,
+            ),
+        }
+        fd, tmp = tempfile.mkstemp(prefix=".space.", suffix=".npz", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                np.savez(fh, **arrays)  # type: ignore[arg-type]
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+
+    @classmethod
+    def load(cls, path: Path) -> Space:
+        """Load a space saved by :meth:`save`."""
+        with np.load(path) as data:
+            meta = json.loads(bytes(data["meta"]).decode())
+            mask = np.unpackbits(data["mask"])[: merl.N_ENTRIES].astype(bool).reshape(merl.SHAPE)
+            return cls(
+                mask=mask,
+                weights=data["weights"],
+                median=data["median"],
+                mean=data["mean"],
+                basis=data["basis"],
+                singular_values=data["singular_values"],
+                align_matrix=data["align_matrix"],
+                align_offset=data["align_offset"],
+                training_names=list(meta["names"]),
+                training_alpha=data["training_alpha"],
+                report=dict(meta["report"]),
+                key=str(meta["key"]),
+            )
+
+
+class FastReconstructor:
+    """Float32 reconstruction of full tables for display, reusing its buffers.
+
+    Without a source: ρ = e^(Q·α + μ)·A − B, with A = (m + ε)/w and B = ε/w. With a
+    source projection: ρ = ρ_src + (e^Δ − 1)·(ρ_src + B), the relative form of
+    :meth:`Space.reconstruct_entries`. About 1e-6 relative precision, enough for
+    display; saves use :meth:`Space.reconstruct` in float64.
+    """
+
+    def __init__(self, space: Space, source: Projection | None = None) -> None:
+        self.space = space
+        self.source = source
+        self.basis_t = np.ascontiguousarray(space.basis.T, dtype=np.float32)
+        self.flat_index = np.flatnonzero(space.mask.reshape(-1))
+        scale_b = EPSILON / space.weights
+        if source is None:
+            self.mean = space.mean.astype(np.float32)
+            self.scale_a = ((space.median + EPSILON) / space.weights).astype(np.float32)
+            self.scale_b = scale_b.astype(np.float32)
+        else:
+            self.alpha_src = space.lab_to_alpha(source.lab)
+            self.rho_src = source.rho.astype(np.float32)
+            self.scale_c = (source.rho + scale_b).astype(np.float32)
+            self.residual = source.residual.astype(np.float32)
+        self._z = np.empty((3, space.n_entries), dtype=np.float32)
+
+    def entries(self, lab: npt.ArrayLike, residual_weight: float = 1.0) -> npt.NDArray[np.float32]:
+        """Physical values on the space's entries, float32 (3, n) (a reused buffer)."""
+        alpha = self.space.lab_to_alpha(lab)
+        z = self._z
+        if self.source is None:
+            np.matmul(alpha.astype(np.float32), self.basis_t, out=z)
+            z += self.mean
+            np.exp(z, out=z)
+            z *= self.scale_a
+            z -= self.scale_b
+        else:
+            np.matmul((alpha - self.alpha_src).astype(np.float32), self.basis_t, out=z)
+            if residual_weight != 1.0:
+                z -= np.float32(1.0 - residual_weight) * self.residual
+            np.expm1(z, out=z)
+            z *= self.scale_c
+            z += self.rho_src
+        np.maximum(z, 0.0, out=z)
+        return z
+
+    def table(
+        self,
+        lab: npt.ArrayLike,
+        residual_weight: float = 1.0,
+        out: npt.NDArray[np.float32] | None = None,
+    ) -> npt.NDArray[np.float32]:
+        """A full (3, 90, 90, 180) float32 physical table; entries outside the mask of
+        ``out`` are kept as they are (0 for a new buffer)."""
+        if out is None:
+            out = np.zeros((3, *merl.SHAPE), dtype=np.float32)
+        values = self.entries(lab, residual_weight)
+        flat = out.reshape(3, -1)
+        flat[:, self.flat_index] = values
+        return out
+
+
+# ------------------------------------------------------------------------ build
+
+
+def _hash_files(paths: list[Path], digest: Any) -> None:
+    for path in paths:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+
+
+def space_cache_key() -> str:
+    """Hash of the build inputs (datasets files) and of the code that builds the space."""
+    digest = hashlib.sha256(_BUILD_VERSION.encode())
+    nbrdf_dir = config.merl_nbrdf_dir()
+    _hash_files(sorted(nbrdf_dir.glob("*.h5")), digest)
+    _hash_files(sorted((config.serrano_dir() / "projections_Lab").glob("* _5PCs.mat")), digest)
+    here = Path(__file__).resolve().parent
+    for module in ("space.py", "nbrdf.py", "merl.py"):
+        digest.update((here / module).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _fit_alignment(
+    ours_y: npt.NDArray[np.float64], published_y: npt.NDArray[np.float64]
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Least-squares affine map Y_pub ≈ Y_ours·M + t."""
+    design = np.hstack([ours_y, np.ones((ours_y.shape[0], 1))])
+    coef, *_ = np.linalg.lstsq(design, published_y, rcond=None)
+    return coef[:-1], coef[-1]
+
+
+def _alignment_figures(
+    ours_y: npt.NDArray[np.float64],
+    published_l: npt.NDArray[np.float64],
+) -> dict[str, Any]:
+    published_y = _y_from_l(published_l)
+    matrix, offset = _fit_alignment(ours_y, published_y)
+    fitted = ours_y @ matrix + offset
+    ss_res = ((fitted - published_y) ** 2).sum(axis=0)
+    ss_tot = ((published_y - published_y.mean(axis=0)) ** 2).sum(axis=0)
+    r2 = 1.0 - ss_res / ss_tot
+    loo_pred = np.empty_like(published_l)
+    for i in range(ours_y.shape[0]):
+        keep = np.arange(ours_y.shape[0]) != i
+        m_i, t_i = _fit_alignment(ours_y[keep], published_y[keep])
+        loo_pred[i] = _l_from_y(ours_y[i] @ m_i + t_i)
+    loo_rmse = np.sqrt(((loo_pred - published_l) ** 2).mean(axis=0))
+    corr = [
+        float(np.corrcoef(ours_y[:, i], published_y[:, i])[0, 1]) for i in range(ours_y.shape[1])
+    ]
+    return {
+        "matrix": matrix,
+        "offset": offset,
+        "alignment_r2": [float(v) for v in r2],
+        "loo_L_rmse": [float(v) for v in loo_rmse],
+        "correlation_with_published": corr,
+        "published_L_std": [float(v) for v in published_l.std(axis=0)],
+    }
+
+
+def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPONENTS) -> Space:
+    """Build the space from the neural BRDFs.
+
+    Parameters
+    ----------
+    progress
+        Called with a stage name and a fraction in [0, 1].
+    n_components
+        Principal components kept (≥ 5).
+    """
+    report_progress = progress or (lambda stage, fraction: None)
+    start = time.perf_counter()
+    mask = merl.geometric_mask()
+    weights = merl.cosine_weights()[mask]
+    names = nbrdf.list_materials()
+    n = int(weights.shape[0])
+    # Observations ρ·w, float32 to halve the 1.3 GB working set.
+    obs = np.empty((3 * len(names), n), dtype=np.float32)
+    w32 = weights.astype(np.float32)
+    for i, name in enumerate(names):
+        rho = nbrdf.tabulate(name, mask)
+        np.maximum(rho, 0.0, out=rho)
+        obs[3 * i : 3 * i + 3] = rho * w32
+        report_progress("tabulating the 100 materials", (i + 1) / len(names))
+    t_tab = time.perf_counter() - start
+    report_progress("median reference", 0.0)
+    median = np.median(obs, axis=0).astype(np.float64)
+    report_progress("median reference", 1.0)
+    # z in place, in chunks, to keep memory flat.
+    chunk = 1 << 16
+    mean = np.empty(n)
+    for s in range(0, n, chunk):
+        block = obs[:, s : s + chunk].astype(np.float64)
+        block = np.log((block + EPSILON) / (median[s : s + chunk] + EPSILON))
+        mean[s : s + chunk] = block.mean(axis=0)
+        obs[:, s : s + chunk] = block
+    report_progress("principal components", 0.0)
+    gram = np.zeros((obs.shape[0], obs.shape[0]))
+    for s in range(0, n, chunk):
+        block = obs[:, s : s + chunk].astype(np.float64) - mean[s : s + chunk]
+        gram += block @ block.T
+        report_progress("principal components", 0.5 * min(1.0, (s + chunk) / n))
+    evals, evecs = np.linalg.eigh(gram)
+    order = np.argsort(evals)[::-1]
+    evals, evecs = np.clip(evals[order], 0.0, None), evecs[:, order]
+    u = evecs[:, :n_components]
+    # Fix each component's sign so that the build is deterministic.
+    u *= np.sign(u.sum(axis=0) + 1e-300)
+    basis = np.empty((n, n_components))
+    for s in range(0, n, chunk):
+        block = obs[:, s : s + chunk].astype(np.float64) - mean[s : s + chunk]
+        basis[s : s + chunk] = block.T @ u
+        report_progress("principal components", 0.5 + 0.5 * min(1.0, (s + chunk) / n))
+    del obs
+    t_pca = time.perf_counter() - start - t_tab
+    training_alpha = u.reshape(len(names), 3, n_components)
+
+    # Alignment with the published coordinates on the materials both have.
+    pub_names, pub_l = published_merl_coordinates()
+    index = {name: i for i, name in enumerate(names)}
+    missing = [name for name in pub_names if name not in index]
+    if missing:
+        raise DatasetError(f"published materials without a neural BRDF: {', '.join(missing)}")
+    ours_alpha = training_alpha[[index[name] for name in pub_names]]
+    ours_y = ours_alpha[:, :, :5].transpose(0, 2, 1) @ RGB_TO_XYZ[1]
+    figures = _alignment_figures(ours_y, pub_l)
+    matrix = np.eye(n_components)
+    offset = np.zeros(n_components)
+    matrix[:5, :5] = figures.pop("matrix")
+    offset[:5] = figures.pop("offset")
+    space = Space(
+        mask=mask,
+        weights=weights,
+        median=median,
+        mean=mean,
+        basis=basis,
+        singular_values=np.sqrt(evals),
+        align_matrix=matrix,
+        align_offset=offset,
+        training_names=names,
+        training_alpha=training_alpha,
+    )
+    space.report.update(figures)
+    space.report["tabulate_seconds"] = round(t_tab, 3)
+    space.report["pca_seconds"] = round(t_pca, 3)
+    space.report["build_seconds"] = round(time.perf_counter() - start, 3)
+    report_progress("done", 1.0)
+    return space
+
+
+_LOADED: dict[str, Space] = {}
+
+
+def load_space(
+    progress: ProgressFn | None = None, rebuild: bool = False, cache: bool = True
+) -> Space:
+    """The space: from memory, from the cache, or built (and cached) if neither has it.
+
+    Parameters
+    ----------
+    progress
+        Build progress callback (stage, fraction).
+    rebuild
+        Build even if a cached copy exists.
+    cache
+        Write the built space to the cache directory.
+    """
+    key = space_cache_key()
+    if not rebuild and key in _LOADED:
+        return _LOADED[key]
+    path = config.cache_dir() / f"space-{key}.npz"
+    space: Space | None = None
+    if not rebuild and path.is_file():
+        try:
+            space = Space.load(path)
+        except (OSError, ValueError, KeyError):
+            space = None  # a damaged cache file is rebuilt
+    if space is None:
+        space = build_space(progress)
+        space.key = key
+        if cache:
+            space.save(path)
+    _LOADED[key] = space
+    return space
