@@ -35,11 +35,14 @@ __all__ = [
     "ATTRIBUTES",
     "DISPLAY_NAMES",
     "N_INPUTS",
+    "RIDGE_ALPHAS",
     "TOOLTIPS",
+    "QuadraticRidge",
     "RBFNetworks",
     "attribute_index",
     "check_attributes_file",
     "fit_all",
+    "fit_quadratic_ridge",
     "fit_rbf",
     "load_released",
 ]
@@ -455,8 +458,12 @@ def _fit(
 ) -> RBFNetworks:
     """Fit the columns of ``ya`` (n, m), sharing the k-means centres (same inputs, same seed)."""
     from sklearn.cluster import KMeans  # only training needs scikit-learn
+    from threadpoolctl import threadpool_limits
 
-    kmeans = KMeans(n_clusters=n_centers, n_init=n_init, random_state=seed).fit(xa)
+    # One thread: on a few hundred points OpenMP start-up costs ~100x the work when the
+    # cores are busy, and the result does not depend on the machine's core count.
+    with threadpool_limits(limits=1):
+        kmeans = KMeans(n_clusters=n_centers, n_init=n_init, random_state=seed).fit(xa)
     centers = np.asarray(kmeans.cluster_centers_, dtype=np.float64)
     beta = 1.0 / (2.0 * sigma**2)
     a = _design_matrix(xa, centers, beta)
@@ -533,3 +540,105 @@ def fit_all(
     if ya.ndim != 2:
         raise InputError(f"scores must have shape (n, m), got {ya.shape}")
     return _fit(xa, ya, n_centers, sigma, seed, n_init, ridge)
+
+
+# -- an alternative model: quadratic ridge regression ---------------------------------------
+
+_PAIRS = np.array([(i, j) for i in range(N_INPUTS) for j in range(i, N_INPUTS)])
+
+
+def _quadratic_features(x2: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``[x_1..x_5, x_i x_j (i <= j)]`` (n, 20) for flat inputs (n, 5)."""
+    return np.hstack([x2, x2[:, _PAIRS[:, 0]] * x2[:, _PAIRS[:, 1]]])
+
+
+@dataclass(frozen=True, eq=False)
+class QuadraticRidge:
+    """``phi(x) = intercept + coef . f(x)`` with the 20 linear and quadratic monomials ``f``.
+
+    Parameters
+    ----------
+    intercept
+        ``(m,)``.
+    coef
+        ``(m, 20)`` weights of ``f(x) = [x_1..x_5, x_i x_j for i <= j]``.
+    alphas
+        ``(m,)`` ridge penalty chosen per attribute (for information).
+    """
+
+    intercept: NDArray[np.float64]
+    coef: NDArray[np.float64]
+    alphas: NDArray[np.float64]
+
+    def evaluate(self, x: ArrayLike) -> NDArray[np.float64]:
+        """Values ``(..., m)`` at ``x`` ``(..., 5)`` (NaN in, NaN out)."""
+        x2, lead = RBFNetworks._flatten(x)
+        out = self.intercept + _quadratic_features(x2) @ self.coef.T
+        return out.reshape(*lead, len(self.intercept))
+
+    def gradient(self, x: ArrayLike) -> NDArray[np.float64]:
+        """Analytic gradients ``(..., m, 5)``."""
+        x2, lead = RBFNetworks._flatten(x)
+        n, m = x2.shape[0], len(self.intercept)
+        grad = np.broadcast_to(self.coef[None, :, :N_INPUTS], (n, m, N_INPUTS)).copy()
+        quad = self.coef[:, N_INPUTS:]  # (m, 15)
+        # d(x_i x_j)/dx_i = x_j and d/dx_j = x_i (2 x_i when i == j, which this sums to).
+        for col, (i, j) in enumerate(_PAIRS):
+            grad[:, :, i] += quad[None, :, col] * x2[:, j, None]
+            grad[:, :, j] += quad[None, :, col] * x2[:, i, None]
+        return grad.reshape(*lead, m, N_INPUTS)
+
+
+#: Ridge penalties tried by :func:`fit_quadratic_ridge` (on standardised features).
+RIDGE_ALPHAS: NDArray[np.float64] = np.logspace(-6, 3, 37)
+
+
+def fit_quadratic_ridge(
+    x: ArrayLike, scores: ArrayLike, alphas: ArrayLike = RIDGE_ALPHAS
+) -> QuadraticRidge:
+    """Ridge regression on linear + quadratic monomials, penalty chosen per attribute.
+
+    The features are standardised on the training data; the penalty (one per column of
+    ``scores``) minimises the exact leave-one-out error of the ridge fit, computed in
+    closed form from an SVD (so model choice needs no further data split). The
+    intercept is not penalised.
+
+    Parameters
+    ----------
+    x
+        ``(n, 5)`` inputs.
+    scores
+        ``(n, m)`` targets.
+    alphas
+        Candidate penalties (> 0).
+    """
+    xa, ya = _check_training(x, scores, 1, 1.0)
+    if ya.ndim != 2:
+        raise InputError(f"scores must have shape (n, m), got {ya.shape}")
+    alpha_grid = np.asarray(alphas, dtype=np.float64).ravel()
+    if alpha_grid.size == 0 or not np.all(alpha_grid > 0):
+        raise InputError("alphas must be a non-empty list of positive numbers")
+    feats = _quadratic_features(xa)
+    mean, std = feats.mean(axis=0), feats.std(axis=0)
+    std = np.where(std > 0, std, 1.0)
+    z = (feats - mean) / std
+    yc = ya - ya.mean(axis=0)
+    u, s, vt = np.linalg.svd(z, full_matrices=False)
+    uty = u.T @ yc  # (p, m)
+    n = len(xa)
+    best_err = np.full(ya.shape[1], np.inf)
+    best_alpha = np.zeros(ya.shape[1])
+    for alpha in alpha_grid:
+        shrink = s**2 / (s**2 + alpha)
+        fitted = u @ (shrink[:, None] * uty)
+        # Leverage of each point, including the 1/n of the unpenalised intercept.
+        hat = np.einsum("ij,j,ij->i", u, shrink, u) + 1.0 / n
+        loo = np.mean(((yc - fitted) / (1.0 - hat)[:, None]) ** 2, axis=0)
+        better = loo < best_err
+        best_err[better], best_alpha[better] = loo[better], alpha
+    coef_z = np.stack(
+        [vt.T @ ((s / (s**2 + a)) * uty[:, j]) for j, a in enumerate(best_alpha)]
+    )  # (m, p) on standardised features
+    coef = coef_z / std
+    intercept = ya.mean(axis=0) - coef @ mean
+    return QuadraticRidge(intercept=intercept, coef=coef, alphas=best_alpha)
