@@ -1,0 +1,124 @@
+"""Check the perceptual functionals against the study data (``brdfedit functionals report``).
+
+Recomputes the mean opinion scores from the raw questionnaires and compares them with
+the released ``_final_ans_mtx.mat``, measures the released networks' training error on
+``_final_mtx.mat`` and cross-validates the paper's training recipe (and a quadratic
+ridge model, on the same folds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+import numpy as np
+
+from .. import functionals, survey
+from ..errors import DatasetError
+from ..functionals import ATTRIBUTES
+
+__all__ = ["build_report", "register", "run"]
+
+
+def build_report(folds: int = 10, seed: int = 0) -> dict[str, Any]:
+    """The numbers printed by ``brdfedit functionals report`` (see the ``--json`` output).
+
+    Raises
+    ------
+    DatasetError
+        If the study data is missing or malformed, or the released keys do not match the
+        recomputed stimuli.
+    """
+    mos = survey.compute_mos()
+    keys, reference = survey.load_reference_mos()
+    if keys != mos.keys:
+        raise DatasetError(
+            f"recomputed stimuli ({len(mos.keys)}) differ from _final_ans_mtx.mat ({len(keys)})"
+        )
+    x, y = survey.load_final_mtx()
+    released = functionals.load_released()
+    train_mse = np.mean((released.evaluate(x) - y) ** 2, axis=0)
+    data = survey.training_set()
+    paper = survey.cross_validate(folds, seed, fit=survey.paper_recipe, data=data)
+    ridge = survey.cross_validate(folds, seed, fit=functionals.fit_quadratic_ridge, data=data)
+    return {
+        "mos_max_abs_diff": float(np.max(np.abs(mos.scores - reference))),
+        "n_questionnaires": mos.n_questionnaires,
+        "n_questionnaires_read": mos.n_questionnaires_read,
+        "n_stimuli": len(mos.names),
+        "n_stimuli_dropped": len(mos.dropped),
+        "training_set_max_abs_diff": float(
+            max(np.max(np.abs(data.x - x)), np.max(np.abs(data.y - y)))
+        ),
+        "released_train_mse": {a: float(v) for a, v in zip(ATTRIBUTES, train_mse, strict=True)},
+        "released_train_mse_mean": float(np.mean(train_mse)),
+        "cv": {
+            "folds": folds,
+            "seed": seed,
+            "paper_recipe_mse": paper,
+            "mean": float(np.mean(list(paper.values()))),
+            "quadratic_ridge_mse": ridge,
+            "quadratic_ridge_mean": float(np.mean(list(ridge.values()))),
+        },
+    }
+
+
+def _print_table(report: dict[str, Any]) -> None:
+    cv = report["cv"]
+    print(
+        f"MOS recomputed from {report['n_questionnaires']} of "
+        f"{report['n_questionnaires_read']} questionnaires: {report['n_stimuli']} stimuli "
+        f"({report['n_stimuli_dropped']} dropped); max |diff| vs _final_ans_mtx.mat = "
+        f"{report['mos_max_abs_diff']:.3g}"
+    )
+    print(f"training set vs _final_mtx.mat: max |diff| = {report['training_set_max_abs_diff']:.3g}")
+    print()
+    header = f"{'attribute':<26}{'released train':>15}{'CV paper':>14}{'CV quad. ridge':>16}"
+    print(header)
+    folds_label = f"{cv['folds']}-fold MSE"
+    print(f"{'':<26}{'MSE':>15}{folds_label:>14}{'MSE':>16}")
+    print("-" * len(header))
+    for key in ATTRIBUTES:
+        print(
+            f"{functionals.DISPLAY_NAMES[key]:<26}{report['released_train_mse'][key]:>15.4f}"
+            f"{cv['paper_recipe_mse'][key]:>14.4f}{cv['quadratic_ridge_mse'][key]:>16.4f}"
+        )
+    print("-" * len(header))
+    print(
+        f"{'mean':<26}{report['released_train_mse_mean']:>15.4f}{cv['mean']:>14.4f}"
+        f"{cv['quadratic_ridge_mean']:>16.4f}"
+    )
+    print(f"(CV: shuffled KFold, seed {cv['seed']}, same folds for both models)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``brdfedit functionals ...``."""
+    if args.action != "report":
+        args.print_help()
+        return 2
+    report = build_report(folds=args.folds, seed=args.seed)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        _print_table(report)
+    return 0
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``functionals`` subcommand."""
+    parser = subparsers.add_parser(
+        "functionals",
+        help="check the perceptual functionals against the study data",
+        description=__doc__.splitlines()[0] if __doc__ else None,
+    )
+    actions = parser.add_subparsers(dest="action", metavar="ACTION")
+    report = actions.add_parser(
+        "report",
+        help="MOS reproduction, released training MSE and cross-validated MSE",
+        description="Recompute the study's scores and measure the functionals' errors.",
+    )
+    report.add_argument("--json", action="store_true", help="print the report as JSON")
+    report.add_argument("--folds", type=int, default=10, help="cross-validation folds (10)")
+    report.add_argument("--seed", type=int, default=0, help="fold shuffling seed (0)")
+    parser.set_defaults(func=run, action=None, print_help=parser.print_help)
