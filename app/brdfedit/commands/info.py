@@ -1,0 +1,54 @@
+"""``brdfedit info FILE``: dimensions, valid entries, coordinates and attributes."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ..material import Material
+from ..space import load_space
+from ._common import print_json, stage_progress
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``info`` subcommand."""
+    parser = subparsers.add_parser(
+        "info",
+        help="describe a MERL file or preset",
+        description="Print a MERL file's dimensions, valid entries, its (L, a, b) coordinates "
+        "per component and its perceptual attributes. FILE may be a preset name.",
+    )
+    parser.add_argument("file", metavar="FILE", help="MERL .binary file or preset name")
+    parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.set_defaults(func=run)
+
+
+def format_info(info: dict[str, Any]) -> str:
+    """Human-readable form of :meth:`Material.info`."""
+    lines = [
+        f"name:           {info['name']}",
+        f"dimensions:     {' x '.join(str(d) for d in info['dimensions'])}",
+        f"valid entries:  {info['valid_entries']:,}",
+    ]
+    for key in ("L", "a", "b"):
+        lines.append(f"{key:<15} " + " ".join(f"{v:9.3f}" for v in info[key]))
+    if "attributes" in info:
+        lines.append("attributes (normalised / raw):")
+        for key, value in info["attributes"].items():
+            lines.append(f"  {key:<10} {value:6.3f}   {info['attributes_raw'][key]:6.3f}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``brdfedit info``."""
+    with stage_progress() as progress:
+        space = load_space(progress)
+    material = Material.open(args.file, space=space)
+    info = material.info()
+    if args.json:
+        print_json(info)
+    else:
+        print(format_info(info))
+    return 0

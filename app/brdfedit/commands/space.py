@@ -1,0 +1,90 @@
+"""``brdfedit space build|report``: the PCA control space."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from typing import Any
+
+import numpy as np
+
+from ..space import load_space, published_merl_coordinates, space_cache_key
+from ._common import print_json, stage_progress
+
+__all__ = ["attribute_agreement", "register", "run_build", "run_report"]
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``space`` subcommand group."""
+    parser = subparsers.add_parser(
+        "space",
+        help="build or describe the PCA control space",
+        description="Build the control space from the neural BRDFs (cached) or report on it.",
+    )
+    sub = parser.add_subparsers(dest="space_command", metavar="ACTION", required=True)
+    build = sub.add_parser("build", help="build the space (or load it from the cache)")
+    build.add_argument("--force", action="store_true", help="rebuild even if cached")
+    build.set_defaults(func=run_build)
+    report = sub.add_parser("report", help="figures of the space and its alignment")
+    report.add_argument("--json", action="store_true", help="print JSON")
+    report.set_defaults(func=run_report)
+
+
+def attribute_agreement() -> dict[str, Any]:
+    """The released functionals at our coordinates vs at the published ones.
+
+    Our coordinates of a MERL material are its training coefficients (its own table
+    projected onto the basis), aligned; the differences are of the functionals' raw
+    values (MOS scale, [0, 1]) over the 94 × 14 pairs.
+    """
+    from ..functionals import load_released
+
+    space = load_space()
+    names, published = published_merl_coordinates()
+    index = {n: i for i, n in enumerate(space.training_names)}
+    alpha = space.training_alpha[[index[n] for n in names]]
+    ours = space.alpha_to_lab(alpha)[:, :, 0] / 100.0
+    nets = load_released()
+    diff = np.abs(nets.evaluate(ours) - nets.evaluate(published / 100.0))
+    return {
+        "mean": float(diff.mean()),
+        "p95": float(np.percentile(diff, 95)),
+        "max": float(diff.max()),
+        "pairs": int(diff.size),
+    }
+
+
+def run_build(args: argparse.Namespace) -> int:
+    """Run ``brdfedit space build``."""
+    start = time.perf_counter()
+    with stage_progress() as progress:
+        space = load_space(progress, rebuild=args.force)
+    took = time.perf_counter() - start
+    print(
+        f"space {space_cache_key()}: {space.n_entries:,} entries, "
+        f"{space.basis.shape[1]} components, ready in {took:.1f} s "
+        f"(build took {space.report.get('build_seconds', float('nan')):.1f} s)"
+    )
+    return 0
+
+
+def run_report(args: argparse.Namespace) -> int:
+    """Run ``brdfedit space report``."""
+    with stage_progress() as progress:
+        space = load_space(progress)
+    report = space.report_dict()
+    report["cache_key"] = space_cache_key()
+    try:
+        report["attribute_agreement"] = attribute_agreement()
+    except ImportError:  # pragma: no cover - functionals always ship
+        pass
+    if args.json:
+        print_json(report)
+        return 0
+    for key, value in report.items():
+        if isinstance(value, list):
+            value = " ".join(f"{v:.4f}" for v in value)
+        elif isinstance(value, dict):
+            value = ", ".join(f"{k} {v:.4f}" for k, v in value.items())
+        print(f"{key:<28} {value}")
+    return 0

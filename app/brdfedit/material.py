@@ -1,0 +1,480 @@
+"""One edited material: its source, its coordinates, its edit history.
+
+This is the object the editor and scripts work with::
+
+    from brdfedit import Material
+
+    m = Material.open("blue-metallic-paint2")      # a preset name or a .binary path
+    print(m.attributes()["metallic"])              # normalised, in [0, 1]
+    result = m.edit({"metallic": 0.3}, hold=["bright"])
+    m.shift_ab(5.0, 0.0)                           # a redder colour
+    m.save("less-metallic.binary")
+
+Attribute edits move the achromatic coordinates x = L/100 inside the convex hull of the
+MERL materials (:mod:`brdfedit.solver`); colour edits change a and b only. Every change
+is a history entry that :meth:`Material.undo` and :meth:`Material.redo` walk.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from . import merl, nbrdf
+from .errors import InputError, MerlFormatError
+from .space import Projection, Space, load_space
+
+__all__ = [
+    "RESIDUAL_DISTANCE",
+    "EditResult",
+    "HistoryEntry",
+    "Material",
+    "open_source",
+    "residual_weight_for",
+]
+
+#: Distance in x = L/100 over which an edit lets go of the source's residual: the
+#: kept share is exp(−‖x − x_source‖ / RESIDUAL_DISTANCE). Small edits keep the
+#: source's fine detail (e.g. a sharp highlight the 5 components cannot hold); large
+#: ones become the 5-component material, so an old highlight does not linger on a
+#: material made rough. Colour-only edits keep all of it.
+RESIDUAL_DISTANCE = 0.15
+
+
+def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
+    """Share of the source's residual an edited material keeps, in (0, 1]."""
+    distance = float(np.linalg.norm(np.asarray(x, float) - np.asarray(x_source, float)))
+    return float(np.exp(-distance / RESIDUAL_DISTANCE))
+
+
+def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
+    """Read a MERL file, or evaluate a preset when ``spec`` names one.
+
+    Returns
+    -------
+    table, name
+        The table and a display name (file stem or preset name).
+
+    Raises
+    ------
+    MerlFormatError
+        For a malformed file, or a name that is neither a file nor a preset.
+    """
+    path = Path(spec)
+    if path.exists():
+        return merl.read(path), path.stem
+    text = os.fspath(spec)
+    looks_like_name = os.sep not in text and "/" not in text and not text.endswith(".binary")
+    if looks_like_name:
+        try:
+            names = nbrdf.list_materials()
+        except InputError:
+            names = []
+        if text in names:
+            return nbrdf.preset(text), text
+    raise MerlFormatError(path, "file", "an existing MERL .binary file or a preset name", "neither")
+
+
+@dataclass(frozen=True)
+class HistoryEntry:
+    """One state of the material: coordinates and what led to them."""
+
+    label: str
+    lab: npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class EditResult:
+    """Outcome of an attribute edit.
+
+    Attributes
+    ----------
+    reached
+        Attribute → whether its target was met within the tolerance (0.01).
+    achieved
+        Attribute → normalised value after the edit (targets and held ones).
+    inside_hull
+        Whether the new point satisfies A·x ≤ b + 1e-9.
+    solve_ms
+        Solver wall time in milliseconds.
+    message
+        Human-readable note (e.g. why a target is unreachable); empty when all is met.
+    """
+
+    reached: dict[str, bool]
+    achieved: dict[str, float]
+    inside_hull: bool
+    solve_ms: float
+    message: str = ""
+
+
+def _attributes_backend() -> tuple[Any, Any, Any]:
+    # Imported lazily: the space and IO work without the study data loaded.
+    from . import functionals, hull
+
+    return functionals, hull, functionals.load_released()
+
+
+@dataclass(eq=False)
+class Material:
+    """An editable material.
+
+    Parameters
+    ----------
+    source
+        The table it was opened from.
+    name
+        Display name.
+    space
+        The control space (default: the cached one, built on first use).
+    """
+
+    source: merl.MerlBRDF
+    name: str = "material"
+    space: Space = field(default_factory=load_space)
+    path: Path | None = None
+    projection: Projection = field(init=False)
+    _history: list[HistoryEntry] = field(init=False, default_factory=list)
+    _index: int = field(init=False, default=0)
+    _saved_index: int = field(init=False, default=0)
+
+    def __post_init__(self) -> None:
+        self.projection = self.space.project(self.source)
+        self._history = [HistoryEntry("open", self.projection.lab.copy())]
+        self._index = 0
+        self._saved_index = 0
+        if self.path is None:
+            self.path = self.source.path
+
+    # ------------------------------------------------------------------ open
+    @classmethod
+    def open(
+        cls,
+        spec: str | os.PathLike[str],
+        space: Space | None = None,
+    ) -> Material:
+        """Open a MERL file or a preset by name."""
+        table, name = open_source(spec)
+        return cls(source=table, name=name, space=space or load_space())
+
+    # ------------------------------------------------------------ coordinates
+    @property
+    def lab(self) -> npt.NDArray[np.float64]:
+        """Current (L, a, b) per component, shape (5, 3) (a copy)."""
+        return self._history[self._index].lab.copy()
+
+    @property
+    def x(self) -> npt.NDArray[np.float64]:
+        """Current functional input x = L/100, shape (5,)."""
+        return self._history[self._index].lab[:, 0] / 100.0
+
+    @property
+    def x_source(self) -> npt.NDArray[np.float64]:
+        """x of the unedited source."""
+        return self.projection.x
+
+    @property
+    def edited(self) -> bool:
+        """Whether the coordinates differ from the source's."""
+        return not np.array_equal(self._history[self._index].lab, self.projection.lab)
+
+    @property
+    def dirty(self) -> bool:
+        """Whether there are changes since the last save (or open)."""
+        return self._index != self._saved_index
+
+    @property
+    def residual_weight(self) -> float:
+        """Share of the source's residual the current state keeps."""
+        return residual_weight_for(self.x, self.x_source)
+
+    # ------------------------------------------------------------- attributes
+    def attributes_raw(self, x: npt.ArrayLike | None = None) -> dict[str, float]:
+        """The released functionals' own values at x (default: current)."""
+        functionals, _, nets = _attributes_backend()
+        point = self.x if x is None else np.asarray(x, dtype=np.float64)
+        values = nets.evaluate(point)
+        return {k: float(v) for k, v in zip(functionals.ATTRIBUTES, values, strict=True)}
+
+    def attributes(self, x: npt.ArrayLike | None = None) -> dict[str, float]:
+        """Normalised attribute values at x (default: current), each in [0, 1] in the hull."""
+        functionals, hull, nets = _attributes_backend()
+        point = self.x if x is None else np.asarray(x, dtype=np.float64)
+        values = hull.load_normalisation().normalise(nets.evaluate(point))
+        return {k: float(v) for k, v in zip(functionals.ATTRIBUTES, values, strict=True)}
+
+    # ----------------------------------------------------------------- edits
+    def _push(self, label: str, lab: npt.NDArray[np.float64]) -> None:
+        del self._history[self._index + 1 :]
+        if self._saved_index > self._index:
+            self._saved_index = -1  # the saved state is no longer reachable
+        self._history.append(HistoryEntry(label, np.array(lab, dtype=np.float64)))
+        self._index += 1
+
+    def edit(
+        self,
+        targets: Mapping[str, float],
+        hold: Sequence[str] = (),
+        relative: bool = False,
+    ) -> EditResult:
+        """Set attributes to normalised targets, staying inside the hull.
+
+        Parameters
+        ----------
+        targets
+            Attribute key → target in [0, 1] (or a change of the current value when
+            ``relative``; the sum must stay in [0, 1]).
+        hold
+            Attributes kept at their current values.
+        relative
+            Interpret targets as deltas.
+
+        Raises
+        ------
+        InputError
+            Unknown attribute, target outside [0, 1], an attribute both set and held.
+        """
+        from . import solver
+
+        goal = dict(targets)
+        if relative:
+            current = self.attributes()
+            unknown = [k for k in goal if k not in current]
+            if unknown:
+                raise InputError(f"unknown attribute: {unknown[0]} (known: {', '.join(current)})")
+            goal = {k: current[k] + v for k, v in goal.items()}
+        if not goal:
+            return EditResult({}, {}, True, 0.0, "")
+        result = solver.solve(self.x, goal, hold=tuple(hold))
+        lab = self.lab
+        lab[:, 0] = 100.0 * np.asarray(result.x, dtype=np.float64)
+        label = ", ".join(f"{k}={v:.3f}" for k, v in goal.items())
+        if hold:
+            label += f" (holding {', '.join(hold)})"
+        self._push(label, lab)
+        return EditResult(
+            reached=dict(result.reached),
+            achieved={k: float(v) for k, v in result.achieved.items()},
+            inside_hull=bool(result.inside_hull),
+            solve_ms=float(result.solve_ms),
+            message=str(result.message),
+        )
+
+    def jump_to(self, x: npt.ArrayLike, label: str = "jump") -> bool:
+        """Move to a point x (5,); a point outside the hull is moved to the nearest inside.
+
+        Returns
+        -------
+        bool
+            Whether x was inside the hull.
+        """
+        from . import hull
+
+        point = np.asarray(x, dtype=np.float64).reshape(5)
+        if not np.all(np.isfinite(point)):
+            raise InputError(f"jump target must be finite, found {point}")
+        h = hull.load_hull()
+        inside = bool(h.contains(point))
+        if not inside:
+            point = h.project(point)
+        lab = self.lab
+        lab[:, 0] = 100.0 * point
+        self._push(label, lab)
+        return inside
+
+    def set_lab(self, lab: npt.ArrayLike, label: str = "set coordinates") -> None:
+        """Set all coordinates directly (shape (5, 3)); no hull check."""
+        arr = np.asarray(lab, dtype=np.float64)
+        if arr.shape != (5, 3) or not np.all(np.isfinite(arr)):
+            raise InputError(f"coordinates must be a finite (5, 3) array, found {arr.shape}")
+        self._push(label, arr)
+
+    def shift_ab(self, da: float, db: float) -> None:
+        """Shift the colour: add (Δa*, Δb*) to the a and b of every component.
+
+        Positive Δa reddens, negative greens; positive Δb yellows, negative blues.
+        """
+        if not (np.isfinite(da) and np.isfinite(db)):
+            raise InputError(f"colour shift must be finite, found ({da}, {db})")
+        lab = self.lab
+        lab[:, 1] += da
+        lab[:, 2] += db
+        self._push(f"colour shift a{da:+.2f} b{db:+.2f}", lab)
+
+    def set_chroma(self, scale: float) -> None:
+        """Scale the colourfulness: multiply a and b of every component by ``scale``.
+
+        0 makes the material grey (equal channels), 1 leaves it, > 1 saturates it.
+        """
+        if not np.isfinite(scale) or scale < 0:
+            raise InputError(f"chroma scale must be a finite number >= 0, found {scale}")
+        lab = self.lab
+        lab[:, 1:] *= scale
+        self._push(f"chroma x{scale:.2f}", lab)
+
+    def reset(self) -> None:
+        """Go back to the source's coordinates (as a new history entry)."""
+        self._push("reset", self.projection.lab)
+
+    # --------------------------------------------------------------- history
+    @property
+    def history(self) -> list[HistoryEntry]:
+        """All states, oldest first (the current one is ``history[history_index]``)."""
+        return list(self._history)
+
+    @property
+    def history_index(self) -> int:
+        """Index of the current state in :attr:`history`."""
+        return self._index
+
+    @property
+    def can_undo(self) -> bool:
+        """Whether there is a state before the current one."""
+        return self._index > 0
+
+    @property
+    def can_redo(self) -> bool:
+        """Whether an undone state can be restored."""
+        return self._index < len(self._history) - 1
+
+    def undo(self) -> bool:
+        """Step back one state; returns whether it moved."""
+        if not self.can_undo:
+            return False
+        self._index -= 1
+        return True
+
+    def redo(self) -> bool:
+        """Step forward one state; returns whether it moved."""
+        if not self.can_redo:
+            return False
+        self._index += 1
+        return True
+
+    def goto(self, index: int) -> None:
+        """Make history entry ``index`` current."""
+        if not 0 <= index < len(self._history):
+            raise InputError(f"history index must be in [0, {len(self._history) - 1}], found {index}")
+        self._index = index
+
+    def history_dict(self) -> dict[str, Any]:
+        """The history as plain data (for autosave)."""
+        return {
+            "name": self.name,
+            "path": os.fspath(self.path) if self.path else None,
+            "index": self._index,
+            "entries": [{"label": e.label, "lab": e.lab.tolist()} for e in self._history],
+        }
+
+    def restore_history(self, data: Mapping[str, Any]) -> None:
+        """Restore a history saved by :meth:`history_dict` (e.g. after a crash)."""
+        try:
+            entries = [
+                HistoryEntry(str(e["label"]), np.asarray(e["lab"], dtype=np.float64))
+                for e in data["entries"]
+            ]
+            index = int(data["index"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"history data is malformed: {exc}") from None
+        if not entries or not 0 <= index < len(entries):
+            raise InputError(f"history index {index} out of range for {len(entries)} entries")
+        if any(e.lab.shape != (5, 3) or not np.all(np.isfinite(e.lab)) for e in entries):
+            raise InputError("history data is malformed: coordinates must be finite (5, 3)")
+        self._history = entries
+        self._index = index
+        self._saved_index = -1
+
+    # ---------------------------------------------------------------- tables
+    def to_merl(self) -> merl.MerlBRDF:
+        """The current material as a full MERL table (float64).
+
+        An unedited material gives back its source's values exactly; an edited one is
+        reconstructed relative to the source, keeping :attr:`residual_weight` of its
+        residual. Entries the source did not measure stay unmeasured; entries outside
+        the space's mask are carried over from the source.
+        """
+        if not self.edited:
+            return merl.MerlBRDF(stored=self.source.stored.copy())
+        return self.space.reconstruct(
+            self._history[self._index].lab,
+            self.projection,
+            self.residual_weight,
+            carry=self.source,
+        )
+
+    def rgb_table(self, out: npt.NDArray[np.float32] | None = None) -> npt.NDArray[np.float32]:
+        """The current physical table for display, float32 (3, 90, 90, 180).
+
+        Uses the fast float32 reconstructor; unmeasured entries hold the 5-component
+        estimate, so a renderer can use the table without filling holes.
+        """
+        fast = self._fast()
+        if out is None:
+            out = self._display_base().copy()
+        return fast.table(self._history[self._index].lab, self.residual_weight, out=out)
+
+    def _fast(self) -> Any:
+        cached = getattr(self, "_fast_rec", None)
+        if cached is None:
+            cached = self.space.fast_reconstructor(self.projection)
+            self._fast_rec = cached
+        return cached
+
+    def _display_base(self) -> npt.NDArray[np.float32]:
+        base = getattr(self, "_base", None)
+        if base is None:
+            rgb = self.source.rgb
+            base = np.where(rgb >= 0, rgb, 0.0).astype(np.float32)
+            self._base = base
+        return base  # type: ignore[no-any-return]
+
+    # ------------------------------------------------------------------ save
+    def save(
+        self,
+        path: str | os.PathLike[str],
+        overwrite: bool = False,
+        progress: Callable[[float], None] | None = None,
+    ) -> Path:
+        """Write the current material as a MERL binary (atomically).
+
+        Raises
+        ------
+        InputError
+            If ``path`` exists and ``overwrite`` is False, or it cannot be written.
+        """
+        target = Path(path)
+        if not overwrite and target.exists():
+            raise InputError(f"{target}: file exists (refusing to overwrite)")
+        table = self.to_merl()
+        if progress is not None:
+            progress(0.5)
+        merl.write(target, table, overwrite=overwrite)
+        if progress is not None:
+            progress(1.0)
+        self._saved_index = self._index
+        self.path = target
+        return target
+
+    def info(self) -> dict[str, Any]:
+        """Summary of the current state, as printed by ``brdfedit info --json``."""
+        lab = self._history[self._index].lab
+        out: dict[str, Any] = {
+            "name": self.name,
+            "dimensions": list(merl.SHAPE),
+            "valid_entries": int(self.source.n_valid),
+            "L": [float(v) for v in lab[:, 0]],
+            "a": [float(v) for v in lab[:, 1]],
+            "b": [float(v) for v in lab[:, 2]],
+        }
+        try:
+            out["attributes"] = self.attributes()
+            out["attributes_raw"] = self.attributes_raw()
+        except (ImportError, AttributeError):
+            pass  # the attribute models are not available in this build
+        return out
