@@ -177,7 +177,7 @@ def test_fit_rbf_recovers_network_and_is_deterministic() -> None:
     assert first.centers.shape == (1, 10, 5)
     np.testing.assert_allclose(first.betas, 1.0 / (2 * 0.5**2))
     # Least squares: the residual is orthogonal to the bias and every activation column.
-    w, _ = first._weights(x)
+    w = first._weights(x)
     design = np.hstack([np.ones((len(x), 1)), w[:, 0]])
     residual = y0 - first.evaluate(x)[:, 0]
     np.testing.assert_allclose(design.T @ residual, 0.0, atol=1e-8)

@@ -205,16 +205,20 @@ class RBFNetworks:
 
     # -- vectorised evaluation ------------------------------------------------------------
 
-    def _weights(self, x2: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
-        """Normalised activations for flat ``x2`` (n, 5): (w (n,m,k), diff (n,m,k,5))."""
-        diff = self.centers[None, :, :, :] - x2[:, None, None, :]
-        exponent = -self.betas[None] * np.einsum("nmkd,nmkd->nmk", diff, diff)
+    def _weights(self, x2: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Normalised activations ``w`` (n, m, k) for flat inputs ``x2`` (n, 5)."""
+        # ||x - c||^2 = ||x||^2 - 2 x.c + ||c||^2 by one matrix product: no (n, m, k, 5)
+        # temporary. Rounding is ~eps * (||x||^2 + ||c||^2), negligible next to 1 / beta.
+        m, k = self.betas.shape
+        cross = (x2 @ self.centers.reshape(m * k, N_INPUTS).T).reshape(-1, m, k)
+        sq = np.einsum("nd,nd->n", x2, x2)[:, None, None] - 2.0 * cross
+        exponent = -self.betas[None] * (sq + np.einsum("mkd,mkd->mk", self.centers, self.centers))
         # Subtracting the largest exponent keeps sum_j g_j >= 1: no 0/0 far from the centres.
         with np.errstate(invalid="ignore"):
             exponent -= exponent.max(axis=2, keepdims=True)
             g = np.exp(exponent)
-            w = g / g.sum(axis=2, keepdims=True)
-        return w, diff
+            w: NDArray[np.float64] = g / g.sum(axis=2, keepdims=True)
+        return w
 
     @staticmethod
     def _flatten(x: ArrayLike) -> tuple[NDArray[np.float64], tuple[int, ...]]:
@@ -240,7 +244,7 @@ class RBFNetworks:
         x2, lead = self._flatten(x)
         out = np.empty((x2.shape[0], self.n_networks))
         for start in range(0, x2.shape[0], _CHUNK):
-            w, _ = self._weights(x2[start : start + _CHUNK])
+            w = self._weights(x2[start : start + _CHUNK])
             out[start : start + _CHUNK] = self.theta[:, 0] + np.einsum(
                 "nmk,mk->nm", w, self.theta[:, 1:]
             )
@@ -260,11 +264,15 @@ class RBFNetworks:
         th = self.theta[:, 1:]
         for start in range(0, n, _CHUNK):
             sl = slice(start, start + _CHUNK)
-            w, diff = self._weights(x2[sl])
+            w = self._weights(x2[sl])
             tbar = np.einsum("nmk,mk->nm", w, th)
             values[sl] = self.theta[:, 0] + tbar
             coeff = w * (th[None] - tbar[:, :, None]) * (2.0 * self.betas)[None]
-            grads[sl] = np.einsum("nmk,nmkd->nmd", coeff, diff)
+            # sum_i coeff_i (c_i - x), without forming c_i - x for every point.
+            grads[sl] = (
+                np.einsum("nmk,mkd->nmd", coeff, self.centers)
+                - coeff.sum(axis=2)[:, :, None] * x2[sl][:, None, :]
+            )
         return values.reshape(*lead, m), grads.reshape(*lead, m, N_INPUTS)
 
     def gradient(self, x: ArrayLike) -> NDArray[np.float64]:
@@ -425,7 +433,7 @@ def _design_matrix(
     net = RBFNetworks(
         centers[None], np.full((1, centers.shape[0]), beta), np.zeros((1, 1 + len(centers)))
     )
-    w, _ = net._weights(x)
+    w = net._weights(x)
     return np.hstack([np.ones((x.shape[0], 1)), w[:, 0, :]])
 
 
