@@ -1,0 +1,274 @@
+"""``brdfedit render``: a picture of a material (MERL file or preset), headless.
+
+Contract (``--mesh sphere --camera ortho``): a unit sphere at the origin fills the
+square frame [−1, 1]², viewed along −z with +x right and +y up. ``--light X,Y,Z`` is
+the direction towards a directional light of irradiance 1 (× INTENSITY); ``--env none``
+means no other light. ``--linear-out`` writes float32 H×W×3 linear radiance, first row
+at the top, background 0. ``--no-background`` gives a PNG with alpha 0 outside the
+object. Every argument and input file is checked before rendering; outputs are
+written atomically, so an error never leaves a partial file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import re
+import sys
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ..errors import InputError
+
+__all__ = ["parse_light", "parse_size", "register", "run", "write_atomic"]
+
+
+_IMAGE_SUFFIXES = {".png": "PNG", ".tif": "TIFF", ".tiff": "TIFF", ".webp": "WEBP"}
+_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``N`` or ``WxH`` → (width, height), each within 1..8192."""
+    from ..render.renderer import MAX_SIZE
+
+    m = re.fullmatch(r"\s*(\d+)\s*(?:[xX×]\s*(\d+)\s*)?", text)
+    if m is None:
+        raise InputError(f"--size: expected N or WxH (e.g. 512 or 640x480), got {text!r}")
+    w = int(m.group(1))
+    h = int(m.group(2)) if m.group(2) is not None else w
+    if not (1 <= w <= MAX_SIZE and 1 <= h <= MAX_SIZE):
+        raise InputError(f"--size: each side must be within 1..{MAX_SIZE}, got {w}x{h}")
+    return w, h
+
+
+def parse_light(text: str) -> tuple[tuple[float, float, float], float]:
+    """``X,Y,Z[:INTENSITY]`` → (direction towards the light, intensity ≥ 0)."""
+    m = re.fullmatch(
+        rf"\s*({_NUMBER})\s*,\s*({_NUMBER})\s*,\s*({_NUMBER})\s*(?::\s*({_NUMBER})\s*)?", text
+    )
+    if m is None:
+        raise InputError(f"--light: expected X,Y,Z or X,Y,Z:INTENSITY, got {text!r}")
+    direction = (float(m.group(1)), float(m.group(2)), float(m.group(3)))
+    intensity = float(m.group(4)) if m.group(4) is not None else 1.0
+    if not all(np.isfinite(direction)) or float(np.linalg.norm(direction)) == 0.0:
+        raise InputError(f"--light: direction must be a finite non-zero vector, got {text!r}")
+    if not np.isfinite(intensity) or intensity < 0:
+        raise InputError(f"--light: intensity must be finite and >= 0, got {text!r}")
+    return direction, intensity
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``render`` subcommand."""
+    p = subparsers.add_parser(
+        "render",
+        help="render a material on a sphere or teapot to an image",
+        description=__doc__.splitlines()[0] if __doc__ else None,
+    )
+    p.add_argument("input", metavar="IN", help="MERL .binary file or preset name")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="picture (PNG)")
+    p.add_argument(
+        "--mesh", default="sphere", help="sphere, teapot, or a mesh file (OBJ, PLY, glTF, …)"
+    )
+    p.add_argument(
+        "--env", default="studio", help="studio, sky, furnace, none, or a .hdr/.exr lat-long image"
+    )
+    p.add_argument(
+        "--env-rotation",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="turn the environment about +y",
+    )
+    p.add_argument(
+        "--light",
+        action="append",
+        default=[],
+        metavar="X,Y,Z[:INTENSITY]",
+        help="directional light towards X,Y,Z, irradiance 1 (× INTENSITY); repeatable",
+    )
+    p.add_argument("--camera", choices=("perspective", "ortho"), default="perspective")
+    p.add_argument(
+        "--azimuth", type=float, default=None, metavar="DEG", help="orbit angle about +y"
+    )
+    p.add_argument(
+        "--elevation", type=float, default=None, metavar="DEG", help="orbit angle above the horizon"
+    )
+    p.add_argument(
+        "--fov", type=float, default=30.0, metavar="DEG", help="perspective field of view"
+    )
+    p.add_argument(
+        "--size", default="512", metavar="N|WxH", help="image size in pixels (default 512)"
+    )
+    p.add_argument(
+        "--spp", type=int, default=64, metavar="N", help="samples per pixel (default 64)"
+    )
+    p.add_argument("--exposure", type=float, default=0.0, metavar="EV", help="exposure in stops")
+    p.add_argument("--tonemap", choices=("linear", "filmic"), default="filmic")
+    p.add_argument("--no-background", action="store_true", help="transparent background")
+    p.add_argument("--linear-out", metavar="OUT.npy|OUT.exr", help="also write linear radiance")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def write_atomic(items: list[tuple[Path, Callable[[Path], None]]]) -> None:
+    """Write files through temporary files in their folders, renamed into place last.
+
+    Every writer runs first (each on its own temporary path); only when all have
+    succeeded are the files renamed over their destinations, so a failure leaves
+    neither a partial file nor a half-written set.
+    """
+    temps: list[Path] = []
+    try:
+        for path, writer in items:
+            fd, name = tempfile.mkstemp(
+                prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent
+            )
+            os.close(fd)
+            temps.append(Path(name))
+            writer(temps[-1])
+        for (path, _), tmp in zip(items, temps, strict=True):
+            os.replace(tmp, path)
+    except OSError as exc:
+        raise InputError(f"cannot write output: {exc.strerror or exc}") from None
+    finally:
+        for tmp in temps:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+
+
+def _check_output(path_text: str, option: str, suffixes: set[str]) -> Path:
+    path = Path(path_text)
+    if path.suffix.lower() not in suffixes:
+        raise InputError(f"{option} {path}: expected one of {', '.join(sorted(suffixes))}")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise InputError(f"{option} {path}: folder {folder} does not exist")
+    if path.is_dir():
+        raise InputError(f"{option} {path}: is a folder")
+    return path
+
+
+def _load_input(text: str) -> Any:
+    from .. import merl, nbrdf
+
+    path = Path(text)
+    looks_like_path = path.suffix != "" or os.sep in text or (os.altsep or "/") in text
+    if path.exists() or looks_like_path:
+        return merl.read(path)
+    return nbrdf.preset(text)
+
+
+def _png_writer(
+    path: Path, image: npt.NDArray[np.uint8], keep_alpha: bool
+) -> Callable[[Path], None]:
+    from PIL import Image
+
+    fmt = _IMAGE_SUFFIXES[path.suffix.lower()]
+    data = np.ascontiguousarray(image if keep_alpha else image[..., :3])
+
+    def writer(tmp: Path) -> None:
+        Image.fromarray(data).save(tmp, format=fmt)
+
+    return writer
+
+
+def _linear_writer(path: Path, linear: npt.NDArray[np.float32]) -> Callable[[Path], None]:
+    data = np.ascontiguousarray(linear, dtype=np.float32)
+    if path.suffix.lower() == ".npy":
+
+        def writer(tmp: Path) -> None:
+            with tmp.open("wb") as fh:
+                np.save(fh, data)
+
+        return writer
+    from ..render.environments import write_exr
+
+    return lambda tmp: write_exr(tmp, data)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate everything, render, then write the outputs atomically."""
+    from ..render import Camera, DirectionalLight, environment_from_spec, mesh_from_spec
+    from ..render.context import create_headless_context
+    from ..render.renderer import MAX_LIGHTS, Renderer
+
+    out = _check_output(args.output, "-o", set(_IMAGE_SUFFIXES))
+    linear_out = (
+        _check_output(args.linear_out, "--linear-out", {".npy", ".exr"})
+        if args.linear_out
+        else None
+    )
+    if linear_out is not None and linear_out.resolve() == out.resolve():
+        raise InputError("--linear-out must differ from -o")
+    size = parse_size(args.size)
+    if not 1 <= args.spp <= 1 << 20:
+        raise InputError(f"--spp must be within 1..{1 << 20}, got {args.spp}")
+    for name, value in (
+        ("--exposure", args.exposure),
+        ("--env-rotation", args.env_rotation),
+        ("--fov", args.fov),
+        ("--azimuth", args.azimuth),
+        ("--elevation", args.elevation),
+    ):
+        if value is not None and not np.isfinite(value):
+            raise InputError(f"{name} must be finite, got {value}")
+    if abs(args.exposure) > 64:
+        raise InputError(f"--exposure must be within ±64 EV, got {args.exposure}")
+    lights = [DirectionalLight(*parse_light(text)) for text in args.light]
+    if len(lights) > MAX_LIGHTS:
+        raise InputError(f"at most {MAX_LIGHTS} --light options, got {len(lights)}")
+    ortho = args.camera == "ortho"
+    camera = Camera(
+        projection=args.camera,
+        azimuth=args.azimuth if args.azimuth is not None else (0.0 if ortho else 25.0),
+        elevation=args.elevation if args.elevation is not None else (0.0 if ortho else 20.0),
+        fov=args.fov,
+    )
+    mesh = mesh_from_spec(args.mesh)
+    env = environment_from_spec(args.env)
+    brdf = _load_input(args.input)
+
+    ctx = create_headless_context()
+    try:
+        renderer = Renderer(ctx, size)
+        renderer.set_material(brdf)
+        renderer.set_mesh(mesh)
+        renderer.set_environment(env)
+        renderer.set_env_rotation(args.env_rotation)
+        renderer.set_lights(lights)
+        renderer.set_camera(camera)
+        renderer.set_exposure(args.exposure)
+        renderer.set_tonemap(args.tonemap)
+        renderer.set_background(not args.no_background)
+        _accumulate(renderer, args.spp, quiet=args.quiet)
+        display = renderer.read_display()
+        linear = renderer.read_linear() if linear_out is not None else None
+        renderer.release()
+    finally:
+        ctx.release()
+    items = [(out, _png_writer(out, display, keep_alpha=args.no_background))]
+    if linear_out is not None and linear is not None:
+        items.append((linear_out, _linear_writer(linear_out, linear)))
+    write_atomic(items)
+    return 0
+
+
+def _accumulate(renderer: Any, spp: int, quiet: bool) -> None:
+    from tqdm import tqdm
+
+    with tqdm(total=spp, unit="spp", file=sys.stderr, disable=quiet, leave=False) as bar:
+        done = 0
+        # Chunks keep the bar moving without a GPU sync after every pass.
+        chunk = max(1, min(16, spp // 32 or 1))
+        while done < spp:
+            step = min(chunk, spp - done)
+            renderer.render_samples(step)
+            renderer.ctx.finish()
+            done += step
+            bar.update(step)

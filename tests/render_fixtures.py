@@ -1,0 +1,119 @@
+"""Pytest plugin of the rendering tests: the GL context, a GL error check, golden images.
+
+Registered from ``tests/conftest.py`` (``pytest_plugins``). Options:
+
+``--regen-golden``
+    Rewrite the golden images under ``tests/golden/`` from the current renderer
+    (only on Mesa llvmpipe, where they are compared) instead of comparing.
+
+Without a usable OpenGL 3.3 context the GL tests are skipped, unless the environment
+variable ``BRDFEDIT_REQUIRE_GL=1`` asks for them to fail instead.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+__all__ = ["ARTIFACTS", "GOLDEN", "compare_golden", "gl", "gl_ctx", "regen_golden"]
+
+TESTS = Path(__file__).resolve().parent
+GOLDEN = TESTS / "golden"
+ARTIFACTS = TESTS / "_artifacts"
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--regen-golden",
+        action="store_true",
+        default=False,
+        help="rewrite tests/golden/*.png from the current renderer (llvmpipe only)",
+    )
+
+
+@pytest.fixture(scope="session")
+def gl_ctx() -> Iterator[Any]:
+    """One headless moderngl context for the session (skips the test without GL)."""
+    from brdfedit.render.context import GLUnavailableError, create_headless_context
+
+    try:
+        ctx = create_headless_context()
+    except GLUnavailableError as exc:
+        if os.environ.get("BRDFEDIT_REQUIRE_GL") == "1":
+            raise
+        pytest.skip(f"no OpenGL context: {exc}")
+    yield ctx
+    ctx.release()
+
+
+@pytest.fixture()
+def gl(gl_ctx: Any) -> Iterator[Any]:
+    """The GL context, checked for pending GL errors before and after the test."""
+    before = gl_ctx.error
+    assert before == "GL_NO_ERROR", f"GL error left by an earlier test: {before}"
+    yield gl_ctx
+    after = gl_ctx.error
+    assert after == "GL_NO_ERROR", f"GL error raised during the test: {after}"
+
+
+@pytest.fixture()
+def regen_golden(request: pytest.FixtureRequest) -> bool:
+    """Whether ``--regen-golden`` was given."""
+    return bool(request.config.getoption("--regen-golden"))
+
+
+def compare_golden(
+    ctx: Any,
+    name: str,
+    image: npt.NDArray[np.uint8],
+    regen: bool,
+    *,
+    mean_tol: float = 1.5,
+    outlier_level: int = 24,
+    outlier_fraction: float = 0.01,
+) -> None:
+    """Compare an RGBA uint8 image with ``tests/golden/<name>.png``.
+
+    Only on llvmpipe (other rasterisers differ in the last bits and in sampling);
+    elsewhere the test is skipped. With ``regen`` the golden file is rewritten. On a
+    mismatch the image, the golden one and an amplified difference are written to
+    ``tests/_artifacts/``.
+
+    The tolerance: mean absolute difference ≤ ``mean_tol`` levels (of 255) and at
+    most ``outlier_fraction`` of the pixels off by more than ``outlier_level``.
+    """
+    from PIL import Image
+
+    from brdfedit.render.context import is_software_renderer
+
+    if not is_software_renderer(ctx):
+        pytest.skip("golden images are compared on Mesa llvmpipe only")
+    path = GOLDEN / f"{name}.png"
+    if regen:
+        GOLDEN.mkdir(exist_ok=True)
+        Image.fromarray(image).save(path)
+        return
+    if not path.exists():
+        pytest.fail(f"golden image {path} missing (run pytest with --regen-golden)")
+    with Image.open(path) as im:
+        golden = np.asarray(im.convert("RGBA"))
+    assert golden.shape == image.shape, f"{name}: size {image.shape} vs golden {golden.shape}"
+    diff = np.abs(image.astype(np.int16) - golden.astype(np.int16))
+    mean = float(diff.mean())
+    outliers = float(np.mean(diff.max(axis=-1) > outlier_level))
+    if mean > mean_tol or outliers > outlier_fraction:
+        ARTIFACTS.mkdir(exist_ok=True)
+        Image.fromarray(image).save(ARTIFACTS / f"{name}.png")
+        Image.fromarray(golden).save(ARTIFACTS / f"{name}.golden.png")
+        amplified = np.clip(diff[..., :3].astype(np.int32) * 8, 0, 255).astype(np.uint8)
+        Image.fromarray(amplified).save(ARTIFACTS / f"{name}.diff.png")
+        pytest.fail(
+            f"{name}: differs from the golden image (mean {mean:.2f} levels, "
+            f"{outliers:.2%} pixels off by > {outlier_level}); see {ARTIFACTS}"
+        )
