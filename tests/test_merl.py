@@ -216,11 +216,6 @@ def test_read_360_fold_prefers_the_measured_half(tmp_path: Path) -> None:
     assert int((~brdf.valid).sum()) == 1
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: merl._fold_phi360 computes 0.5*(first+second), which overflows to Inf "
-    "for large finite values; use np.where(first == second, first, 0.5*first + 0.5*second)",
-)
 def test_read_360_fold_of_large_finite_values_stays_finite(tmp_path: Path) -> None:
     table = np.full((3, N_H, N_D, 2 * N_P), 1e308)
     path = tmp_path / "wide.binary"
@@ -364,11 +359,6 @@ def test_write_into_missing_folder_is_input_error(tmp_path: Path) -> None:
         merl.write(tmp_path / "no" / "such" / "x.binary", merl.MerlBRDF(stored=random_stored(8)))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: merl.write renames mkstemp's 0600 file into place, so other users cannot "
-    "read it; fchmod the temporary file to 0o666 & ~umask (or the replaced file's mode)",
-)
 def test_write_gives_the_file_normal_permissions(tmp_path: Path) -> None:
     umask = os.umask(0o022)
     os.umask(umask)
@@ -644,11 +634,6 @@ def test_angles_to_index_broadcasts_and_handles_domain_ends() -> None:
     )
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: angles_to_index floors the exact formula, so ~20% of bin reference angles "
-    "(294,435 of 1,458,000 entries) land in the previous bin; floor(u + 1e-6) fixes it",
-)
 def test_angles_to_index_maps_reference_angles_to_their_own_bin() -> None:
     th, td, pd = my_reference_angles()
     grid = np.meshgrid(th, td, pd, indexing="ij")
@@ -816,11 +801,6 @@ def test_lookup_of_table_depending_on_angles() -> None:
     np.testing.assert_array_equal(merl.lookup(table, wo, wi)[clear], got[clear])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="bug: lookup at bin reference directions returns a neighbouring bin for ~20% of "
-    "entries (angles_to_index floors without tolerance)",
-)
 def test_lookup_at_reference_directions_returns_table() -> None:
     rng = np.random.default_rng(19)
     table = rng.random((3, 90, 90, 180))
@@ -831,12 +811,6 @@ def test_lookup_at_reference_directions_returns_table() -> None:
     np.testing.assert_array_equal(got, table[:, ok].T)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=IndexError,
-    reason="bug: lookup with wi = −wo (h = 0) feeds NaN angles to angles_to_index, whose "
-    "int cast gives index −2**63 → IndexError instead of 0",
-)
 def test_lookup_of_opposite_directions_is_zero() -> None:
     table = np.ones((3, 90, 90, 180))
     wi = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])

@@ -28,7 +28,7 @@ import numpy.typing as npt
 
 from . import merl, nbrdf
 from .errors import InputError, MerlFormatError
-from .space import Projection, Space, load_space
+from .space import Projection, Space, load_space, rgb_to_lab
 
 __all__ = [
     "RESIDUAL_DISTANCE",
@@ -295,17 +295,78 @@ class Material:
             raise InputError(f"coordinates must be a finite (5, 3) array, found {arr.shape}")
         self._push(label, arr)
 
-    def shift_ab(self, da: float, db: float) -> None:
-        """Shift the colour: add (Δa*, Δb*) to the a and b of every component.
+    def albedo(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
+        """Cosine-weighted mean reflectance per channel, linear RGB (see :meth:`Space.albedo`)."""
+        coords = self._history[self._index].lab if lab is None else np.asarray(lab, float)
+        weight = residual_weight_for(coords[:, 0] / 100.0, self.x_source)
+        return self.space.albedo(coords, self.projection, weight)
 
-        Positive Δa reddens, negative greens; positive Δb yellows, negative blues.
+    def colour(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
+        """CIE L*a*b* (D65) of the albedo: the material's colour as the a/b controls see it."""
+        return rgb_to_lab(self.albedo(lab))
+
+    def swatch_srgb(self) -> tuple[float, float, float]:
+        """The albedo as a display sRGB colour in [0, 1] (for a swatch)."""
+        rgb = np.clip(self.albedo(), 0.0, 1.0)
+        encoded = np.where(rgb <= 0.0031308, 12.92 * rgb, 1.055 * rgb ** (1 / 2.4) - 0.055)
+        return float(encoded[0]), float(encoded[1]), float(encoded[2])
+
+    def shift_ab(self, da: float, db: float, tolerance: float = 0.05) -> tuple[float, float]:
+        """Move the material's colour by (Δa*, Δb*) in CIELab, lightness and attributes kept.
+
+        Positive Δa reddens, negative greens; positive Δb yellows, negative blues. The
+        colour is that of :meth:`colour` (the albedo). The coordinates' own a and b do
+        not map to it with a fixed sign (components with negative L flip it), so one
+        uniform shift (u_a, u_b) of every component's a and b is found by Newton's
+        method on the measured colour change; L (and so every attribute) is untouched.
+
+        Returns
+        -------
+        (float, float)
+            The change of (a*, b*) achieved (equal to the request within ``tolerance``
+            unless the material cannot take that much colour).
         """
         if not (np.isfinite(da) and np.isfinite(db)):
             raise InputError(f"colour shift must be finite, found ({da}, {db})")
-        lab = self.lab
-        lab[:, 1] += da
-        lab[:, 2] += db
-        self._push(f"colour shift a{da:+.2f} b{db:+.2f}", lab)
+        base = self._history[self._index].lab
+        start = self.colour(base)[1:]
+        goal = start + np.array([da, db])
+        u = np.zeros(2)
+
+        def shifted(v: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+            lab = base.copy()
+            lab[:, 1:] += v
+            return lab
+
+        current = start
+        for _ in range(12):
+            error = goal - current
+            if np.max(np.abs(error)) <= tolerance:
+                break
+            step = 1.0
+            jac = np.empty((2, 2))
+            for k in range(2):
+                e = np.zeros(2)
+                e[k] = step
+                jac[:, k] = (self.colour(shifted(u + e))[1:] - self.colour(shifted(u - e))[1:]) / (
+                    2 * step
+                )
+            try:
+                du = np.linalg.solve(jac, error)
+            except np.linalg.LinAlgError:
+                break
+            # Damped: a step never grows the error.
+            for _ in range(8):
+                trial = self.colour(shifted(u + du))[1:]
+                if np.linalg.norm(goal - trial) < np.linalg.norm(error):
+                    u, current = u + du, trial
+                    break
+                du *= 0.5
+            else:
+                break
+        self._push(f"colour a*{da:+.1f} b*{db:+.1f}", shifted(u))
+        achieved = current - start
+        return float(achieved[0]), float(achieved[1])
 
     def set_chroma(self, scale: float) -> None:
         """Scale the colourfulness: multiply a and b of every component by ``scale``.
@@ -360,7 +421,9 @@ class Material:
     def goto(self, index: int) -> None:
         """Make history entry ``index`` current."""
         if not 0 <= index < len(self._history):
-            raise InputError(f"history index must be in [0, {len(self._history) - 1}], found {index}")
+            raise InputError(
+                f"history index must be in [0, {len(self._history) - 1}], found {index}"
+            )
         self._index = index
 
     def history_dict(self) -> dict[str, Any]:

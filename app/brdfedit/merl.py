@@ -129,7 +129,9 @@ def _fold_phi360(stored360: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     """Fold a (3, 90, 90, 360) table to 180 φd bins by reciprocity (φd ≡ φd − π)."""
     first, second = stored360[..., :N_PHI_D], stored360[..., N_PHI_D:]
     both = (first >= 0) & (second >= 0)
-    folded = np.where(both, 0.5 * (first + second), np.where(first >= 0, first, second))
+    # 0.5·a + 0.5·b cannot overflow; equal halves are kept bit for bit.
+    mean = np.where(first == second, first, 0.5 * first + 0.5 * second)
+    folded = np.where(both, mean, np.where(first >= 0, first, second))
     return np.ascontiguousarray(folded)
 
 
@@ -171,7 +173,9 @@ def read(path: str | os.PathLike[str]) -> MerlBRDF:
             header = np.frombuffer(fh.read(HEADER_BYTES), dtype=_HEADER_DTYPE)
             dims = tuple(int(v) for v in header)
             if dims not in ((N_THETA_H, N_THETA_D, N_PHI_D), (N_THETA_H, N_THETA_D, 2 * N_PHI_D)):
-                raise MerlFormatError(p, "header dimensions", "(90, 90, 180) or (90, 90, 360)", dims)
+                raise MerlFormatError(
+                    p, "header dimensions", "(90, 90, 180) or (90, 90, 360)", dims
+                )
             n = 3 * dims[0] * dims[1] * dims[2]
             expected = HEADER_BYTES + 8 * n
             if size != expected:
@@ -228,9 +232,17 @@ def write(path: str | os.PathLike[str], brdf: MerlBRDF, *, overwrite: bool = Tru
     data = np.ascontiguousarray(stored, dtype=_DATA_DTYPE)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=folder)
     try:
+        # mkstemp makes the file private; give it the mode a plain open() would.
+        if p.exists():
+            mode = p.stat().st_mode & 0o7777
+        else:
+            umask = os.umask(0)
+            os.umask(umask)
+            mode = 0o666 & ~umask
+        os.fchmod(fd, mode)
         with os.fdopen(fd, "wb") as fh:
             fh.write(header.tobytes())
-            fh.write(data.tobytes())
+            fh.write(memoryview(data).cast("B"))
             fh.flush()
             os.fsync(fh.fileno())
         if not overwrite and p.exists():
@@ -290,9 +302,12 @@ def angles_to_index(
     th = np.clip(np.asarray(theta_h, dtype=np.float64), 0.0, np.pi / 2)
     td = np.clip(np.asarray(theta_d, dtype=np.float64), 0.0, np.pi / 2)
     pd = np.mod(np.asarray(phi_d, dtype=np.float64), np.pi)
-    i_h = np.clip(np.floor(np.sqrt(th / (np.pi / 2)) * N_THETA_H), 0, N_THETA_H - 1)
-    i_d = np.clip(np.floor(td / (np.pi / 2) * N_THETA_D), 0, N_THETA_D - 1)
-    i_p = np.clip(np.floor(pd / np.pi * N_PHI_D), 0, N_PHI_D - 1)
+    # A bin's own reference angle must land in that bin: rounding can leave it a hair
+    # below the integer, so floor() gets a tolerance far below one bin.
+    edge = 1e-6
+    i_h = np.clip(np.floor(np.sqrt(th / (np.pi / 2)) * N_THETA_H + edge), 0, N_THETA_H - 1)
+    i_d = np.clip(np.floor(td / (np.pi / 2) * N_THETA_D + edge), 0, N_THETA_D - 1)
+    i_p = np.mod(np.floor(pd / np.pi * N_PHI_D + edge), N_PHI_D)
     return (i_h.astype(np.int64) * N_THETA_D + i_d.astype(np.int64)) * N_PHI_D + i_p.astype(
         np.int64
     )
@@ -404,9 +419,11 @@ def lookup(rgb: npt.ArrayLike, wi: npt.ArrayLike, wo: npt.ArrayLike) -> npt.NDAr
     table = np.asarray(rgb)
     a = np.asarray(wi, dtype=np.float64)
     b = np.asarray(wo, dtype=np.float64)
-    th, td, pd = directions_to_half_diff(a, b)
+    above = (a[..., 2] > 0) & (b[..., 2] > 0)
+    # Pairs below the horizon (including wi = −wo, whose half vector is 0) are masked
+    # before indexing so that their NaN angles never reach the integer cast.
+    th, td, pd = (np.where(above, v, 0.0) for v in directions_to_half_diff(a, b))
     idx = angles_to_index(th, td, pd)
     flat = table.reshape(3, -1)
     out = np.moveaxis(flat[:, idx], 0, -1)
-    above = (a[..., 2] > 0) & (b[..., 2] > 0)
     return np.where(above[..., None], out, 0.0)

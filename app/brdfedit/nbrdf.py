@@ -10,6 +10,7 @@ numpy, so no deep-learning framework is needed.
 
 from __future__ import annotations
 
+import difflib
 import functools
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -97,6 +98,7 @@ def _path_of(name: str) -> Path:
     if not path.is_file():
         known = list_materials()
         close = [n for n in known if name.lower() in n.lower()][:5]
+        close = close or difflib.get_close_matches(name, known, n=3)
         hint = f"; did you mean {', '.join(close)}" if close else " (see `brdfedit preset --list`)"
         raise InputError(f"{name}: unknown preset{hint}")
     return path

@@ -23,6 +23,7 @@ keyed by a hash of the input files and of the code that builds it.
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 import os
 import tempfile
@@ -40,6 +41,7 @@ from . import config, merl, nbrdf
 from .errors import DatasetError, InputError
 
 __all__ = [
+    "ALBEDO_STRIDE",
     "EPSILON",
     "N_COMPONENTS",
     "RGB_TO_XYZ",
@@ -71,6 +73,8 @@ WHITE_XYZ: npt.NDArray[np.float64] = np.array([0.950456, 1.0, 1.088754])
 _DELTA_T = 0.008856
 _KAPPA = 7.787
 _BUILD_VERSION = "space-v1"
+#: Every ALBEDO_STRIDE-th entry is used to estimate a material's albedo colour.
+ALBEDO_STRIDE = 37
 ProgressFn = Callable[[str, float], None]
 
 
@@ -392,6 +396,59 @@ class Space:
         stored[:, flat_mask] = values
         return merl.MerlBRDF(stored=stored.reshape(3, *merl.SHAPE))
 
+    def _albedo_sample(self) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.float64]]:
+        # A fixed subsample of entries with their share of the measure ∫∫ … cosθi cosθo
+        # dωi dωo; dωi dωo = 4 cosθd sinθh sinθd dθh dθd dφh dφd (Rusinkiewicz).
+        if "albedo" not in self._fast:
+            th, td, _ = merl.reference_grid()
+            th_edges = (np.arange(merl.N_THETA_H + 1) / merl.N_THETA_H) ** 2 * (np.pi / 2)
+            dth = np.diff(th_edges)[:, None, None]
+            centre_h = 0.5 * (th_edges[:-1] + th_edges[1:])[:, None, None]
+            centre_d = td + 0.5 * (np.pi / 2 / merl.N_THETA_D)
+            measure = 4.0 * np.cos(centre_d) * np.sin(centre_h) * np.sin(centre_d) * dth
+            measure = np.broadcast_to(measure, merl.SHAPE)[self.mask]
+            index = np.arange(0, self.n_entries, ALBEDO_STRIDE)
+            w = measure[index] * self.weights[index]
+            # Normalised so that a Lambertian ρ = A/π gives albedo A.
+            w = w / (np.pi * w.sum())
+            self._fast["albedo"] = (index, w)
+        return self._fast["albedo"]  # type: ignore[no-any-return]
+
+    def albedo(
+        self, lab: npt.ArrayLike, source: Projection | None = None, residual_weight: float = 1.0
+    ) -> npt.NDArray[np.float64]:
+        """The material's cosine-weighted mean reflectance per channel (linear RGB).
+
+        ``A_c = (1/π) ∫∫ ρ_c cosθi cosθo dωi dωo``, which is the albedo A for a
+        Lambertian ρ = A/π; estimated on a fixed subsample of the space's entries.
+
+        Parameters
+        ----------
+        lab
+            Coordinates, shape (..., 5, 3).
+        source, residual_weight
+            As for :meth:`reconstruct_entries`.
+
+        Returns
+        -------
+        ndarray
+            Shape (..., 3), linear RGB in the MERL colour space (≈ linear sRGB).
+        """
+        index, w = self._albedo_sample()
+        alpha = self.lab_to_alpha(lab)
+        q = self.basis[index]
+        if source is None:
+            rho = self.from_z(alpha @ q.T + self.mean[index])
+        else:
+            delta = (alpha - self.lab_to_alpha(source.lab)) @ q.T
+            if residual_weight != 1.0:
+                delta -= (1.0 - residual_weight) * source.residual[:, index]
+            rho = source.rho[:, index] * np.exp(delta) + (EPSILON / self.weights[index]) * np.expm1(
+                delta
+            )
+            rho = np.maximum(rho, 0.0)
+        return rho @ w
+
     def fast_reconstructor(self, source: Projection | None = None) -> FastReconstructor:
         """A float32 reconstructor for interactive display (see :class:`FastReconstructor`)."""
         return FastReconstructor(self, source)
@@ -536,9 +593,23 @@ def space_cache_key() -> str:
     nbrdf_dir = config.merl_nbrdf_dir()
     _hash_files(sorted(nbrdf_dir.glob("*.h5")), digest)
     _hash_files(sorted((config.serrano_dir() / "projections_Lab").glob("* _5PCs.mat")), digest)
-    here = Path(__file__).resolve().parent
-    for module in ("space.py", "nbrdf.py", "merl.py"):
-        digest.update((here / module).read_bytes())
+    # The code that shapes the cached arrays: the build functions and the modules
+    # they read tables with (not the rest of this module, so editing, say, the
+    # reconstruction does not force a rebuild).
+    for obj in (
+        build_space,
+        _fit_alignment,
+        _alignment_figures,
+        rgb_to_lab,
+        _f,
+        _f_inv,
+        _y_from_l,
+        _l_from_y,
+        published_merl_coordinates,
+        nbrdf,
+        merl,
+    ):
+        digest.update(inspect.getsource(obj).encode())
     return digest.hexdigest()[:16]
 
 
@@ -702,5 +773,8 @@ def load_space(
         space.key = key
         if cache:
             space.save(path)
+            for old in path.parent.glob("space-*.npz"):
+                if old != path:
+                    old.unlink(missing_ok=True)  # spaces of other inputs or code
     _LOADED[key] = space
     return space
