@@ -457,8 +457,7 @@ class Renderer:
                     progress(self.samples_per_pass)
         finally:
             self.ctx.disable(self._mgl.BLEND | self._mgl.DEPTH_TEST | self._mgl.CULL_FACE)
-            if previous is not None:
-                previous.use()
+            self._restore(previous)
         return passes * self.samples_per_pass
 
     # --- output --------------------------------------------------------------------
@@ -519,6 +518,7 @@ class Renderer:
 
     def release(self) -> None:
         """Free all GL objects."""
+        self._unbind_own()
         for obj in [*self._mesh_objects, *self._env_textures, *self._targets]:
             obj.release()
         self._brdf.release()
@@ -533,7 +533,14 @@ class Renderer:
 
     # --- internals -----------------------------------------------------------------
 
+    def _unbind_own(self) -> None:
+        """Bind framebuffer 0 if one of ours is bound: moderngl re-binds the bound
+        framebuffer after creating another, which fails once ours is released."""
+        if any(self.ctx.fbo is own for own in self._targets):
+            self.ctx.detect_framebuffer(0).use()
+
     def _make_targets(self) -> None:
+        self._unbind_own()
         for obj in self._targets:
             obj.release()
         ctx, mgl = self.ctx, self._mgl
@@ -564,6 +571,14 @@ class Renderer:
             self._linear_tex,
         ]
         self._accum_fbo.clear(0.0, 0.0, 0.0, 0.0)
+
+    def _restore(self, fbo: Any) -> None:
+        """Bind again a framebuffer the caller had bound (not one of ours, not released)."""
+        if fbo is None or any(fbo is own for own in self._targets):
+            return
+        if type(getattr(fbo, "mglo", None)).__name__ == "InvalidObject":
+            return
+        fbo.use()
 
     def _shade_program(self) -> tuple[Any, Any]:
         """The shading program (and its vertex array) for the current scene kind."""
@@ -709,8 +724,8 @@ class Renderer:
         ctx.viewport = viewport
         ctx.disable(mgl.BLEND | mgl.DEPTH_TEST | mgl.CULL_FACE)
         self._resolve_vao.render(mgl.TRIANGLES, vertices=3)
-        if previous is not None and previous is not fbo:
-            previous.use()
+        if previous is not fbo:
+            self._restore(previous)
 
     def _resolve_read(self, *, linear: bool, background: bool) -> npt.NDArray[np.float32]:
         w, h = self.size
