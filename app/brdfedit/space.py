@@ -409,8 +409,9 @@ class Space:
             measure = np.broadcast_to(measure, merl.SHAPE)[self.mask]
             index = np.arange(0, self.n_entries, ALBEDO_STRIDE)
             w = measure[index] * self.weights[index]
-            # Normalised so that a Lambertian ρ = A/π gives albedo A.
-            w = w / (np.pi * w.sum())
+            # The quadrature of ∫∫ cosθi cosθo dωi dωo (= π²) is normalised to π², so
+            # a Lambertian ρ = A/π gives albedo (1/π)·(A/π)·π² = A.
+            w = np.pi * w / w.sum()
             self._fast["albedo"] = (index, w)
         return self._fast["albedo"]  # type: ignore[no-any-return]
 
