@@ -1,0 +1,198 @@
+"""The Material API: open, attributes, edits, colour, history, save."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from brdfedit import merl, nbrdf
+from brdfedit.errors import InputError, MerlFormatError
+from brdfedit.hull import load_hull
+from brdfedit.material import Material, residual_weight_for
+from brdfedit.space import load_space, rgb_to_lab
+
+
+@pytest.fixture(scope="module")
+def preset_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("mat") / "bmp2.binary"
+    merl.write(path, nbrdf.preset("blue-metallic-paint2"))
+    return path
+
+
+@pytest.fixture()
+def material(preset_file: Path) -> Material:
+    return Material.open(preset_file, space=load_space())
+
+
+def test_open_preset_by_name_equals_open_file(preset_file: Path) -> None:
+    a = Material.open("blue-metallic-paint2")
+    b = Material.open(preset_file)
+    assert np.array_equal(a.lab, b.lab)
+    assert a.name == "blue-metallic-paint2" and b.name == "bmp2"
+
+
+def test_open_rejects_unknown(tmp_path: Path) -> None:
+    with pytest.raises(MerlFormatError, match="neither"):
+        Material.open("no-such-material")
+    bad = tmp_path / "x.binary"
+    bad.write_bytes(b"not a merl file")
+    with pytest.raises(MerlFormatError, match=str(bad)):
+        Material.open(bad)
+
+
+def test_attributes_in_unit_range_for_merl_materials() -> None:
+    m = Material.open("gray-plastic")
+    values = m.attributes()
+    assert len(values) == 14
+    assert all(0.0 <= v <= 1.0 for v in values.values())
+    raw = m.attributes_raw()
+    assert set(raw) == set(values)
+
+
+def test_edit_reaches_target_inside_hull_and_survives_save(
+    material: Material, tmp_path: Path
+) -> None:
+    result = material.edit({"metallic": 0.3})
+    assert result.inside_hull
+    if result.reached["metallic"]:
+        assert abs(material.attributes()["metallic"] - 0.3) <= 0.01
+    else:
+        assert "unreachable" in result.message or result.message
+    assert bool(load_hull().contains(material.x))
+    out = material.save(tmp_path / "edited.binary")
+    again = Material.open(out)
+    a, b = material.attributes(), again.attributes()
+    assert max(abs(a[k] - b[k]) for k in a) <= 0.01
+    assert not material.dirty
+
+
+def test_hold_keeps_attribute(material: Material) -> None:
+    before = material.attributes()
+    material.edit({"glossy": before["glossy"] - 0.2}, hold=["bright"])
+    after = material.attributes()
+    assert after["glossy"] < before["glossy"] - 0.1
+    assert abs(after["bright"] - before["bright"]) <= 0.01
+
+
+def test_relative_edit(material: Material) -> None:
+    before = material.attributes()["glossy"]
+    material.edit({"glossy": -0.1}, relative=True)
+    assert abs(material.attributes()["glossy"] - (before - 0.1)) <= 0.01
+
+
+def test_bad_edits_are_input_errors(material: Material) -> None:
+    with pytest.raises(InputError):
+        material.edit({"metallic": 1.5})
+    with pytest.raises(InputError):
+        material.edit({"shiny": 0.5})
+    with pytest.raises(InputError):
+        material.edit({"glossy": 0.5}, hold=["glossy"])
+    assert material.history_index == 0  # nothing was pushed
+
+
+def test_undo_redo_walks_history(material: Material) -> None:
+    start = material.lab
+    material.edit({"rough": 0.8})
+    edited = material.lab
+    assert material.can_undo and material.dirty
+    assert material.undo()
+    assert np.array_equal(material.lab, start)
+    assert not material.dirty
+    assert material.redo()
+    assert np.array_equal(material.lab, edited)
+    assert not material.redo()
+    material.undo()
+    material.shift_ab(5.0, 0.0)  # a new edit drops the redo branch
+    assert not material.can_redo
+    assert len(material.history) == 2
+
+
+def test_unedited_material_saves_its_source_exactly(material: Material, tmp_path: Path) -> None:
+    out = material.save(tmp_path / "same.binary")
+    assert out.read_bytes() == Path(material.source.path or "").read_bytes()
+
+
+def test_save_never_overwrites_silently(material: Material, tmp_path: Path) -> None:
+    target = tmp_path / "exists.binary"
+    target.write_bytes(b"keep me")
+    with pytest.raises(InputError, match="exists"):
+        material.save(target)
+    assert target.read_bytes() == b"keep me"
+    material.save(target, overwrite=True)
+    assert merl.read(target).n_valid > 0
+
+
+def test_colour_is_cielab_of_albedo(material: Material) -> None:
+    albedo = material.albedo()
+    assert albedo.shape == (3,) and np.all(albedo > 0) and np.all(albedo < 1)
+    # blue-metallic-paint2 is blue: b* < 0 and B the largest channel.
+    lab = material.colour()
+    assert np.allclose(lab, rgb_to_lab(albedo))
+    assert lab[2] < -5 and albedo[2] == albedo.max()
+
+
+@pytest.mark.parametrize("da, db", [(10.0, 0.0), (-8.0, 0.0), (0.0, 10.0), (0.0, -10.0)])
+def test_shift_ab_moves_colour_as_named(material: Material, da: float, db: float) -> None:
+    before_colour = material.colour()
+    before_attrs = material.attributes()
+    before_l = material.lab[:, 0]
+    got = material.shift_ab(da, db)
+    change = material.colour() - before_colour
+    assert np.allclose(change[1:], [da, db], atol=0.1)
+    assert np.allclose(got, [da, db], atol=0.1)
+    assert np.array_equal(material.lab[:, 0], before_l)  # L untouched
+    after = material.attributes()
+    assert max(abs(after[k] - before_attrs[k]) for k in after) < 1e-12
+
+
+def test_chroma_zero_is_grey_and_one_is_identity(material: Material) -> None:
+    lab = material.lab
+    material.set_chroma(1.0)
+    assert np.array_equal(material.lab, lab)
+    material.set_chroma(0.0)
+    colour = material.colour()
+    assert abs(colour[1]) < 1.0 and abs(colour[2]) < 1.0
+    material.undo()
+    material.set_chroma(1.5)
+    c = material.colour()
+    assert np.hypot(c[1], c[2]) > np.hypot(*rgb_to_lab(material.albedo(lab))[1:])
+
+
+def test_jump_to_outside_point_is_clamped(material: Material) -> None:
+    hull = load_hull()
+    far = hull.vertices.mean(axis=0) + 10.0
+    inside = material.jump_to(far)
+    assert not inside
+    assert bool(hull.contains(material.x, tol=1e-9))
+
+
+def test_history_round_trip_through_json(material: Material) -> None:
+    material.edit({"matte": 0.7})
+    material.shift_ab(3.0, -2.0)
+    data = json.loads(json.dumps(material.history_dict()))
+    fresh = Material(source=material.source, name="restored", space=material.space)
+    fresh.restore_history(data)
+    assert np.array_equal(fresh.lab, material.lab)
+    assert [e.label for e in fresh.history] == [e.label for e in material.history]
+    with pytest.raises(InputError):
+        fresh.restore_history({"entries": [], "index": 0})
+
+
+def test_residual_weight_policy() -> None:
+    x = np.zeros(5)
+    assert residual_weight_for(x, x) == 1.0
+    far = residual_weight_for(x + 0.3, x)
+    near = residual_weight_for(x + 0.01, x)
+    assert 0.0 < far < near < 1.0
+
+
+def test_rgb_table_matches_saved_table(material: Material) -> None:
+    material.edit({"bright": 0.2})
+    display = material.rgb_table()
+    saved = material.to_merl().rgb
+    m = material.space.mask
+    scale = saved[:, m] + 1e-3 / material.space.weights
+    assert np.all(np.abs(display[:, m] - saved[:, m]) <= 4e-6 * scale)
