@@ -139,6 +139,8 @@ class Material:
     name: str = "material"
     space: Space = field(default_factory=load_space)
     path: Path | None = None
+    #: Fixed share of the source's residual to keep, instead of the distance rule.
+    residual_override: float | None = None
     projection: Projection = field(init=False)
     _history: list[HistoryEntry] = field(init=False, default_factory=list)
     _index: int = field(init=False, default=0)
@@ -192,6 +194,8 @@ class Material:
     @property
     def residual_weight(self) -> float:
         """Share of the source's residual the current state keeps."""
+        if self.residual_override is not None:
+            return float(self.residual_override)
         return residual_weight_for(self.x, self.x_source)
 
     # ------------------------------------------------------------- attributes
@@ -298,7 +302,11 @@ class Material:
     def albedo(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
         """Cosine-weighted mean reflectance per channel, linear RGB (see :meth:`Space.albedo`)."""
         coords = self._history[self._index].lab if lab is None else np.asarray(lab, float)
-        weight = residual_weight_for(coords[:, 0] / 100.0, self.x_source)
+        weight = (
+            residual_weight_for(coords[:, 0] / 100.0, self.x_source)
+            if self.residual_override is None
+            else self.residual_override
+        )
         return self.space.albedo(coords, self.projection, weight)
 
     def colour(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
