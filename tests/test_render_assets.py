@@ -345,3 +345,15 @@ def test_perspective_camera_frames_the_unit_sphere() -> None:
     assert np.allclose(v @ np.append(eye, 1.0), (0, 0, 0, 1), atol=1e-9)
     with pytest.raises(InputError):
         cam.Camera("fisheye")  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("aspect", [1.0, 16 / 9, 0.6])
+def test_framed_camera_fits_the_points(aspect: float) -> None:
+    pts = meshes.teapot(subdivisions=4).positions.astype(np.float64)
+    c = cam.Camera("perspective", azimuth=30, elevation=20).framed(pts, aspect, fill=0.9)
+    assert c.distance is not None
+    clip = (c.view_projection(aspect) @ np.c_[pts, np.ones(len(pts))].T).T
+    ndc = clip[:, :2] / clip[:, 3:]
+    # The widest point touches 90 % of the frame on one axis, nothing is outside.
+    assert np.max(np.abs(ndc)) == pytest.approx(0.9, abs=1e-6)
+    assert cam.Camera("ortho").framed(pts, aspect) == cam.Camera("ortho")

@@ -5,7 +5,8 @@ World space is y-up. With azimuth = elevation = 0 the camera sits on +z looking 
 it. Orthographic framing: the smaller image side spans [−extent, extent] around the
 target, so a unit sphere at the origin with extent 1 fills a square frame [−1, 1]².
 Perspective framing: with ``distance=None`` the camera backs off until a sphere of
-the scene radius fills about 85 % of the smaller field of view.
+the scene radius fills about 85 % of the smaller field of view; :meth:`Camera.framed`
+instead fits given points (a mesh's vertices) tightly into the frame.
 """
 
 from __future__ import annotations
@@ -66,6 +67,27 @@ class Camera:
     def with_(self, **changes: object) -> Camera:
         """A copy with some fields changed."""
         return replace(self, **changes)  # type: ignore[arg-type]
+
+    def framed(self, points: npt.ArrayLike, aspect: float, fill: float = 0.9) -> Camera:
+        """A copy whose distance makes ``points`` (n, 3) fill ``fill`` of the frame.
+
+        Only for a perspective camera without a set distance; others are returned as
+        they are. The distance never brings the eye closer than 1.2 × the points'
+        largest distance from the target.
+        """
+        if self.projection != "perspective" or self.distance is not None:
+            return self
+        p = np.asarray(points, dtype=np.float64) - np.asarray(self.target, dtype=np.float64)
+        f = self.forward()
+        right = np.cross(f, np.array([0.0, 1.0, 0.0]))
+        right /= np.linalg.norm(right)
+        up = np.cross(right, f)
+        hx, hy = self.half_extents(aspect)
+        # A point at lateral offset x and depth (d + p·f) is inside when
+        # |x| <= fill·hx·(d + p·f), hence d >= |x|/(fill·hx) − p·f.
+        need = np.maximum(np.abs(p @ right) / (fill * hx), np.abs(p @ up) / (fill * hy)) - p @ f
+        radius = float(np.sqrt(np.max(np.sum(p * p, axis=1)))) if len(p) else 1.0
+        return self.with_(distance=max(float(np.max(need)), 1.2 * radius, 1e-3))
 
     def eye_distance(self, scene_radius: float = 1.0) -> float:
         """Distance from the target to the eye."""

@@ -211,6 +211,8 @@ class Renderer:
         self._env_rotation = 0.0
         self._lights: tuple[DirectionalLight, ...] = ()
         self._camera = Camera()
+        self._framed_key: tuple[Any, ...] | None = None
+        self._framed = self._camera
         self._display_dirty = True
         self.mesh: Mesh
         self._environment: Environment | None = None
@@ -361,7 +363,14 @@ class Renderer:
 
     @property
     def camera(self) -> Camera:
+        """The camera as set."""
         return self._camera
+
+    @property
+    def view_camera(self) -> Camera:
+        """The camera as used: a perspective camera without a distance is framed on the
+        mesh (its vertices fill 90 % of the frame's smaller side)."""
+        return self._view_camera()
 
     def resize(self, size: tuple[int, int] | Sequence[int]) -> None:
         """Change the image size in pixels (resets the accumulation)."""
@@ -609,6 +618,13 @@ class Renderer:
         turn = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
         return turn.T
 
+    def _view_camera(self) -> Camera:
+        key = (self._camera, self.size, self.mesh)
+        if self._framed_key != key:
+            self._framed = self._camera.framed(self.mesh.positions, self._aspect())
+            self._framed_key = key
+        return self._framed
+
     def _aspect(self) -> float:
         w, h = self.size
         return w / h
@@ -638,7 +654,7 @@ class Renderer:
         self._ensure_environment()
         ctx, mgl = self.ctx, self._mgl
         w, h = self.size
-        cam = self._camera
+        cam = self._view_camera()
         k = self._passes
         if self.jitter:
             jx = (0.5 + k * _JITTER_A[0]) % 1.0 - 0.5
@@ -717,7 +733,7 @@ class Renderer:
         self._set(r, "u_linear", 1 if linear else 0)
         self._set(r, "u_exposure_scale", float(2.0**self._exposure))
         self._set(r, "u_curve", TONEMAPS.index(self._curve))
-        vp = self._camera.view_projection(self._aspect(), self._scene_radius)
+        vp = self._view_camera().view_projection(self._aspect(), self._scene_radius)
         self._set_matrix(r, "u_inv_view_proj", np.linalg.inv(vp))
         previous = ctx.fbo
         fbo.use()
