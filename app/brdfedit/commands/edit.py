@@ -1,0 +1,153 @@
+"""``brdfedit edit IN -o OUT``: set perceptual attributes and colour, save a MERL file."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+from ..material import Material
+from ..space import load_space
+from ._common import print_json, stage_progress
+
+__all__ = ["parse_ab", "parse_set", "register", "run"]
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``edit`` subcommand."""
+    parser = subparsers.add_parser(
+        "edit",
+        help="edit a material's attributes or colour and save it",
+        description="Set perceptual attributes (normalised to [0, 1] over what the MERL "
+        "materials span) and shift the colour, staying inside the convex hull of the MERL "
+        "materials; write the result as a MERL binary. IN may be a preset name.",
+    )
+    parser.add_argument("input", metavar="IN", help="MERL .binary file or preset name")
+    parser.add_argument("-o", "--output", metavar="OUT", required=True, help="output .binary")
+    parser.add_argument(
+        "--set",
+        dest="sets",
+        metavar="ATTR=VALUE",
+        action="append",
+        default=[],
+        help="target for an attribute: ATTR=0.3, or a change ATTR=+0.1 / ATTR=-0.1 (repeatable)",
+    )
+    parser.add_argument(
+        "--hold", metavar="ATTR", action="append", default=[], help="keep ATTR as it is"
+    )
+    parser.add_argument(
+        "--ab", metavar="DA,DB", help="colour shift: add DA to a* and DB to b* of each component"
+    )
+    parser.add_argument(
+        "--chroma", metavar="SCALE", type=float, help="multiply a* and b* (0 = grey, 1 = same)"
+    )
+    parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
+    parser.add_argument("--json", action="store_true", help="print a JSON report")
+    parser.set_defaults(func=run)
+
+
+def parse_set(text: str) -> tuple[str, float, bool]:
+    """Parse ``ATTR=VALUE`` / ``ATTR=+DELTA`` / ``ATTR=-DELTA`` into (attr, value, relative)."""
+    name, sep, value = text.partition("=")
+    name, value = name.strip(), value.strip()
+    if not sep or not name or not value:
+        raise InputError(f"--set {text!r}: expected ATTR=VALUE, ATTR=+DELTA or ATTR=-DELTA")
+    relative = value[0] in "+-"
+    try:
+        number = float(value)
+    except ValueError:
+        raise InputError(f"--set {text!r}: {value!r} is not a number") from None
+    if not math.isfinite(number):
+        raise InputError(f"--set {text!r}: value must be finite")
+    return name, number, relative
+
+
+def parse_ab(text: str) -> tuple[float, float]:
+    """Parse ``DA,DB``."""
+    parts = text.split(",")
+    try:
+        da, db = (float(p) for p in parts)
+    except ValueError:
+        raise InputError(f"--ab {text!r}: expected two numbers DA,DB") from None
+    if not (math.isfinite(da) and math.isfinite(db)):
+        raise InputError(f"--ab {text!r}: values must be finite")
+    return da, db
+
+
+def _targets(args: argparse.Namespace, current: dict[str, float]) -> dict[str, float]:
+    targets: dict[str, float] = {}
+    for text in args.sets:
+        name, value, relative = parse_set(text)
+        if name not in current:
+            raise InputError(
+                f"--set {text!r}: unknown attribute {name!r} (known: {', '.join(current)})"
+            )
+        if name in targets:
+            raise InputError(f"--set {text!r}: attribute {name!r} is set twice")
+        goal = current[name] + value if relative else value
+        if not 0.0 <= goal <= 1.0:
+            what = f"{current[name]:.3f} {value:+.3f} = {goal:.3f}" if relative else f"{goal}"
+            raise InputError(f"--set {text!r}: target must be in [0, 1], found {what}")
+        targets[name] = goal
+    for name in args.hold:
+        if name not in current:
+            raise InputError(f"--hold {name!r}: unknown attribute (known: {', '.join(current)})")
+        if name in targets:
+            raise InputError(f"--hold {name!r}: attribute is also set with --set")
+    return targets
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``brdfedit edit``."""
+    out = Path(args.output)
+    if out.exists() and not args.force:
+        raise InputError(f"{out}: file exists (use --force to overwrite)")
+    if not out.parent.is_dir() and str(out.parent):
+        raise InputError(f"{out}: folder {out.parent} does not exist")
+    ab = parse_ab(args.ab) if args.ab else None
+    if args.chroma is not None and (not math.isfinite(args.chroma) or args.chroma < 0):
+        raise InputError(f"--chroma {args.chroma}: must be a finite number >= 0")
+    with stage_progress() as progress:
+        space = load_space(progress)
+    material = Material.open(args.input, space=space)
+    before = material.info()
+    targets = _targets(args, before["attributes"])
+    result = material.edit(targets, hold=args.hold) if targets else None
+    if ab is not None:
+        material.shift_ab(*ab)
+    if args.chroma is not None:
+        material.set_chroma(args.chroma)
+    material.save(out, overwrite=args.force)
+    after = material.info()
+    report: dict[str, Any] = {
+        "input": str(args.input),
+        "output": str(out),
+        "before": before,
+        "after": after,
+        "targets": targets,
+        "hold": list(args.hold),
+        "inside_hull": result.inside_hull if result else True,
+        "reached": result.reached if result else {},
+        "solve_ms": result.solve_ms if result else 0.0,
+        "residual_weight": material.residual_weight,
+        "message": result.message if result else "",
+    }
+    if args.json:
+        print_json(report)
+    else:
+        for name, goal in targets.items():
+            flag = "reached" if report["reached"].get(name) else "NOT reached"
+            print(
+                f"{name:<10} {before['attributes'][name]:.3f} -> {after['attributes'][name]:.3f} "
+                f"(target {goal:.3f}, {flag})"
+            )
+        for name in args.hold:
+            print(
+                f"{name:<10} {before['attributes'][name]:.3f} -> {after['attributes'][name]:.3f} (held)"
+            )
+        if report["message"]:
+            print(report["message"])
+        print(f"wrote {out}")
+    return 0
