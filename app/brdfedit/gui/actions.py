@@ -1,0 +1,566 @@
+"""What the editor does in answer to the user: edits, files, shortcuts, screenshots.
+
+Panels, menus and shortcuts call these functions; every change of the material is a
+job for the worker thread (:mod:`brdfedit.gui.worker`). All functions run on the UI
+thread unless their name says otherwise.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import platformdirs
+from numpy.typing import NDArray
+
+from ..errors import BrdfEditError, InputError
+from . import backend, settings
+from .worker import Job, MaterialWorker
+
+if TYPE_CHECKING:
+    from .app import AppState
+
+__all__ = [
+    "after_snapshot",
+    "apply_view_settings",
+    "begin_edit",
+    "confirm_exit",
+    "finish_path",
+    "handle_drops",
+    "handle_shortcuts",
+    "install_drop_callback",
+    "jump_to",
+    "native_dialogs_available",
+    "open_source",
+    "poll_dialogs",
+    "recover",
+    "redo",
+    "request_open",
+    "request_save",
+    "reset_colour",
+    "save_to",
+    "screenshot_folder",
+    "set_colour",
+    "shutdown",
+    "start",
+    "undo",
+    "write_exr",
+    "write_screenshot",
+]
+
+MERL_FILTERS = ["MERL BRDF (*.binary)", "*.binary", "All files", "*"]
+#: ``AppState.after_save`` value meaning "quit once saved".
+QUIT = "\0quit"
+
+
+# ---------------------------------------------------------------------- start-up
+
+
+def start(state: AppState) -> None:
+    """Start the worker: load (or build) the space, then open the first material."""
+    state.native_dialogs = native_dialogs_available()
+    worker = MaterialWorker(backend.describe, backend.material_table)
+    worker.after_job = lambda material: _autosave(state, material)
+    state.worker = worker
+    source = state.initial_source
+    recovered = settings.load_autosave() if (state.autosave_enabled and source is None) else None
+    if source is None:
+        source = next((r for r in state.settings.recent if _exists(r)), None)
+    if source is None:
+        source = backend.default_material()
+
+    def progress(stage: str, fraction: float) -> None:
+        state.load_stage = stage
+        state.load_fraction = float(fraction)
+
+    def prepare(material: Any, w: MaterialWorker) -> str:
+        try:
+            state.load_stage = "loading the control space"
+            state.core = backend.load_core(progress)
+            state.load_stage = f"opening {source}"
+            message = _open_into(w, source)
+        except Exception as exc:
+            state.load_error = str(exc)
+            raise
+        finally:
+            state.loading = False
+        if recovered is not None:
+            state.recover = recovered
+        return message
+
+    worker.submit(Job("start", prepare))
+
+
+def _exists(source: str) -> bool:
+    return os.path.isfile(source) or source in backend.presets()
+
+
+def _open_into(worker: MaterialWorker, source: str) -> str:
+    material = backend.open_material(source)
+    worker.replace_material(material)
+    return f"opened {source}"
+
+
+def shutdown(state: AppState) -> None:
+    """Stop the worker, save preferences, remove the autosave after a clean exit."""
+    if state.worker is not None:
+        state.worker.stop()
+    if state.remember:
+        try:
+            state.settings.save()
+        except OSError:
+            pass
+    if state.autosave_enabled and (state.snap is None or not state.snap.dirty):
+        settings.clear_autosave()
+
+
+def _autosave(state: AppState, material: Any) -> None:
+    """Write the edit history for crash recovery (worker thread)."""
+    if not state.autosave_enabled or material is None or not getattr(material, "dirty", False):
+        return
+    try:
+        record = settings.Autosave(
+            backend.source_of(material), backend.history_record(material), state.saved_path
+        )
+        settings.write_autosave(record)
+    except (OSError, TypeError, ValueError):
+        pass
+
+
+def recover(state: AppState, record: settings.Autosave) -> None:
+    """Reopen the autosaved material and put its edit history back."""
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        fresh = backend.open_material(record.source)
+        original = backend.material_table(fresh)
+        backend.restore_history(fresh, record.history)
+        w.replace_material(fresh)
+        w.original = (w.generation, original)
+        state.saved_path = record.saved_path
+        return f"recovered {record.n_states} history states of {record.source}"
+
+    _submit(state, Job("recover", job))
+
+
+def _submit(state: AppState, job: Job) -> int:
+    if state.worker is None:
+        raise RuntimeError("the editor has not started")
+    return state.worker.submit(job)
+
+
+def after_snapshot(state: AppState) -> None:
+    """Bring the UI values in line with a new snapshot."""
+    snap = state.snap
+    if snap is None:
+        return
+    if state.active_attr is None:
+        state.slider_values = dict(snap.attributes)
+
+
+# ---------------------------------------------------------------------- editing
+
+
+def begin_edit(state: AppState, key: str, value: float, *, new_gesture: bool) -> int:
+    """Ask the worker to set attribute ``key`` to ``value`` holding the locked ones.
+
+    Successive values of one slider drag (one gesture) replace each other while
+    pending, so the worker always solves for the newest.
+    """
+    if new_gesture:
+        state.gesture += 1
+    state.last_targets = {key: float(value)}
+    hold = tuple(sorted(k for k in state.locks if k != key))
+    targets = {key: float(np.clip(value, 0.0, 1.0))}
+    gesture = f"edit-{state.gesture}"
+
+    def job(material: Any, w: MaterialWorker) -> dict[str, Any]:
+        if material is None:
+            raise InputError("no material is open")
+        w.begin_step(gesture)
+        fields = backend.edit(material, targets, hold)
+        w.invalidate_table()
+        w.record_path(gesture)
+        return fields
+
+    seq = _submit(state, Job("edit", job, coalesce=gesture))
+    probe = state.latency
+    if not probe.armed:
+        probe.start = time.perf_counter()
+        probe.seq = seq
+        probe.armed = True
+    return seq
+
+
+def set_colour(state: AppState, channel: str, value: float, *, new_gesture: bool) -> int:
+    """Ask the worker to set the colour's a*, b* (``"a"``, ``"b"``) or chroma C*."""
+    if new_gesture:
+        state.gesture += 1
+    gesture = f"colour-{state.gesture}"
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        if material is None:
+            raise InputError("no material is open")
+        w.begin_step(gesture)
+        backend.set_colour(material, channel, value)
+        w.invalidate_table()
+        name = {"a": "a*", "b": "b*", "chroma": "chroma C*"}[channel]
+        return f"colour: {name} = {value:.1f}"
+
+    return _submit(state, Job("colour", job, coalesce=gesture))
+
+
+def reset_colour(state: AppState) -> int:
+    """Give the material back the colour it was opened with (L kept)."""
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        lab = material.lab
+        lab[:, 1:] = material.projection.lab[:, 1:]
+        material.set_lab(lab, "colour reset")
+        w.invalidate_table()
+        return "colour reset"
+
+    return _submit(state, Job("colour-reset", job))
+
+
+def undo(state: AppState) -> None:
+    """Undo the last edit."""
+    if state.snap is None or not state.snap.can_undo:
+        state.say("nothing to undo")
+        return
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        material.undo()
+        w.invalidate_table()
+        return "undo"
+
+    _submit(state, Job("undo", job))
+
+
+def redo(state: AppState) -> None:
+    """Redo the last undone edit."""
+    if state.snap is None or not state.snap.can_redo:
+        state.say("nothing to redo")
+        return
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        material.redo()
+        w.invalidate_table()
+        return "redo"
+
+    _submit(state, Job("redo", job))
+
+
+def jump_to(state: AppState, x: Sequence[float] | NDArray[np.float64]) -> int:
+    """Move the material to the point ``x`` (5,) inside the hull."""
+    target = np.asarray(x, dtype=np.float64).copy()
+    state.gesture += 1
+    gesture = f"jump-{state.gesture}"
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        material.jump_to(target)
+        w.invalidate_table()
+        w.record_path(gesture)
+        return "moved to the picked point"
+
+    return _submit(state, Job("jump", job))
+
+
+# ------------------------------------------------------------------------ files
+
+
+def native_dialogs_available() -> bool:
+    """Whether portable-file-dialogs has a native back end here."""
+    if os.environ.get("BRDFEDIT_NO_NATIVE_DIALOGS"):
+        return False
+    if sys.platform.startswith("linux"):
+        return any(shutil.which(t) for t in ("zenity", "kdialog", "matedialog", "qarma"))
+    return True
+
+
+def request_open(state: AppState) -> None:
+    """Show the open dialog (native if possible)."""
+    start_dir = str(Path(state.saved_path).parent) if state.saved_path else ""
+    if state.native_dialogs:
+        from imgui_bundle import portable_file_dialogs as pfd
+
+        state.dialog = {
+            "kind": "open",
+            "native": pfd.open_file("Open a MERL BRDF", start_dir, MERL_FILTERS),
+        }
+    else:
+        state.dialog = {"kind": "open", "native": None, "path": start_dir, "opened": False}
+
+
+def request_save(state: AppState, save_as: bool) -> None:
+    """Save to the current file (Ctrl+S) or ask where (Ctrl+Shift+S / first save)."""
+    if state.snap is None:
+        return
+    if not save_as and state.saved_path:
+        save_to(state, state.saved_path, overwrite=True)
+        return
+    suggestion = state.saved_path or str(Path.cwd() / f"{state.snap.name}-edited.binary")
+    if state.native_dialogs:
+        from imgui_bundle import portable_file_dialogs as pfd
+
+        dialog = pfd.save_file(
+            "Save the MERL BRDF", suggestion, MERL_FILTERS, pfd.opt.force_overwrite
+        )
+        state.dialog = {"kind": "save", "native": dialog}
+    else:
+        state.dialog = {"kind": "save", "native": None, "path": suggestion, "opened": False}
+
+
+def choose_save_path(state: AppState, path: str) -> None:
+    """A path came back from a save dialog: confirm before replacing a file."""
+    if not path:
+        return
+    if not path.endswith(".binary"):
+        path += ".binary"
+    if os.path.exists(path):
+        state.confirm_overwrite = path  # never replace a file without asking
+        return
+    save_to(state, path, overwrite=False)
+
+
+def save_to(state: AppState, path: str, overwrite: bool) -> int:
+    """Ask the worker to write the material to ``path``."""
+    target = os.fspath(path)
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        material.save(target, overwrite=overwrite)
+        state.saved_path = target
+        state.settings.add_recent(target)
+        follow, state.after_save = state.after_save, None
+        if follow == QUIT:
+            _exit_now()
+        elif follow is not None:
+            w.submit(_open_job(state, follow))
+        return f"saved {target}"
+
+    return _submit(state, Job("save", job))
+
+
+def _exit_now() -> None:
+    from imgui_bundle import hello_imgui
+
+    hello_imgui.get_runner_params().app_shall_exit = True
+
+
+def request_open_source(state: AppState, source: str) -> None:
+    """Open ``source`` after asking about unsaved changes."""
+    if state.snap is not None and state.snap.dirty:
+        state.pending_open = source
+        return
+    open_source(state, source)
+
+
+def open_source(state: AppState, source: str) -> int:
+    """Ask the worker to open a file or preset (replacing the current material)."""
+    return _submit(state, _open_job(state, source))
+
+
+def _open_job(state: AppState, source: str) -> Job:
+    def job(material: Any, w: MaterialWorker) -> str:
+        message = _open_into(w, source)
+        state.saved_path = None
+        state.locks.clear()
+        if os.path.isfile(source):
+            state.settings.add_recent(os.path.abspath(source))
+        else:
+            state.settings.add_recent(source)
+        return message
+
+    return Job("open", job)
+
+
+def poll_dialogs(state: AppState) -> None:
+    """Collect answers of native dialogs (non-blocking)."""
+    dialog = state.dialog
+    if dialog is None or dialog.get("native") is None:
+        return
+    native = dialog["native"]
+    if not native.ready(0):
+        return
+    state.dialog = None
+    result = native.result()
+    if isinstance(result, list):
+        result = result[0] if result else ""
+    if not result and dialog["kind"] == "save":
+        state.after_save = None
+    finish_path(state, dialog["kind"], result)
+
+
+def finish_path(state: AppState, kind: str, path: str) -> None:
+    """A dialog of ``kind`` (open, save, mesh, environment) answered ``path``."""
+    if not path:
+        return
+    if kind == "open":
+        request_open_source(state, path)
+    elif kind == "save":
+        choose_save_path(state, path)
+    elif kind == "mesh":
+        state.settings.mesh = path
+        apply_view_settings(state)
+    elif kind == "environment":
+        state.settings.environment = path
+        apply_view_settings(state)
+
+
+def confirm_exit(state: AppState) -> bool:
+    """hello_imgui's quit hook: ask first when there are unsaved changes."""
+    if state.snap is not None and state.snap.dirty and state.auto_screenshot is None:
+        state.quit_prompt = True
+        return False
+    return True
+
+
+# --------------------------------------------------------------- drag and drop
+
+
+def install_drop_callback(state: AppState) -> None:
+    """Accept files dropped onto the window (GLFW back end)."""
+    try:
+        import glfw
+        from imgui_bundle import glfw_utils
+
+        window = glfw_utils.glfw_window_hello_imgui()
+
+        def on_drop(_window: Any, paths: list[str]) -> None:
+            state.dropped.extend(paths)
+
+        state.keep_alive.append(on_drop)  # glfw keeps only a weak hold on callbacks
+        glfw.set_drop_callback(window, on_drop)  # type: ignore[arg-type]
+    except Exception as exc:  # another platform back end, or no glfw module
+        state.say(f"drag and drop unavailable: {exc}")
+
+
+def handle_drops(state: AppState) -> None:
+    """Open a dropped ``.binary`` (the first one)."""
+    if not state.dropped:
+        return
+    paths, state.dropped = state.dropped, []
+    binaries = [p for p in paths if p.lower().endswith(".binary")]
+    if not binaries:
+        state.say("drop a MERL .binary file to open it")
+        return
+    request_open_source(state, binaries[0])
+
+
+# ------------------------------------------------------------------- shortcuts
+
+
+def handle_shortcuts(state: AppState) -> None:
+    """Ctrl+O/S/Shift+S/Z/Y (and Ctrl+Shift+Z), F12."""
+    from imgui_bundle import imgui
+
+    io = imgui.get_io()
+    if io.want_text_input or state.loading:
+        return
+    ctrl, shift, key = imgui.Key.mod_ctrl, imgui.Key.mod_shift, imgui.Key
+
+    def pressed(chord: int) -> bool:
+        return bool(imgui.is_key_chord_pressed(chord))
+
+    if pressed(ctrl | key.o):
+        request_open(state)
+    elif pressed(ctrl | shift | key.s):
+        request_save(state, save_as=True)
+    elif pressed(ctrl | key.s):
+        request_save(state, save_as=False)
+    elif pressed(ctrl | shift | key.z) or pressed(ctrl | key.y):
+        redo(state)
+    elif pressed(ctrl | key.z):
+        undo(state)
+    if imgui.is_key_pressed(key.f12, False):
+        take_screenshot(state)
+
+
+# ------------------------------------------------------------------ screenshots
+
+
+def screenshot_folder() -> Path:
+    """Where F12 and the screenshot buttons write."""
+    folder = Path(platformdirs.user_pictures_dir()) / "brdfedit"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def _stamp(state: AppState) -> str:
+    name = state.snap.name if state.snap is not None else "brdfedit"
+    return f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def take_screenshot(state: AppState, kind: str = "window") -> str:
+    """Queue a PNG of the window (``"window"``) or of the render (``"viewport"``), or an
+    EXR of the linear render (``"exr"``); returns the path it will have."""
+    suffix = ".exr" if kind == "exr" else ".png"
+    path = str(screenshot_folder() / f"{_stamp(state)}-{kind}{suffix}")
+    state.screenshot_requests.append((path, kind))
+    return path
+
+
+def _window_pixels(state: AppState) -> NDArray[np.uint8]:
+    from imgui_bundle import imgui
+
+    io = imgui.get_io()
+    scale = io.display_framebuffer_scale
+    width = round(io.display_size.x * scale.x)
+    height = round(io.display_size.y * scale.y)
+    fbo = state.ctx.detect_framebuffer(0)
+    data = fbo.read(viewport=(0, 0, width, height), components=3, alignment=1)
+    return np.frombuffer(data, dtype=np.uint8).reshape(height, width, 3)[::-1].copy()
+
+
+def write_screenshot(state: AppState, path: str, kind: str) -> None:
+    """Write a queued screenshot (called after the frame is rendered, before the swap)."""
+    from PIL import Image
+
+    try:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        if kind == "window":
+            Image.fromarray(_window_pixels(state)).save(path)
+        elif kind == "viewport" and state.viewport is not None:
+            Image.fromarray(state.viewport.read_display()).save(path)
+        elif kind == "exr" and state.viewport is not None:
+            linear = state.viewport.read_linear()
+            if linear is None:
+                raise InputError("this renderer gives no linear image")
+            write_exr(path, linear)
+        state.say(f"wrote {path}")
+    except (OSError, BrdfEditError) as exc:
+        state.say(f"screenshot failed: {exc}")
+        state.exit_code = state.exit_code or 1
+
+
+def write_exr(path: str | os.PathLike[str], image: NDArray[np.float32]) -> None:
+    """Write an ``(h, w, 3)`` float32 linear image as an OpenEXR file."""
+    import OpenEXR
+
+    pixels = np.ascontiguousarray(np.asarray(image, dtype=np.float32)[..., :3])
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with OpenEXR.File(header, {"RGB": pixels}) as handle:
+        handle.write(os.fspath(path))
+
+
+# ----------------------------------------------------------------- view options
+
+
+def apply_view_settings(state: AppState) -> None:
+    """Send the remembered view options to the viewport."""
+    if state.viewport is None:
+        return
+    s = state.settings
+    state.viewport.set_options(
+        mesh=s.mesh,
+        environment=s.environment,
+        env_rotation=s.env_rotation,
+        exposure=s.exposure,
+        tonemap=s.tonemap,
+        background=s.show_background,
+    )

@@ -1,0 +1,222 @@
+"""Thumbnails of the 100 presets for the library panel, rendered once and cached.
+
+A background thread tabulates the presets' neural BRDFs (the slow part, ~0.4 s each);
+the UI thread renders each table once with a small renderer in the window's GL
+context, writes the PNG to the cache folder and shows it as a texture. Cached PNGs are
+keyed by a hash of the preset's weights file and of the thumbnail recipe, so they are
+re-rendered only when either changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import queue
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import config, nbrdf
+from . import backend
+
+__all__ = ["THUMBNAIL_SIZE", "THUMBNAIL_VERSION", "Thumbnails", "filter_names"]
+
+#: Side of a thumbnail in pixels.
+THUMBNAIL_SIZE = 96
+#: Bump when the thumbnail recipe changes (part of the cache key).
+THUMBNAIL_VERSION = "thumb-v1"
+_SAMPLES = 48
+
+
+def filter_names(names: tuple[str, ...] | list[str], query: str) -> list[str]:
+    """Names containing every word of ``query`` (case-insensitive, ``-``/``_`` ignored)."""
+    words = [w for w in query.lower().replace("-", " ").replace("_", " ").split() if w]
+    out = []
+    for name in names:
+        flat = name.lower().replace("-", " ").replace("_", " ")
+        if all(w in flat for w in words):
+            out.append(name)
+    return out
+
+
+def _weights_hash(name: str) -> str:
+    digest = hashlib.sha256(THUMBNAIL_VERSION.encode())
+    digest.update(f"{THUMBNAIL_SIZE}:{_SAMPLES}".encode())
+    try:
+        path = nbrdf._path_of(name)
+        digest.update(path.read_bytes())
+        json_path = path.with_suffix(".json")
+        if json_path.is_file():
+            digest.update(json_path.read_bytes())
+    except (OSError, AttributeError):
+        digest.update(name.encode())
+    return digest.hexdigest()[:16]
+
+
+class Thumbnails:
+    """Preset thumbnails as GL textures.
+
+    Parameters
+    ----------
+    ctx
+        The window's moderngl context (``None``: no textures, for tests of the logic).
+    folder
+        Cache folder (default: ``cache_dir()/thumbnails``).
+    """
+
+    def __init__(self, ctx: Any, folder: Path | None = None) -> None:
+        self.ctx = ctx
+        self.folder = folder or (config.cache_dir() / "thumbnails")
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._textures: dict[str, Any] = {}
+        self._failed: set[str] = set()
+        self._wanted: list[str] = []
+        self._requested: set[str] = set()
+        self._tables: queue.Queue[tuple[str, NDArray[np.float32]]] = queue.Queue(maxsize=2)
+        self._renderer: Any = None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._paused = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def path(self, name: str) -> Path:
+        """The cached PNG of a preset."""
+        return self.folder / f"{name}-{_weights_hash(name)}.png"
+
+    def texture_id(self, name: str) -> int | None:
+        """The GL texture of a preset's thumbnail, or ``None`` while it is being made."""
+        texture = self._textures.get(name)
+        if texture is not None:
+            return int(texture.glo)
+        if name in self._failed:
+            return None
+        path = self.path(name)
+        if path.is_file():
+            try:
+                self._upload(name, _read_png(path))
+                return int(self._textures[name].glo)
+            except OSError:
+                path.unlink(missing_ok=True)
+        with self._lock:
+            if name not in self._requested:
+                self._requested.add(name)
+                self._wanted.append(name)
+        self._ensure_thread()
+        return None
+
+    @property
+    def pending(self) -> int:
+        """Thumbnails still to be made."""
+        with self._lock:
+            return len(self._wanted) + self._tables.qsize()
+
+    def pause(self, paused: bool) -> None:
+        """Hold the background tabulation (e.g. while the user edits)."""
+        if paused:
+            self._paused.set()
+        else:
+            self._paused.clear()
+
+    def step(self, budget_ms: float = 30.0) -> int:
+        """Render the tables that are ready (UI thread); returns how many were made."""
+        made = 0
+        start = time.perf_counter()
+        while (time.perf_counter() - start) * 1000.0 < budget_ms:
+            try:
+                name, rgb = self._tables.get_nowait()
+            except queue.Empty:
+                break
+            try:
+                image = self._render(rgb)
+            except Exception:
+                self._failed.add(name)
+                continue
+            _write_png(self.path(name), image)
+            self._upload(name, image)
+            made += 1
+        return made
+
+    def stop(self) -> None:
+        """End the background thread."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+
+    # ------------------------------------------------------------------ internals
+
+    def _ensure_thread(self) -> None:
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._loop, name="brdfedit-thumbs", daemon=True)
+            self._thread.start()
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            if self._paused.is_set():
+                time.sleep(0.1)
+                continue
+            with self._lock:
+                name = self._wanted.pop(0) if self._wanted else None
+            if name is None:
+                time.sleep(0.1)
+                continue
+            try:
+                rgb = np.asarray(nbrdf.preset(name).rgb, dtype=np.float32)
+            except Exception:
+                self._failed.add(name)
+                continue
+            while not self._stop.is_set():
+                try:
+                    self._tables.put((name, rgb), timeout=0.2)
+                    break
+                except queue.Full:
+                    continue
+
+    def _render(self, rgb: NDArray[np.float32]) -> NDArray[np.uint8]:
+        if self.ctx is None:
+            return backend.lookup_preview(rgb, THUMBNAIL_SIZE)
+        if self._renderer is None:
+            try:
+                renderer = backend.create_renderer(self.ctx, (THUMBNAIL_SIZE, THUMBNAIL_SIZE))
+                renderer.set_mesh("sphere")
+                renderer.set_environment("studio")
+                self._renderer = renderer
+            except Exception:
+                self._renderer = False
+        if self._renderer is False:
+            return backend.lookup_preview(rgb, THUMBNAIL_SIZE)
+        self._renderer.set_material(rgb)
+        self._renderer.render_samples(_SAMPLES)
+        image = np.asarray(self._renderer.read_display(), dtype=np.uint8)
+        if image.shape[-1] == 3:
+            image = np.concatenate([image, np.full((*image.shape[:2], 1), 255, np.uint8)], -1)
+        return image
+
+    def _upload(self, name: str, image: NDArray[np.uint8]) -> None:
+        if self.ctx is None:
+            self._textures[name] = _FakeTexture()
+            return
+        h, w = image.shape[:2]
+        texture = self.ctx.texture((w, h), 4, np.ascontiguousarray(image).tobytes())
+        self._textures[name] = texture
+
+
+class _FakeTexture:
+    glo = 0
+
+
+def _read_png(path: Path) -> NDArray[np.uint8]:
+    from PIL import Image
+
+    with Image.open(path) as image:
+        return np.asarray(image.convert("RGBA"), dtype=np.uint8)
+
+
+def _write_png(path: Path, image: NDArray[np.uint8]) -> None:
+    from PIL import Image
+
+    tmp = path.with_suffix(".tmp.png")
+    Image.fromarray(image).save(tmp)
+    tmp.replace(path)

@@ -1,0 +1,846 @@
+"""One function per panel of the editor window, plus menus, status bar and modals.
+
+Each panel function draws from :class:`~brdfedit.gui.app.AppState` and calls
+:mod:`brdfedit.gui.actions` for anything that changes the material or files.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from imgui_bundle import hello_imgui, imgui, implot
+from numpy.typing import NDArray
+
+from . import actions, backend, slicing
+from .library import THUMBNAIL_SIZE, filter_names
+
+if TYPE_CHECKING:
+    from .app import AppState
+
+__all__ = [
+    "attributes_panel",
+    "colour_panel",
+    "history_panel",
+    "library_panel",
+    "menus",
+    "modals",
+    "setup_style",
+    "space_panel",
+    "status_bar",
+    "viewport_panel",
+]
+
+COMPONENT_NAMES = ("PC1", "PC2", "PC3", "PC4", "PC5")
+MESHES = ("sphere", "teapot")
+ENVIRONMENTS = ("studio", "sky", "furnace", "none")
+TONEMAPS = ("filmic", "linear")
+AB_MODES = ("A/B off", "A/B toggle", "A/B split")
+WARN = imgui.ImVec4(1.0, 0.72, 0.3, 1.0)
+DIM = imgui.ImVec4(0.62, 0.62, 0.66, 1.0)
+SHIFT_RANGE = 40.0
+HEAT_CELLS = 48
+
+
+def setup_style() -> None:
+    """Dark theme, slightly rounder widgets."""
+    hello_imgui.imgui_default_settings.setup_default_imgui_style()
+    style = imgui.get_style()
+    style.frame_rounding = 3.0
+    style.grab_rounding = 3.0
+    style.window_padding = imgui.ImVec2(8.0, 8.0)
+
+
+# ------------------------------------------------------------------- attributes
+
+
+def attributes_panel(state: AppState) -> None:
+    """The 14 attribute sliders with a lock each, and the unreachable-target note."""
+    snap = state.snap
+    if snap is None or not snap.attributes:
+        imgui.text_disabled("no material")
+        return
+    imgui.text(snap.name + ("  (edited)" if snap.dirty else ""))
+    imgui.same_line()
+    imgui.text_disabled("(?)")
+    imgui.set_item_tooltip(
+        "Drag a slider to change the material. 0..1 spans what is reachable inside the "
+        "space of measured materials. Tick the box on the left to hold an attribute."
+    )
+    imgui.separator()
+    for key in backend.ATTRIBUTES:
+        _attribute_row(state, key)
+    _unreachable_note(state)
+
+
+def _attribute_row(state: AppState, key: str) -> None:
+    locked = key in state.locks
+    changed, locked = imgui.checkbox(f"##lock-{key}", locked)
+    imgui.set_item_tooltip("Lock: hold this attribute while others change")
+    if changed:
+        if locked:
+            state.locks.add(key)
+        else:
+            state.locks.discard(key)
+    imgui.same_line()
+    imgui.set_next_item_width(-imgui.calc_text_size("Sharpness of reflections").x - 8.0)
+    if locked:
+        imgui.begin_disabled()
+    value = state.value(key)
+    moved, new = imgui.slider_float(backend.DISPLAY_NAMES[key], value, 0.0, 1.0, "%.3f")
+    activated = imgui.is_item_activated()
+    deactivated = imgui.is_item_deactivated()
+    imgui.set_item_tooltip(backend.TOOLTIPS[key])
+    if locked:
+        imgui.end_disabled()
+    if activated:
+        state.active_attr = key
+        state.slider_values[key] = value
+        state.new_gesture = True
+    if moved and not locked:
+        state.active_attr = key
+        state.slider_values[key] = float(new)
+        actions.begin_edit(state, key, float(new), new_gesture=state.new_gesture)
+        state.new_gesture = False
+    if deactivated and state.active_attr == key:
+        state.active_attr = None
+        state.new_gesture = True
+        actions.after_snapshot(state)
+
+
+def _unreachable_note(state: AppState) -> None:
+    snap = state.snap
+    if snap is None:
+        return
+    missing = [k for k in snap.unreachable if k in state.last_targets]
+    if not missing and snap.inside_hull:
+        return
+    imgui.spacing()
+    for key in missing:
+        target = state.last_targets[key]
+        got = snap.attributes.get(key, float("nan"))
+        imgui.push_text_wrap_pos(0.0)
+        imgui.text_colored(
+            WARN,
+            f"{backend.DISPLAY_NAMES[key]}: {target:.2f} is out of reach from here; "
+            f"the nearest reachable value is {got:.2f}"
+            + (" with the locked attributes held." if state.locks else "."),
+        )
+        imgui.pop_text_wrap_pos()
+    if not snap.inside_hull:
+        imgui.text_colored(WARN, "The edit stopped at the edge of the space.")
+
+
+# ----------------------------------------------------------------------- colour
+
+
+COLOUR_CONTROLS = (
+    ("a", "a*", -60.0, 60.0, "Green (−) to red (+), CIELab a* of the albedo; lightness kept"),
+    ("b", "b*", -60.0, 60.0, "Blue (−) to yellow (+), CIELab b* of the albedo; lightness kept"),
+    ("chroma", "Chroma", 0.0, 90.0, "Colourfulness C*: 0 is grey; the hue is kept"),
+)
+
+
+def colour_panel(state: AppState) -> None:
+    """CIELab a*/b* and chroma of the material's albedo, with a swatch of it."""
+    snap = state.snap
+    if snap is None or not np.all(np.isfinite(snap.colour)):
+        return
+    r, g, b = snap.swatch
+    imgui.color_button(
+        "Colour##swatch",
+        imgui.ImVec4(r, g, b, 1.0),
+        imgui.ColorEditFlags_.no_tooltip.value,
+        imgui.ImVec2(64.0, 64.0),
+    )
+    imgui.same_line()
+    imgui.begin_group()
+    lightness, a_star, b_star = (float(v) for v in snap.colour)
+    chroma = math.hypot(a_star, b_star)
+    imgui.text("Albedo colour (CIELab)")
+    imgui.text_disabled(f"L* {lightness:.1f}  a* {a_star:+.1f}  b* {b_star:+.1f}  C* {chroma:.1f}")
+    if imgui.button("Reset colour"):
+        actions.reset_colour(state)
+    imgui.set_item_tooltip("Back to the colour the material was opened with")
+    imgui.end_group()
+    current = {"a": a_star, "b": b_star, "chroma": chroma}
+    for channel, label, low, high, tip in COLOUR_CONTROLS:
+        shown = state.colour_value if state.colour_active == channel else current[channel]
+        imgui.set_next_item_width(-70.0)
+        moved, value = imgui.slider_float(label, shown, low, high, "%.1f")
+        activated, deactivated = imgui.is_item_activated(), imgui.is_item_deactivated()
+        imgui.set_item_tooltip(tip)
+        if activated:
+            state.colour_active = channel
+            state.colour_value = shown
+            state.new_gesture = True
+        if moved:
+            state.colour_active = channel
+            state.colour_value = float(value)
+            actions.set_colour(state, channel, float(value), new_gesture=state.new_gesture)
+            state.new_gesture = False
+        if deactivated and state.colour_active == channel:
+            state.colour_active = None
+            state.new_gesture = True
+
+
+# --------------------------------------------------------------------- viewport
+
+
+def _combo(label: str, current: str, choices: tuple[str, ...], width: float) -> str | None:
+    imgui.set_next_item_width(width)
+    shown = current if current in choices else os.path.basename(current)
+    picked: str | None = None
+    if imgui.begin_combo(label, shown):
+        for choice in choices:
+            if imgui.selectable(choice, choice == current)[0]:
+                picked = choice
+        imgui.end_combo()
+    return picked
+
+
+def viewport_panel(state: AppState) -> None:
+    """The rendered material with orbit/zoom and the view options."""
+    viewport = state.viewport
+    if viewport is None:
+        imgui.text_disabled("no GL context")
+        return
+    s = state.settings
+    picked = _combo("Mesh", s.mesh, MESHES, 90.0)
+    if picked is not None:
+        s.mesh = picked
+        actions.apply_view_settings(state)
+    imgui.same_line()
+    picked = _combo("Light", s.environment, ENVIRONMENTS, 90.0)
+    if picked is not None:
+        s.environment = picked
+        actions.apply_view_settings(state)
+    imgui.same_line()
+    imgui.set_next_item_width(90.0)
+    moved, s.env_rotation = imgui.slider_float("Rotation", s.env_rotation, -180.0, 180.0, "%.0f°")
+    imgui.same_line()
+    imgui.set_next_item_width(90.0)
+    moved2, s.exposure = imgui.slider_float("EV", s.exposure, -4.0, 4.0, "%+.1f")
+    imgui.same_line()
+    picked = _combo("Tone", s.tonemap, TONEMAPS, 70.0)
+    if picked is not None:
+        s.tonemap = picked
+    if moved or moved2 or picked is not None:
+        actions.apply_view_settings(state)
+    imgui.same_line()
+    changed_bg, s.show_background = imgui.checkbox("Background", s.show_background)
+    if changed_bg:
+        actions.apply_view_settings(state)
+
+    imgui.set_next_item_width(110.0)
+    _, state.ab_mode = imgui.combo("##abmode", state.ab_mode, list(AB_MODES))
+    if state.ab_mode == 1:
+        imgui.same_line()
+        _, state.show_original = imgui.checkbox("Show original (B)", state.show_original)
+        if imgui.is_window_focused() and imgui.is_key_pressed(imgui.Key.b, False):
+            state.show_original = not state.show_original
+    elif state.ab_mode == 2:
+        imgui.same_line()
+        imgui.set_next_item_width(90.0)
+        _, state.split = imgui.slider_float("Split", state.split, 0.0, 1.0, "%.2f")
+    imgui.same_line()
+    if imgui.button("Mesh file…"):
+        _ask_path(state, "mesh")
+    imgui.same_line()
+    if imgui.button("Environment file…"):
+        _ask_path(state, "environment")
+    imgui.same_line()
+    if imgui.button("Screenshot"):
+        actions.take_screenshot(state, "viewport")
+    imgui.set_item_tooltip("PNG of the render (F12: the whole window)")
+    imgui.same_line()
+    if imgui.button("EXR"):
+        actions.take_screenshot(state, "exr")
+    imgui.set_item_tooltip("The linear (HDR) render as OpenEXR")
+
+    avail = imgui.get_content_region_avail()
+    side = max(64.0, min(avail.x, avail.y - 4.0))
+    viewport.resize(int(side))
+    origin = imgui.get_cursor_screen_pos()
+    offset_x = max(0.0, (avail.x - side) * 0.5)
+    top_left = imgui.ImVec2(origin.x + offset_x, origin.y)
+    _draw_render(state, top_left, side)
+    imgui.set_cursor_screen_pos(top_left)
+    imgui.invisible_button("viewport-canvas", imgui.ImVec2(side, side))
+    io = imgui.get_io()
+    if imgui.is_item_active() and imgui.is_mouse_dragging(0, 0.0):
+        delta = io.mouse_delta
+        if delta.x or delta.y:
+            viewport.camera.orbit(delta.x, delta.y)
+            viewport.touch()
+    if imgui.is_item_hovered() and io.mouse_wheel:
+        viewport.camera.zoom_by(io.mouse_wheel)
+        viewport.touch()
+    if viewport.error:
+        imgui.text_colored(WARN, viewport.error)
+
+
+def _draw_render(state: AppState, top_left: Any, side: float) -> None:
+    viewport = state.viewport
+    assert viewport is not None
+    draw = imgui.get_window_draw_list()
+    # GL textures hold the bottom row first; the CPU preview's is uploaded top first.
+    v0, v1 = (0.0, 1.0) if viewport.is_preview else (1.0, 0.0)
+    end = imgui.ImVec2(top_left.x + side, top_left.y + side)
+    if state.ab_mode == 2:
+        cut = top_left.x + side * state.split
+        draw.add_image(
+            imgui.ImTextureRef(viewport.texture_id(original=True)),
+            top_left,
+            imgui.ImVec2(cut, end.y),
+            imgui.ImVec2(0.0, v0),
+            imgui.ImVec2(state.split, v1),
+        )
+        draw.add_image(
+            imgui.ImTextureRef(viewport.texture_id()),
+            imgui.ImVec2(cut, top_left.y),
+            end,
+            imgui.ImVec2(state.split, v0),
+            imgui.ImVec2(1.0, v1),
+        )
+        draw.add_line(
+            imgui.ImVec2(cut, top_left.y),
+            imgui.ImVec2(cut, end.y),
+            imgui.get_color_u32(imgui.ImVec4(1, 1, 1, 0.8)),
+            1.5,
+        )
+        draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, "original")
+        draw.add_text(imgui.ImVec2(end.x - 50, top_left.y + 4), 0xFFFFFFFF, "edited")
+    else:
+        original = state.ab_mode == 1 and state.show_original
+        draw.add_image(
+            imgui.ImTextureRef(viewport.texture_id(original=original)),
+            top_left,
+            end,
+            imgui.ImVec2(0.0, v0),
+            imgui.ImVec2(1.0, v1),
+        )
+        if state.ab_mode == 1:
+            label = "original" if original else "edited"
+            draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, label)
+    w, h = viewport.size
+    draw.add_text(
+        imgui.ImVec2(top_left.x + 6, end.y - 18), 0xB0FFFFFF, f"{viewport.samples} spp · {w}×{h}"
+    )
+    hint = "drag: orbit · wheel: zoom"
+    draw.add_text(
+        imgui.ImVec2(end.x - imgui.calc_text_size(hint).x - 6, end.y - 18), 0x90FFFFFF, hint
+    )
+
+
+def _ask_path(state: AppState, kind: str) -> None:
+    if state.native_dialogs:
+        from imgui_bundle import portable_file_dialogs as pfd
+
+        filters = (
+            ["Meshes", "*.obj *.ply *.glb *.gltf *.stl", "All files", "*"]
+            if kind == "mesh"
+            else ["Environment images", "*.hdr *.exr", "All files", "*"]
+        )
+        state.dialog = {"kind": kind, "native": pfd.open_file(f"Choose a {kind}", "", filters)}
+    else:
+        state.dialog = {"kind": kind, "native": None, "path": "", "opened": False}
+
+
+# ------------------------------------------------------------------- space view
+
+
+def _space_data(state: AppState) -> dict[str, Any] | None:
+    core, snap = state.core, state.snap
+    if core is None or snap is None or not np.all(np.isfinite(snap.x)):
+        return None
+    s = state.settings
+    i, j = s.pair
+    key = (s.attribute, i, j, tuple(np.round(snap.x, 6)))
+    cached = state.space_cache.get("space")
+    if cached is not None and cached["key"] == key:
+        return cached
+    ranges = state.space_cache.get("ranges")
+    if ranges is None:
+        ranges = slicing.axis_ranges(core.vertices)
+        state.space_cache["ranges"] = ranges
+    box = np.stack([ranges[i], ranges[j]])
+
+    def attribute(points: NDArray[np.float64]) -> NDArray[np.float64]:
+        return core.attribute(points, s.attribute)
+
+    heat = slicing.heat_grid(attribute, snap.x, i, j, box, HEAT_CELLS)
+    polygon = slicing.slice_polygon(core.A, core.b, snap.x, i, j, box)
+    ts, values = slicing.profiles(attribute, snap.x, ranges, 64)
+    intervals = [slicing.line_interval(core.A, core.b, snap.x, k) for k in range(5)]
+    data = {
+        "key": key,
+        "heat": np.ascontiguousarray(heat),
+        "polygon": polygon,
+        "box": box,
+        "ts": ts,
+        "values": values,
+        "intervals": intervals,
+        "ranges": ranges,
+    }
+    state.space_cache["space"] = data
+    return data
+
+
+def space_panel(state: AppState) -> None:
+    """Heat map of an attribute over two components, the hull slice, and 1-D profiles."""
+    snap, s = state.snap, state.settings
+    if snap is None or state.core is None:
+        imgui.text_disabled("the space is loading")
+        return
+    names = [backend.DISPLAY_NAMES[k] for k in backend.ATTRIBUTES]
+    index = backend.ATTRIBUTES.index(s.attribute) if s.attribute in backend.ATTRIBUTES else 0
+    imgui.set_next_item_width(180.0)
+    changed, index = imgui.combo("Attribute", index, names)
+    if changed:
+        s.attribute = backend.ATTRIBUTES[index]
+    i, j = s.pair
+    imgui.same_line()
+    imgui.set_next_item_width(64.0)
+    changed_i, i = imgui.combo("×", i, list(COMPONENT_NAMES))
+    imgui.same_line()
+    imgui.set_next_item_width(64.0)
+    changed_j, j = imgui.combo("##vertical", j, list(COMPONENT_NAMES))
+    if (changed_i or changed_j) and i != j:
+        s.pair = (i, j)
+    data = _space_data(state)
+    if data is None:
+        return
+    i, j = s.pair
+    avail = imgui.get_content_region_avail()
+    height = max(120.0, min(avail.x * 0.9, avail.y - 120.0))
+    implot.push_colormap(implot.Colormap_.viridis.value)
+    box = data["box"]
+    flags = implot.Flags_.no_legend.value | implot.Flags_.no_menus.value
+    flags |= implot.Flags_.no_box_select.value | implot.Flags_.crosshairs.value
+    if implot.begin_plot("##space", imgui.ImVec2(-70.0, height), flags):
+        axis_flags = implot.AxisFlags_.lock.value | implot.AxisFlags_.no_menus.value
+        implot.setup_axes(
+            f"{COMPONENT_NAMES[i]} (L/100)", f"{COMPONENT_NAMES[j]} (L/100)", axis_flags, axis_flags
+        )
+        implot.setup_axes_limits(
+            box[0, 0], box[0, 1], box[1, 0], box[1, 1], implot.Cond_.always.value
+        )
+        implot.plot_heatmap(
+            "##heat",
+            data["heat"],
+            0.0,
+            1.0,
+            "",
+            implot.Point(box[0, 0], box[1, 0]),
+            implot.Point(box[0, 1], box[1, 1]),
+        )
+        polygon = data["polygon"]
+        if polygon.shape[0] >= 3:
+            closed = np.vstack([polygon, polygon[:1]])
+            spec = implot.Spec(line_color=imgui.ImVec4(1, 1, 1, 0.95), line_weight=2.0)
+            implot.plot_line(
+                "hull", np.ascontiguousarray(closed[:, 0]), np.ascontiguousarray(closed[:, 1]), spec
+            )
+        path = snap.path
+        if path.shape[0] >= 2:
+            spec = implot.Spec(line_color=imgui.ImVec4(1.0, 0.45, 0.2, 1.0), line_weight=2.0)
+            implot.plot_line(
+                "path", np.ascontiguousarray(path[:, i]), np.ascontiguousarray(path[:, j]), spec
+            )
+        spec = implot.Spec(
+            marker=implot.Marker_.circle.value,
+            marker_size=6.0,
+            marker_fill_color=imgui.ImVec4(1.0, 0.3, 0.3, 1.0),
+            marker_line_color=imgui.ImVec4(1, 1, 1, 1),
+        )
+        implot.plot_scatter("current", np.array([snap.x[i]]), np.array([snap.x[j]]), spec)
+        plot_pos, plot_size = implot.get_plot_pos(), implot.get_plot_size()
+        state.space_cache["plot_rect"] = (
+            (plot_pos.x, plot_pos.y),
+            (plot_pos.x + plot_size.x, plot_pos.y + plot_size.y),
+        )
+        if implot.is_plot_hovered():
+            mouse = implot.get_plot_mouse_pos()
+            inside = slicing.point_in_polygon((mouse.x, mouse.y), polygon)
+            point = snap.x.copy()
+            point[i], point[j] = mouse.x, mouse.y
+            value = float(state.core.attribute(point, s.attribute))
+            imgui.set_tooltip(
+                f"{backend.DISPLAY_NAMES[s.attribute]} {value:.2f}"
+                + ("  (click to move here)" if inside else "  (outside the space)")
+            )
+            if imgui.is_mouse_clicked(0):
+                if inside:
+                    actions.jump_to(state, point)
+                else:
+                    state.say("that point is outside the space of measured materials")
+        implot.end_plot()
+    imgui.same_line()
+    implot.colormap_scale("##scale", 0.0, 1.0, imgui.ImVec2(60.0, height))
+    implot.pop_colormap()
+    _profiles(state, data)
+
+
+def _profiles(state: AppState, data: dict[str, Any]) -> None:
+    snap = state.snap
+    assert snap is not None
+    avail = imgui.get_content_region_avail()
+    width = (avail.x - 4 * imgui.get_style().item_spacing.x) / 5.0
+    height = max(70.0, min(110.0, avail.y - 4.0))
+    flags = (
+        implot.Flags_.no_legend.value
+        | implot.Flags_.no_menus.value
+        | implot.Flags_.no_box_select.value
+        | implot.Flags_.no_inputs.value
+    )
+    for k in range(5):
+        if k:
+            imgui.same_line()
+        if implot.begin_plot(
+            f"{COMPONENT_NAMES[k]}##profile{k}", imgui.ImVec2(width, height), flags
+        ):
+            lock = implot.AxisFlags_.lock.value | implot.AxisFlags_.no_tick_labels.value
+            implot.setup_axes("", "", lock, lock)
+            low, high = data["ranges"][k]
+            implot.setup_axes_limits(low, high, 0.0, 1.0, implot.Cond_.always.value)
+            ts = np.ascontiguousarray(data["ts"][k])
+            values = np.ascontiguousarray(data["values"][k])
+            interval = data["intervals"][k]
+            if interval is not None:
+                inside = (ts >= interval[0]) & (ts <= interval[1])
+                if np.any(inside):
+                    spec = implot.Spec(fill_color=imgui.ImVec4(0.3, 0.6, 1.0, 0.25))
+                    implot.plot_shaded(
+                        "reachable",
+                        np.ascontiguousarray(ts[inside]),
+                        np.ascontiguousarray(values[inside]),
+                        0.0,
+                        spec,
+                    )
+            implot.plot_line("value", ts, values)
+            spec = implot.Spec(marker=implot.Marker_.circle.value, marker_size=4.0)
+            current = float(state.value(state.settings.attribute))
+            implot.plot_scatter("current", np.array([snap.x[k]]), np.array([current]), spec)
+            implot.end_plot()
+
+
+# ---------------------------------------------------------------------- history
+
+
+def history_panel(state: AppState) -> None:
+    """Undo/redo and the list of edits."""
+    snap = state.snap
+    if snap is None:
+        return
+    imgui.begin_disabled(not snap.can_undo)
+    if imgui.button("Undo"):
+        actions.undo(state)
+    imgui.end_disabled()
+    imgui.set_item_tooltip("Ctrl+Z")
+    imgui.same_line()
+    imgui.begin_disabled(not snap.can_redo)
+    if imgui.button("Redo"):
+        actions.redo(state)
+    imgui.end_disabled()
+    imgui.set_item_tooltip("Ctrl+Y / Ctrl+Shift+Z")
+    imgui.separator()
+    if not snap.history:
+        imgui.text_disabled("no edits yet")
+        return
+    for k, label in enumerate(snap.history):
+        current = k == snap.history_index
+        colour = None if k <= snap.history_index else DIM
+        if colour is not None:
+            imgui.push_style_color(imgui.Col_.text, colour)
+        imgui.selectable(f"{k:3d}  {label}##hist{k}", current)
+        if colour is not None:
+            imgui.pop_style_color()
+
+
+# ---------------------------------------------------------------------- library
+
+
+def library_panel(state: AppState) -> None:
+    """The presets as a searchable grid of thumbnails; a click opens one."""
+    imgui.set_next_item_width(240.0)
+    _, state.library_filter = imgui.input_text_with_hint(
+        "##search", "search presets", state.library_filter
+    )
+    thumbs = state.thumbnails
+    names = filter_names(backend.presets(), state.library_filter)
+    imgui.same_line()
+    pending = thumbs.pending if thumbs is not None else 0
+    imgui.text_disabled(
+        f"{len(names)} presets" + (f" · {pending} thumbnails to make" if pending else "")
+    )
+    if thumbs is not None:
+        busy = state.active_attr is not None or (state.worker is not None and state.worker.busy)
+        thumbs.pause(busy)
+        if not busy:
+            thumbs.step(15.0)
+    cell = THUMBNAIL_SIZE + 12.0
+    columns = max(1, int(imgui.get_content_region_avail().x // (cell + 8.0)))
+    imgui.begin_child("##grid")
+    current = state.snap.source if state.snap is not None else ""
+    for n, name in enumerate(names):
+        if n % columns:
+            imgui.same_line()
+        imgui.begin_group()
+        texture = (
+            thumbs.texture_id(name)
+            if thumbs is not None and imgui.is_rect_visible(imgui.ImVec2(cell, cell + 20.0))
+            else None
+        )
+        size = imgui.ImVec2(THUMBNAIL_SIZE, THUMBNAIL_SIZE)
+        if name == current:
+            imgui.push_style_color(imgui.Col_.button, imgui.ImVec4(0.9, 0.5, 0.2, 1.0))
+        if texture:
+            clicked = imgui.image_button(f"##preset-{name}", imgui.ImTextureRef(texture), size)
+        else:
+            clicked = imgui.button(
+                f"…##preset-{name}", imgui.ImVec2(THUMBNAIL_SIZE + 8, THUMBNAIL_SIZE + 8)
+            )
+        if name == current:
+            imgui.pop_style_color()
+        imgui.set_item_tooltip(name)
+        label = name if len(name) <= 15 else name[:14] + "…"
+        imgui.text(label)
+        imgui.end_group()
+        if clicked:
+            actions.request_open_source(state, name)
+    imgui.end_child()
+
+
+# ------------------------------------------------------------------------ menus
+
+
+def menus(state: AppState) -> None:
+    """File, Edit and View menus."""
+    if imgui.begin_menu("File"):
+        if imgui.menu_item("Open…", "Ctrl+O", False)[0]:
+            actions.request_open(state)
+        if imgui.begin_menu("Open recent", bool(state.settings.recent)):
+            for item in state.settings.recent:
+                if imgui.menu_item(item, "", False)[0]:
+                    actions.request_open_source(state, item)
+            imgui.end_menu()
+        imgui.separator()
+        if imgui.menu_item("Save", "Ctrl+S", False, state.snap is not None)[0]:
+            actions.request_save(state, save_as=False)
+        if imgui.menu_item("Save as…", "Ctrl+Shift+S", False, state.snap is not None)[0]:
+            actions.request_save(state, save_as=True)
+        imgui.separator()
+        if imgui.menu_item("Screenshot of the window", "F12", False)[0]:
+            actions.take_screenshot(state)
+        if imgui.menu_item("Render as PNG", "", False)[0]:
+            actions.take_screenshot(state, "viewport")
+        if imgui.menu_item("Linear render as EXR", "", False)[0]:
+            actions.take_screenshot(state, "exr")
+        imgui.separator()
+        if imgui.menu_item("Quit", "", False)[0]:
+            if actions.confirm_exit(state):
+                hello_imgui.get_runner_params().app_shall_exit = True
+        imgui.end_menu()
+    if imgui.begin_menu("Edit"):
+        snap = state.snap
+        if imgui.menu_item("Undo", "Ctrl+Z", False, bool(snap and snap.can_undo))[0]:
+            actions.undo(state)
+        if imgui.menu_item("Redo", "Ctrl+Y", False, bool(snap and snap.can_redo))[0]:
+            actions.redo(state)
+        if imgui.menu_item("Unlock all", "", False, bool(state.locks))[0]:
+            state.locks.clear()
+        imgui.end_menu()
+
+
+# ------------------------------------------------------------------- status bar
+
+
+def status_bar(state: AppState) -> None:
+    """What the program is doing and how long the last solve, reconstruction and frame took."""
+    worker = state.worker
+    if state.loading:
+        imgui.text(f"{state.load_stage} …")
+    elif worker is not None and worker.busy:
+        imgui.text(f"working: {worker.current_kind or 'queued'}")
+    else:
+        message = state.status if time.perf_counter() - state.status_time < 8.0 else "ready"
+        imgui.text(message[:120])
+    snap = state.snap
+    if snap is not None:
+        imgui.same_line(max(imgui.get_window_width() - 560.0, 300.0))
+        imgui.text_disabled(
+            f"solve {_ms(snap.solve_ms)} · reconstruction {_ms(snap.reconstruct_ms)} · "
+            f"frame {state.frame_ms:.0f} ms"
+        )
+        if state.viewport is not None:
+            imgui.same_line()
+            imgui.text_disabled(f"· {state.viewport.samples} spp")
+        if state.latency.results_ms:
+            imgui.same_line()
+            imgui.text_disabled(f"· slider→pixels {state.latency.results_ms[-1]:.0f} ms")
+
+
+def _ms(value: float) -> str:
+    return "–" if not np.isfinite(value) else f"{value:.1f} ms"
+
+
+# ------------------------------------------------------------------------ modals
+
+
+def modals(state: AppState) -> None:
+    """Start-up progress, in-app file dialog, overwrite / unsaved / recovery prompts."""
+    if state.loading:
+        _loading_overlay(state)
+        return
+    if state.load_error is not None:
+        _centered_popup("Cannot start", lambda: _load_error(state))
+    if state.dialog is not None and state.dialog.get("native") is None:
+        _path_dialog(state)
+    if state.confirm_overwrite is not None:
+        _centered_popup("Replace file?", lambda: _overwrite_prompt(state))
+    if state.quit_prompt or state.pending_open is not None:
+        _centered_popup("Unsaved changes", lambda: _unsaved_prompt(state))
+    if state.recover is not None and state.ready:
+        _centered_popup("Recover edits?", lambda: _recover_prompt(state))
+
+
+def _centered_popup(title: str, body: Any) -> None:
+    if not imgui.is_popup_open(title):
+        imgui.open_popup(title)
+    viewport = imgui.get_main_viewport()
+    imgui.set_next_window_pos(
+        viewport.get_center(), imgui.Cond_.appearing.value, imgui.ImVec2(0.5, 0.5)
+    )
+    if imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize.value)[0]:
+        body()
+        imgui.end_popup()
+
+
+def _loading_overlay(state: AppState) -> None:
+    viewport = imgui.get_main_viewport()
+    imgui.set_next_window_pos(
+        viewport.get_center(), imgui.Cond_.always.value, imgui.ImVec2(0.5, 0.5)
+    )
+    imgui.set_next_window_size(imgui.ImVec2(460.0, 0.0))
+    flags = (
+        imgui.WindowFlags_.no_decoration.value
+        | imgui.WindowFlags_.no_move.value
+        | imgui.WindowFlags_.no_saved_settings.value
+    )
+    imgui.begin("##loading", None, flags)
+    imgui.text("Preparing the control space (the first launch builds it, up to a minute)")
+    fraction = state.load_fraction
+    imgui.progress_bar(
+        fraction if fraction > 0 else -1.0 * imgui.get_time(),
+        imgui.ImVec2(-1.0, 0.0),
+        state.load_stage,
+    )
+    imgui.end()
+
+
+def _load_error(state: AppState) -> None:
+    imgui.text_colored(WARN, state.load_error or "")
+    if imgui.button("Quit"):
+        hello_imgui.get_runner_params().app_shall_exit = True
+
+
+def _path_dialog(state: AppState) -> None:
+    dialog = state.dialog
+    assert dialog is not None
+    kind = dialog["kind"]
+    title = {"open": "Open a MERL BRDF", "save": "Save as"}.get(kind, f"Choose a {kind} file")
+
+    def body() -> None:
+        imgui.text("File path:")
+        imgui.set_next_item_width(520.0)
+        if imgui.is_window_appearing():
+            imgui.set_keyboard_focus_here()
+        entered, dialog["path"] = imgui.input_text(
+            "##path", dialog.get("path", ""), imgui.InputTextFlags_.enter_returns_true.value
+        )
+        if kind == "open" and state.settings.recent:
+            imgui.text_disabled("recent:")
+            for item in state.settings.recent[:6]:
+                if imgui.selectable(item, False)[0]:
+                    dialog["path"] = item
+        ok = imgui.button("OK") or entered
+        imgui.same_line()
+        cancel = imgui.button("Cancel")
+        if ok:
+            path = os.path.expanduser(dialog["path"].strip())
+            state.dialog = None
+            imgui.close_current_popup()
+            actions.finish_path(state, kind, path)
+        elif cancel:
+            state.dialog = None
+            imgui.close_current_popup()
+
+    _centered_popup(title, body)
+
+
+def _overwrite_prompt(state: AppState) -> None:
+    path = state.confirm_overwrite or ""
+    imgui.text(f"{path} already exists.")
+    imgui.text("Replace it with the edited material?")
+    if imgui.button("Replace"):
+        state.confirm_overwrite = None
+        imgui.close_current_popup()
+        actions.save_to(state, path, overwrite=True)
+    imgui.same_line()
+    if imgui.button("Cancel"):
+        state.confirm_overwrite = None
+        state.after_save = None
+        imgui.close_current_popup()
+
+
+def _unsaved_prompt(state: AppState) -> None:
+    name = state.snap.name if state.snap is not None else "the material"
+    what = "quitting" if state.quit_prompt else f"opening {state.pending_open}"
+    imgui.text(f"{name} has unsaved edits. Save them before {what}?")
+    if imgui.button("Save"):
+        pending, quitting = state.pending_open, state.quit_prompt
+        state.quit_prompt = False
+        state.pending_open = None
+        imgui.close_current_popup()
+        state.after_save = actions.QUIT if quitting else pending
+        actions.request_save(state, save_as=False)
+    imgui.same_line()
+    if imgui.button("Discard"):
+        pending, quitting = state.pending_open, state.quit_prompt
+        state.quit_prompt = False
+        state.pending_open = None
+        imgui.close_current_popup()
+        if quitting:
+            from . import settings
+
+            settings.clear_autosave()  # the user chose to discard the edits
+            state.autosave_enabled = False
+            hello_imgui.get_runner_params().app_shall_exit = True
+        elif pending is not None:
+            actions.open_source(state, pending)
+    imgui.same_line()
+    if imgui.button("Cancel"):
+        state.quit_prompt = False
+        state.pending_open = None
+        imgui.close_current_popup()
+
+
+def _recover_prompt(state: AppState) -> None:
+    record = state.recover
+    imgui.text("The last session ended with unsaved edits of")
+    imgui.text(f"  {record.source}  ({len(record.states)} history states).")
+    if imgui.button("Recover"):
+        state.recover = None
+        imgui.close_current_popup()
+        actions.recover(state, record)
+    imgui.same_line()
+    if imgui.button("Discard"):
+        state.recover = None
+        imgui.close_current_popup()
+        from . import settings
+
+        settings.clear_autosave()

@@ -1,0 +1,131 @@
+"""Slider-to-pixels latency of the editor: a slider change until the frame showing it.
+
+Run (needs a display; here under Xvfb)::
+
+    xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python benchmarks/bench_gui_latency.py
+
+It opens the real window on a preset, drives an attribute slider with the ImGui Test
+Engine (a press-and-drag in small steps, like a user), and for each step measures the
+time from the slider's value change (the moment the UI submits the edit) to the end of
+the first frame whose viewport picture was rendered from the new material, checking
+that the viewport's pixels did change. It prints one JSON object: the median and 90th
+percentile latency, the parts of it (solve, reconstruction, upload, one sample pass,
+frame), the GL renderer, and the ratio of the median to a 100 ms interactivity goal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+GOAL_MS = 100.0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="blue-fabric")
+    parser.add_argument("--attribute", default="metallic")
+    parser.add_argument("--steps", type=int, default=24, help="drag steps measured")
+    args = parser.parse_args(argv)
+
+    from imgui_bundle import imgui
+    from imgui_bundle.immapp import testing
+
+    from brdfedit.gui import backend
+    from brdfedit.gui.app import AppState, build_runner
+    from brdfedit.gui.settings import Settings
+
+    state = AppState(initial_source=args.preset)
+    state.settings = Settings()
+    state.remember = False
+    state.autosave_enabled = False
+    params, addons = build_runner(state, ini=False)
+    out: dict[str, Any] = {}
+
+    def wait(ctx: Any, condition: Any, timeout: float) -> None:
+        deadline = time.perf_counter() + timeout
+        while not condition():
+            if time.perf_counter() > deadline:
+                raise RuntimeError("timed out")
+            ctx.yield_()
+
+    def settled() -> bool:
+        worker, snap, vp = state.worker, state.snap, state.viewport
+        return bool(
+            worker is not None
+            and not worker.busy
+            and snap is not None
+            and vp is not None
+            and state.uploaded_table_seq == snap.table_seq
+            and vp.displayed_version == state.uploaded_table_seq
+        )
+
+    def body(ctx: Any) -> None:
+        wait(ctx, lambda: state.ready, 900.0)
+        wait(ctx, settled, 60.0)
+        for _ in range(10):  # let the picture refine a little, as a user would see it
+            ctx.yield_()
+        ref = f"//Attributes/{backend.DISPLAY_NAMES[args.attribute]}"
+        ctx.item_input_value(ref, 0.15)
+        wait(ctx, settled, 60.0)
+        latencies: list[float] = []
+        changed: list[bool] = []
+        parts: dict[str, list[float]] = {"solve": [], "reconstruct": [], "upload": [], "frame": []}
+        info = ctx.item_info(ref)
+        rect = info.rect_full
+        y = 0.5 * (rect.min.y + rect.max.y)
+        ctx.mouse_move_to_pos(imgui.ImVec2(rect.min.x + 0.2 * (rect.max.x - rect.min.x), y))
+        ctx.mouse_down(0)
+        width = rect.max.x - rect.min.x
+        for step in range(args.steps):
+            before = state.viewport.read_display().astype(np.int16)
+            done = len(state.latency.results_ms)
+            fraction = 0.2 + 0.6 * (step + 1) / args.steps
+            ctx.mouse_move_to_pos(imgui.ImVec2(rect.min.x + fraction * width, y))
+            wait(ctx, lambda n=done: len(state.latency.results_ms) > n, 30.0)
+            latencies.append(state.latency.results_ms[-1])
+            after = state.viewport.read_display().astype(np.int16)
+            changed.append(bool(np.abs(after - before).max() > 0))
+            snap = state.snap
+            parts["solve"].append(snap.solve_ms)
+            parts["reconstruct"].append(snap.reconstruct_ms)
+            parts["upload"].append(state.viewport.upload_ms)
+            parts["frame"].append(state.frame_ms)
+            wait(ctx, settled, 30.0)
+        ctx.mouse_up(0)
+        wait(ctx, settled, 60.0)
+        lat = np.array(latencies)
+        out.update(
+            preset=args.preset,
+            attribute=args.attribute,
+            steps=len(latencies),
+            pixels_changed=int(sum(changed)),
+            latency_ms_median=round(float(np.median(lat)), 1),
+            latency_ms_p90=round(float(np.percentile(lat, 90)), 1),
+            latency_ms_max=round(float(lat.max()), 1),
+            solve_ms_median=round(float(np.nanmedian(parts["solve"])), 2),
+            reconstruct_ms_median=round(float(np.nanmedian(parts["reconstruct"])), 1),
+            upload_ms_median=round(float(np.median(parts["upload"])), 1),
+            frame_ms_median=round(float(np.median(parts["frame"])), 1),
+            render_size=list(state.viewport.size),
+            gl_renderer=str(state.ctx.info.get("GL_RENDERER", "?")),
+            ratio_median_to_goal_100ms=round(float(np.median(lat)) / GOAL_MS, 2),
+        )
+
+    testing.run(
+        test_function=body,
+        runner_params=params,
+        add_ons_params=addons,
+        run_speed=testing.TestRunSpeed.normal,
+    )
+    print(json.dumps(out, indent=2))
+    return 0 if out and out["pixels_changed"] == out["steps"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
