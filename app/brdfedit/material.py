@@ -255,7 +255,8 @@ class Material:
             goal = {k: current[k] + v for k, v in goal.items()}
         if not goal:
             return EditResult({}, {}, True, 0.0, "")
-        result = solver.solve(self.x, goal, hold=tuple(hold))
+        goals: dict[str | int, float] = {k: v for k, v in goal.items()}
+        result = solver.solve(self.x, goals, hold=tuple(hold))
         lab = self.lab
         lab[:, 0] = 100.0 * np.asarray(result.x, dtype=np.float64)
         label = ", ".join(f"{k}={v:.3f}" for k, v in goal.items())
@@ -503,7 +504,7 @@ class Material:
             rgb = self.source.rgb
             base = np.where(rgb >= 0, rgb, 0.0).astype(np.float32)
             self._base = base
-        return base  # type: ignore[no-any-return]
+        return base
 
     # ------------------------------------------------------------------ save
     def save(

@@ -242,7 +242,7 @@ def write(path: str | os.PathLike[str], brdf: MerlBRDF, *, overwrite: bool = Tru
         os.fchmod(fd, mode)
         with os.fdopen(fd, "wb") as fh:
             fh.write(header.tobytes())
-            fh.write(memoryview(data).cast("B"))
+            fh.write(memoryview(data).cast("B"))  # type: ignore[arg-type]
             fh.flush()
             os.fsync(fh.fileno())
         if not overwrite and p.exists():

@@ -22,13 +22,15 @@ keyed by a hash of the input files and of the code that builds it.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import inspect
 import json
 import os
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -68,7 +70,7 @@ RGB_TO_XYZ: npt.NDArray[np.float64] = np.array(
         [0.019334, 0.119193, 0.950227],
     ]
 )
-XYZ_TO_RGB: npt.NDArray[np.float64] = np.linalg.inv(RGB_TO_XYZ)
+XYZ_TO_RGB: npt.NDArray[np.float64] = np.asarray(np.linalg.inv(RGB_TO_XYZ), dtype=np.float64)
 WHITE_XYZ: npt.NDArray[np.float64] = np.array([0.950456, 1.0, 1.088754])
 _DELTA_T = 0.008856
 _KAPPA = 7.787
@@ -76,6 +78,7 @@ _BUILD_VERSION = "space-v1"
 #: Every ALBEDO_STRIDE-th entry is used to estimate a material's albedo colour.
 ALBEDO_STRIDE = 37
 ProgressFn = Callable[[str, float], None]
+_THREADS = 2
 
 
 # --------------------------------------------------------------------------- Lab
@@ -246,7 +249,7 @@ class Space:
         """M⁻¹ of the alignment."""
         if "align_inv" not in self._fast:
             self._fast["align_inv"] = np.linalg.inv(self.align_matrix)
-        return self._fast["align_inv"]  # type: ignore[no-any-return]
+        return self._fast["align_inv"]
 
     # ---------------------------------------------------------------- mapping
     def to_z(self, rho: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -299,13 +302,13 @@ class Space:
             gram = q.T @ q
             rhs = centred[:, valid] @ q
         damped = gram + TIKHONOV_ETA**2 * np.eye(gram.shape[0])
-        alpha = np.linalg.solve(damped, rhs.T).T
+        alpha = np.asarray(np.linalg.solve(damped, rhs.T).T, dtype=np.float64)
         return alpha, z
 
     def _gram_full(self) -> npt.NDArray[np.float64]:
         if "gram" not in self._fast:
             self._fast["gram"] = self.basis.T @ self.basis
-        return self._fast["gram"]  # type: ignore[no-any-return]
+        return self._fast["gram"]
 
     def project(self, brdf: merl.MerlBRDF) -> Projection:
         """Coordinates of a table, its invalid entries excluded.
@@ -400,7 +403,7 @@ class Space:
         # A fixed subsample of entries with their share of the measure ∫∫ … cosθi cosθo
         # dωi dωo; dωi dωo = 4 cosθd sinθh sinθd dθh dθd dφh dφd (Rusinkiewicz).
         if "albedo" not in self._fast:
-            th, td, _ = merl.reference_grid()
+            _, td, _ = merl.reference_grid()
             th_edges = (np.arange(merl.N_THETA_H + 1) / merl.N_THETA_H) ** 2 * (np.pi / 2)
             dth = np.diff(th_edges)[:, None, None]
             centre_h = 0.5 * (th_edges[:-1] + th_edges[1:])[:, None, None]
@@ -413,7 +416,7 @@ class Space:
             # a Lambertian ρ = A/π gives albedo (1/π)·(A/π)·π² = A.
             w = np.pi * w / w.sum()
             self._fast["albedo"] = (index, w)
-        return self._fast["albedo"]  # type: ignore[no-any-return]
+        return self._fast["albedo"]
 
     def albedo(
         self, lab: npt.ArrayLike, source: Projection | None = None, residual_weight: float = 1.0
@@ -620,7 +623,8 @@ def _fit_alignment(
     """Least-squares affine map Y_pub ≈ Y_ours·M + t."""
     design = np.hstack([ours_y, np.ones((ours_y.shape[0], 1))])
     coef, *_ = np.linalg.lstsq(design, published_y, rcond=None)
-    return coef[:-1], coef[-1]
+    coef64: npt.NDArray[np.float64] = np.asarray(coef, dtype=np.float64)
+    return coef64[:-1], coef64[-1]
 
 
 def _alignment_figures(
@@ -671,29 +675,58 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
     # Observations ρ·w, float32 to halve the 1.3 GB working set.
     obs = np.empty((3 * len(names), n), dtype=np.float32)
     w32 = weights.astype(np.float32)
-    for i, name in enumerate(names):
-        rho = nbrdf.tabulate(name, mask)
+    inputs = nbrdf.grid_inputs()[mask]
+    done = 0
+
+    def tabulate(i: int) -> None:
+        rho = nbrdf.load(names[i]).evaluate(inputs).T
         np.maximum(rho, 0.0, out=rho)
-        obs[3 * i : 3 * i + 3] = rho * w32
-        report_progress("tabulating the 100 materials", (i + 1) / len(names))
+        np.multiply(rho, w32, out=obs[3 * i : 3 * i + 3])
+
+    # numpy releases the GIL in its loops, so two threads use both cores.
+    with ThreadPoolExecutor(max_workers=_THREADS) as pool:
+        for _ in pool.map(tabulate, range(len(names))):
+            done += 1
+            report_progress("tabulating the 100 materials", done / len(names))
     t_tab = time.perf_counter() - start
-    report_progress("median reference", 0.0)
-    median = np.median(obs, axis=0).astype(np.float64)
-    report_progress("median reference", 1.0)
-    # z in place, in chunks, to keep memory flat.
-    chunk = 1 << 16
+
+    chunk = 1 << 15
+    starts = list(range(0, n, chunk))
+    median = np.empty(n)
+    half = obs.shape[0] // 2
+
+    def median_block(s: int) -> None:
+        # Partition a transposed, contiguous block: faster than np.median(axis=0).
+        block = np.ascontiguousarray(obs[:, s : s + chunk].T)
+        part = np.partition(block, (half - 1, half), axis=1)
+        median[s : s + chunk] = 0.5 * (
+            part[:, half - 1].astype(np.float64) + part[:, half].astype(np.float64)
+        )
+
+    with ThreadPoolExecutor(max_workers=_THREADS) as pool:
+        for k, _ in enumerate(pool.map(median_block, starts)):
+            report_progress("median reference", (k + 1) / len(starts))
+
+    # One pass: z = ln((ρw + ε)/(m + ε)), its mean, the centred values (kept in obs,
+    # float32) and their Gram matrix (float64).
     mean = np.empty(n)
-    for s in range(0, n, chunk):
+
+    def gram_block(s: int) -> npt.NDArray[np.float64]:
         block = obs[:, s : s + chunk].astype(np.float64)
-        block = np.log((block + EPSILON) / (median[s : s + chunk] + EPSILON))
-        mean[s : s + chunk] = block.mean(axis=0)
+        block += EPSILON
+        block /= median[s : s + chunk] + EPSILON
+        np.log(block, out=block)
+        mu = block.mean(axis=0)
+        mean[s : s + chunk] = mu
+        block -= mu
         obs[:, s : s + chunk] = block
-    report_progress("principal components", 0.0)
+        return block @ block.T
+
     gram = np.zeros((obs.shape[0], obs.shape[0]))
-    for s in range(0, n, chunk):
-        block = obs[:, s : s + chunk].astype(np.float64) - mean[s : s + chunk]
-        gram += block @ block.T
-        report_progress("principal components", 0.5 * min(1.0, (s + chunk) / n))
+    with ThreadPoolExecutor(max_workers=_THREADS) as pool:
+        for k, part_gram in enumerate(pool.map(gram_block, starts)):
+            gram += part_gram
+            report_progress("principal components", 0.7 * (k + 1) / len(starts))
     evals, evecs = np.linalg.eigh(gram)
     order = np.argsort(evals)[::-1]
     evals, evecs = np.clip(evals[order], 0.0, None), evecs[:, order]
@@ -701,11 +734,9 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
     # Fix each component's sign so that the build is deterministic.
     u *= np.sign(u.sum(axis=0) + 1e-300)
     basis = np.empty((n, n_components))
-    for s in range(0, n, chunk):
-        block = obs[:, s : s + chunk].astype(np.float64) - mean[s : s + chunk]
-        basis[s : s + chunk] = block.T @ u
-        report_progress("principal components", 0.5 + 0.5 * min(1.0, (s + chunk) / n))
-    del obs
+    for k, s in enumerate(starts):
+        basis[s : s + chunk] = obs[:, s : s + chunk].T.astype(np.float64) @ u
+        report_progress("principal components", 0.7 + 0.3 * (k + 1) / len(starts))
     t_pca = time.perf_counter() - start - t_tab
     training_alpha = u.reshape(len(names), 3, n_components)
 
@@ -763,19 +794,43 @@ def load_space(
     if not rebuild and key in _LOADED:
         return _LOADED[key]
     path = config.cache_dir() / f"space-{key}.npz"
-    space: Space | None = None
-    if not rebuild and path.is_file():
-        try:
-            space = Space.load(path)
-        except (OSError, ValueError, KeyError):
-            space = None  # a damaged cache file is rebuilt
+    space = None if rebuild else _load_cached_file(path)
     if space is None:
-        space = build_space(progress)
-        space.key = key
-        if cache:
-            space.save(path)
-            for old in path.parent.glob("space-*.npz"):
-                if old != path:
-                    old.unlink(missing_ok=True)  # spaces of other inputs or code
+        # One build at a time per cache folder: a second process waits, then loads.
+        with _build_lock(path.parent):
+            space = None if rebuild else _load_cached_file(path)
+            if space is None:
+                space = build_space(progress)
+                space.key = key
+                if cache:
+                    space.save(path)
+                    for old in path.parent.glob("space-*.npz"):
+                        if old != path:
+                            old.unlink(missing_ok=True)  # spaces of other inputs or code
     _LOADED[key] = space
     return space
+
+
+def _load_cached_file(path: Path) -> Space | None:
+    if not path.is_file():
+        return None
+    try:
+        return Space.load(path)
+    except (OSError, ValueError, KeyError, EOFError):
+        return None  # a damaged cache file is rebuilt
+
+
+@contextlib.contextmanager
+def _build_lock(folder: Path) -> Iterator[None]:
+    lock_path = folder / "space.lock"
+    with open(lock_path, "a+b") as fh:
+        try:
+            import fcntl
+        except ImportError:  # Windows: no advisory lock; builds may overlap
+            yield
+            return
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)

@@ -33,7 +33,7 @@ def stage_progress(enabled: bool = True) -> Iterator[Callable[[str, float], None
             for other in bars.values():
                 other.close()
             bar = bars[stage] = tqdm(total=1000, desc=stage, file=sys.stderr, leave=False)
-        bar.n = int(round(1000 * min(max(fraction, 0.0), 1.0)))
+        bar.n = round(1000 * min(max(fraction, 0.0), 1.0))
         bar.refresh()
 
     try:

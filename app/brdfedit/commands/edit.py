@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ..material import Material
+from ..material import Material, open_source
 from ..space import load_space
 from ._common import print_json, stage_progress
 
@@ -109,9 +109,11 @@ def run(args: argparse.Namespace) -> int:
     ab = parse_ab(args.ab) if args.ab else None
     if args.chroma is not None and (not math.isfinite(args.chroma) or args.chroma < 0):
         raise InputError(f"--chroma {args.chroma}: must be a finite number >= 0")
+    # Read the input first: a malformed one fails at once, before the space loads.
+    table, name = open_source(args.input)
     with stage_progress() as progress:
         space = load_space(progress)
-    material = Material.open(args.input, space=space)
+    material = Material(source=table, name=name, space=space)
     before = material.info()
     targets = _targets(args, before["attributes"])
     result = material.edit(targets, hold=args.hold) if targets else None
@@ -144,9 +146,8 @@ def run(args: argparse.Namespace) -> int:
                 f"(target {goal:.3f}, {flag})"
             )
         for name in args.hold:
-            print(
-                f"{name:<10} {before['attributes'][name]:.3f} -> {after['attributes'][name]:.3f} (held)"
-            )
+            old, new = before["attributes"][name], after["attributes"][name]
+            print(f"{name:<10} {old:.3f} -> {new:.3f} (held)")
         if report["message"]:
             print(report["message"])
         print(f"wrote {out}")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..material import Material
+from ..material import Material, open_source
 from ..space import load_space
 from ._common import print_json, stage_progress
 
@@ -43,9 +43,11 @@ def format_info(info: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit info``."""
+    # Read the file first: a malformed one fails at once, before the space loads.
+    table, name = open_source(args.file)
     with stage_progress() as progress:
         space = load_space(progress)
-    material = Material.open(args.file, space=space)
+    material = Material(source=table, name=name, space=space)
     info = material.info()
     if args.json:
         print_json(info)
