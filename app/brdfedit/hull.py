@@ -1,0 +1,728 @@
+"""The convex hull of the MERL materials and the normalised attribute values.
+
+The editable space is the convex hull of the 94 MERL materials' published
+coordinates (Serrano et al. 2016, ``projections_Lab/"<name> _5PCs.mat"``, variable
+``L``, shape ``(1, 5)``) with ``x = L / 100`` in R⁵. Edits never leave it. The hull is
+stored as half-spaces ``A·x ≤ b`` (unit outward normals, one row per facet) and as
+its vertices.
+
+A perceptual functional φ is shown to a user normalised by its minimum and maximum
+inside the hull, ``ŷ = (φ − min) / (max − min)``, so a slider's 0..1 spans what is
+reachable (DESIGN §5). :func:`normalisation_ranges` computes those extremes; its
+docstring says how.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import scipy.io
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import minimize
+from scipy.spatial import ConvexHull
+
+from . import config
+from .errors import DatasetError, InputError
+
+__all__ = [
+    "RANGES_VERSION",
+    "Functionals",
+    "Hull",
+    "HullOptimum",
+    "Normalisation",
+    "denormalise",
+    "load_hull",
+    "load_normalisation",
+    "normalisation_ranges",
+    "normalise",
+    "published_merl_coordinates",
+]
+
+#: Bump when the way the ranges are computed changes (part of the cache key).
+RANGES_VERSION = "1"
+
+_SUFFIX = " _5PCs.mat"  # the released file names have a space before "_5PCs"
+
+
+class Functionals(Protocol):
+    """What the hull needs from a set of perceptual functionals (``x = L/100``)."""
+
+    def evaluate(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Values ``(..., n_attributes)`` at ``x`` ``(..., 5)``."""
+        ...
+
+    def gradient(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Gradients ``(..., n_attributes, 5)`` with respect to ``x``."""
+        ...
+
+
+def _projection_files(directory: Path | None = None) -> list[Path]:
+    folder = (config.serrano_dir() if directory is None else Path(directory)) / "projections_Lab"
+    if not folder.is_dir():
+        raise DatasetError(f"{folder}: folder not found in the datasets folder")
+    files = sorted(p for p in folder.iterdir() if p.name.endswith(_SUFFIX))
+    if not files:
+        raise DatasetError(f"{folder}: no '<name>{_SUFFIX}' files found")
+    return files
+
+
+def published_merl_coordinates(
+    directory: str | os.PathLike[str] | None = None,
+) -> tuple[list[str], NDArray[np.float64]]:
+    """The published 5-component lightness coordinates of the MERL materials.
+
+    Parameters
+    ----------
+    directory
+        The ``serrano2016`` folder; default :func:`brdfedit.config.serrano_dir`.
+
+    Returns
+    -------
+    names
+        The material names (file name without ``" _5PCs.mat"``), sorted.
+    L
+        ``(n, 5)`` float64, the CIELab L of each of the 5 components as published
+        (roughly −150..50); the editing coordinates are ``x = L / 100``.
+
+    Raises
+    ------
+    DatasetError
+        If the folder or the files are missing or a file has no ``(1, 5)`` ``L``.
+    """
+    files = _projection_files(None if directory is None else Path(directory))
+    names: list[str] = []
+    rows: list[NDArray[np.float64]] = []
+    for path in files:
+        try:
+            content = scipy.io.loadmat(path)
+        except (OSError, ValueError) as exc:
+            raise DatasetError(f"{path}: cannot read ({exc})") from exc
+        value = np.asarray(content.get("L"), dtype=np.float64)
+        if value.shape != (1, 5):
+            raise DatasetError(f"{path}: expected variable L of shape (1, 5), found {value.shape}")
+        names.append(path.name[: -len(_SUFFIX)])
+        rows.append(value[0])
+    return names, np.stack(rows)
+
+
+@dataclass(frozen=True, eq=False)
+class Hull:
+    """A convex polytope in R⁵ given as the convex hull of points.
+
+    Parameters
+    ----------
+    points
+        ``(n, 5)`` points (``x = L/100``) whose convex hull is the polytope.
+    names
+        Optional names of the points.
+
+    Attributes
+    ----------
+    A : ndarray, shape (m, 5)
+        Unit outward facet normals.
+    b : ndarray, shape (m,)
+        Offsets: the hull is ``{x : A·x ≤ b}``.
+    vertices : ndarray, shape (k, 5)
+        The hull's vertices (a subset of ``points``).
+    vertex_indices : ndarray, shape (k,)
+        Their rows in ``points``.
+    simplices : ndarray, shape (m, 5)
+        For each facet the indices (into ``points``) of its 5 corner points.
+    centre : ndarray, shape (5,)
+        The mean of the vertices, a strictly interior point.
+    outer : ndarray of int
+        A few facets (the most extreme in 32 fixed directions) whose half-spaces
+        already bound a polytope around the hull; :meth:`minimize` always includes
+        them so that no working set lets an objective run off to infinity.
+    """
+
+    points: NDArray[np.float64]
+    names: tuple[str, ...] = ()
+    A: NDArray[np.float64] = field(init=False)
+    b: NDArray[np.float64] = field(init=False)
+    vertices: NDArray[np.float64] = field(init=False)
+    vertex_indices: NDArray[np.intp] = field(init=False)
+    simplices: NDArray[np.intp] = field(init=False)
+    centre: NDArray[np.float64] = field(init=False)
+    outer: NDArray[np.intp] = field(init=False)
+
+    def __post_init__(self) -> None:
+        points = np.ascontiguousarray(self.points, dtype=np.float64)
+        if points.ndim != 2 or points.shape[1] != 5 or points.shape[0] < 6:
+            raise InputError(f"hull points must have shape (n >= 6, 5), got {points.shape}")
+        qhull = ConvexHull(points)
+        # Qhull's equations are n·x + d ≤ 0 with unit normals n.
+        A = np.ascontiguousarray(qhull.equations[:, :5])
+        b = np.ascontiguousarray(-qhull.equations[:, 5])
+        vertex_indices = np.sort(qhull.vertices)
+        for name, value in (
+            ("points", points),
+            ("A", A),
+            ("b", b),
+            ("vertex_indices", vertex_indices),
+            ("vertices", points[vertex_indices]),
+            ("simplices", np.asarray(qhull.simplices, dtype=np.intp)),
+            ("centre", points[vertex_indices].mean(axis=0)),
+        ):
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "names", tuple(self.names))
+        directions = np.concatenate(
+            [np.eye(5), -np.eye(5), np.random.default_rng(5).normal(size=(22, 5))]
+        )
+        outer = np.unique(np.argmax(directions @ A.T, axis=1))
+        outer.setflags(write=False)
+        object.__setattr__(self, "outer", outer)
+
+    @property
+    def n_facets(self) -> int:
+        """Number of facets (rows of ``A``)."""
+        return int(self.A.shape[0])
+
+    def violation(self, x: ArrayLike) -> NDArray[np.float64]:
+        """Largest ``A·x − b`` over the facets, ``(...)`` for ``x`` ``(..., 5)``.
+
+        Negative inside (minus the distance to the nearest facet plane), positive outside.
+        """
+        x = _as_points(x)
+        return np.max(x @ self.A.T - self.b, axis=-1)
+
+    def contains(self, x: ArrayLike, tol: float = 1e-9) -> NDArray[np.bool_]:
+        """Whether ``A·x ≤ b + tol`` for ``x`` ``(..., 5)``; returns ``(...)`` bool."""
+        return self.violation(x) <= tol
+
+    def pull_inside(self, x: ArrayLike, margin: float = 1e-12) -> NDArray[np.float64]:
+        """Move points outside the hull radially towards :attr:`centre` onto it.
+
+        Points with ``A·x ≤ b − margin`` are returned unchanged; others go to the
+        point ``c + t·(x − c)`` with the largest ``t`` that keeps ``A·x ≤ b − margin``.
+        This is cheap and exact; it is the nearest point only for tiny violations (use
+        :meth:`project` for the nearest point).
+
+        Parameters
+        ----------
+        x
+            ``(..., 5)`` points.
+        margin
+            Slack, in units of x, kept from every facet plane.
+        """
+        x = _as_points(x)
+        d = x - self.centre
+        room = (self.b - margin) - self.A @ self.centre  # (m,), > 0
+        # Facet i allows t ≤ room_i / (A_i·d) where A_i·d > 0, so the largest
+        # admissible t is 1 / max(1, max_i A_i·d / room_i).
+        reach = np.max(d @ (self.A / room[:, None]).T, axis=-1)
+        t = 1.0 / np.maximum(reach, 1.0)
+        return np.where((reach > 1.0)[..., None], self.centre + t[..., None] * d, x)
+
+    def project(self, x: ArrayLike) -> NDArray[np.float64]:
+        """The nearest point of the hull (Euclidean in x) to each of ``x`` ``(..., 5)``.
+
+        Points inside are returned unchanged. Points outside solve the quadratic
+        programme ``min ‖y − x‖²`` s.t. ``A·y ≤ b`` (:meth:`minimize`) from the radial
+        projection; the result is guaranteed inside (``A·y ≤ b``).
+        """
+        x = _as_points(x)
+        flat = x.reshape(-1, 5)
+        out = flat.copy()
+        outside = self.violation(flat) > 0.0
+        for i in np.flatnonzero(outside):
+            target = flat[i].copy()
+            start = self.pull_inside(target)
+
+            def distance(
+                y: NDArray[np.float64], t: NDArray[np.float64] = target
+            ) -> tuple[float, NDArray[np.float64]]:
+                d = y - t
+                return float(d @ d), 2.0 * d
+
+            candidate = self.minimize(distance, start, ftol=1e-14, maxiter=200).x
+            # Never return something worse than the feasible start.
+            if np.sum((candidate - target) ** 2) > np.sum((start - target) ** 2):
+                candidate = start
+            out[i] = candidate
+        return out.reshape(x.shape)
+
+    def minimize(
+        self,
+        fun: Callable[[NDArray[np.float64]], tuple[float, NDArray[np.float64]]],
+        x_start: ArrayLike,
+        constraints: Sequence[dict[str, Any]] = (),
+        *,
+        ftol: float = 1e-10,
+        maxiter: int = 100,
+        near: float = 0.01,
+        add: int = 32,
+        max_rounds: int = 8,
+        exhaustive: bool = True,
+    ) -> HullOptimum:
+        """Minimise a smooth function over the hull (SLSQP with a working set of facets).
+
+        SLSQP's cost grows quickly with the number of inequality constraints, and only
+        facets near the path can become active, so it first gets only the facets within
+        ``near`` of the start; if the optimum violates others, the ``add`` most violated
+        ones and those within ``near`` of the optimum pulled radially into the hull join
+        the working set and SLSQP restarts from that pulled point. After ``max_rounds``
+        rounds all facets are used. The returned point always satisfies ``A·x ≤ b``.
+
+        Parameters
+        ----------
+        fun
+            ``x (5,) -> (value, gradient (5,))``.
+        x_start
+            ``(5,)`` starting point (inside the hull for best results).
+        constraints
+            Further SLSQP constraints (dicts with ``type``, ``fun``, ``jac``).
+        ftol, maxiter
+            SLSQP's tolerance and iteration limit per round.
+        near
+            Distance (units of x) from a facet plane that puts the facet in the working set.
+        add
+            Most violated facets added per round.
+        max_rounds
+            Rounds before falling back to all facets.
+        exhaustive
+            With ``False``, stop after ``max_rounds`` rounds instead (a quick attempt;
+            the point is still pulled inside).
+        """
+        x0 = np.asarray(x_start, dtype=np.float64).reshape(5).copy()
+        working = (self.b - self.A @ x0) < near
+        working[self.outer] = True
+        start = x0
+        nit = 0
+        nfev = 0
+        rounds = 0
+        result: Any = None
+        settled = False
+        max_rounds = max(1, max_rounds)
+        while True:
+            rounds += 1
+            if rounds > max_rounds:
+                if not exhaustive:
+                    rounds -= 1
+                    break
+                working[:] = True
+            A = self.A[working]
+            b = self.b[working]
+            cons = list(constraints)
+            if len(b):
+                minus_a = -A
+                cons.append(
+                    {
+                        "type": "ineq",
+                        "fun": lambda y, A=A, b=b: b - A @ y,
+                        "jac": lambda y, m=minus_a: m,
+                    }
+                )
+            result = minimize(
+                fun,
+                start,
+                jac=True,
+                method="SLSQP",
+                constraints=cons,
+                options={"ftol": ftol, "maxiter": maxiter},
+            )
+            nit += int(result.nit)
+            nfev += int(result.nfev)
+            if not np.all(np.isfinite(result.x)):  # diverged: use every facet
+                if working.all():
+                    result.x = start.copy()
+                    break
+                working[:] = True
+                continue
+            gap = self.A @ result.x - self.b
+            settled = bool(np.all(gap <= 1e-9))
+            if settled or working.all():
+                break
+            outside = ~working & (gap > 1e-9)
+            if not outside.any():  # only working facets violated: SLSQP's own tolerance
+                settled = True
+                break
+            # Add the most violated facets and those near where the optimum was pulled
+            # back to; a long path (e.g. to an extreme) would otherwise add hundreds.
+            start = self.pull_inside(result.x)
+            order = np.argsort(gap[outside])[::-1][:add]
+            working[np.flatnonzero(outside)[order]] = True
+            working |= (self.b - self.A @ start) < near
+        x = self.pull_inside(result.x)
+        value, _ = fun(x)
+        return HullOptimum(
+            x=x,
+            fun=float(value),
+            success=bool(result.success) and settled,
+            message=str(result.message) if settled else "stopped with facets still violated",
+            nit=nit,
+            nfev=nfev,
+            rounds=rounds,
+            n_facets_used=int(working.sum()),
+        )
+
+    def clamp(self, x: ArrayLike, tol: float = 0.0) -> tuple[NDArray[np.float64], bool]:
+        """Return the nearest hull point to one point ``x`` ``(5,)`` and whether it moved.
+
+        ``x`` is returned unchanged when ``A·x ≤ b + tol``.
+        """
+        point = np.asarray(x, dtype=np.float64).reshape(5)
+        if bool(self.contains(point, tol)):
+            return point.copy(), False
+        return self.project(point), True
+
+    def random_points(
+        self, n: int, rng: np.random.Generator | int | None = None
+    ) -> NDArray[np.float64]:
+        """``n`` random convex combinations of the vertices (flat Dirichlet weights)."""
+        generator = np.random.default_rng(rng)
+        weights = generator.dirichlet(np.ones(len(self.vertices)), size=n)
+        return weights @ self.vertices
+
+    def facet_centroids(self) -> NDArray[np.float64]:
+        """The centroid of each facet's 5 corner points, ``(m, 5)`` (on the boundary)."""
+        return self.points[self.simplices].mean(axis=1)
+
+
+@dataclass(frozen=True)
+class HullOptimum:
+    """Outcome of :meth:`Hull.minimize`.
+
+    Attributes
+    ----------
+    x : ndarray, shape (5,)
+        The optimum, inside the hull (``A·x ≤ b``).
+    fun : float
+        The objective at ``x``.
+    success, message
+        SLSQP's verdict on the last round (``False`` also when a quick attempt,
+        ``exhaustive=False``, stopped with facets outside its working set violated).
+    nit, nfev
+        SLSQP iterations and function evaluations over all rounds.
+    rounds
+        Working-set rounds.
+    n_facets_used
+        Facets in the final working set.
+    """
+
+    x: NDArray[np.float64]
+    fun: float
+    success: bool
+    message: str
+    nit: int
+    nfev: int
+    rounds: int
+    n_facets_used: int
+
+
+def _as_points(x: ArrayLike) -> NDArray[np.float64]:
+    array = np.asarray(x, dtype=np.float64)
+    if array.shape[-1:] != (5,):
+        raise InputError(f"points must have a last axis of length 5, got shape {array.shape}")
+    return array
+
+
+@lru_cache(maxsize=1)
+def _load_hull_cached(directory: str) -> Hull:
+    names, L = published_merl_coordinates(directory)
+    return Hull(L / 100.0, tuple(names))
+
+
+def load_hull() -> Hull:
+    """The hull of the published MERL coordinates (cached per datasets folder)."""
+    return _load_hull_cached(str(config.serrano_dir()))
+
+
+# --------------------------------------------------------------------------------------
+# Normalisation
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Normalisation:
+    """Per-attribute minimum and maximum of the functionals inside the hull.
+
+    Attributes
+    ----------
+    attributes : tuple of str
+        Attribute keys, in the functionals' order.
+    lo, hi : ndarray, shape (n,)
+        Minimum and maximum of each raw functional over the hull.
+    argmin, argmax : ndarray, shape (n, 5)
+        Hull points (``x = L/100``) where they are attained.
+    """
+
+    attributes: tuple[str, ...]
+    lo: NDArray[np.float64]
+    hi: NDArray[np.float64]
+    argmin: NDArray[np.float64]
+    argmax: NDArray[np.float64]
+
+    @property
+    def scale(self) -> NDArray[np.float64]:
+        """``1 / (hi − lo)``, ``(n,)``: d(normalised)/d(raw)."""
+        return 1.0 / (self.hi - self.lo)
+
+    def normalise(self, raw: ArrayLike) -> NDArray[np.float64]:
+        """Raw functional values ``(..., n)`` → normalised ``(..., n)`` (0..1 in the hull)."""
+        return (np.asarray(raw, dtype=np.float64) - self.lo) * self.scale
+
+    def denormalise(self, value: ArrayLike) -> NDArray[np.float64]:
+        """Normalised values ``(..., n)`` → raw functional values ``(..., n)``."""
+        return np.asarray(value, dtype=np.float64) * (self.hi - self.lo) + self.lo
+
+    def normalise_gradient(self, raw_gradient: ArrayLike) -> NDArray[np.float64]:
+        """Raw gradients ``(..., n, 5)`` → gradients of the normalised values."""
+        return np.asarray(raw_gradient, dtype=np.float64) * self.scale[:, None]
+
+    def index(self, attribute: str | int | np.integer[Any]) -> int:
+        """Position of an attribute given by key or index.
+
+        Raises
+        ------
+        InputError
+            For an unknown key or an index out of range.
+        """
+        if isinstance(attribute, (int, np.integer)) and not isinstance(attribute, bool):
+            if 0 <= int(attribute) < len(self.attributes):
+                return int(attribute)
+            raise InputError(
+                f"attribute index {attribute} out of range 0..{len(self.attributes) - 1}"
+            )
+        if isinstance(attribute, str) and attribute in self.attributes:
+            return self.attributes.index(attribute)
+        raise InputError(
+            f"unknown attribute {attribute!r}; choose from {', '.join(self.attributes)}"
+        )
+
+
+def _released_attributes() -> tuple[str, ...]:
+    from . import functionals as _functionals
+
+    return tuple(_functionals.ATTRIBUTES)
+
+
+def _released_functionals() -> Functionals:
+    from . import functionals as _functionals
+
+    loaded: Functionals = _functionals.load_released()
+    return loaded
+
+
+def _cache_key(hull: Hull, functionals: Functionals, attributes: Sequence[str]) -> str:
+    digest = hashlib.sha256()
+    digest.update(RANGES_VERSION.encode())
+    digest.update(Path(__file__).read_bytes())  # this code
+    # The inputs: the hull's points and the released files they and the networks came from.
+    digest.update(np.ascontiguousarray(hull.points).tobytes())
+    try:
+        folder = config.serrano_dir()
+        files = _projection_files(folder)
+        rbf = folder / "trained_RBF"
+        if rbf.is_dir():
+            files += sorted(p for p in rbf.iterdir() if p.suffix == ".mat")
+        for path in files:
+            digest.update(path.name.encode())
+            digest.update(path.read_bytes())
+    except DatasetError:
+        pass
+    # The functionals themselves, whatever their origin: their values at fixed probes.
+    probes = np.concatenate([hull.points, hull.random_points(64, 12345)])
+    digest.update(np.ascontiguousarray(functionals.evaluate(probes), dtype=np.float64).tobytes())
+    digest.update("\n".join(attributes).encode())
+    return digest.hexdigest()[:24]
+
+
+def _local_extreme(
+    hull: Hull,
+    functionals: Functionals,
+    attribute: int,
+    sign: float,
+    start: NDArray[np.float64],
+) -> tuple[float, NDArray[np.float64]]:
+    """Minimise ``sign·φ_attribute`` over the hull from ``start`` (SLSQP)."""
+    fast = getattr(functionals, "value_and_gradient_one", None)
+
+    def objective(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        if fast is not None:  # brdfedit.functionals.RBFNetworks: one network, low overhead
+            value, grad = fast(x, attribute)
+        else:
+            value, grad = functionals.evaluate(x)[attribute], functionals.gradient(x)[attribute]
+        return sign * float(value), sign * np.asarray(grad, dtype=np.float64)
+
+    # The optimum is inside the hull (A·x ≤ b): the extreme is attained there.
+    x = hull.minimize(objective, start, ftol=1e-10, maxiter=300, near=0.005).x
+    return float(functionals.evaluate(x)[attribute]), x
+
+
+def _compute_ranges(
+    hull: Hull,
+    functionals: Functionals,
+    attributes: tuple[str, ...],
+    n_random: int,
+    n_best_starts: int,
+    seed: int,
+) -> tuple[Normalisation, dict[str, Any]]:
+    candidates = np.concatenate(
+        [hull.points, hull.facet_centroids(), hull.random_points(n_random, seed)]
+    )
+    values = functionals.evaluate(candidates)  # (c, n)
+    n_attr = len(attributes)
+    lo = np.empty(n_attr)
+    hi = np.empty(n_attr)
+    argmin = np.empty((n_attr, 5))
+    argmax = np.empty((n_attr, 5))
+    stats: dict[str, Any] = {"starts_per_extreme": [], "starts_at_best": []}
+    for j in range(n_attr):
+        for sign, best_out, arg_out in ((1.0, lo, argmin), (-1.0, hi, argmax)):
+            score = sign * values[:, j]
+            # All vertices, plus the most promising other candidates (facet centroids,
+            # random interior points, the non-vertex MERL points).
+            others = np.setdiff1d(np.arange(len(candidates)), hull.vertex_indices)
+            others = others[np.argsort(score[others])[:n_best_starts]]
+            # A vertex start is nudged 5 % towards the centre: SLSQP is slow at a vertex
+            # where up to ~200 facets meet, and the vertex's own value is a candidate.
+            starts = np.concatenate(
+                [
+                    candidates[hull.vertex_indices] + 0.05 * (hull.centre - hull.vertices),
+                    candidates[others],
+                ]
+            )
+            # The candidates themselves are hull points: they bound the extreme too, so
+            # every MERL material lands in [0, 1] by construction.
+            best_i = int(np.argmin(score))
+            best = float(score[best_i])
+            best_x = candidates[best_i].copy()
+            found = []
+            for start in starts:
+                value, x = _local_extreme(hull, functionals, j, sign, start)
+                found.append(sign * value)
+                if sign * value < best:
+                    best, best_x = sign * value, x
+            found_arr = np.asarray(found)
+            stats["starts_per_extreme"].append(len(starts))
+            stats["starts_at_best"].append(int(np.sum(found_arr <= best + 1e-9 * (1 + abs(best)))))
+            best_out[j] = sign * best
+            arg_out[j] = best_x
+    return Normalisation(attributes, lo, hi, argmin, argmax), stats
+
+
+def normalisation_ranges(
+    hull: Hull | None = None,
+    functionals: Functionals | None = None,
+    attributes: Sequence[str] | None = None,
+    *,
+    use_cache: bool = True,
+    n_random: int = 4096,
+    n_best_starts: int = 48,
+    seed: int = 0,
+) -> Normalisation:
+    """Minimum and maximum of each functional inside the hull.
+
+    How they are computed: the extremes of a smooth function over a polytope lie on
+    its boundary unless they are interior critical points, and random convex
+    combinations of the vertices concentrate in the interior, so sampling alone
+    underestimates the range. We therefore
+
+    1. evaluate the functional at a set of hull points: the 94 MERL materials (the 68
+       vertices among them), the centroid of each of the 1,044 facets, and
+       ``n_random`` random convex combinations of the vertices (flat Dirichlet weights,
+       fixed seed);
+    2. run a local constrained optimisation — SLSQP with the facet half-spaces
+       ``A·x ≤ b`` as linear constraints and the functional's analytic gradient —
+       once to minimise and once to maximise, from every vertex (moved 5 % of the way
+       towards the mean of the vertices: SLSQP is slow to leave a vertex where up to
+       ~200 facets meet) and from the ``n_best_starts`` best other points of step 1
+       (lowest values for the minimum, highest for the maximum);
+    3. pull each local optimum radially onto the hull if SLSQP left it marginally
+       outside, so every extreme is attained at a point with ``A·x ≤ b``
+       (:meth:`Hull.minimize` does this and passes SLSQP only the facets near the
+       path, a working set, which gives the same optimum faster);
+    4. take the minimum (maximum) over all optima and all points of step 1.
+
+    Because the MERL materials themselves are among the points of step 4, every MERL
+    material normalises into [0, 1]. The result is cached in
+    :func:`brdfedit.config.cache_dir` under a key hashing the released ``.mat`` files
+    (projections and trained networks), the hull points, the functionals' values at
+    fixed probe points, the attribute keys and this module's source.
+
+    Parameters
+    ----------
+    hull
+        Default :func:`load_hull`.
+    functionals
+        Default the released networks (:func:`brdfedit.functionals.load_released`).
+    attributes
+        Their keys; default :data:`brdfedit.functionals.ATTRIBUTES`.
+    use_cache
+        Read and write the cache.
+    n_random, n_best_starts, seed
+        Sampling settings of steps 1–2.
+    """
+    hull = load_hull() if hull is None else hull
+    functionals = _released_functionals() if functionals is None else functionals
+    keys = _released_attributes() if attributes is None else tuple(attributes)
+    settings = f"{n_random}-{n_best_starts}-{seed}"
+    key = _cache_key(hull, functionals, keys) + "-" + settings
+    path = config.cache_dir() / f"hull-ranges-{key}.json"
+    if use_cache and path.is_file():
+        try:
+            data = json.loads(path.read_text())
+            return Normalisation(
+                tuple(data["attributes"]),
+                np.asarray(data["lo"], dtype=np.float64),
+                np.asarray(data["hi"], dtype=np.float64),
+                np.asarray(data["argmin"], dtype=np.float64),
+                np.asarray(data["argmax"], dtype=np.float64),
+            )
+        except (OSError, ValueError, KeyError):
+            pass  # a damaged cache entry is recomputed
+    result, stats = _compute_ranges(hull, functionals, keys, n_random, n_best_starts, seed)
+    if use_cache:
+        payload = {
+            "attributes": list(result.attributes),
+            "lo": result.lo.tolist(),
+            "hi": result.hi.tolist(),
+            "argmin": result.argmin.tolist(),
+            "argmax": result.argmax.tolist(),
+            "stats": stats,
+        }
+        _atomic_write_text(path, json.dumps(payload, indent=1))
+    return result
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+    try:
+        with os.fdopen(handle, "w") as stream:
+            stream.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+@lru_cache(maxsize=1)
+def _load_normalisation_cached(directory: str) -> Normalisation:
+    return normalisation_ranges()
+
+
+def load_normalisation() -> Normalisation:
+    """The ranges of the released functionals over :func:`load_hull` (memoised)."""
+    return _load_normalisation_cached(str(config.serrano_dir()))
+
+
+def normalise(raw: ArrayLike) -> NDArray[np.float64]:
+    """Raw released-functional values ``(..., 14)`` → normalised ``(..., 14)``."""
+    return load_normalisation().normalise(raw)
+
+
+def denormalise(value: ArrayLike) -> NDArray[np.float64]:
+    """Normalised values ``(..., 14)`` → raw released-functional values ``(..., 14)``."""
+    return load_normalisation().denormalise(value)

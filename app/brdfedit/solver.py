@@ -1,0 +1,540 @@
+"""Set perceptual attributes to targets by moving inside the hull.
+
+An edit starts from a material's ``x`` (``L / 100`` of its 5 components), sets some
+normalised attributes ŷ_k to targets y_k, optionally holds others at their current
+values, and returns a new ``x`` inside the convex hull of the MERL materials
+(:mod:`brdfedit.hull`), preferring the solution nearest the start (DESIGN §5).
+
+Method (:meth:`Solver.solve`):
+
+1. A start outside the hull (some loaded materials are) is first moved to the
+   nearest hull point; the message says so. Held values are those at this start.
+2. *Nearest point attaining the targets*: minimise ``‖x − x_s‖²`` subject to
+   ``ŷ_k(x) = y_k`` for the targets, ``ŷ_h(x) = ŷ_h(x_s)`` for the held attributes
+   and ``A·x ≤ b`` — SLSQP with analytic Jacobians, given only the facets near the
+   path (:meth:`brdfedit.hull.Hull.minimize`). This alone settles most edits.
+3. If that fails (targets out of reach, or SLSQP stalls), *best attainable*: minimise
+   ``Σ_k (ŷ_k(x) − y_k)² + μ‖x − x_s‖²`` (μ = 1e-6) subject to the holds and the
+   hull, from the start, from points towards where each target's extreme is
+   attained and from the three of a fixed set of ~7,500 hull points (MERL points,
+   facet centroids, random points on the facets and inside) that best fit the targets
+   and holds; for a single target without holds, the segment from the start to that
+   extreme (inside the hull, which is convex) holds a point attaining the target,
+   found by root finding. If the best residual attains the targets, step 2 is rerun
+   from that point to get back near the start.
+4. The result is checked against every facet (``A·x ≤ b``; pulled radially inside
+   otherwise) and each target is reported reached when within ``tol`` (0.01).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import lru_cache
+from numbers import Real
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import brentq
+
+from .errors import InputError
+from .hull import Functionals, Hull, Normalisation, load_hull, load_normalisation
+from .hull import normalisation_ranges as _normalisation_ranges
+
+__all__ = ["SolveResult", "Solver", "default_solver", "solve"]
+
+#: Internal accuracy the optimiser aims for (well inside the reported ``tol``).
+_ACCURACY = 1e-4
+#: Weight of the proximity term in the best-attainable stage.
+_MU = 1e-6
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """Outcome of an edit.
+
+    Attributes
+    ----------
+    x : ndarray, shape (5,)
+        The new point (``L / 100``), inside the hull (``A·x ≤ b + 1e-9``).
+    reached : dict of str to bool
+        For each target, whether it is met within ``tol``.
+    achieved : dict of str to float
+        For each target, the normalised value at ``x`` (the nearest reachable one when
+        not reached).
+    inside_hull : bool
+        Whether ``x`` satisfies ``A·x ≤ b + 1e-9`` (always true unless a bug).
+    iterations : int
+        SLSQP iterations, all stages together.
+    solve_ms : float
+        Wall-clock time of the solve, milliseconds.
+    message : str
+        One line for a user, e.g. ``"metallic: target 0.95 unreachable inside the
+        hull; nearest reachable 0.81"``.
+    held : dict of str to float
+        For each held attribute, its normalised value at ``x``.
+    held_drift : dict of str to float
+        For each held attribute, ``|ŷ(x) − ŷ(start)|`` (≤ ``tol`` when respected).
+    start : ndarray, shape (5,)
+        The start actually used (``x0`` or its nearest hull point).
+    start_clamped : bool
+        Whether ``x0`` was outside the hull and moved.
+    values : ndarray, shape (n_attributes,)
+        All normalised attributes at ``x``.
+    """
+
+    x: NDArray[np.float64]
+    reached: dict[str, bool]
+    achieved: dict[str, float]
+    inside_hull: bool
+    iterations: int
+    solve_ms: float
+    message: str
+    held: dict[str, float] = field(default_factory=dict)
+    held_drift: dict[str, float] = field(default_factory=dict)
+    start: NDArray[np.float64] = field(default_factory=lambda: np.zeros(5))
+    start_clamped: bool = False
+    values: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+
+
+class _Model:
+    """Normalised values and Jacobian of a few attributes, memoised on the last x.
+
+    Uses the functionals' single-network fast path (``value_and_gradient_one``) or a
+    sub-stack (``functionals[indices]``) when they offer them (the released
+    :class:`brdfedit.functionals.RBFNetworks` do), else full ``evaluate``/``gradient``.
+    """
+
+    def __init__(
+        self,
+        functionals: Functionals,
+        indices: Sequence[int],
+        lo: NDArray[np.float64],
+        scale: NDArray[np.float64],
+        substack: Callable[[tuple[int, ...]], Any] | None,
+    ) -> None:
+        self.indices = tuple(indices)
+        self._lo = lo[list(self.indices)]
+        self._scale = scale[list(self.indices)]
+        self._key: bytes | None = None
+        self._values = np.zeros(len(self.indices))
+        self._jac = np.zeros((len(self.indices), 5))
+        one = getattr(functionals, "value_and_gradient_one", None)
+        if len(self.indices) == 1 and one is not None:
+            index = self.indices[0]
+
+            def compute(x: NDArray[np.float64]) -> tuple[Any, Any]:
+                value, grad = one(x, index)
+                return np.array([value]), np.asarray(grad)[None, :]
+
+        elif substack is not None:
+            sub = substack(self.indices)
+
+            def compute(x: NDArray[np.float64]) -> tuple[Any, Any]:
+                values, grads = sub.value_and_gradient(x)
+                return values, grads
+
+        else:
+            columns = list(self.indices)
+
+            def compute(x: NDArray[np.float64]) -> tuple[Any, Any]:
+                return functionals.evaluate(x)[columns], functionals.gradient(x)[columns]
+
+        self._compute = compute
+
+    def _update(self, x: NDArray[np.float64]) -> None:
+        key = x.tobytes()
+        if key != self._key:
+            values, grads = self._compute(x)
+            self._values = (np.asarray(values, dtype=np.float64) - self._lo) * self._scale
+            self._jac = np.asarray(grads, dtype=np.float64) * self._scale[:, None]
+            self._key = key
+
+    def values(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        self._update(x)
+        return self._values
+
+    def jac(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        self._update(x)
+        return self._jac
+
+
+class Solver:
+    """Edits inside a hull with a set of functionals and their normalisation.
+
+    Parameters
+    ----------
+    hull
+        Default :func:`brdfedit.hull.load_hull`.
+    functionals
+        Default the released networks.
+    normalisation
+        Default the ranges of ``functionals`` over ``hull``
+        (:func:`brdfedit.hull.normalisation_ranges`).
+    tol
+        A target is reached, and a hold respected, within this distance (normalised).
+    """
+
+    def __init__(
+        self,
+        hull: Hull | None = None,
+        functionals: Functionals | None = None,
+        normalisation: Normalisation | None = None,
+        tol: float = 0.01,
+    ) -> None:
+        if functionals is None:
+            from . import functionals as _functionals
+
+            functionals = _functionals.load_released()
+        self.hull = load_hull() if hull is None else hull
+        self.functionals: Functionals = functionals
+        if normalisation is None:
+            normalisation = _normalisation_ranges(self.hull, self.functionals)
+        self.normalisation = normalisation
+        self.attributes = normalisation.attributes
+        self.tol = float(tol)
+        self._lo = np.asarray(normalisation.lo, dtype=np.float64)
+        self._scale = np.asarray(normalisation.scale, dtype=np.float64)
+        self._models: dict[tuple[int, ...], _Model] = {}
+        getitem = getattr(functionals, "__getitem__", None)
+        has_stack = getitem is not None and hasattr(functionals, "value_and_gradient")
+        self._substack: Callable[[tuple[int, ...]], Any] | None = None
+        if has_stack and getitem is not None:
+            self._substack = lambda idx: getitem(list(idx))
+        self._samples: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+
+    def _sample_table(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Hull points and their normalised values, to seed the best-attainable stage.
+
+        The MERL points, the facet centroids, four random points on each facet (the
+        extremes lie on the boundary) and 2,000 random interior points; fixed seed.
+        """
+        if self._samples is None:
+            hull = self.hull
+            rng = np.random.default_rng(20160701)
+            weights = rng.dirichlet(np.ones(5), size=(4, hull.n_facets))
+            on_facets = np.einsum("rfk,fkd->rfd", weights, hull.points[hull.simplices])
+            points = np.concatenate(
+                [
+                    hull.points,
+                    hull.facet_centroids(),
+                    on_facets.reshape(-1, 5),
+                    hull.random_points(2000, rng),
+                ]
+            )
+            points = hull.pull_inside(points)
+            self._samples = (points, self.values(points))
+        return self._samples
+
+    # -- helpers -----------------------------------------------------------------------------
+
+    def _model(self, indices: tuple[int, ...]) -> _Model:
+        model = self._models.get(indices)
+        if model is None:
+            model = _Model(self.functionals, indices, self._lo, self._scale, self._substack)
+            if len(self._models) > 64:
+                self._models.clear()
+            self._models[indices] = model
+        return model
+
+    def values(self, x: ArrayLike) -> NDArray[np.float64]:
+        """All normalised attributes at ``x`` ``(..., 5)`` → ``(..., n_attributes)``."""
+        raw = self.functionals.evaluate(np.asarray(x, dtype=np.float64))
+        return self.normalisation.normalise(raw)
+
+    def _parse(
+        self, targets: Mapping[str | int, float], hold: Sequence[str | int]
+    ) -> tuple[list[int], NDArray[np.float64], list[int]]:
+        if not isinstance(targets, Mapping):
+            raise InputError("targets must be a mapping of attribute to value")
+        target_idx: list[int] = []
+        target_val: list[float] = []
+        for key, value in targets.items():
+            index = self._index(key)
+            name = self.attributes[index]
+            if index in target_idx:
+                raise InputError(f"attribute {name!r} is set twice")
+            if isinstance(value, bool) or not isinstance(value, Real):
+                raise InputError(f"target for {name!r} must be a number, got {value!r}")
+            number = float(value)
+            if not (math.isfinite(number) and 0.0 <= number <= 1.0):
+                raise InputError(f"target for {name!r} must be in [0, 1], got {value!r}")
+            target_idx.append(index)
+            target_val.append(number)
+        if isinstance(hold, (str, int)):
+            hold = (hold,)
+        hold_idx: list[int] = []
+        for key in hold:
+            index = self._index(key)
+            if index in target_idx:
+                raise InputError(
+                    f"attribute {self.attributes[index]!r} cannot be both set and held"
+                )
+            if index not in hold_idx:
+                hold_idx.append(index)
+        return target_idx, np.asarray(target_val, dtype=np.float64), hold_idx
+
+    def _index(self, key: object) -> int:
+        if isinstance(key, bool) or not isinstance(key, (str, int, np.integer)):
+            raise InputError(f"attribute must be a name or an index, got {key!r}")
+        return self.normalisation.index(key)
+
+    # -- the solve ---------------------------------------------------------------------------
+
+    def solve(
+        self,
+        x0: ArrayLike,
+        targets: Mapping[str | int, float],
+        hold: Sequence[str | int] = (),
+    ) -> SolveResult:
+        """Move from ``x0`` so that the targeted attributes reach their targets.
+
+        Parameters
+        ----------
+        x0
+            ``(5,)`` start (``L / 100``); moved to the nearest hull point if outside.
+        targets
+            Attribute (key or index) → normalised target in [0, 1].
+        hold
+            Attributes (keys or indices) to keep at their value at the start
+            (within ``tol``).
+
+        Returns
+        -------
+        SolveResult
+
+        Raises
+        ------
+        InputError
+            For a target outside [0, 1] or not a number, an unknown attribute, an
+            attribute both set and held, or an ``x0`` that is not 5 finite numbers.
+        """
+        t_begin = time.perf_counter()
+        start = np.array(x0, dtype=np.float64)
+        if start.shape != (5,) or not np.all(np.isfinite(start)):
+            raise InputError(f"x0 must be 5 finite numbers, got shape {start.shape}")
+        t_idx, y, h_idx = self._parse(targets, hold)
+        hull = self.hull
+        notes: list[str] = []
+        clamped = False
+        excess = float(hull.violation(start))
+        if excess > 1e-9:
+            start = hull.project(start)
+            clamped = True
+            notes.append(
+                f"start was outside the hull (by {excess:.3g}); moved to the nearest hull point"
+            )
+        held_target = self._model(tuple(h_idx)).values(start).copy() if h_idx else np.zeros(0)
+        x = start
+        iterations = 0
+        if t_idx:
+            x, iterations = self._solve(start, t_idx, y, h_idx, held_target)
+        if not bool(hull.contains(x, 0.0)):
+            x = hull.pull_inside(x)
+        values = self.values(x)
+        names = self.attributes
+        reached = {
+            names[i]: bool(abs(values[i] - yi) <= self.tol) for i, yi in zip(t_idx, y, strict=True)
+        }
+        achieved = {names[i]: float(values[i]) for i in t_idx}
+        held = {names[i]: float(values[i]) for i in h_idx}
+        drift = {
+            names[i]: float(abs(values[i] - v)) for i, v in zip(h_idx, held_target, strict=True)
+        }
+        held_phrase = f" while holding {', '.join(names[i] for i in h_idx)}" if h_idx else ""
+        for i, yi in zip(t_idx, y, strict=True):
+            name = names[i]
+            if reached[name]:
+                notes.append(f"{name}: {values[i]:.2f} (target {yi:.2f})")
+            else:
+                notes.append(
+                    f"{name}: target {yi:.2f} unreachable inside the hull{held_phrase}; "
+                    f"nearest reachable {values[i]:.2f}"
+                )
+        for name, d in drift.items():
+            if d > self.tol:
+                notes.append(f"{name}: could not be held (moved by {d:.3f})")
+        if not t_idx:
+            notes.append("no targets: nothing to change")
+        return SolveResult(
+            x=x,
+            reached=reached,
+            achieved=achieved,
+            inside_hull=bool(hull.contains(x, 1e-9)),
+            iterations=iterations,
+            solve_ms=(time.perf_counter() - t_begin) * 1000.0,
+            message="; ".join(notes),
+            held=held,
+            held_drift=drift,
+            start=start,
+            start_clamped=clamped,
+            values=values,
+        )
+
+    def _solve(
+        self,
+        start: NDArray[np.float64],
+        t_idx: list[int],
+        y: NDArray[np.float64],
+        h_idx: list[int],
+        held_target: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], int]:
+        hull = self.hull
+        # One model for targets and holds: one network evaluation per SLSQP point.
+        both = self._model(tuple(t_idx + h_idx))
+        nt = len(t_idx)
+        goal = np.concatenate([y, held_target])
+        iterations = 0
+
+        def errors(x: NDArray[np.float64]) -> tuple[float, float]:
+            err = np.abs(both.values(x) - goal)
+            return float(np.max(err[:nt])), float(np.max(err[nt:], initial=0.0))
+
+        def distance(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+            d = x - start
+            return float(d @ d), 2.0 * d
+
+        hold_cons: list[dict[str, Any]] = []
+        if h_idx:
+            hold_cons.append(
+                {
+                    "type": "eq",
+                    "fun": lambda x: both.values(x)[nt:] - held_target,
+                    "jac": lambda x: both.jac(x)[nt:],
+                }
+            )
+        nearest_cons = [{"type": "eq", "fun": lambda x: both.values(x) - goal, "jac": both.jac}]
+
+        def nearest(
+            x_init: NDArray[np.float64], quick: bool = False
+        ) -> tuple[NDArray[np.float64], bool]:
+            nonlocal iterations
+            opt = hull.minimize(
+                distance,
+                x_init,
+                nearest_cons,
+                ftol=1e-8,
+                maxiter=30 if quick else 100,
+                max_rounds=3 if quick else 8,
+                exhaustive=not quick,
+            )
+            iterations += opt.nit
+            t_err, h_err = errors(opt.x)
+            return opt.x, (t_err <= _ACCURACY and h_err <= _ACCURACY)
+
+        # Stage 2: the nearest point attaining every target. Most edits converge in
+        # well under 30 iterations; an unreachable target would use up many more.
+        x, ok = nearest(start, quick=True)
+        if ok:
+            return x, iterations
+
+        # Stage 3: the best attainable point.
+        def residual(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+            r = both.values(x)[:nt] - y
+            d = x - start
+            return float(r @ r + _MU * (d @ d)), 2.0 * (r @ both.jac(x)[:nt]) + 2.0 * _MU * d
+
+        norm = self.normalisation
+        current = both.values(start)[:nt]
+        extremes = [
+            np.asarray(norm.argmax[i] if yi > ci else norm.argmin[i], dtype=np.float64)
+            for i, yi, ci in zip(t_idx, y, current, strict=True)
+        ]
+        # SLSQP is slow at a vertex where many facets meet (extremes often are such
+        # vertices): start 5 % of the way towards the centre instead.
+        nudged = [e + 0.05 * (hull.centre - e) for e in extremes]
+        candidates: list[NDArray[np.float64]] = []
+        if nt == 1 and not h_idx:
+            # The hull is convex, so the segment start → extreme is inside it, and the
+            # target lies between the values at its ends: a root on it attains it.
+            point = self._on_segment(both, start, extremes[0], float(y[0]))
+            if point is not None:
+                candidates.append(point)
+        if not candidates:
+            # Seeds: the start, towards each target's extreme, and the sample points
+            # that best trade the targets against the holds (the residual can have
+            # several local minima once attributes are held).
+            points, table = self._sample_table()
+            score = np.sum((table[:, t_idx] - y) ** 2, axis=1)
+            if h_idx:
+                score = score + 100.0 * np.sum((table[:, h_idx] - held_target) ** 2, axis=1)
+            seeds = points[np.argsort(score)[:3]]
+            seeds = seeds + 0.05 * (hull.centre - seeds)
+            inits = [start, *nudged, *(0.5 * (start + e) for e in extremes), *seeds]
+            for x_init in inits:
+                opt = hull.minimize(residual, x_init, hold_cons, ftol=1e-9, maxiter=100)
+                iterations += opt.nit
+                candidates.append(opt.x)
+                t_err, h_err = errors(opt.x)
+                if t_err <= _ACCURACY and h_err <= _ACCURACY:
+                    break  # attained: no need for the other starts
+        best: NDArray[np.float64] | None = None
+        best_key = (math.inf, math.inf)
+        for cand in candidates:
+            if errors(cand)[1] > _ACCURACY:
+                continue
+            # Rank by the residual (to 1e-4), then by closeness to the start.
+            r = both.values(cand)[:nt] - y
+            key = (round(math.sqrt(float(r @ r)), 4), float(np.sum((cand - start) ** 2)))
+            if key < best_key:
+                best, best_key = cand, key
+        if best is None:
+            return start.copy(), iterations  # nothing keeps the holds: do not move
+        if errors(best)[0] <= _ACCURACY:
+            # Reachable after all: slide back towards the start along the targets.
+            again, ok = nearest(best)
+            if ok and np.sum((again - start) ** 2) <= np.sum((best - start) ** 2):
+                best = again
+        return best, iterations
+
+    @staticmethod
+    def _on_segment(
+        model: _Model, a: NDArray[np.float64], b: NDArray[np.float64], target: float
+    ) -> NDArray[np.float64] | None:
+        def f(t: float) -> float:
+            return float(model.values(a + t * (b - a))[0]) - target
+
+        fa, fb = f(0.0), f(1.0)
+        if fa == 0.0:
+            return a.copy()
+        if fa * fb > 0.0:
+            return None
+        t = brentq(f, 0.0, 1.0, xtol=1e-12)
+        return np.asarray(a + t * (b - a), dtype=np.float64)
+
+
+@lru_cache(maxsize=1)
+def default_solver() -> Solver:
+    """The solver with the released functionals, the MERL hull and their ranges."""
+    return Solver(load_hull(), None, load_normalisation())
+
+
+def solve(
+    x0: ArrayLike,
+    targets: Mapping[str | int, float],
+    hold: Sequence[str | int] = (),
+    hull: Hull | None = None,
+    functionals: Functionals | None = None,
+    normalisation: Normalisation | None = None,
+    tol: float = 0.01,
+) -> SolveResult:
+    """Set normalised attributes to targets from ``x0``, staying inside the hull.
+
+    See :meth:`Solver.solve` and the module docstring for the method. With the default
+    ``hull``, ``functionals``, ``normalisation`` and ``tol`` a cached :class:`Solver`
+    is reused (no per-call set-up).
+
+    Examples
+    --------
+    >>> result = solve(x, {"metallic": 0.3}, hold=["bright"])  # doctest: +SKIP
+    >>> result.reached["metallic"], result.inside_hull  # doctest: +SKIP
+    (True, True)
+    """
+    if hull is None and functionals is None and normalisation is None and tol == 0.01:
+        solver = default_solver()
+    else:
+        solver = Solver(hull, functionals, normalisation, tol)
+    return solver.solve(x0, targets, hold)
