@@ -378,3 +378,16 @@ def test_golden_images(
     renderer.set_material(TABLES[table]())
     renderer.render_samples(16)
     compare_golden(gl, name, renderer.read_display(), regen_golden)
+
+
+def test_render_still_for_thumbnails(gl: Any) -> None:
+    from brdfedit.render import render_still
+
+    result = render_still(
+        lambertian_table(0.5), environment="furnace", size=(24, 20), spp=4, ctx=gl,
+        camera=Camera("ortho"), background=False,
+    )  # fmt: skip
+    assert result.display.shape == (20, 24, 4) and result.linear.shape == (20, 24, 3)
+    assert result.samples == 4
+    inside = result.alpha > 0.999
+    assert result.linear[inside].mean() == pytest.approx(0.5, rel=0.05)

@@ -152,3 +152,26 @@ def test_argparse_choices_exit_2(lambert_file: Path, tmp_path: Path) -> None:
     with pytest.raises(SystemExit) as exc:
         _run(str(lambert_file), "-o", str(tmp_path / "o.png"), "--tonemap", "reinhard")
     assert exc.value.code == 2
+
+
+@pytest.mark.gl
+def test_user_environment_and_mesh_files(gl_ctx: Any, lambert_file: Path, tmp_path: Path) -> None:
+    import trimesh
+
+    from brdfedit.render.environments import write_hdr
+
+    env = tmp_path / "uniform.hdr"
+    write_hdr(env, np.full((16, 32, 3), 2.0, np.float32))
+    mesh = tmp_path / "ico.ply"
+    trimesh.creation.icosphere(subdivisions=3).export(mesh)
+    out, lin = tmp_path / "u.png", tmp_path / "u.npy"
+    code = _run(
+        str(lambert_file), "-o", str(out), "--mesh", str(mesh), "--env", str(env),
+        "--camera", "ortho", "--size", "32", "--spp", "16", "--linear-out", str(lin), "--quiet",
+    )  # fmt: skip
+    assert code == 0
+    linear = np.load(lin)
+    _, inside, radius = ortho_sphere(32)
+    # A Lambertian surface under uniform radiance 2 reflects 2 × albedo.
+    centre = linear[inside & (radius < 0.8)]
+    assert np.allclose(centre.mean(axis=0), 2.0 * np.asarray(ALBEDO), rtol=0.03)

@@ -69,11 +69,17 @@ def validity_mask(
     return mask
 
 
-_fill_cache: dict[bytes, npt.NDArray[np.intp]] = {}
+_fill_cache: dict[bytes, tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]] = {}
 
 
-def _nearest_valid_index(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.intp]:
-    """Flat index of the nearest valid entry for every entry (φd wraps around)."""
+def _fill_indices(
+    mask: npt.NDArray[np.bool_],
+) -> tuple[npt.NDArray[np.intp], npt.NDArray[np.intp]]:
+    """Flat indices of the invalid entries and of their nearest valid entries.
+
+    Distances are Euclidean in bin units, with φd wrapping around (φd = 0 ≡ π).
+    Cached per mask, so re-uploading tables with the same holes costs one gather.
+    """
     key = hashlib.blake2b(np.packbits(mask).tobytes(), digest_size=16).digest()
     cached = _fill_cache.get(key)
     if cached is not None:
@@ -88,11 +94,13 @@ def _nearest_valid_index(mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.intp]:
     ih = idx[0][..., pad : pad + n_p]
     id_ = idx[1][..., pad : pad + n_p]
     ip = (idx[2][..., pad : pad + n_p] - pad) % n_p
-    flat = ((ih * merl.N_THETA_D + id_) * n_p + ip).astype(np.intp)
+    nearest = ((ih * merl.N_THETA_D + id_) * n_p + ip).astype(np.intp).ravel()
+    holes = np.flatnonzero(~mask.ravel())
+    result = (holes, nearest[holes])
     if len(_fill_cache) > 8:
         _fill_cache.clear()
-    _fill_cache[key] = flat
-    return flat
+    _fill_cache[key] = result
+    return result
 
 
 def fill_invalid(rgb: npt.NDArray[Any], mask: npt.NDArray[np.bool_]) -> npt.NDArray[np.float32]:
@@ -112,10 +120,11 @@ def fill_invalid(rgb: npt.NDArray[Any], mask: npt.NDArray[np.bool_]) -> npt.NDAr
     """
     if not mask.any():
         raise InputError("BRDF table has no valid (measured, non-negative) entry")
-    nearest = _nearest_valid_index(mask).ravel()
-    flat = np.asarray(rgb, dtype=np.float32).reshape(3, -1)
-    out = flat[:, nearest].reshape(_TABLE_SHAPE)
-    return np.maximum(out, 0.0)
+    holes, sources = _fill_indices(mask)
+    out = np.array(rgb, dtype=np.float32).reshape(3, -1)
+    out[:, holes] = out[:, sources]
+    np.maximum(out, 0.0, out=out)
+    return out.reshape(_TABLE_SHAPE)
 
 
 def prepare_table(
