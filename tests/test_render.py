@@ -391,3 +391,45 @@ def test_render_still_for_thumbnails(gl: Any) -> None:
     assert result.samples == 4
     inside = result.alpha > 0.999
     assert result.linear[inside].mean() == pytest.approx(0.5, rel=0.05)
+
+
+@pytest.mark.parametrize("rotation", [0.0, 40.0])
+def test_perspective_background_directions(gl: Any, renderer: Any, rotation: float) -> None:
+    # An environment whose bilinear lookup returns (u, v, ½) exactly: it reveals the
+    # direction each background pixel looks in.
+    w, h = 128, 64
+    uu, vv = np.meshgrid((np.arange(w) + 0.5) / w, (np.arange(h) + 0.5) / h)
+    img = np.stack([uu, vv, np.full_like(uu, 0.5)], axis=-1).astype(np.float32)
+    width, height = 64, 48
+    renderer.resize((width, height))
+    renderer.jitter = False
+    renderer.set_mesh("sphere")
+    renderer.set_environment(envs.Environment(img, "uv"))
+    renderer.set_env_rotation(rotation)
+    renderer.set_lights([])
+    renderer.set_camera(Camera("perspective", azimuth=-60.0, elevation=10.0, fov=50.0))
+    renderer.set_material(lambertian_table(0.5))
+    renderer.render_samples(1)
+    shown = renderer.read_linear(background=True)
+    alpha = renderer.read_alpha()
+    cam = renderer.view_camera
+    f = cam.forward()
+    right = np.cross(f, [0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, f)
+    hx, hy = cam.half_extents(width / height)
+    a = np.radians(rotation)
+    to_map = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]]).T
+    checked = 0
+    for row, col in [(0, 0), (0, width - 1), (height - 1, 0), (height - 1, width - 1), (5, 30)]:
+        if alpha[row, col] > 0:
+            continue
+        x = ((col + 0.5) / width * 2 - 1) * hx
+        y = (1 - (row + 0.5) / height * 2) * hy
+        d = to_map @ (f + x * right + y * up)
+        u, v = envs.direction_to_uv(d)
+        if not (1 / w < u < 1 - 1 / w and 1 / h < v < 1 - 1 / h):
+            continue  # bilinear wrap or clamp region
+        assert np.allclose(shown[row, col], (u, v, 0.5), atol=2e-3)
+        checked += 1
+    assert checked >= 3

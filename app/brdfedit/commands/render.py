@@ -1,4 +1,4 @@
-"""``brdfedit render``: a picture of a material (MERL file or preset), headless.
+"""Render a material (MERL file or preset) on a sphere or teapot to an image, headless.
 
 Contract (``--mesh sphere --camera ortho``): a unit sphere at the origin fills the
 square frame [−1, 1]², viewed along −z with +x right and +y up. ``--light X,Y,Z`` is
@@ -68,7 +68,8 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "render",
         help="render a material on a sphere or teapot to an image",
-        description=__doc__.splitlines()[0] if __doc__ else None,
+        description=__doc__.split("\n\n")[0] if __doc__ else None,
+        epilog=(__doc__.split("\n\n", 1)[1] if __doc__ else None),
     )
     p.add_argument("input", metavar="IN", help="MERL .binary file or preset name")
     p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="picture (PNG)")

@@ -37,6 +37,7 @@ API (used by the CLI, the tests and the editor)
     r.set_camera(Camera("perspective", azimuth=20, elevation=15))
     r.set_camera(eye=(0, 1, 3.2), fov=35)        # or change fields: eye/target, fov, ...
     r.orbit(azimuth=30)                          # same as set_camera(azimuth=30)
+    r.view_camera                                # as used: distance framed on the mesh
     r.set_exposure(0.5); r.set_tonemap("filmic"); r.set_background(True)
     r.render_samples(16)                         # progressive; returns samples added
     r.sample_count                               # samples per pixel so far (alias: samples)
