@@ -12,6 +12,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -354,6 +355,16 @@ def run_gui(
     state.autosave_enabled = False
     params, addons = build_runner(state, ini=False)
 
+    def register() -> None:
+        from imgui_bundle import hello_imgui, imgui
+
+        io = imgui.test_engine.get_io(hello_imgui.get_imgui_test_engine())
+        # The first launch may build the space: let the test run that long.
+        io.config_watchdog_warning = READY_TIMEOUT_S
+        io.config_watchdog_kill_test = READY_TIMEOUT_S + 300.0
+
+    params.callbacks.register_tests = register
+
     def test(ctx: Any) -> None:
         _wait(ctx, lambda: state.ready, READY_TIMEOUT_S, "the material to open")
         _wait(ctx, lambda: _settled(state), 60.0, "the first picture")
@@ -375,7 +386,11 @@ def _slider(key: str) -> str:
 
 
 def _picture(state: Any) -> np.ndarray:
-    return state.viewport.read_display().astype(np.float64)
+    """The viewport picture at a fixed 64×64 (the render size adapts to the machine)."""
+    from PIL import Image
+
+    image = Image.fromarray(state.viewport.read_display()).convert("RGB").resize((64, 64))
+    return np.asarray(image, dtype=np.float64)
 
 
 gui = pytest.mark.gui
@@ -464,8 +479,7 @@ def test_save_writes_a_file_info_reads_back(x_display: str, user_dirs: Path) -> 
         ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.mod_shift | imgui.Key.s)
         _wait(ctx, lambda: state.dialog is not None, 5.0, "the save dialog")
         ctx.set_ref("//Save as")
-        ctx.item_input_value("##path", str(out))
-        ctx.item_click("OK")
+        ctx.item_input_value("##path", str(out))  # typed, then Enter: the dialog's OK
         _wait(ctx, lambda: _settled(state) and not state.snap.dirty, 60.0, "the save")
         seen["attributes"] = dict(state.snap.attributes)
         seen["mtime"] = out.stat().st_mtime_ns
@@ -476,8 +490,7 @@ def test_save_writes_a_file_info_reads_back(x_display: str, user_dirs: Path) -> 
         ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.mod_shift | imgui.Key.s)
         _wait(ctx, lambda: state.dialog is not None, 5.0, "the save dialog")
         ctx.set_ref("//Save as")
-        ctx.item_input_value("##path", str(out))
-        ctx.item_click("OK")
+        ctx.item_input_value("##path", str(out))  # typed, then Enter: the dialog's OK
         _wait(ctx, lambda: state.confirm_overwrite is not None, 5.0, "the overwrite question")
         ctx.set_ref("//Replace file?")
         ctx.item_click("Cancel")
@@ -493,7 +506,7 @@ def test_save_writes_a_file_info_reads_back(x_display: str, user_dirs: Path) -> 
     assert out.stat().st_mtime_ns == seen["mtime"]
     assert seen["still_dirty"]
     proc = subprocess.run(
-        [shutil.which("brdfedit") or "brdfedit", "info", str(out), "--json"],
+        [sys.executable, "-m", "brdfedit.cli", "info", str(out), "--json"],
         capture_output=True,
         text=True,
         check=True,
@@ -555,7 +568,7 @@ def test_the_library_loads_a_preset(x_display: str, user_dirs: Path) -> None:
         ctx.set_ref("//Library")
         ctx.item_input_value("##search", "gold")
         ctx.yield_(2)
-        ctx.item_click("**/##preset-gold-metallic-paint")
+        ctx.item_click("##preset-gold-metallic-paint")  # a thumbnail button
         _wait(
             ctx,
             lambda: _settled(state) and state.snap.source == "gold-metallic-paint",
@@ -576,7 +589,9 @@ def test_screenshot_command_writes_the_window(x_display: str, user_dirs: Path) -
     out = user_dirs / "shot.png"
     proc = subprocess.run(
         [
-            shutil.which("brdfedit") or "brdfedit",
+            sys.executable,
+            "-m",
+            "brdfedit.cli",
             "gui",
             "blue-fabric",
             "--screenshot",
@@ -596,3 +611,28 @@ def test_screenshot_command_writes_the_window(x_display: str, user_dirs: Path) -
         pixels = np.asarray(image.convert("RGB"), dtype=np.float64)
     # Not a blank frame: the window has text, panels and a picture.
     assert pixels.std() > 10.0
+
+
+@gui
+def test_dropping_a_binary_opens_it(x_display: str, user_dirs: Path) -> None:
+    from brdfedit import merl, nbrdf
+
+    path = user_dirs / "dropped.binary"
+    merl.write(path, nbrdf.preset("red-fabric"))
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        seen["callback"] = bool(state.keep_alive)
+        state.dropped.append(str(user_dirs / "notes.txt"))  # ignored: not a .binary
+        ctx.yield_(2)
+        seen["ignored"] = state.snap.source
+        state.dropped.append(str(path))
+        _wait(ctx, lambda: _settled(state) and state.snap.source == str(path), 120.0, "the drop")
+        seen["name"] = state.snap.name
+        seen["recent"] = list(state.settings.recent)
+
+    run_gui(body)
+    assert seen["callback"], "no drop callback was installed on the window"
+    assert seen["ignored"] == "blue-fabric"
+    assert seen["name"] == "dropped"
+    assert seen["recent"][0] == str(path)

@@ -540,12 +540,9 @@ def write_screenshot(state: AppState, path: str, kind: str) -> None:
 
 def write_exr(path: str | os.PathLike[str], image: NDArray[np.float32]) -> None:
     """Write an ``(h, w, 3)`` float32 linear image as an OpenEXR file."""
-    import OpenEXR
+    from ..render.environments import write_exr as write
 
-    pixels = np.ascontiguousarray(np.asarray(image, dtype=np.float32)[..., :3])
-    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    with OpenEXR.File(header, {"RGB": pixels}) as handle:
-        handle.write(os.fspath(path))
+    write(path, np.asarray(image, dtype=np.float32)[..., :3])
 
 
 # ----------------------------------------------------------------- view options

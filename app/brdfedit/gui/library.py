@@ -77,6 +77,7 @@ class Thumbnails:
         self._requested: set[str] = set()
         self._tables: queue.Queue[tuple[str, NDArray[np.float32]]] = queue.Queue(maxsize=2)
         self._renderer: Any = None
+        self._placeholder: Any = None
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._paused = threading.Event()
@@ -106,6 +107,15 @@ class Thumbnails:
                 self._wanted.append(name)
         self._ensure_thread()
         return None
+
+    def placeholder_id(self) -> int:
+        """A plain dark texture shown while a thumbnail is being made."""
+        if self._placeholder is None and self.ctx is not None:
+            image = np.zeros((4, 4, 4), dtype=np.uint8)
+            image[..., :3] = 48
+            image[..., 3] = 255
+            self._placeholder = self.ctx.texture((4, 4), 4, image.tobytes())
+        return int(self._placeholder.glo) if self._placeholder is not None else 0
 
     @property
     def pending(self) -> int:

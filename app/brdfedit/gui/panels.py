@@ -116,7 +116,8 @@ def _unreachable_note(state: AppState) -> None:
     if snap is None:
         return
     missing = [k for k in snap.unreachable if k in state.last_targets]
-    if not missing and snap.inside_hull:
+    drifted = [k for k in snap.unreachable if k not in state.last_targets and k in state.locks]
+    if not missing and not drifted and snap.inside_hull:
         return
     imgui.spacing()
     for key in missing:
@@ -130,6 +131,9 @@ def _unreachable_note(state: AppState) -> None:
             + (" with the locked attributes held." if state.locks else "."),
         )
         imgui.pop_text_wrap_pos()
+    if drifted:
+        names = ", ".join(backend.DISPLAY_NAMES[k] for k in drifted)
+        imgui.text_colored(WARN, f"Could not hold {names} exactly.")
     if not snap.inside_hull:
         imgui.text_colored(WARN, "The edit stopped at the edge of the space.")
 
@@ -584,26 +588,20 @@ def library_panel(state: AppState) -> None:
             thumbs.step(15.0)
     cell = THUMBNAIL_SIZE + 12.0
     columns = max(1, int(imgui.get_content_region_avail().x // (cell + 8.0)))
-    imgui.begin_child("##grid")
     current = state.snap.source if state.snap is not None else ""
     for n, name in enumerate(names):
         if n % columns:
             imgui.same_line()
         imgui.begin_group()
-        texture = (
-            thumbs.texture_id(name)
-            if thumbs is not None and imgui.is_rect_visible(imgui.ImVec2(cell, cell + 20.0))
-            else None
-        )
+        visible = imgui.is_rect_visible(imgui.ImVec2(cell, cell + 20.0))
+        texture = thumbs.texture_id(name) if thumbs is not None and visible else None
+        if texture is None and thumbs is not None:
+            texture = thumbs.placeholder_id()
         size = imgui.ImVec2(THUMBNAIL_SIZE, THUMBNAIL_SIZE)
         if name == current:
             imgui.push_style_color(imgui.Col_.button, imgui.ImVec4(0.9, 0.5, 0.2, 1.0))
-        if texture:
-            clicked = imgui.image_button(f"##preset-{name}", imgui.ImTextureRef(texture), size)
-        else:
-            clicked = imgui.button(
-                f"…##preset-{name}", imgui.ImVec2(THUMBNAIL_SIZE + 8, THUMBNAIL_SIZE + 8)
-            )
+        # Always an image button (a placeholder until the thumbnail exists): one ID.
+        clicked = imgui.image_button(f"##preset-{name}", imgui.ImTextureRef(texture or 0), size)
         if name == current:
             imgui.pop_style_color()
         imgui.set_item_tooltip(name)
@@ -612,7 +610,6 @@ def library_panel(state: AppState) -> None:
         imgui.end_group()
         if clicked:
             actions.request_open_source(state, name)
-    imgui.end_child()
 
 
 # ------------------------------------------------------------------------ menus
@@ -654,6 +651,7 @@ def menus(state: AppState) -> None:
         if imgui.menu_item("Unlock all", "", False, bool(state.locks))[0]:
             state.locks.clear()
         imgui.end_menu()
+    hello_imgui.show_view_menu(hello_imgui.get_runner_params())
 
 
 # ------------------------------------------------------------------- status bar
