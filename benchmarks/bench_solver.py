@@ -8,7 +8,8 @@ Each edit starts from a MERL material (every other edit) or a random convex comb
 of the hull's vertices, picks a random attribute and sets it to a random target in
 [0, 1] (always reachable for one attribute). Set-up (loading the networks, the hull and
 the cached normalisation ranges) is excluded; a few warm-up solves run first. Also
-reports, for information, one attribute with one other attribute held.
+reports, for information, one attribute with one other attribute held. Wall-clock
+and process CPU times are both printed: on a shared machine the CPU time is the steadier.
 """
 
 from __future__ import annotations
@@ -24,11 +25,12 @@ from brdfedit.solver import default_solver
 GOAL_MS = 5.0
 
 
-def _edits(n: int, seed: int, hold: bool) -> list[float]:
+def _edits(n: int, seed: int, hold: bool) -> tuple[list[float], list[float]]:
     solver = default_solver()
     hull = solver.hull
     rng = np.random.default_rng(seed)
     times: list[float] = []
+    cpu: list[float] = []
     for i in range(n):
         if i % 2:
             x0 = hull.points[rng.integers(len(hull.points))]
@@ -38,9 +40,11 @@ def _edits(n: int, seed: int, hold: bool) -> list[float]:
         y = float(rng.random())
         held = ((k + 1 + int(rng.integers(13))) % 14,) if hold else ()
         t0 = time.perf_counter()
+        c0 = time.process_time()
         solver.solve(x0, {k: y}, held)
+        cpu.append((time.process_time() - c0) * 1000.0)
         times.append((time.perf_counter() - t0) * 1000.0)
-    return times
+    return times, cpu
 
 
 def main() -> None:
@@ -56,12 +60,13 @@ def main() -> None:
     print(f"cpus: {os.cpu_count()}, load average (1 min) before timing: {load:.2f}")
     print(f"hull: {len(solver.hull.vertices)} vertices, {solver.hull.n_facets} facets")
     for label, hold in (("one attribute", False), ("one attribute + one held", True)):
-        times = np.asarray(_edits(args.edits, args.seed, hold))
-        median = float(np.median(times))
-        p95 = float(np.percentile(times, 95))
+        wall, cpu = (np.asarray(t) for t in _edits(args.edits, args.seed, hold))
+        median = float(np.median(wall))
         print(
-            f"{label}: {len(times)} edits, median {median:.2f} ms, p95 {p95:.2f} ms, "
-            f"max {times.max():.1f} ms; median / {GOAL_MS:g} ms goal = {median / GOAL_MS:.2f}"
+            f"{label}: {len(wall)} edits, wall median {median:.2f} ms, "
+            f"p95 {np.percentile(wall, 95):.2f} ms, max {wall.max():.1f} ms; "
+            f"CPU median {np.median(cpu):.2f} ms, p95 {np.percentile(cpu, 95):.2f} ms; "
+            f"wall median / {GOAL_MS:g} ms goal = {median / GOAL_MS:.2f}"
         )
 
 

@@ -261,19 +261,23 @@ class Hull:
         *,
         ftol: float = 1e-10,
         maxiter: int = 100,
-        near: float = 0.01,
+        near: float = 0.0,
         add: int = 32,
         max_rounds: int = 8,
         exhaustive: bool = True,
     ) -> HullOptimum:
         """Minimise a smooth function over the hull (SLSQP with a working set of facets).
 
-        SLSQP's cost grows quickly with the number of inequality constraints, and only
-        facets near the path can become active, so it first gets only the facets within
-        ``near`` of the start; if the optimum violates others, the ``add`` most violated
-        ones and those within ``near`` of the optimum pulled radially into the hull join
-        the working set and SLSQP restarts from that pulled point. After ``max_rounds``
-        rounds all facets are used. The returned point always satisfies ``A·x ≤ b``.
+        SLSQP's cost per iteration jumps (about 20-fold here) once a few hundred
+        inequality constraints are passed, and only facets near the path can become
+        active. So SLSQP first gets only a few facets that bound a polytope around the
+        hull (:attr:`outer`) and those within ``near`` of the start. If its optimum
+        violates other facets, the ``add`` most violated ones and those within
+        ``near`` of the optimum pulled radially into the hull join the working set,
+        and SLSQP restarts: from that pulled point when there are no further
+        ``constraints``, else from ``x_start`` (a radial pull would break them).
+        After ``max_rounds`` rounds all facets are used. The returned point always
+        satisfies ``A·x ≤ b``.
 
         Parameters
         ----------
@@ -286,7 +290,9 @@ class Hull:
         ftol, maxiter
             SLSQP's tolerance and iteration limit per round.
         near
-            Distance (units of x) from a facet plane that puts the facet in the working set.
+            Distance (units of x) from a facet plane that puts the facet in the working
+            set. The default 0 starts with the violated facets only (at a vertex where
+            ~200 facets meet, including them all makes SLSQP slow).
         add
             Most violated facets added per round.
         max_rounds
@@ -350,10 +356,13 @@ class Hull:
                 break
             # Add the most violated facets and those near where the optimum was pulled
             # back to; a long path (e.g. to an extreme) would otherwise add hundreds.
-            start = self.pull_inside(result.x)
+            pulled = self.pull_inside(result.x)
             order = np.argsort(gap[outside])[::-1][:add]
             working[np.flatnonzero(outside)[order]] = True
-            working |= (self.b - self.A @ start) < near
+            working |= (self.b - self.A @ pulled) < near
+            # Without further constraints restart from the pulled optimum (warm); with
+            # them, pulling radially would break them, so restart from the start.
+            start = x0 if constraints else pulled
         x = self.pull_inside(result.x)
         value, _ = fun(x)
         return HullOptimum(

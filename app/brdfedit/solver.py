@@ -15,8 +15,8 @@ Method (:meth:`Solver.solve`):
    path (:meth:`brdfedit.hull.Hull.minimize`). This alone settles most edits.
 3. If that fails (targets out of reach, or SLSQP stalls), *best attainable*: minimise
    ``Σ_k (ŷ_k(x) − y_k)² + μ‖x − x_s‖²`` (μ = 1e-6) subject to the holds and the
-   hull, from the start, from points towards where each target's extreme is
-   attained and from the three of a fixed set of ~7,500 hull points (MERL points,
+   hull, from the start, from (near) where each target's extreme is attained and
+   from the two of a fixed set of ~7,500 hull points (MERL points,
    facet centroids, random points on the facets and inside) that best fit the targets
    and holds; for a single target without holds, the segment from the start to that
    extreme (inside the hull, which is convex) holds a point attaining the target,
@@ -454,16 +454,16 @@ class Solver:
             if point is not None:
                 candidates.append(point)
         if not candidates:
-            # Seeds: the start, towards each target's extreme, and the sample points
+            # Seeds: the start, near each target's extreme, and the sample points
             # that best trade the targets against the holds (the residual can have
             # several local minima once attributes are held).
             points, table = self._sample_table()
             score = np.sum((table[:, t_idx] - y) ** 2, axis=1)
             if h_idx:
                 score = score + 100.0 * np.sum((table[:, h_idx] - held_target) ** 2, axis=1)
-            seeds = points[np.argsort(score)[:3]]
+            seeds = points[np.argsort(score)[:2]]
             seeds = seeds + 0.05 * (hull.centre - seeds)
-            inits = [start, *nudged, *(0.5 * (start + e) for e in extremes), *seeds]
+            inits = [start, *nudged, *seeds]
             for x_init in inits:
                 opt = hull.minimize(residual, x_init, hold_cons, ftol=1e-9, maxiter=100)
                 iterations += opt.nit
