@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from scipy.spatial import ConvexHull
 
 from brdfedit import config
 from brdfedit.errors import InputError
+from brdfedit.hull import Hull
 from brdfedit.solver import Solver, SolveResult, default_solver, solve
 
 try:
@@ -162,6 +164,55 @@ def test_small_edits_move_along_the_gradient(solver: Solver) -> None:
         assert np.linalg.norm(step) == pytest.approx(np.linalg.norm(expected), rel=0.1)
         cosine = step @ expected / (np.linalg.norm(step) * np.linalg.norm(expected))
         assert cosine > 0.98
+
+
+def test_several_reachable_targets(solver: Solver, facets: NDArray[np.float64]) -> None:
+    # Targets taken from another hull point are attained there, so they are reachable.
+    rng = np.random.default_rng(3)
+    hull = solver.hull
+    for i in range(30):
+        x0 = hull.random_points(1, rng)[0]
+        other = hull.points[rng.integers(94)] if i % 2 else hull.random_points(1, rng)[0]
+        keys = rng.choice(14, size=2 + i % 3, replace=False)
+        wanted = solver.values(other)
+        result = solver.solve(x0, {int(k): float(wanted[k]) for k in keys})
+        assert _violation(facets, result.x) <= 1e-9
+        assert all(result.reached.values()), result.message
+        got = solver.values(result.x)
+        assert np.max(np.abs(got[keys] - wanted[keys])) <= TOL
+
+
+def test_linear_functional_gives_the_closed_form_nearest_point(tmp_path: Path) -> None:
+    # ŷ(x) = (c·x − lo) / (hi − lo) on a cube: the nearest point with ŷ = y is the
+    # orthogonal step from x0 onto the plane, while that stays inside.
+    cube = np.array(np.meshgrid(*[[0.0, 1.0]] * 5)).reshape(5, -1).T
+    small = Hull(cube)
+    c = np.array([[1.0, -2.0, 0.5, 0.0, 1.5]])
+
+    class Linear:
+        def evaluate(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.asarray(x) @ c.T
+
+        def gradient(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.broadcast_to(c, (*np.shape(x)[:-1], 1, 5)).copy()
+
+    config.set_cache_dir(tmp_path)
+    try:
+        lin = Solver(small, Linear(), None)
+    finally:
+        config.set_cache_dir(None)
+    lo, hi = float(np.sum(np.minimum(c, 0))), float(np.sum(np.maximum(c, 0)))
+    np.testing.assert_allclose([lin.normalisation.lo[0], lin.normalisation.hi[0]], [lo, hi])
+    x0 = np.full(5, 0.5)
+    y0 = (c[0] @ x0 - lo) / (hi - lo)
+    for y in (y0 - 0.1, y0 + 0.05):
+        result = lin.solve(x0, {0: y})
+        expected = x0 + (y - y0) * (hi - lo) * c[0] / (c[0] @ c[0])
+        np.testing.assert_allclose(result.x, expected, atol=1e-5)
+    # Target 1.0 is only attained at the cube's corner maximising c·x.
+    result = lin.solve(x0, {0: 1.0})
+    assert result.reached[lin.attributes[0]]
+    np.testing.assert_allclose(c[0] @ result.x, hi, atol=(hi - lo) * TOL)
 
 
 def test_start_outside_the_hull_is_clamped(solver: Solver, facets: NDArray[np.float64]) -> None:

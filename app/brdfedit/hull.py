@@ -668,7 +668,8 @@ def normalisation_ranges(
     functionals
         Default the released networks (:func:`brdfedit.functionals.load_released`).
     attributes
-        Their keys; default :data:`brdfedit.functionals.ATTRIBUTES`.
+        Their keys; default :data:`brdfedit.functionals.ATTRIBUTES` (or ``f0``, ``f1``, …
+        for functionals with another number of outputs).
     use_cache
         Read and write the cache.
     n_random, n_best_starts, seed
@@ -676,7 +677,15 @@ def normalisation_ranges(
     """
     hull = load_hull() if hull is None else hull
     functionals = _released_functionals() if functionals is None else functionals
-    keys = _released_attributes() if attributes is None else tuple(attributes)
+    n_out = int(np.shape(functionals.evaluate(hull.centre))[-1])
+    if attributes is None:
+        keys = _released_attributes()
+        if len(keys) != n_out:  # other functionals: generic names
+            keys = tuple(f"f{i}" for i in range(n_out))
+    else:
+        keys = tuple(attributes)
+    if len(keys) != n_out:
+        raise InputError(f"{len(keys)} attribute names for {n_out} functionals")
     settings = f"{n_random}-{n_best_starts}-{seed}"
     key = _cache_key(hull, functionals, keys) + "-" + settings
     path = config.cache_dir() / f"hull-ranges-{key}.json"
