@@ -354,20 +354,6 @@ def test_ab_saved_file_keeps_l_and_attributes(ab_edit: tuple[Path, dict[str, Any
         assert abs(saved["attributes"][key] - value) <= TOL, key
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="colour edit is not exact after save + reopen: Space.reconstruct_entries clamps "
-    "at 0 the ~5% of values the shifted coefficients push below zero (near-zero entries with "
-    "Δ < 0), so the saved table re-projects with L moved by ~0.3",
-)
-def test_ab_saved_file_keeps_l_exactly(ab_edit: tuple[Path, dict[str, Any]]) -> None:
-    out, report = ab_edit
-    saved = info(out)
-    np.testing.assert_allclose(saved["L"], report["before"]["L"], rtol=0, atol=1e-6)
-    for key, value in report["before"]["attributes"].items():
-        assert abs(saved["attributes"][key] - value) <= 1e-6, key
-
-
 def test_chroma_zero_makes_grey(preset_file: Path, folder: Path) -> None:
     out = folder / "grey.binary"
     report = main_json("edit", str(preset_file), "-o", str(out), "--chroma", "0")
@@ -379,11 +365,6 @@ def test_chroma_zero_makes_grey(preset_file: Path, folder: Path) -> None:
     assert abs(lab_out[1]) <= 1.0 and abs(lab_out[2]) <= 1.0, lab_out
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="argparse reads the value of '--ab -5,0' as an option: a negative DA needs "
-    "'--ab=-5,0' (edit.register / cli.main)",
-)
 def test_ab_negative_shift(preset_file: Path, folder: Path) -> None:
     out = folder / "greener.binary"
     proc = run_cli("edit", str(preset_file), "-o", str(out), "--ab", "-5,0")

@@ -68,7 +68,8 @@ def test_space_shape_and_pca_properties(built: Space) -> None:
     assert np.allclose(np.linalg.norm(alpha, axis=0), 1.0, atol=1e-9)
     # Columns of Q are orthogonal with squared norms = squared singular values.
     gram = built.basis.T @ built.basis
-    assert np.allclose(gram, np.diag(built.singular_values[:5] ** 2), rtol=1e-6, atol=1e-3)
+    sv = built.singular_values[:5]
+    assert np.allclose(gram / np.outer(sv, sv), np.eye(5), atol=1e-6)
 
 
 def test_median_reference_recomputed_at_sample_entries(built: Space) -> None:

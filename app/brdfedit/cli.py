@@ -62,16 +62,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Options whose value may start with "-" (e.g. ``--ab -5,0``, ``--light -1,1,1``);
+#: argparse would read such a value as an option, so it is joined as ``--ab=-5,0``.
+_SIGNED_VALUE_OPTIONS = ("--ab", "--light")
+
+
+def _join_signed_values(argv: Sequence[str]) -> list[str]:
+    out: list[str] = []
+    items = list(argv)
+    i = 0
+    while i < len(items):
+        item = items[i]
+        if item in _SIGNED_VALUE_OPTIONS and i + 1 < len(items) and items[i + 1][:1] == "-":
+            value = items[i + 1]
+            if len(value) > 1 and (value[1].isdigit() or value[1] == "."):
+                out.append(f"{item}={value}")
+                i += 2
+                continue
+        out.append(item)
+        i += 1
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     parser = build_parser()
+    argv = _join_signed_values(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     if args.datasets:
         config.set_datasets_dir(args.datasets)
     if args.cache:
         config.set_cache_dir(args.cache)
     if args.command is None:
-        args = parser.parse_args(["gui", *(argv or [])]) if "gui" in _commands(parser) else args
+        args = parser.parse_args(["gui", *argv]) if "gui" in _commands(parser) else args
         if args.command is None:
             parser.print_help()
             return 0

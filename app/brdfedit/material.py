@@ -28,7 +28,7 @@ import numpy.typing as npt
 
 from . import merl, nbrdf
 from .errors import InputError, MerlFormatError
-from .space import Projection, Space, load_space, rgb_to_lab
+from .space import FastReconstructor, Projection, Space, load_space, rgb_to_lab
 
 __all__ = [
     "RESIDUAL_DISTANCE",
@@ -145,6 +145,7 @@ class Material:
     _history: list[HistoryEntry] = field(init=False, default_factory=list)
     _index: int = field(init=False, default=0)
     _saved_index: int = field(init=False, default=0)
+    _fast_rec: FastReconstructor | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self) -> None:
         self.projection = self.space.project(self.source)
@@ -487,24 +488,12 @@ class Material:
         estimate, so a renderer can use the table without filling holes.
         """
         fast = self._fast()
-        if out is None:
-            out = self._display_base().copy()
         return fast.table(self._history[self._index].lab, self.residual_weight, out=out)
 
-    def _fast(self) -> Any:
-        cached = getattr(self, "_fast_rec", None)
-        if cached is None:
-            cached = self.space.fast_reconstructor(self.projection)
-            self._fast_rec = cached
-        return cached
-
-    def _display_base(self) -> npt.NDArray[np.float32]:
-        base = getattr(self, "_base", None)
-        if base is None:
-            rgb = self.source.rgb
-            base = np.where(rgb >= 0, rgb, 0.0).astype(np.float32)
-            self._base = base
-        return base
+    def _fast(self) -> FastReconstructor:
+        if self._fast_rec is None:
+            self._fast_rec = self.space.fast_reconstructor(self.projection, self.source)
+        return self._fast_rec
 
     # ------------------------------------------------------------------ save
     def save(

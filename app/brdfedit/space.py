@@ -49,6 +49,7 @@ __all__ = [
     "RGB_TO_XYZ",
     "TIKHONOV_ETA",
     "WHITE_XYZ",
+    "FastReconstructor",
     "Projection",
     "Space",
     "build_space",
@@ -318,8 +319,10 @@ class Space:
         InputError
             If the table has too few valid entries on the space's grid to project.
         """
-        rho = brdf.rgb.reshape(3, -1)[:, self.mask.reshape(-1)]
-        valid = brdf.valid.reshape(-1)[self.mask.reshape(-1)]
+        # Gather the space's entries first, then scale: a third of the work.
+        rho = brdf.stored.reshape(3, -1)[:, self.mask.reshape(-1)]
+        valid = np.all(rho >= 0.0, axis=0)
+        rho *= merl.SCALE[:, None]
         n_valid = int(np.count_nonzero(valid))
         if n_valid < 1000:
             where = f"{brdf.path}: " if brdf.path else ""
@@ -331,7 +334,10 @@ class Space:
         z_hat = alpha @ self.basis.T + self.mean
         residual = z - z_hat
         residual[:, ~valid] = 0.0
-        filled = np.where(valid, np.maximum(rho, 0.0), self.from_z(z_hat))
+        if n_valid == valid.size:
+            filled = np.maximum(rho, 0.0)
+        else:
+            filled = np.where(valid, np.maximum(rho, 0.0), self.from_z(z_hat))
         return Projection(lab=lab, residual=residual, valid=valid, rho=filled)
 
     # ------------------------------------------------------------ reconstruction
@@ -453,9 +459,14 @@ class Space:
             rho = np.maximum(rho, 0.0)
         return rho @ w
 
-    def fast_reconstructor(self, source: Projection | None = None) -> FastReconstructor:
-        """A float32 reconstructor for interactive display (see :class:`FastReconstructor`)."""
-        return FastReconstructor(self, source)
+    def fast_reconstructor(
+        self, source: Projection | None = None, table: merl.MerlBRDF | None = None
+    ) -> FastReconstructor:
+        """A float32 reconstructor for interactive display (see :class:`FastReconstructor`).
+
+        ``table`` (the source file) supplies the values outside the space's mask.
+        """
+        return FastReconstructor(self, source, table)
 
     # ------------------------------------------------------------------ report
     def report_dict(self) -> dict[str, Any]:
@@ -521,50 +532,80 @@ class Space:
 
 
 class FastReconstructor:
-    """Float32 reconstruction of full tables for display, reusing its buffers.
+    """Float32 reconstruction of full tables for display.
 
     Without a source: ρ = e^(Q·α + μ)·A − B, with A = (m + ε)/w and B = ε/w. With a
     source projection: ρ = ρ_src + (e^Δ − 1)·(ρ_src + B), the relative form of
     :meth:`Space.reconstruct_entries`. About 1e-6 relative precision, enough for
     display; saves use :meth:`Space.reconstruct` in float64.
+
+    The arrays are laid out on the whole MERL grid (zeros outside the space's mask,
+    where the relative form then leaves ρ_src and the plain one gives 0), so the
+    result is written straight into the table with no scatter; the work is split into
+    cache-sized chunks shared by two threads (numpy releases the GIL in its loops).
     """
 
-    def __init__(self, space: Space, source: Projection | None = None) -> None:
+    _CHUNK = 1 << 15
+
+    def __init__(
+        self,
+        space: Space,
+        source: Projection | None = None,
+        table: merl.MerlBRDF | None = None,
+    ) -> None:
         self.space = space
         self.source = source
-        self.basis_t = np.ascontiguousarray(space.basis.T, dtype=np.float32)
-        self.flat_index = np.flatnonzero(space.mask.reshape(-1))
+        flat_mask = space.mask.reshape(-1)
+
+        def full(values: npt.ArrayLike, rows: int, fill: float = 0.0) -> npt.NDArray[np.float32]:
+            out = np.full((rows, merl.N_ENTRIES), fill, dtype=np.float32)
+            out[:, flat_mask] = values
+            return out
+
+        self.basis_t = full(space.basis.T, space.basis.shape[1])
         scale_b = EPSILON / space.weights
         if source is None:
-            self.mean = space.mean.astype(np.float32)
-            self.scale_a = ((space.median + EPSILON) / space.weights).astype(np.float32)
-            self.scale_b = scale_b.astype(np.float32)
+            self.mean = full(space.mean[None], 1)[0]
+            self.scale_a = full(((space.median + EPSILON) / space.weights)[None], 1)[0]
+            self.scale_b = full(scale_b[None], 1)[0]
         else:
             self.alpha_src = space.lab_to_alpha(source.lab)
-            self.rho_src = source.rho.astype(np.float32)
-            self.scale_c = (source.rho + scale_b).astype(np.float32)
-            self.residual = source.residual.astype(np.float32)
-        self._z = np.empty((3, space.n_entries), dtype=np.float32)
+            # Outside the mask the display shows the source's own values (≥ 0).
+            base = np.maximum(source.rho, 0.0)
+            self.rho_src = np.zeros((3, merl.N_ENTRIES), dtype=np.float32)
+            if table is not None:
+                np.multiply(
+                    np.maximum(table.stored.reshape(3, -1), 0.0),
+                    merl.SCALE[:, None],
+                    out=self.rho_src,
+                    casting="same_kind",
+                )
+            self.rho_src[:, flat_mask] = base
+            self.scale_c = full(base + scale_b, 3)
+            self.residual = full(source.residual, 3)
+        self._starts = list(range(0, merl.N_ENTRIES, self._CHUNK))
+        self._pool = ThreadPoolExecutor(max_workers=_THREADS)
 
-    def entries(self, lab: npt.ArrayLike, residual_weight: float = 1.0) -> npt.NDArray[np.float32]:
-        """Physical values on the space's entries, float32 (3, n) (a reused buffer)."""
-        alpha = self.space.lab_to_alpha(lab)
-        z = self._z
-        if self.source is None:
-            np.matmul(alpha.astype(np.float32), self.basis_t, out=z)
-            z += self.mean
-            np.exp(z, out=z)
-            z *= self.scale_a
-            z -= self.scale_b
-        else:
-            np.matmul((alpha - self.alpha_src).astype(np.float32), self.basis_t, out=z)
-            if residual_weight != 1.0:
-                z -= np.float32(1.0 - residual_weight) * self.residual
-            np.expm1(z, out=z)
-            z *= self.scale_c
-            z += self.rho_src
-        np.maximum(z, 0.0, out=z)
-        return z
+    def _fill(
+        self, out: npt.NDArray[np.float32], coef: npt.NDArray[np.float32], weight: float, s: int
+    ) -> None:
+        e = s + self._CHUNK
+        q = self.basis_t[:, s:e]
+        for c in range(3):
+            row = out[c, s:e]
+            np.dot(coef[c], q, out=row)
+            if self.source is None:
+                row += self.mean[s:e]
+                np.exp(row, out=row)
+                row *= self.scale_a[s:e]
+                row -= self.scale_b[s:e]
+            else:
+                if weight != 1.0:
+                    row -= np.float32(1.0 - weight) * self.residual[c, s:e]
+                np.expm1(row, out=row)
+                row *= self.scale_c[c, s:e]
+                row += self.rho_src[c, s:e]
+            np.maximum(row, 0.0, out=row)
 
     def table(
         self,
@@ -572,14 +613,23 @@ class FastReconstructor:
         residual_weight: float = 1.0,
         out: npt.NDArray[np.float32] | None = None,
     ) -> npt.NDArray[np.float32]:
-        """A full (3, 90, 90, 180) float32 physical table; entries outside the mask of
-        ``out`` are kept as they are (0 for a new buffer)."""
+        """A full (3, 90, 90, 180) float32 physical table (every entry is written)."""
         if out is None:
-            out = np.zeros((3, *merl.SHAPE), dtype=np.float32)
-        values = self.entries(lab, residual_weight)
+            out = np.empty((3, *merl.SHAPE), dtype=np.float32)
+        if out.shape != (3, *merl.SHAPE) or out.dtype != np.float32 or not out.flags.c_contiguous:
+            raise InputError(f"output must be a C-contiguous float32 {(3, *merl.SHAPE)} array")
+        alpha = self.space.lab_to_alpha(lab)
+        if self.source is not None:
+            alpha = alpha - self.alpha_src
+        coef = np.ascontiguousarray(alpha, dtype=np.float32)
         flat = out.reshape(3, -1)
-        flat[:, self.flat_index] = values
+        list(self._pool.map(lambda s: self._fill(flat, coef, residual_weight, s), self._starts))
         return out
+
+    def entries(self, lab: npt.ArrayLike, residual_weight: float = 1.0) -> npt.NDArray[np.float32]:
+        """Physical values on the space's entries only, float32 (3, n)."""
+        table = self.table(lab, residual_weight)
+        return table.reshape(3, -1)[:, self.space.mask.reshape(-1)]
 
 
 # ------------------------------------------------------------------------ build

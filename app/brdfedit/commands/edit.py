@@ -38,7 +38,7 @@ def register(subparsers: Any) -> None:
         "--hold", metavar="ATTR", action="append", default=[], help="keep ATTR as it is"
     )
     parser.add_argument(
-        "--ab", metavar="DA,DB", help="colour shift: add DA to a* and DB to b* of each component"
+        "--ab", metavar="DA,DB", help="move the colour (CIELab a*, b* of the albedo) by DA, DB"
     )
     parser.add_argument(
         "--chroma", metavar="SCALE", type=float, help="multiply a* and b* (0 = grey, 1 = same)"
