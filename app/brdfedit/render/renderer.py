@@ -190,7 +190,7 @@ class Renderer:
         if not 1 <= int(samples_per_pass) <= 1024:
             raise InputError(f"samples_per_pass must be in 1..1024, got {samples_per_pass}")
         self.samples_per_pass = int(samples_per_pass)
-        self.jitter = bool(jitter)
+        self._jitter = bool(jitter)
         self._gbuffer_prog = ctx.program(
             vertex_shader=load_shader("gbuffer.vert"), fragment_shader=load_shader("gbuffer.frag")
         )
@@ -225,6 +225,17 @@ class Renderer:
         self._env_pending: str | None = "studio"
 
     # --- scene -------------------------------------------------------------------
+
+    @property
+    def jitter(self) -> bool:
+        """Whether passes are jittered by a sub-pixel offset (anti-aliasing)."""
+        return self._jitter
+
+    @jitter.setter
+    def jitter(self, value: bool) -> None:
+        if bool(value) != self._jitter:
+            self._jitter = bool(value)
+            self.reset()
 
     @property
     def lobe(self) -> LobeFit:
@@ -657,7 +668,7 @@ class Renderer:
         w, h = self.size
         cam = self._view_camera()
         k = self._passes
-        if self.jitter:
+        if self._jitter:
             jx = (0.5 + k * _JITTER_A[0]) % 1.0 - 0.5
             jy = (0.5 + k * _JITTER_A[1]) % 1.0 - 0.5
         else:
