@@ -246,7 +246,7 @@ class Hull:
                 d = y - t
                 return float(d @ d), 2.0 * d
 
-            candidate = self.minimize(distance, start, ftol=1e-14, maxiter=200).x
+            candidate = self.minimize(distance, start, ftol=1e-14, maxiter=200, warm_restart=True).x
             # Never return something worse than the feasible start.
             if np.sum((candidate - target) ** 2) > np.sum((start - target) ** 2):
                 candidate = start
@@ -265,6 +265,7 @@ class Hull:
         add: int = 32,
         max_rounds: int = 8,
         exhaustive: bool = True,
+        warm_restart: bool = False,
     ) -> HullOptimum:
         """Minimise a smooth function over the hull (SLSQP with a working set of facets).
 
@@ -274,8 +275,8 @@ class Hull:
         hull (:attr:`outer`) and those within ``near`` of the start. If its optimum
         violates other facets, the ``add`` most violated ones and those within
         ``near`` of the optimum pulled radially into the hull join the working set,
-        and SLSQP restarts: from that pulled point when there are no further
-        ``constraints``, else from ``x_start`` (a radial pull would break them).
+        and SLSQP restarts from ``x_start`` (or, with ``warm_restart`` and no further
+        ``constraints``, from that pulled point: quicker, fine for a convex objective).
         After ``max_rounds`` rounds all facets are used. The returned point always
         satisfies ``A·x ≤ b``.
 
@@ -300,6 +301,8 @@ class Hull:
         exhaustive
             With ``False``, stop after ``max_rounds`` rounds instead (a quick attempt;
             the point is still pulled inside).
+        warm_restart
+            Restart rounds from the pulled optimum instead of ``x_start``.
         """
         x0 = np.asarray(x_start, dtype=np.float64).reshape(5).copy()
         working = (self.b - self.A @ x0) < near
@@ -360,9 +363,10 @@ class Hull:
             order = np.argsort(gap[outside])[::-1][:add]
             working[np.flatnonzero(outside)[order]] = True
             working |= (self.b - self.A @ pulled) < near
-            # Without further constraints restart from the pulled optimum (warm); with
-            # them, pulling radially would break them, so restart from the start.
-            start = x0 if constraints else pulled
+            # Restarting from the pulled optimum is faster but makes every start that
+            # overshoots to the same place end alike (and breaks further constraints):
+            # by default restart from the start, with the larger working set.
+            start = pulled if warm_restart and not constraints else x0
         x = self.pull_inside(result.x)
         value, _ = fun(x)
         return HullOptimum(
