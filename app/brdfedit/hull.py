@@ -659,6 +659,10 @@ def normalisation_ranges(
        path, a working set, which gives the same optimum faster);
     4. take the minimum (maximum) over all optima and all points of step 1.
 
+    With the defaults that is 68 + 48 = 116 local runs for each of the 28 extremes;
+    the cache entry records (``stats``) how many runs reached each extreme, a measure
+    of how robust it is.
+
     Because the MERL materials themselves are among the points of step 4, every MERL
     material normalises into [0, 1]. The result is cached in
     :func:`brdfedit.config.cache_dir` under a key hashing the released ``.mat`` files
