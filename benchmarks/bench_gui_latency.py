@@ -39,6 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     from brdfedit.gui import backend
     from brdfedit.gui.app import AppState, build_runner
     from brdfedit.gui.settings import Settings
+    from brdfedit.render.context import describe
 
     state = AppState(initial_source=args.preset)
     state.settings = Settings()
@@ -65,6 +66,13 @@ def main(argv: list[str] | None = None) -> int:
             and vp.displayed_version == state.uploaded_table_seq
         )
 
+    def picture() -> np.ndarray:
+        # The render size adapts to the machine: compare at a fixed size.
+        from PIL import Image
+
+        image = Image.fromarray(state.viewport.read_display()).convert("RGB")
+        return np.asarray(image.resize((64, 64)), dtype=np.int16)
+
     def body(ctx: Any) -> None:
         wait(ctx, lambda: state.ready, 900.0)
         wait(ctx, settled, 60.0)
@@ -83,13 +91,13 @@ def main(argv: list[str] | None = None) -> int:
         ctx.mouse_down(0)
         width = rect.max.x - rect.min.x
         for step in range(args.steps):
-            before = state.viewport.read_display().astype(np.int16)
+            before = picture()
             done = len(state.latency.results_ms)
             fraction = 0.2 + 0.6 * (step + 1) / args.steps
             ctx.mouse_move_to_pos(imgui.ImVec2(rect.min.x + fraction * width, y))
             wait(ctx, lambda n=done: len(state.latency.results_ms) > n, 30.0)
             latencies.append(state.latency.results_ms[-1])
-            after = state.viewport.read_display().astype(np.int16)
+            after = picture()
             changed.append(bool(np.abs(after - before).max() > 0))
             snap = state.snap
             parts["solve"].append(snap.solve_ms)
@@ -113,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
             upload_ms_median=round(float(np.median(parts["upload"])), 1),
             frame_ms_median=round(float(np.median(parts["frame"])), 1),
             render_size=list(state.viewport.size),
-            gl_renderer=str(state.ctx.info.get("GL_RENDERER", "?")),
+            gl_renderer=describe(state.ctx),
             ratio_median_to_goal_100ms=round(float(np.median(lat)) / GOAL_MS, 2),
         )
 

@@ -341,8 +341,9 @@ def _settled(state: Any) -> bool:
 
 def run_gui(
     body: Callable[[Any, Any], None],
-    source: str = "blue-fabric",
+    source: str | None = "blue-fabric",
     settings: Settings | None = None,
+    autosave: bool = False,
 ) -> Any:
     """Open the editor on ``source`` and run ``body(ctx, state)`` once it is ready."""
     from imgui_bundle.immapp import testing
@@ -352,7 +353,7 @@ def run_gui(
     state = AppState(initial_source=source)
     state.settings = settings or Settings()
     state.remember = False
-    state.autosave_enabled = False
+    state.autosave_enabled = autosave
     params, addons = build_runner(state, ini=False)
 
     def register() -> None:
@@ -376,6 +377,7 @@ def run_gui(
         add_ons_params=addons,
         run_speed=testing.TestRunSpeed.fast,
     )
+    assert not state.panel_errors, state.panel_errors
     return state
 
 
@@ -636,3 +638,93 @@ def test_dropping_a_binary_opens_it(x_display: str, user_dirs: Path) -> None:
     assert seen["ignored"] == "blue-fabric"
     assert seen["name"] == "dropped"
     assert seen["recent"][0] == str(path)
+
+
+@gui
+def test_quitting_with_unsaved_edits_asks_first(x_display: str, user_dirs: Path) -> None:
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        from brdfedit.gui import actions
+
+        ctx.item_input_value(_slider("rough"), 0.2)
+        _wait(ctx, lambda: _settled(state) and state.snap.dirty, 60.0, "the edit")
+        seen["allowed"] = actions.confirm_exit(state)  # what closing the window calls
+        ctx.yield_(3)
+        seen["prompt"] = state.quit_prompt
+        ctx.set_ref("//Unsaved changes")
+        ctx.item_click("Cancel")
+        ctx.yield_(3)
+        seen["after_cancel"] = state.quit_prompt
+
+    run_gui(body)
+    assert seen["allowed"] is False and seen["prompt"] is True
+    assert seen["after_cancel"] is False
+
+
+@gui
+def test_f12_and_exr_write_pictures(
+    x_display: str, user_dirs: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import OpenEXR
+    from PIL import Image
+
+    folder = user_dirs / "pictures"
+    monkeypatch.setenv("BRDFEDIT_PICTURES", str(folder))
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        from imgui_bundle import imgui
+
+        ctx.key_press(imgui.Key.f12)
+        ctx.item_click("//Viewport/EXR")
+        _wait(ctx, lambda: len(list(folder.glob("*"))) >= 2, 30.0, "the pictures")
+        io = imgui.get_io()
+        seen["window"] = (round(io.display_size.x), round(io.display_size.y))
+
+    run_gui(body)
+    pngs = list(folder.glob("*-window.png"))
+    exrs = list(folder.glob("*-exr.exr"))
+    assert len(pngs) == 1 and len(exrs) == 1
+    with Image.open(pngs[0]) as image:
+        assert image.size == seen["window"]
+    with OpenEXR.File(str(exrs[0])) as exr:
+        rgb = np.asarray(exr.channels()["RGB"].pixels, dtype=np.float32)
+    assert rgb.ndim == 3 and rgb.shape[2] == 3
+    assert np.all(np.isfinite(rgb)) and rgb.max() > 0.0
+
+
+@gui
+def test_edits_are_recovered_after_a_crash(x_display: str, user_dirs: Path) -> None:
+    from brdfedit.gui import settings as gui_settings
+
+    first: dict[str, Any] = {}
+
+    def edit(ctx: Any, state: Any) -> None:
+        ctx.item_input_value(_slider("glossy"), 0.8)
+        _wait(ctx, lambda: _settled(state) and state.snap.dirty, 60.0, "the edit")
+        ctx.item_input_value(_slider("bright"), 0.6)
+        _wait(ctx, lambda: _settled(state) and len(state.snap.history) == 3, 60.0, "edit 2")
+        first["x"] = state.snap.x.copy()
+        first["history"] = state.snap.history
+
+    # The window closes with unsaved edits, as after a crash: the autosave stays.
+    run_gui(edit, autosave=True)
+    record = gui_settings.load_autosave()
+    assert record is not None and record.source == "blue-fabric" and record.n_states == 3
+    second: dict[str, Any] = {}
+
+    def restore(ctx: Any, state: Any) -> None:
+        _wait(ctx, lambda: state.recover is not None, 30.0, "the recovery question")
+        ctx.yield_(3)
+        ctx.set_ref("//Recover edits?")
+        ctx.item_click("Recover")
+        _wait(ctx, lambda: _settled(state) and len(state.snap.history) == 3, 120.0, "recovery")
+        second["x"] = state.snap.x.copy()
+        second["history"] = state.snap.history
+        second["dirty"] = state.snap.dirty
+
+    run_gui(restore, source=None, autosave=True)
+    np.testing.assert_allclose(second["x"], first["x"], atol=1e-12)
+    assert second["history"] == first["history"]
+    assert second["dirty"]

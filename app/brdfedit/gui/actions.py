@@ -485,8 +485,9 @@ def handle_shortcuts(state: AppState) -> None:
 
 
 def screenshot_folder() -> Path:
-    """Where F12 and the screenshot buttons write."""
-    folder = Path(platformdirs.user_pictures_dir()) / "brdfedit"
+    """Where F12 and the screenshot buttons write (``BRDFEDIT_PICTURES`` overrides)."""
+    override = os.environ.get("BRDFEDIT_PICTURES")
+    folder = Path(override) if override else Path(platformdirs.user_pictures_dir()) / "brdfedit"
     folder.mkdir(parents=True, exist_ok=True)
     return folder
 

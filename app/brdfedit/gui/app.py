@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -167,6 +168,7 @@ class AppState:
     auto_deadline: float = 0.0
     exit_code: int = 0
     latency: LatencyProbe = field(default_factory=LatencyProbe)
+    panel_errors: list[str] = field(default_factory=list)
     native_dialogs: bool = True
     autosave_enabled: bool = True
     remember: bool = True
@@ -310,6 +312,17 @@ def _before_exit(state: AppState) -> None:
         state.thumbnails.stop()
 
 
+def _guarded(state: AppState, title: str, draw: Callable[[AppState], None]) -> None:
+    """Draw a panel; a bug in one panel is reported, not fatal (ImGui recovers its stacks)."""
+    try:
+        draw(state)
+    except Exception as exc:
+        if len(state.panel_errors) < 20:
+            traceback.print_exc()
+            state.panel_errors.append(f"{title}: {exc!r}")
+        state.say(f"internal error in the {title} panel: {exc}")
+
+
 def _direction(name: str) -> Any:
     from imgui_bundle import imgui
 
@@ -365,7 +378,7 @@ def build_runner(state: AppState, *, ini: bool = True) -> tuple[Any, Any]:
 
         def draw(panel: PanelSpec = panel) -> None:
             if not state.loading:
-                panel.draw(state)
+                _guarded(state, panel.title, panel.draw)
 
         window = hello_imgui.DockableWindow(panel.title, panel.dock, draw)
         window.can_be_closed = panel.title != "Viewport"

@@ -142,8 +142,8 @@ def _unreachable_note(state: AppState) -> None:
 
 
 COLOUR_CONTROLS = (
-    ("a", "a*", -60.0, 60.0, "Green (−) to red (+), CIELab a* of the albedo; lightness kept"),
-    ("b", "b*", -60.0, 60.0, "Blue (−) to yellow (+), CIELab b* of the albedo; lightness kept"),
+    ("a", "a*", -60.0, 60.0, "Green (-) to red (+), CIELab a* of the albedo; lightness kept"),
+    ("b", "b*", -60.0, 60.0, "Blue (-) to yellow (+), CIELab b* of the albedo; lightness kept"),
     ("chroma", "Chroma", 0.0, 90.0, "Colourfulness C*: 0 is grey; the hue is kept"),
 )
 
@@ -679,7 +679,7 @@ def status_bar(state: AppState) -> None:
             imgui.text_disabled(f"· {state.viewport.samples} spp")
         if state.latency.results_ms:
             imgui.same_line()
-            imgui.text_disabled(f"· slider→pixels {state.latency.results_ms[-1]:.0f} ms")
+            imgui.text_disabled(f"· slider-to-pixels {state.latency.results_ms[-1]:.0f} ms")
 
 
 def _ms(value: float) -> str:
@@ -830,7 +830,7 @@ def _unsaved_prompt(state: AppState) -> None:
 def _recover_prompt(state: AppState) -> None:
     record = state.recover
     imgui.text("The last session ended with unsaved edits of")
-    imgui.text(f"  {record.source}  ({len(record.states)} history states).")
+    imgui.text(f"  {record.source}  ({record.n_states} history states).")
     if imgui.button("Recover"):
         state.recover = None
         imgui.close_current_popup()
