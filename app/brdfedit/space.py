@@ -37,10 +37,11 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-import scipy.io
 
 from . import config, merl, nbrdf
+from . import hull as hull_module
 from .errors import DatasetError, InputError
+from .hull import published_merl_coordinates
 
 __all__ = [
     "ALBEDO_STRIDE",
@@ -130,34 +131,6 @@ def _y_from_l(lightness: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
 
 def _l_from_y(y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     return 116.0 * _f(np.asarray(y, dtype=np.float64)) - 16.0
-
-
-# ------------------------------------------------------------------ published data
-
-
-def published_merl_coordinates() -> tuple[list[str], npt.NDArray[np.float64]]:
-    """The paper's published L coordinates of the MERL materials.
-
-    Returns
-    -------
-    names, L
-        Sorted material names and their 5 achromatic coordinates, shape (94, 5).
-    """
-    folder = config.serrano_dir() / "projections_Lab"
-    files = sorted(folder.glob("* _5PCs.mat"))
-    if not files:
-        raise DatasetError(f"{folder}: no '<name> _5PCs.mat' files found")
-    names, rows = [], []
-    for path in files:
-        try:
-            value = np.asarray(scipy.io.loadmat(path)["L"], dtype=np.float64).reshape(-1)
-        except (OSError, KeyError, ValueError) as exc:
-            raise DatasetError(f"{path}: cannot read variable L ({exc})") from None
-        if value.shape != (N_COMPONENTS,):
-            raise DatasetError(f"{path}: bad L: expected 5 values, found {value.shape}")
-        names.append(path.name[: -len(" _5PCs.mat")])
-        rows.append(value)
-    return names, np.stack(rows)
 
 
 # ------------------------------------------------------------------------ Space
@@ -660,6 +633,7 @@ def space_cache_key() -> str:
         _y_from_l,
         _l_from_y,
         published_merl_coordinates,
+        hull_module._projection_files,
         nbrdf,
         merl,
     ):
