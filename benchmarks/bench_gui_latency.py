@@ -39,7 +39,6 @@ def main(argv: list[str] | None = None) -> int:
     from brdfedit.gui import backend
     from brdfedit.gui.app import AppState, build_runner
     from brdfedit.gui.settings import Settings
-    from brdfedit.render.context import describe
 
     state = AppState(initial_source=args.preset)
     state.settings = Settings()
@@ -66,11 +65,14 @@ def main(argv: list[str] | None = None) -> int:
             and vp.displayed_version == state.uploaded_table_seq
         )
 
-    def picture() -> np.ndarray:
-        # The render size adapts to the machine: compare at a fixed size.
+    def picture(ctx: Any) -> np.ndarray:
+        # Read on the window's thread (it owns GL); compare at a fixed size since the
+        # render size adapts to the machine.
         from PIL import Image
 
-        image = Image.fromarray(state.viewport.read_display()).convert("RGB")
+        state.picture_request = True
+        wait(ctx, lambda: not state.picture_request, 10.0)
+        image = Image.fromarray(state.picture).convert("RGB")
         return np.asarray(image.resize((64, 64)), dtype=np.int16)
 
     def body(ctx: Any) -> None:
@@ -91,13 +93,13 @@ def main(argv: list[str] | None = None) -> int:
         ctx.mouse_down(0)
         width = rect.max.x - rect.min.x
         for step in range(args.steps):
-            before = picture()
+            before = picture(ctx)
             done = len(state.latency.results_ms)
             fraction = 0.2 + 0.6 * (step + 1) / args.steps
             ctx.mouse_move_to_pos(imgui.ImVec2(rect.min.x + fraction * width, y))
             wait(ctx, lambda n=done: len(state.latency.results_ms) > n, 30.0)
             latencies.append(state.latency.results_ms[-1])
-            after = picture()
+            after = picture(ctx)
             changed.append(bool(np.abs(after - before).max() > 0))
             snap = state.snap
             parts["solve"].append(snap.solve_ms)
@@ -121,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
             upload_ms_median=round(float(np.median(parts["upload"])), 1),
             frame_ms_median=round(float(np.median(parts["frame"])), 1),
             render_size=list(state.viewport.size),
-            gl_renderer=describe(state.ctx),
+            gl_renderer=state.gl_renderer,
             ratio_median_to_goal_100ms=round(float(np.median(lat)) / GOAL_MS, 2),
         )
 

@@ -387,11 +387,17 @@ def _slider(key: str) -> str:
     return f"//Attributes/{backend.DISPLAY_NAMES[key]}"
 
 
-def _picture(state: Any) -> np.ndarray:
-    """The viewport picture at a fixed 64×64 (the render size adapts to the machine)."""
+def _picture(ctx: Any, state: Any) -> np.ndarray:
+    """The viewport picture at a fixed 64×64 (the render size adapts to the machine).
+
+    The test function may run on another thread than the GL context: the window reads
+    the pixels for us on its own thread.
+    """
     from PIL import Image
 
-    image = Image.fromarray(state.viewport.read_display()).convert("RGB").resize((64, 64))
+    state.picture_request = True
+    _wait(ctx, lambda: not state.picture_request, 10.0, "the picture")
+    image = Image.fromarray(state.picture).convert("RGB").resize((64, 64))
     return np.asarray(image, dtype=np.float64)
 
 
@@ -409,20 +415,38 @@ def test_dragging_an_attribute_changes_the_material_and_the_picture(
     def body(ctx: Any, state: Any) -> None:
         before_value = state.snap.attributes["metallic"]
         before_x = state.snap.x.copy()
-        before_pixels = _picture(state)
-        # A real drag: press on the slider, move right in steps, check the picture
-        # changes before the button is released.
-        ctx.item_drag_with_delta(_slider("metallic"), imgui.ImVec2(60.0, 0.0))
-        _wait(ctx, lambda: _settled(state), 60.0, "the edit")
-        seen["after_value"] = state.snap.attributes["metallic"]
-        seen["before_value"] = before_value
-        seen["moved"] = float(np.abs(state.snap.x - before_x).max())
-        seen["pixels"] = float(np.abs(_picture(state) - before_pixels).mean())
+        before_pixels = _picture(ctx, state)
+        # A real drag: press on the slider's left end, move right in steps; the
+        # material and the picture must follow while the button is still down.
+        rect = ctx.item_info(_slider("metallic")).rect_full
+        y = 0.5 * (rect.min.y + rect.max.y)
+        width = rect.max.x - rect.min.x
+        ctx.mouse_move_to_pos(imgui.ImVec2(rect.min.x + 0.05 * width, y))
+        ctx.mouse_down(0)
+        values = []
+        for fraction in (0.3, 0.55, 0.8):
+            ctx.mouse_move_to_pos(imgui.ImVec2(rect.min.x + fraction * width, y))
+            _wait(ctx, lambda: _settled(state), 60.0, "the edit while dragging")
+            values.append(state.snap.attributes["metallic"])
+        seen["active_while_dragging"] = state.active_attr
+        seen["pixels_while_dragging"] = float(np.abs(_picture(ctx, state) - before_pixels).mean())
+        ctx.mouse_up(0)
+        _wait(ctx, lambda: _settled(state), 60.0, "the end of the drag")
+        seen.update(
+            values=values,
+            before_value=before_value,
+            moved=float(np.abs(state.snap.x - before_x).max()),
+            history=len(state.snap.history),
+            active_after=state.active_attr,
+        )
 
     run_gui(body)
-    assert seen["after_value"] > seen["before_value"] + 0.02
+    values = seen["values"]
+    assert seen["active_while_dragging"] == "metallic" and seen["active_after"] is None
+    assert values[0] > seen["before_value"] and values[2] > values[0] + 0.05
     assert seen["moved"] > 1e-4
-    assert seen["pixels"] > 0.5
+    assert seen["pixels_while_dragging"] > 0.5
+    assert seen["history"] == 2  # the whole drag is one history entry
 
 
 @gui
@@ -728,3 +752,59 @@ def test_edits_are_recovered_after_a_crash(x_display: str, user_dirs: Path) -> N
     np.testing.assert_allclose(second["x"], first["x"], atol=1e-12)
     assert second["history"] == first["history"]
     assert second["dirty"]
+
+
+@gui
+def test_orbit_zoom_and_mesh_change_the_view(x_display: str, user_dirs: Path) -> None:
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        from imgui_bundle import imgui
+
+        camera = state.viewport.camera
+        yaw, zoom = camera.yaw, camera.zoom
+        before = _picture(ctx, state)
+        ctx.item_drag_with_delta("//Viewport/viewport-canvas", imgui.ImVec2(80.0, 0.0))
+        ctx.mouse_move("//Viewport/viewport-canvas")
+        ctx.mouse_wheel_y(2.0)
+        ctx.yield_(3)
+        seen.update(yaw=(yaw, camera.yaw), zoom=(zoom, camera.zoom))
+        ctx.set_ref("//Viewport")
+        ctx.combo_click("Mesh/teapot")
+        full = state.viewport.full
+
+        def teapot_shown() -> bool:
+            return (
+                getattr(full.renderer, "_gui_mesh", None) == "teapot"
+                and state.viewport.shown is full
+                and full.samples > 0
+            )
+
+        _wait(ctx, teapot_shown, 60.0, "the teapot")
+        seen["mesh"] = state.settings.mesh
+        seen["diff"] = float(np.abs(_picture(ctx, state) - before).mean())
+        seen["triangles"] = int(state.viewport.full.renderer.mesh.triangles.shape[0])
+
+    run_gui(body)
+    assert seen["yaw"][1] != pytest.approx(seen["yaw"][0])
+    assert seen["zoom"][1] < seen["zoom"][0]  # wheel up moves closer
+    assert seen["mesh"] == "teapot"
+    assert seen["triangles"] > 1000
+    assert seen["diff"] > 1.0
+
+
+@gui
+def test_an_unreachable_target_is_reported(x_display: str, user_dirs: Path) -> None:
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        for key in ("glossy", "matte", "bright", "rough", "refsharp"):
+            ctx.item_check(f"//Attributes/##lock-{key}")
+        ctx.item_input_value(_slider("metallic"), 1.0)
+        _wait(ctx, lambda: _settled(state) and state.snap.can_undo, 60.0, "the edit")
+        seen["unreachable"] = state.snap.unreachable
+        seen["value"] = state.snap.attributes["metallic"]
+
+    run_gui(body)
+    assert "metallic" in seen["unreachable"]
+    assert seen["value"] < 0.99

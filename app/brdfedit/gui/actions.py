@@ -32,6 +32,7 @@ __all__ = [
     "begin_edit",
     "confirm_exit",
     "finish_path",
+    "goto",
     "handle_drops",
     "handle_shortcuts",
     "install_drop_callback",
@@ -254,6 +255,17 @@ def redo(state: AppState) -> None:
         return "redo"
 
     _submit(state, Job("redo", job))
+
+
+def goto(state: AppState, index: int) -> None:
+    """Make history state ``index`` current (like several undos or redos)."""
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        material.goto(index)
+        w.invalidate_table()
+        return f"history: state {index}"
+
+    _submit(state, Job("history", job))
 
 
 def jump_to(state: AppState, x: Sequence[float] | NDArray[np.float64]) -> int:

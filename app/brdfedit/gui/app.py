@@ -169,6 +169,9 @@ class AppState:
     exit_code: int = 0
     latency: LatencyProbe = field(default_factory=LatencyProbe)
     panel_errors: list[str] = field(default_factory=list)
+    gl_renderer: str = ""
+    picture_request: bool = False
+    picture: NDArray[np.uint8] | None = None
     native_dialogs: bool = True
     autosave_enabled: bool = True
     remember: bool = True
@@ -247,6 +250,11 @@ def _frame(state: AppState) -> None:
             probe = state.latency
             if probe.armed and state.viewport.displayed_version >= probe.seq:
                 probe.pending_frame = True
+    if state.picture_request and state.viewport is not None:
+        # GL belongs to this thread: scripts and tests (whose code may run elsewhere)
+        # ask for the picture here.
+        state.picture = state.viewport.read_display()
+        state.picture_request = False
     actions.poll_dialogs(state)
     actions.handle_shortcuts(state)
     actions.handle_drops(state)
@@ -297,6 +305,7 @@ def _after_render(state: AppState) -> None:
 
 def _post_init(state: AppState) -> None:
     state.ctx = backend.attach_context()
+    state.gl_renderer = backend.describe_context(state.ctx)
     state.viewport = Viewport(state.ctx, (640, 640))
     if state.viewport.error:
         state.say(state.viewport.error)
@@ -439,10 +448,3 @@ def run(
     params, addons = build_runner(state, ini=remember and screenshot is None)
     immapp.run(params, addons)
     return state.exit_code
-
-
-def first_frame_array(state: AppState) -> NDArray[np.uint8] | None:
-    """The viewport's current image (for tests)."""
-    if state.viewport is None:
-        return None
-    return state.viewport.read_display()

@@ -27,6 +27,7 @@ __all__ = [
     "create_renderer",
     "default_material",
     "describe",
+    "describe_context",
     "edit",
     "history_record",
     "is_preset",
@@ -213,6 +214,13 @@ def create_renderer(ctx: Any, size: tuple[int, int]) -> Any:
     from ..render import Renderer
 
     return Renderer(ctx, size)
+
+
+def describe_context(ctx: Any) -> str:
+    """One line naming the GL renderer and version (call on the context's thread)."""
+    from ..render.context import describe
+
+    return str(describe(ctx))
 
 
 def attach_context() -> Any:

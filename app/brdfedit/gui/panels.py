@@ -560,9 +560,12 @@ def history_panel(state: AppState) -> None:
         colour = None if k <= snap.history_index else DIM
         if colour is not None:
             imgui.push_style_color(imgui.Col_.text, colour)
-        imgui.selectable(f"{k:3d}  {label}##hist{k}", current)
+        clicked = imgui.selectable(f"{k:3d}  {label}##hist{k}", current)[0]
         if colour is not None:
             imgui.pop_style_color()
+        imgui.set_item_tooltip("Click to go back (or forward) to this state")
+        if clicked and not current:
+            actions.goto(state, k)
 
 
 # ---------------------------------------------------------------------- library
