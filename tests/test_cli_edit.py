@@ -13,9 +13,7 @@ import contextlib
 import io
 import json
 import math
-import os
 import subprocess
-import sys
 import warnings
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -31,6 +29,7 @@ from scipy.spatial import ConvexHull
 from brdfedit import cli, config, hull, merl, space
 from brdfedit.commands.edit import parse_ab, parse_set
 from brdfedit.errors import InputError
+from cli_helpers import run_cli
 
 NAME = "blue-metallic-paint2"
 N = 90 * 90 * 180
@@ -40,27 +39,6 @@ TOL = 0.01
 
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def brdfedit_command() -> list[str]:
-    """The installed console script next to this interpreter (else ``python -m``)."""
-    script = Path(sys.executable).with_name("brdfedit")
-    if script.is_file():
-        return [str(script)]
-    return [sys.executable, "-m", "brdfedit.cli"]
-
-
-def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    """Run ``brdfedit ARGS`` as a subprocess with this process's environment."""
-    return subprocess.run(
-        [*brdfedit_command(), *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        env=dict(os.environ),
-        timeout=600,
-        check=False,
-    )
 
 
 def main_json(*args: str) -> dict[str, Any]:

@@ -11,9 +11,7 @@ from __future__ import annotations
 import importlib.metadata
 import json
 import math
-import os
 import subprocess
-import sys
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -24,6 +22,7 @@ import pytest
 import scipy.io
 
 from brdfedit import cli, config, hull, merl, nbrdf, space
+from cli_helpers import run_cli
 
 NAME = "blue-metallic-paint2"
 N = 90 * 90 * 180
@@ -31,27 +30,6 @@ HEADER = np.array([90, 90, 180], dtype="<i4").tobytes()
 
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def brdfedit_command() -> list[str]:
-    """The installed console script next to this interpreter (else ``python -m``)."""
-    script = Path(sys.executable).with_name("brdfedit")
-    if script.is_file():
-        return [str(script)]
-    return [sys.executable, "-m", "brdfedit.cli"]
-
-
-def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
-    """Run ``brdfedit ARGS`` as a subprocess with this process's environment."""
-    return subprocess.run(
-        [*brdfedit_command(), *args],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-        env=dict(os.environ),
-        timeout=600,
-        check=False,
-    )
 
 
 def assert_one_line_error(proc: subprocess.CompletedProcess[str], *names: str) -> str:

@@ -77,9 +77,15 @@ def merl_nbrdf_dir() -> Path:
     return path
 
 
-def serrano_dir() -> Path:
-    """The folder of the paper's released study data (``serrano2016``)."""
-    path = datasets_dir() / "serrano2016"
+def serrano_dir(datasets: str | os.PathLike[str] | None = None) -> Path:
+    """The folder of the paper's released study data (``serrano2016``).
+
+    Parameters
+    ----------
+    datasets
+        A datasets folder to use instead of :func:`datasets_dir`.
+    """
+    path = (datasets_dir() if datasets is None else Path(datasets)) / "serrano2016"
     if not path.is_dir():
         raise DatasetError(f"{path}: folder not found in the datasets folder")
     return path

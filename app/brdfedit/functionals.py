@@ -325,12 +325,7 @@ class RBFNetworks:
 
 
 def _serrano(datasets: str | os.PathLike[str] | None) -> Path:
-    if datasets is None:
-        return config.serrano_dir()
-    path = Path(datasets) / "serrano2016"
-    if not path.is_dir():
-        raise DatasetError(f"{path}: folder not found in the datasets folder")
-    return path
+    return config.serrano_dir(datasets)
 
 
 def check_attributes_file(serrano: Path) -> None:

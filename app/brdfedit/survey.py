@@ -172,12 +172,7 @@ class TrainingSet:
 
 
 def _serrano(datasets: str | os.PathLike[str] | None) -> Path:
-    if datasets is None:
-        return config.serrano_dir()
-    path = Path(datasets) / "serrano2016"
-    if not path.is_dir():
-        raise DatasetError(f"{path}: folder not found in the datasets folder")
-    return path
+    return config.serrano_dir(datasets)
 
 
 def stimulus_key(name: str) -> str:
