@@ -190,6 +190,7 @@ def begin_edit(state: AppState, key: str, value: float, *, new_gesture: bool) ->
         return fields
 
     seq = _submit(state, Job("edit", job, coalesce=gesture))
+    state.awaiting_edit = True
     probe = state.latency
     if not probe.armed:
         probe.start = time.perf_counter()

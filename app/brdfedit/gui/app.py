@@ -38,6 +38,8 @@ __all__ = [
 ]
 
 WINDOW_TITLE = "brdfedit"
+#: Longest a frame waits for the worker's answer to an edit, seconds.
+WAIT_FOR_EDIT_S = 0.06
 DEFAULT_WINDOW_SIZE = (1600, 1000)
 
 
@@ -170,6 +172,7 @@ class AppState:
     latency: LatencyProbe = field(default_factory=LatencyProbe)
     panel_errors: list[str] = field(default_factory=list)
     gl_renderer: str = ""
+    awaiting_edit: bool = False
     picture_request: bool = False
     picture: NDArray[np.uint8] | None = None
     native_dialogs: bool = True
@@ -236,6 +239,14 @@ def _upload_table(state: AppState) -> None:
         viewport.set_original(original[1])
 
 
+def _pixels_changed(state: AppState) -> None:
+    state.last_pixels_change = time.perf_counter()
+    probe = state.latency
+    if probe.armed and state.viewport is not None:
+        if state.viewport.displayed_version >= probe.seq:
+            probe.pending_frame = True
+
+
 def _frame(state: AppState) -> None:
     now = time.perf_counter()
     state.frame_ms = (now - state.last_frame) * 1000.0
@@ -244,12 +255,8 @@ def _frame(state: AppState) -> None:
     _pick_up_snapshot(state)
     _upload_table(state)
     if state.viewport is not None and state.ready:
-        changed = state.viewport.update(ab=state.ab_mode != 0)
-        if changed:
-            state.last_pixels_change = time.perf_counter()
-            probe = state.latency
-            if probe.armed and state.viewport.displayed_version >= probe.seq:
-                probe.pending_frame = True
+        if state.viewport.update(ab=state.ab_mode != 0):
+            _pixels_changed(state)
     if state.picture_request and state.viewport is not None:
         # GL belongs to this thread: scripts and tests (whose code may run elsewhere)
         # ask for the picture here.
@@ -260,6 +267,24 @@ def _frame(state: AppState) -> None:
     actions.handle_drops(state)
     panels.modals(state)
     _automation(state)
+
+
+def _late_update(state: AppState) -> None:
+    """After the panels, before ImGui renders: show an edit made in this very frame.
+
+    The viewport's image was recorded by texture name, and its pixels are read when
+    ImGui renders, so a table that arrives now still reaches this frame. The wait for
+    the worker is bounded, so the window stays responsive.
+    """
+    worker, viewport = state.worker, state.viewport
+    if not state.awaiting_edit or worker is None or viewport is None or not state.ready:
+        return
+    state.awaiting_edit = False
+    worker.wait_table(state.uploaded_table_seq, WAIT_FOR_EDIT_S)
+    _pick_up_snapshot(state)
+    _upload_table(state)
+    if viewport.refresh_shown():
+        _pixels_changed(state)
 
 
 def _automation(state: AppState) -> None:
@@ -399,6 +424,7 @@ def build_runner(state: AppState, *, ini: bool = True) -> tuple[Any, Any]:
     callbacks.show_gui = lambda: _frame(state)
     callbacks.show_menus = lambda: panels.menus(state)
     callbacks.show_status = lambda: panels.status_bar(state)
+    callbacks.before_imgui_render = lambda: _late_update(state)
     callbacks.before_swap = lambda: _after_render(state)
     callbacks.before_exit = lambda: _before_exit(state)
     callbacks.confirm_exit = lambda: actions.confirm_exit(state)

@@ -344,6 +344,21 @@ class Viewport:
         self.last_render_ms = (time.perf_counter() - start) * 1000.0
         return changed
 
+    def refresh_shown(self) -> bool:
+        """Bring the picture already placed in this frame up to date (one quick pass).
+
+        Returns whether its pixels changed.
+        """
+        tier = self.shown
+        if tier.material_version == self.material_version and tier.view_key == self._view_key():
+            return False
+        self._bring_up_to_date(tier, self._rgb, self.material_version)
+        changed = self._passes(tier, QUICK_BUDGET_MS, at_least_one=True)
+        if changed:
+            self.displayed_version = tier.material_version
+            self.last_change = time.perf_counter()
+        return changed
+
     def _update_original(self, idle: bool, budget_ms: float) -> None:
         if self.original is None:
             try:

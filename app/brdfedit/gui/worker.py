@@ -219,6 +219,20 @@ class MaterialWorker:
 
     _last_rgb: NDArray[np.float32] | None = None
 
+    def wait_table(self, after_seq: int, timeout: float) -> None:
+        """Block up to ``timeout`` s while a job runs that may bring a table newer than
+        ``after_seq`` (the window uses it to show an edit one frame sooner)."""
+        deadline = time.perf_counter() + timeout
+        with self._cond:
+            while self._busy is not None or self._queue:
+                snap = self._latest
+                if snap is not None and snap.table_seq > after_seq and self._last_rgb is not None:
+                    return
+                remaining = deadline - time.perf_counter()
+                if remaining <= 0:
+                    return
+                self._cond.wait(remaining)
+
     @property
     def busy(self) -> bool:
         """Whether a job is running or waiting."""
@@ -380,6 +394,7 @@ class MaterialWorker:
             if rgb is not None:
                 self._last_rgb = rgb
             self._latest = snap
+            self._cond.notify_all()
 
     def _set_error_only(self, job: Job, error: str) -> None:
         empty = np.full(5, np.nan)
