@@ -344,17 +344,22 @@ def run_gui(
     source: str | None = "blue-fabric",
     settings: Settings | None = None,
     autosave: bool = False,
+    remember: bool = False,
 ) -> Any:
-    """Open the editor on ``source`` and run ``body(ctx, state)`` once it is ready."""
+    """Open the editor on ``source`` and run ``body(ctx, state)`` once it is ready.
+
+    With ``remember`` the window uses (and writes) the preferences and layout in the
+    config folder, as a normal start does.
+    """
     from imgui_bundle.immapp import testing
 
     from brdfedit.gui.app import AppState, build_runner
 
     state = AppState(initial_source=source)
-    state.settings = settings or Settings()
-    state.remember = False
+    state.settings = settings or (Settings.load() if remember else Settings())
+    state.remember = remember
     state.autosave_enabled = autosave
-    params, addons = build_runner(state, ini=False)
+    params, addons = build_runner(state, ini=remember)
 
     def register() -> None:
         from imgui_bundle import hello_imgui, imgui
@@ -808,3 +813,64 @@ def test_an_unreachable_target_is_reported(x_display: str, user_dirs: Path) -> N
     run_gui(body)
     assert "metallic" in seen["unreachable"]
     assert seen["value"] < 0.99
+
+
+@gui
+def test_preferences_and_layout_are_remembered(x_display: str, user_dirs: Path) -> None:
+    from brdfedit.gui.settings import layout_ini_path
+
+    def first(ctx: Any, state: Any) -> None:
+        ctx.set_ref("//Viewport")
+        ctx.combo_click("Mesh/teapot")
+        ctx.item_input_value("EV", 1.5)
+        ctx.yield_(2)
+
+    run_gui(first, remember=True)
+    assert layout_ini_path().is_file()
+    assert "Attributes" in layout_ini_path().read_text(errors="replace")
+    saved = Settings.load()
+    assert saved.mesh == "teapot" and saved.exposure == pytest.approx(1.5)
+    assert saved.recent == []  # nothing was opened from a file or the library
+    seen: dict[str, Any] = {}
+
+    def second(ctx: Any, state: Any) -> None:
+        seen["mesh"] = getattr(state.viewport.shown.renderer, "_gui_mesh", None)
+        seen["exposure"] = state.settings.exposure
+
+    run_gui(second, remember=True)
+    assert seen["mesh"] == "teapot" and seen["exposure"] == pytest.approx(1.5)
+
+
+@gui
+def test_ctrl_o_opens_a_file(
+    x_display: str, user_dirs: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from brdfedit import merl, nbrdf
+
+    monkeypatch.setenv("BRDFEDIT_NO_NATIVE_DIALOGS", "1")
+    path = user_dirs / "opened.binary"
+    merl.write(path, nbrdf.preset("gold-metallic-paint"))
+    missing = user_dirs / "missing.binary"
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        from imgui_bundle import imgui
+
+        ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.o)
+        _wait(ctx, lambda: state.dialog is not None, 5.0, "the open dialog")
+        ctx.set_ref("//Open a MERL BRDF")
+        ctx.item_input_value("##path", str(missing))  # Enter: OK
+        _wait(ctx, lambda: state.error is not None, 30.0, "the error")
+        seen["error"] = state.error
+        seen["still"] = state.snap.source
+        ctx.set_ref("")
+        ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.o)
+        _wait(ctx, lambda: state.dialog is not None, 5.0, "the open dialog")
+        ctx.set_ref("//Open a MERL BRDF")
+        ctx.item_input_value("##path", str(path))
+        _wait(ctx, lambda: _settled(state) and state.snap.source == str(path), 120.0, "the file")
+        seen["name"] = state.snap.name
+
+    run_gui(body)
+    assert "missing.binary" in seen["error"] and seen["still"] == "blue-fabric"
+    assert seen["name"] == "opened"
