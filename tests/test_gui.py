@@ -271,6 +271,41 @@ def test_worker_reports_input_errors_without_dying() -> None:
         worker.stop()
 
 
+@pytest.mark.gl
+def test_thumbnails_are_rendered_once_and_cached(tmp_path: Path) -> None:
+    from brdfedit.gui.library import THUMBNAIL_SIZE, Thumbnails
+    from brdfedit.render import create_headless_context
+
+    ctx = create_headless_context()
+    thumbs = Thumbnails(ctx, folder=tmp_path)
+    try:
+        assert thumbs.texture_id("blue-fabric") is None  # scheduled
+        deadline = time.time() + 300.0
+        while thumbs.texture_id("blue-fabric") is None:
+            assert time.time() < deadline, "thumbnail not made"
+            thumbs.step(50.0)
+            time.sleep(0.01)
+    finally:
+        thumbs.stop()
+    files = list(tmp_path.glob("blue-fabric-*.png"))
+    assert len(files) == 1
+    from PIL import Image
+
+    with Image.open(files[0]) as image:
+        assert image.size == (THUMBNAIL_SIZE, THUMBNAIL_SIZE)
+        pixels = np.asarray(image.convert("RGB"), dtype=np.float64)
+    c = THUMBNAIL_SIZE // 2
+    centre = pixels[c - 4 : c + 4, c - 4 : c + 4]
+    assert centre[..., 2].mean() > centre[..., 0].mean()  # a blue fabric looks blue
+    # A new session finds it in the cache: no rendering, the texture is there at once.
+    again = Thumbnails(ctx, folder=tmp_path)
+    try:
+        assert again.texture_id("blue-fabric") is not None
+        assert again.pending == 0
+    finally:
+        again.stop()
+
+
 # ------------------------------------------------------------------------- gui tests
 
 

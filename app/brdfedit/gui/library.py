@@ -78,6 +78,8 @@ class Thumbnails:
         self._tables: queue.Queue[tuple[str, NDArray[np.float32]]] = queue.Queue(maxsize=2)
         self._renderer: Any = None
         self._placeholder: Any = None
+        self._current: str | None = None
+        self._rgb: NDArray[np.float32] | None = None
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._paused = threading.Event()
@@ -121,7 +123,7 @@ class Thumbnails:
     def pending(self) -> int:
         """Thumbnails still to be made."""
         with self._lock:
-            return len(self._wanted) + self._tables.qsize()
+            return len(self._wanted) + self._tables.qsize() + (self._current is not None)
 
     def pause(self, paused: bool) -> None:
         """Hold the background tabulation (e.g. while the user edits)."""
@@ -131,22 +133,35 @@ class Thumbnails:
             self._paused.clear()
 
     def step(self, budget_ms: float = 30.0) -> int:
-        """Render the tables that are ready (UI thread); returns how many were made."""
+        """Spend up to ``budget_ms`` rendering thumbnails (UI thread, a few sample passes
+        at a time so the window never stalls); returns how many were finished."""
         made = 0
         start = time.perf_counter()
         while (time.perf_counter() - start) * 1000.0 < budget_ms:
+            if self._current is None:
+                try:
+                    name, rgb = self._tables.get_nowait()
+                except queue.Empty:
+                    break
+                try:
+                    self._begin(rgb)
+                except Exception:
+                    self._failed.add(name)
+                    continue
+                self._current = name
+            name = self._current
             try:
-                name, rgb = self._tables.get_nowait()
-            except queue.Empty:
-                break
-            try:
-                image = self._render(rgb)
+                done = self._advance()
             except Exception:
                 self._failed.add(name)
+                self._current = None
                 continue
-            _write_png(self.path(name), image)
-            self._upload(name, image)
-            made += 1
+            if done:
+                image = self._finish()
+                _write_png(self.path(name), image)
+                self._upload(name, image)
+                self._current = None
+                made += 1
         return made
 
     def stop(self) -> None:
@@ -184,9 +199,10 @@ class Thumbnails:
                 except queue.Full:
                     continue
 
-    def _render(self, rgb: NDArray[np.float32]) -> NDArray[np.uint8]:
+    def _begin(self, rgb: NDArray[np.float32]) -> None:
+        self._rgb = rgb
         if self.ctx is None:
-            return backend.lookup_preview(rgb, THUMBNAIL_SIZE)
+            return
         if self._renderer is None:
             try:
                 renderer = backend.create_renderer(self.ctx, (THUMBNAIL_SIZE, THUMBNAIL_SIZE))
@@ -195,10 +211,22 @@ class Thumbnails:
                 self._renderer = renderer
             except Exception:
                 self._renderer = False
-        if self._renderer is False:
+        if self._renderer is not False:
+            self._renderer.set_material(rgb)
+
+    def _advance(self) -> bool:
+        """One sample pass; True once the thumbnail has its samples."""
+        if self.ctx is None or self._renderer is False:
+            return True
+        self._renderer.render_samples(1)
+        return int(self._renderer.sample_count) >= _SAMPLES
+
+    def _finish(self) -> NDArray[np.uint8]:
+        rgb = self._rgb
+        self._rgb = None
+        if self.ctx is None or self._renderer is False:
+            assert rgb is not None
             return backend.lookup_preview(rgb, THUMBNAIL_SIZE)
-        self._renderer.set_material(rgb)
-        self._renderer.render_samples(_SAMPLES)
         image = np.asarray(self._renderer.read_display(), dtype=np.uint8)
         if image.shape[-1] == 3:
             image = np.concatenate([image, np.full((*image.shape[:2], 1), 255, np.uint8)], -1)
