@@ -24,6 +24,7 @@ import pytest
 from scipy.spatial import ConvexHull
 
 from brdfedit.gui import slicing
+from brdfedit.gui.glstate import egl_released
 from brdfedit.gui.library import filter_names
 from brdfedit.gui.settings import (
     MAX_RECENT,
@@ -411,12 +412,14 @@ def run_gui(
         _wait(ctx, lambda: _settled(state), 60.0, "the first picture")
         body(ctx, state)
 
-    testing.run(
-        test_function=test,
-        runner_params=params,
-        add_ons_params=addons,
-        run_speed=testing.TestRunSpeed.fast,
-    )
+    # The rendering tests' headless EGL context may be current on this thread.
+    with egl_released():
+        testing.run(
+            test_function=test,
+            runner_params=params,
+            add_ons_params=addons,
+            run_speed=testing.TestRunSpeed.fast,
+        )
     assert not state.panel_errors, state.panel_errors
     return state
 

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import actions, backend, panels
+from .glstate import egl_released
 from .library import Thumbnails
 from .settings import Settings, layout_ini_path
 from .viewport import Viewport
@@ -472,5 +473,6 @@ def run(
         state.autosave_enabled = False
     state.remember = remember
     params, addons = build_runner(state, ini=remember and screenshot is None)
-    immapp.run(params, addons)
+    with egl_released():
+        immapp.run(params, addons)
     return state.exit_code
