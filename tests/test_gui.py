@@ -912,3 +912,33 @@ def test_ctrl_o_opens_a_file(
     run_gui(body)
     assert "missing.binary" in seen["error"] and seen["still"] == "blue-fabric"
     assert seen["name"] == "opened"
+
+
+@gui
+def test_colour_controls_move_a_and_b_keeping_the_attributes(
+    x_display: str, user_dirs: Path
+) -> None:
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        before = state.snap.colour.copy()
+        attributes = dict(state.snap.attributes)
+        ctx.item_input_value("//Colour/a*", float(before[1] + 10.0))
+        _wait(ctx, lambda: _settled(state) and state.snap.can_undo, 60.0, "the colour change")
+        seen.update(before=before, after=state.snap.colour.copy())
+        seen.update(attributes=attributes, attributes_after=dict(state.snap.attributes))
+        ctx.item_input_value("//Colour/Chroma", 0.0)
+        _wait(ctx, lambda: _settled(state) and len(state.snap.history) == 3, 60.0, "grey")
+        seen["grey"] = state.snap.colour.copy()
+        seen["swatch"] = state.snap.swatch
+
+    run_gui(body)
+    before, after = seen["before"], seen["after"]
+    assert after[1] == pytest.approx(before[1] + 10.0, abs=0.5)  # a* moved as asked
+    assert after[2] == pytest.approx(before[2], abs=0.5)  # b* kept
+    for key, value in seen["attributes"].items():
+        assert seen["attributes_after"][key] == pytest.approx(value, abs=1e-9), key
+    grey = seen["grey"]
+    assert np.hypot(grey[1], grey[2]) < 0.5
+    r, g, b = seen["swatch"]
+    assert max(r, g, b) - min(r, g, b) < 0.02  # a grey swatch
