@@ -21,6 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import config, merl
+from ._blas import with_single_threaded_blas
 from .errors import DatasetError, InputError
 
 __all__ = [
@@ -149,6 +150,7 @@ def grid_inputs() -> npt.NDArray[np.float32]:
     return _grid_inputs_cached()
 
 
+@with_single_threaded_blas
 def tabulate(
     material: str | NeuralBRDF, entries: npt.NDArray[np.bool_] | None = None
 ) -> npt.NDArray[np.float32]:

@@ -40,6 +40,7 @@ import numpy.typing as npt
 
 from . import config, merl, nbrdf
 from . import hull as hull_module
+from ._blas import single_threaded_blas, with_single_threaded_blas
 from .errors import DatasetError, InputError
 from .hull import published_merl_coordinates
 
@@ -284,6 +285,7 @@ class Space:
             self._fast["gram"] = self.basis.T @ self.basis
         return self._fast["gram"]
 
+    @with_single_threaded_blas
     def project(self, brdf: merl.MerlBRDF) -> Projection:
         """Coordinates of a table, its invalid entries excluded.
 
@@ -314,6 +316,7 @@ class Space:
         return Projection(lab=lab, residual=residual, valid=valid, rho=filled)
 
     # ------------------------------------------------------------ reconstruction
+    @with_single_threaded_blas
     def reconstruct_entries(
         self,
         lab: npt.ArrayLike,
@@ -596,7 +599,8 @@ class FastReconstructor:
             alpha = alpha - self.alpha_src
         coef = np.ascontiguousarray(alpha, dtype=np.float32)
         flat = out.reshape(3, -1)
-        list(self._pool.map(lambda s: self._fill(flat, coef, residual_weight, s), self._starts))
+        with single_threaded_blas():
+            list(self._pool.map(lambda s: self._fill(flat, coef, residual_weight, s), self._starts))
         return out
 
     def entries(self, lab: npt.ArrayLike, residual_weight: float = 1.0) -> npt.NDArray[np.float32]:
@@ -680,6 +684,7 @@ def _alignment_figures(
     }
 
 
+@with_single_threaded_blas
 def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPONENTS) -> Space:
     """Build the space from the neural BRDFs.
 
