@@ -196,3 +196,13 @@ def test_rgb_table_matches_saved_table(material: Material) -> None:
     m = material.space.mask
     scale = saved[:, m] + 1e-3 / material.space.weights
     assert np.all(np.abs(display[:, m] - saved[:, m]) <= 4e-6 * scale)
+
+
+@pytest.mark.parametrize("name", ["gray-plastic", "red-fabric", "white-paint"])
+@pytest.mark.parametrize("da, db", [(-10.0, 0.0), (0.0, 10.0), (10.0, -10.0)])
+def test_shift_ab_on_other_materials(name: str, da: float, db: float) -> None:
+    # Materials whose components respond to a and b with mixed signs.
+    m = Material.open(name)
+    before = m.colour()
+    m.shift_ab(da, db)
+    assert np.allclose((m.colour() - before)[1:], [da, db], atol=0.1)

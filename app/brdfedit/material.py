@@ -46,6 +46,10 @@ __all__ = [
 #: material made rough. Colour-only edits keep all of it.
 RESIDUAL_DISTANCE = 0.15
 
+#: Weight of the size of the a/b shifts against the colour error (in a*, b* units)
+#: when :meth:`Material.shift_ab` fits them.
+_COLOUR_PENALTY = 1e-5
+
 
 def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
     """Share of the source's residual an edited material keeps, in (0, 1]."""
@@ -326,9 +330,10 @@ class Material:
 
         Positive Δa reddens, negative greens; positive Δb yellows, negative blues. The
         colour is that of :meth:`colour` (the albedo). The coordinates' own a and b do
-        not map to it with a fixed sign (components with negative L flip it), so one
-        uniform shift (u_a, u_b) of every component's a and b is found by Newton's
-        method on the measured colour change; L (and so every attribute) is untouched.
+        not map to it with one fixed sign (components with negative L flip it), so the
+        a and b shifts of the five components are fitted together by least squares to
+        the requested colour change, with a small penalty that picks the smallest
+        shift; L (and so every attribute) is untouched.
 
         Returns
         -------
@@ -338,42 +343,32 @@ class Material:
         """
         if not (np.isfinite(da) and np.isfinite(db)):
             raise InputError(f"colour shift must be finite, found ({da}, {db})")
+        from scipy.optimize import least_squares
+
         base = self._history[self._index].lab
         start = self.colour(base)[1:]
         goal = start + np.array([da, db])
-        u = np.zeros(2)
 
         def shifted(v: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
             lab = base.copy()
-            lab[:, 1:] += v
+            lab[:, 1:] += v.reshape(5, 2)
             return lab
 
-        current = start
-        for _ in range(12):
-            error = goal - current
-            if np.max(np.abs(error)) <= tolerance:
-                break
-            step = 1.0
-            jac = np.empty((2, 2))
-            for k in range(2):
-                e = np.zeros(2)
-                e[k] = step
-                jac[:, k] = (self.colour(shifted(u + e))[1:] - self.colour(shifted(u - e))[1:]) / (
-                    2 * step
-                )
-            try:
-                du = np.linalg.solve(jac, error)
-            except np.linalg.LinAlgError:
-                break
-            # Damped: a step never grows the error.
-            for _ in range(8):
-                trial = self.colour(shifted(u + du))[1:]
-                if np.linalg.norm(goal - trial) < np.linalg.norm(error):
-                    u, current = u + du, trial
-                    break
-                du *= 0.5
-            else:
-                break
+        # Each component's a and b move the colour with their own sign and strength
+        # (components with negative L flip it), so the 10 shifts are fitted together:
+        # the colour error, plus a small penalty that picks the smallest change.
+        penalty = np.sqrt(_COLOUR_PENALTY)
+
+        def residual(v: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+            return np.concatenate([self.colour(shifted(v))[1:] - goal, penalty * v])
+
+        u = np.zeros(10)
+        if float(np.max(np.abs(start - goal))) > tolerance:
+            fit = least_squares(
+                residual, u, diff_step=1e-4, x_scale=10.0, xtol=1e-12, ftol=1e-12, max_nfev=50
+            )
+            u = fit.x
+        current = self.colour(shifted(u))[1:]
         self._push(f"colour a*{da:+.1f} b*{db:+.1f}", shifted(u))
         achieved = current - start
         return float(achieved[0]), float(achieved[1])
