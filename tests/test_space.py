@@ -238,3 +238,24 @@ def test_cached_space_is_loaded_not_rebuilt(
     again = space.load_space()
     assert np.array_equal(again.basis, built.basis)
     assert again.report["alignment_r2"] == built.report["alignment_r2"]
+
+
+def test_space_report_command(built: Space, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from brdfedit.cli import main
+
+    assert main(["space", "report", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["valid_entries"] == 1_111_432
+    assert len(report["explained_variance"]) == 5 and len(report["loo_L_rmse"]) == 5
+    for value, bar in zip(report["alignment_r2"], (0.998, 0.999, 0.995, 0.99, 0.96), strict=True):
+        assert value >= bar
+    agreement = report["attribute_agreement"]
+    assert agreement["pairs"] == 94 * 14 and agreement["p95"] <= 0.02
+    assert agreement["mean"] <= agreement["p95"] <= agreement["max"]
+    err = report["five_component_error"]
+    # Five components miss detail (a prototype: about 10 % median), and not none.
+    assert 0.0 < err["median_relative"] < 0.3
+    assert err["median_relative"] < err["p95_relative"]
+    assert report["build_seconds"] > 0

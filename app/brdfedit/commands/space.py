@@ -11,7 +11,7 @@ import numpy as np
 from ..space import load_space, published_merl_coordinates, space_cache_key
 from ._common import print_json, stage_progress
 
-__all__ = ["attribute_agreement", "register", "run_build", "run_report"]
+__all__ = ["attribute_agreement", "five_component_error", "register", "run_build", "run_report"]
 
 
 def register(subparsers: Any) -> None:
@@ -54,6 +54,37 @@ def attribute_agreement() -> dict[str, Any]:
     }
 
 
+def five_component_error(stride: int = 37) -> dict[str, float]:
+    """Error of the plain 5-component reconstruction (no residual) of the 100 materials.
+
+    Each material's training coefficients are reconstructed on every ``stride``-th
+    entry of the space and compared with the neural BRDF there: relative error
+    |ρ̂ − ρ| / ρ over entries with ρ > 0, pooled over materials and channels.
+    """
+    from .. import merl, nbrdf
+
+    space = load_space()
+    index = np.arange(0, space.n_entries, stride)
+    entries = np.zeros(merl.N_ENTRIES, dtype=bool)
+    entries[np.flatnonzero(space.mask.reshape(-1))[index]] = True
+    q = space.basis[index]
+    errors = []
+    for i, name in enumerate(space.training_names):
+        rho = np.maximum(nbrdf.tabulate(name, entries.reshape(merl.SHAPE)), 0.0)
+        z = space.training_alpha[i] @ q.T + space.mean[index]
+        rho_hat = np.maximum(
+            (np.exp(z) * (space.median[index] + 1e-3) - 1e-3) / space.weights[index], 0.0
+        )
+        ok = rho > 0
+        errors.append(np.abs(rho_hat - rho)[ok] / rho[ok])
+    rel = np.concatenate(errors)
+    return {
+        "median_relative": float(np.median(rel)),
+        "p95_relative": float(np.percentile(rel, 95)),
+        "entries_per_material": int(index.size),
+    }
+
+
 def run_build(args: argparse.Namespace) -> int:
     """Run ``brdfedit space build``."""
     start = time.perf_counter()
@@ -74,6 +105,7 @@ def run_report(args: argparse.Namespace) -> int:
         space = load_space(progress)
     report = space.report_dict()
     report["cache_key"] = space_cache_key()
+    report["five_component_error"] = five_component_error()
     try:
         report["attribute_agreement"] = attribute_agreement()
     except ImportError:  # pragma: no cover - functionals always ship
