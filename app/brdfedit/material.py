@@ -199,9 +199,12 @@ class Material:
     @property
     def residual_weight(self) -> float:
         """Share of the source's residual the current state keeps."""
+        return self._residual_weight_at(self.x)
+
+    def _residual_weight_at(self, x: npt.NDArray[np.float64]) -> float:
         if self.residual_override is not None:
             return float(self.residual_override)
-        return residual_weight_for(self.x, self.x_source)
+        return residual_weight_for(x, self.x_source)
 
     # ------------------------------------------------------------- attributes
     def attributes_raw(self, x: npt.ArrayLike | None = None) -> dict[str, float]:
@@ -308,11 +311,7 @@ class Material:
     def albedo(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
         """Cosine-weighted mean reflectance per channel, linear RGB (see :meth:`Space.albedo`)."""
         coords = self._history[self._index].lab if lab is None else np.asarray(lab, float)
-        weight = (
-            residual_weight_for(coords[:, 0] / 100.0, self.x_source)
-            if self.residual_override is None
-            else self.residual_override
-        )
+        weight = self._residual_weight_at(coords[:, 0] / 100.0)
         return self.space.albedo(coords, self.projection, weight)
 
     def colour(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:

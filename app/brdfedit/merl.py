@@ -379,26 +379,28 @@ def half_diff_to_directions(
     return wi, wo
 
 
+def _reference_cosines() -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """cosθi and cosθo at the bin reference angles (φh = 0), each (90, 90, 180)."""
+    th, td, pd = reference_grid()
+    # Closed forms of the z components of wi and wo for φh = 0.
+    a = np.cos(td) * np.cos(th)
+    c = np.sin(td) * np.cos(pd) * np.sin(th)
+    return a - c, a + c
+
+
 def cosine_weights() -> npt.NDArray[np.float64]:
     """cosθi·cosθo at the bin reference angles (φh = 0), shape (90, 90, 180).
 
     Zero where either direction is below the horizon (see :func:`geometric_mask`).
     """
-    th, td, pd = reference_grid()
-    # Closed forms of the z components of wi and wo for φh = 0.
-    a = np.cos(td) * np.cos(th)
-    c = np.sin(td) * np.cos(pd) * np.sin(th)
-    cos_i = a - c
-    cos_o = a + c
+    cos_i, cos_o = _reference_cosines()
     return np.where((cos_i > 0) & (cos_o > 0), cos_i * cos_o, 0.0)
 
 
 def geometric_mask() -> npt.NDArray[np.bool_]:
     """Entries whose reference directions are both above the horizon, shape (90, 90, 180)."""
-    th, td, pd = reference_grid()
-    a = np.cos(td) * np.cos(th)
-    c = np.sin(td) * np.cos(pd) * np.sin(th)
-    return ((a - c) > 0) & ((a + c) > 0)
+    cos_i, cos_o = _reference_cosines()
+    return (cos_i > 0) & (cos_o > 0)
 
 
 def lookup(rgb: npt.ArrayLike, wi: npt.ArrayLike, wo: npt.ArrayLike) -> npt.NDArray[Any]:

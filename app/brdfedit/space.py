@@ -232,10 +232,17 @@ class Space:
         values = np.asarray(rho, dtype=np.float64)
         return np.log((values * self.weights + EPSILON) / (self.median + EPSILON))
 
-    def from_z(self, z: npt.ArrayLike) -> npt.NDArray[np.float64]:
-        """Inverse of :meth:`to_z`, clamped at 0, (..., n)."""
+    def from_z(
+        self, z: npt.ArrayLike, index: npt.NDArray[np.intp] | None = None
+    ) -> npt.NDArray[np.float64]:
+        """Inverse of :meth:`to_z`, clamped at 0, (..., n).
+
+        With ``index``, ``z`` holds only those of the space's entries.
+        """
         zz = np.asarray(z, dtype=np.float64)
-        rho = (np.exp(zz) * (self.median + EPSILON) - EPSILON) / self.weights
+        median = self.median if index is None else self.median[index]
+        weights = self.weights if index is None else self.weights[index]
+        rho = (np.exp(zz) * (median + EPSILON) - EPSILON) / weights
         return np.maximum(rho, 0.0)
 
     def alpha_to_lab(self, alpha: npt.ArrayLike) -> npt.NDArray[np.float64]:
@@ -322,6 +329,7 @@ class Space:
         lab: npt.ArrayLike,
         source: Projection | None = None,
         residual_weight: float = 1.0,
+        index: npt.NDArray[np.intp] | None = None,
     ) -> npt.NDArray[np.float64]:
         """Physical values on the space's entries from coordinates, float64, (3, n).
 
@@ -338,14 +346,21 @@ class Space:
             plain one loses digits on entries with ρ·w ≪ ε.
         residual_weight
             In [0, 1].
+        index
+            Compute only these of the space's entries (result (3, len(index))).
         """
         alpha = self.lab_to_alpha(lab)
+        basis = self.basis if index is None else self.basis[index]
         if source is None:
-            return self.from_z(alpha @ self.basis.T + self.mean)
-        delta = (alpha - self.lab_to_alpha(source.lab)) @ self.basis.T
+            mean = self.mean if index is None else self.mean[index]
+            return self.from_z(alpha @ basis.T + mean, index)
+        delta = (alpha - self.lab_to_alpha(source.lab)) @ basis.T
+        residual = source.residual if index is None else source.residual[:, index]
+        rho_src = source.rho if index is None else source.rho[:, index]
+        weights = self.weights if index is None else self.weights[index]
         if residual_weight != 1.0:
-            delta -= (1.0 - residual_weight) * source.residual
-        rho = source.rho * np.exp(delta) + (EPSILON / self.weights) * np.expm1(delta)
+            delta -= (1.0 - residual_weight) * residual
+        rho = rho_src * np.exp(delta) + (EPSILON / weights) * np.expm1(delta)
         return np.maximum(rho, 0.0)
 
     def reconstruct(
@@ -421,19 +436,7 @@ class Space:
             Shape (..., 3), linear RGB in the MERL colour space (≈ linear sRGB).
         """
         index, w = self._albedo_sample()
-        alpha = self.lab_to_alpha(lab)
-        q = self.basis[index]
-        if source is None:
-            rho = self.from_z(alpha @ q.T + self.mean[index])
-        else:
-            delta = (alpha - self.lab_to_alpha(source.lab)) @ q.T
-            if residual_weight != 1.0:
-                delta -= (1.0 - residual_weight) * source.residual[:, index]
-            rho = source.rho[:, index] * np.exp(delta) + (EPSILON / self.weights[index]) * np.expm1(
-                delta
-            )
-            rho = np.maximum(rho, 0.0)
-        return rho @ w
+        return self.reconstruct_entries(lab, source, residual_weight, index) @ w
 
     def fast_reconstructor(
         self, source: Projection | None = None, table: merl.MerlBRDF | None = None
@@ -602,11 +605,6 @@ class FastReconstructor:
         with single_threaded_blas():
             list(self._pool.map(lambda s: self._fill(flat, coef, residual_weight, s), self._starts))
         return out
-
-    def entries(self, lab: npt.ArrayLike, residual_weight: float = 1.0) -> npt.NDArray[np.float32]:
-        """Physical values on the space's entries only, float32 (3, n)."""
-        table = self.table(lab, residual_weight)
-        return table.reshape(3, -1)[:, self.space.mask.reshape(-1)]
 
 
 # ------------------------------------------------------------------------ build

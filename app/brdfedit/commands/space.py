@@ -67,14 +67,11 @@ def five_component_error(stride: int = 37) -> dict[str, float]:
     index = np.arange(0, space.n_entries, stride)
     entries = np.zeros(merl.N_ENTRIES, dtype=bool)
     entries[np.flatnonzero(space.mask.reshape(-1))[index]] = True
-    q = space.basis[index]
+    lab = space.alpha_to_lab(space.training_alpha)
     errors = []
     for i, name in enumerate(space.training_names):
         rho = np.maximum(nbrdf.tabulate(name, entries.reshape(merl.SHAPE)), 0.0)
-        z = space.training_alpha[i] @ q.T + space.mean[index]
-        rho_hat = np.maximum(
-            (np.exp(z) * (space.median[index] + 1e-3) - 1e-3) / space.weights[index], 0.0
-        )
+        rho_hat = space.reconstruct_entries(lab[i], index=index)
         ok = rho > 0
         errors.append(np.abs(rho_hat - rho)[ok] / rho[ok])
     rel = np.concatenate(errors)
