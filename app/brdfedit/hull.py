@@ -1,10 +1,13 @@
 """The convex hull of the MERL materials and the normalised attribute values.
 
-The editable space is the convex hull of the 94 MERL materials' published
-coordinates (Serrano et al. 2016, ``projections_Lab/"<name> _5PCs.mat"``, variable
-``L``, shape ``(1, 5)``) with ``x = L / 100`` in R⁵. Edits never leave it. The hull is
-stored as half-spaces ``A·x ≤ b`` (unit outward normals, one row per facet) and as
-its vertices.
+The MERL hull (:func:`load_hull`) is the convex hull in R⁵ of ``x = L / 100`` of all
+100 MERL materials *as this project's space projects them*: the coordinates a preset
+opens with (:func:`merl_coordinates`, cached per space). So every preset starts inside
+it. The published coordinates of 94 of them (Serrano et al. 2016,
+``projections_Lab/"<name> _5PCs.mat"``, variable ``L``, shape ``(1, 5)``) stay
+available (:func:`published_merl_coordinates`, :func:`load_published_hull`) as a
+cross-check. A hull is stored as half-spaces ``A·x ≤ b`` (unit outward normals, one
+row per facet) and as its vertices.
 
 A perceptual functional φ is shown to a user normalised by its minimum and maximum
 inside the hull, ``ŷ = (φ − min) / (max − min)``, so a slider's 0..1 spans what is
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import tempfile
 from collections.abc import Callable, Sequence
@@ -34,6 +38,7 @@ from . import config
 from .errors import DatasetError, InputError
 
 __all__ = [
+    "MERL_POINTS_VERSION",
     "RANGES_VERSION",
     "Functionals",
     "Hull",
@@ -42,13 +47,22 @@ __all__ = [
     "denormalise",
     "load_hull",
     "load_normalisation",
+    "load_published_hull",
+    "merl_coordinates",
     "normalisation_ranges",
     "normalise",
     "published_merl_coordinates",
 ]
 
 #: Bump when the way the ranges are computed changes (part of the cache key).
-RANGES_VERSION = "1"
+#: "2": the ranges are over the hull of our own projections of the 100 presets.
+RANGES_VERSION = "2"
+#: Bump when the way the MERL points are computed changes (part of their cache name).
+MERL_POINTS_VERSION = "1"
+#: Threads that tabulate and project the presets (numpy releases the GIL).
+_POINT_THREADS = 2
+
+_log = logging.getLogger(__name__)
 
 _SUFFIX = " _5PCs.mat"  # the released file names have a space before "_5PCs"
 
@@ -441,15 +455,96 @@ def _as_points(x: ArrayLike) -> NDArray[np.float64]:
     return array
 
 
+def _data_key() -> tuple[str, str]:
+    """The data folders the MERL points come from (cheap to get; they can change in a
+    session, the cache folder only says where the points are kept)."""
+    return (str(config.serrano_dir()), str(config.merl_nbrdf_dir()))
+
+
+def _compute_merl_coordinates(space: Any) -> tuple[list[str], NDArray[np.float64]]:
+    from concurrent.futures import ThreadPoolExecutor
+
+    from . import nbrdf
+
+    names = nbrdf.list_materials()
+
+    def project(name: str) -> NDArray[np.float64]:
+        # Exactly what Material.open(name) does: tabulate the preset, project it.
+        return np.asarray(space.project(nbrdf.preset(name)).x, dtype=np.float64)
+
+    with ThreadPoolExecutor(max_workers=_POINT_THREADS) as pool:
+        rows = list(pool.map(project, names))
+    return names, np.stack(rows)
+
+
+@lru_cache(maxsize=4)
+def _merl_coordinates_cached(key: tuple[str, str]) -> tuple[tuple[str, ...], bytes]:
+    from .space import load_space, space_cache_key  # lazy: space imports this module
+
+    space = load_space()
+    space_key = space.key or space_cache_key()
+    path = config.cache_dir() / f"merl-points-{space_key}-v{MERL_POINTS_VERSION}.json"
+    if path.is_file():
+        try:
+            data = json.loads(path.read_text())
+            names = [str(n) for n in data["names"]]
+            x = np.asarray(data["x"], dtype=np.float64)
+            if x.shape == (len(names), 5) and np.all(np.isfinite(x)):
+                return tuple(names), x.tobytes()
+            _log.warning("%s: malformed MERL points (shape %s); recomputing", path, x.shape)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            _log.warning("%s: unreadable MERL points (%s); recomputing", path, exc)
+    _log.info("projecting the MERL presets once for space %s", space_key)
+    names, x = _compute_merl_coordinates(space)
+    # JSON floats round-trip float64 exactly (shortest repr), so the cached points
+    # are bit-identical to what a preset opens with.
+    payload = {"space": space_key, "names": names, "x": x.tolist()}
+    _atomic_write_text(path, json.dumps(payload, indent=1))
+    return tuple(names), x.tobytes()
+
+
+def merl_coordinates() -> tuple[list[str], NDArray[np.float64]]:
+    """``x = L / 100`` of every MERL preset as the project's space projects it.
+
+    These are the coordinates :meth:`brdfedit.material.Material.open` gives a preset
+    (its neural BRDF tabulated on the MERL grid and projected, Tikhonov-damped, onto the
+    space), not the published ones. Computed once per space (about a minute) and cached
+    in :func:`brdfedit.config.cache_dir` as ``merl-points-<space key>-v<version>.json``.
+
+    Returns
+    -------
+    names
+        The 100 preset names, sorted.
+    x
+        ``(100, 5)`` float64 (roughly −1.5..0.5 per component).
+    """
+    names, raw = _merl_coordinates_cached(_data_key())
+    return list(names), np.frombuffer(raw, dtype=np.float64).reshape(len(names), 5).copy()
+
+
+@lru_cache(maxsize=4)
+def _load_hull_cached(key: tuple[str, str]) -> Hull:
+    names, x = merl_coordinates()
+    return Hull(x, tuple(names))
+
+
+def load_hull() -> Hull:
+    """The MERL hull: of our projections of the 100 presets (:func:`merl_coordinates`).
+
+    Memoised per datasets and cache folder.
+    """
+    return _load_hull_cached(_data_key())
+
+
 @lru_cache(maxsize=1)
-def _load_hull_cached(directory: str) -> Hull:
+def _load_published_hull_cached(directory: str) -> Hull:
     names, L = published_merl_coordinates(directory)
     return Hull(L / 100.0, tuple(names))
 
 
-def load_hull() -> Hull:
-    """The hull of the published MERL coordinates (cached per datasets folder)."""
-    return _load_hull_cached(str(config.serrano_dir()))
+def load_published_hull() -> Hull:
+    """The hull of the 94 published MERL coordinates (a cross-check; edits use load_hull)."""
+    return _load_published_hull_cached(str(config.serrano_dir()))
 
 
 # --------------------------------------------------------------------------------------
@@ -643,8 +738,8 @@ def normalisation_ranges(
     combinations of the vertices concentrate in the interior, so sampling alone
     underestimates the range. We therefore
 
-    1. evaluate the functional at a set of hull points: the 94 MERL materials (the 68
-       vertices among them), the centroid of each of the 1,044 facets, and
+    1. evaluate the functional at a set of hull points: the 100 MERL materials (the 72
+       vertices among them), the centroid of each of the 1,156 facets, and
        ``n_random`` random convex combinations of the vertices (flat Dirichlet weights,
        fixed seed);
     2. run a local constrained optimisation — SLSQP with the facet half-spaces
@@ -659,7 +754,7 @@ def normalisation_ranges(
        path, a working set, which gives the same optimum faster);
     4. take the minimum (maximum) over all optima and all points of step 1.
 
-    With the defaults that is 68 + 48 = 116 local runs for each of the 28 extremes;
+    With the defaults that is 72 + 48 = 120 local runs for each of the 28 extremes;
     the cache entry records (``stats``) how many runs reached each extreme, a measure
     of how robust it is.
 
@@ -734,14 +829,14 @@ def _atomic_write_text(path: Path, text: str) -> None:
         raise
 
 
-@lru_cache(maxsize=1)
-def _load_normalisation_cached(directory: str) -> Normalisation:
+@lru_cache(maxsize=4)
+def _load_normalisation_cached(key: tuple[str, str]) -> Normalisation:
     return normalisation_ranges()
 
 
 def load_normalisation() -> Normalisation:
     """The ranges of the released functionals over :func:`load_hull` (memoised)."""
-    return _load_normalisation_cached(str(config.serrano_dir()))
+    return _load_normalisation_cached(_data_key())
 
 
 def normalise(raw: ArrayLike) -> NDArray[np.float64]:

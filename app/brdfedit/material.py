@@ -10,13 +10,17 @@ This is the object the editor and scripts work with::
     m.shift_ab(5.0, 0.0)                           # a redder colour
     m.save("less-metallic.binary")
 
-Attribute edits move the achromatic coordinates x = L/100 inside the convex hull of the
-MERL materials (:mod:`brdfedit.solver`); colour edits change a and b only. Every change
+Attribute edits move the achromatic coordinates x = L/100 inside the material's edit
+hull (:mod:`brdfedit.solver`, :mod:`brdfedit.gamut`): the convex hull of the MERL
+materials plus the material's own source point, so a material from elsewhere can stay
+where it is and its edits move locally (``gamut="merl"`` keeps the MERL hull alone, the
+start first moved to its nearest point). Colour edits change a and b only. Every change
 is a history entry that :meth:`Material.undo` and :meth:`Material.redo` walk.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -28,11 +32,13 @@ import numpy.typing as npt
 
 from . import merl, nbrdf
 from .errors import InputError, MerlFormatError
+from .gamut import DEFAULT_GAMUT, GAMUTS, GamutResult
 from .space import FastReconstructor, Projection, Space, load_space, rgb_to_lab
 
 __all__ = [
     "RESIDUAL_DISTANCE",
     "EditResult",
+    "GamutResult",
     "HistoryEntry",
     "Material",
     "open_source",
@@ -49,6 +55,8 @@ RESIDUAL_DISTANCE = 0.15
 #: Weight of the size of the a/b shifts against the colour error (in a*, b* units)
 #: when :meth:`Material.shift_ab` fits them.
 _COLOUR_PENALTY = 1e-5
+
+_log = logging.getLogger(__name__)
 
 
 def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
@@ -109,6 +117,12 @@ class EditResult:
         Solver wall time in milliseconds.
     message
         Human-readable note (e.g. why a target is unreachable); empty when all is met.
+    start_clamped
+        Whether the start was outside the hull edited in and first moved to its
+        nearest point (only with ``gamut="merl"`` on a material from outside it, or a
+        state put outside with :meth:`Material.set_lab`).
+    gamut
+        The feasible set used, ``"own"`` or ``"merl"``.
     """
 
     reached: dict[str, bool]
@@ -116,6 +130,8 @@ class EditResult:
     inside_hull: bool
     solve_ms: float
     message: str = ""
+    start_clamped: bool = False
+    gamut: str = DEFAULT_GAMUT
 
 
 def _attributes_backend() -> tuple[Any, Any, Any]:
@@ -150,6 +166,11 @@ class Material:
     _index: int = field(init=False, default=0)
     _saved_index: int = field(init=False, default=0)
     _fast_rec: FastReconstructor | None = field(init=False, default=None, repr=False)
+    _edit_hull: Any = field(init=False, default=None, repr=False)
+    _own_solver: Any = field(init=False, default=None, repr=False)
+    _reach: dict[str, tuple[float, float]] | None = field(init=False, default=None, repr=False)
+    _source_distance: float | None = field(init=False, default=None, repr=False)
+    _distance_memo: tuple[bytes, float] | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self) -> None:
         self.projection = self.space.project(self.source)
@@ -215,7 +236,11 @@ class Material:
         return {k: float(v) for k, v in zip(functionals.ATTRIBUTES, values, strict=True)}
 
     def attributes(self, x: npt.ArrayLike | None = None) -> dict[str, float]:
-        """Normalised attribute values at x (default: current), each in [0, 1] in the hull."""
+        """Normalised attribute values at x (default: current), on the MERL scale.
+
+        Each is in [0, 1] inside the MERL hull; outside it values beyond [0, 1] are
+        real (not clamped).
+        """
         functionals, hull, nets = _attributes_backend()
         point = self.x if x is None else np.asarray(x, dtype=np.float64)
         values = hull.load_normalisation().normalise(nets.evaluate(point))
@@ -234,26 +259,34 @@ class Material:
         targets: Mapping[str, float],
         hold: Sequence[str] = (),
         relative: bool = False,
+        gamut: str = DEFAULT_GAMUT,
     ) -> EditResult:
-        """Set attributes to normalised targets, staying inside the hull.
+        """Set attributes to normalised targets, staying inside the edit hull.
 
         Parameters
         ----------
         targets
-            Attribute key → target in [0, 1] (or a change of the current value when
-            ``relative``; the sum must stay in [0, 1]).
+            Attribute key → normalised target (or a change of the current value when
+            ``relative``). Targets must lie in [0, 1] or, with ``gamut="own"``, in the
+            attribute's :meth:`reachable_ranges`.
         hold
             Attributes kept at their current values.
         relative
             Interpret targets as deltas.
+        gamut
+            ``"own"`` (default): move inside :attr:`edit_hull`, the MERL hull plus this
+            material's source point; a material outside the MERL hull moves locally
+            from where it is. ``"merl"``: move inside the MERL hull only; a start
+            outside it is first moved to its nearest point (the message says so).
 
         Raises
         ------
         InputError
-            Unknown attribute, target outside [0, 1], an attribute both set and held.
+            Unknown attribute or gamut, target out of range, an attribute both set and
+            held.
         """
-        from . import solver
-
+        if gamut not in GAMUTS:
+            raise InputError(f"unknown gamut {gamut!r}; choose from {', '.join(GAMUTS)}")
         goal = dict(targets)
         if relative:
             current = self.attributes()
@@ -262,14 +295,16 @@ class Material:
                 raise InputError(f"unknown attribute: {unknown[0]} (known: {', '.join(current)})")
             goal = {k: current[k] + v for k, v in goal.items()}
         if not goal:
-            return EditResult({}, {}, True, 0.0, "")
+            return EditResult({}, {}, True, 0.0, "", gamut=gamut)
         goals: dict[str | int, float] = {k: v for k, v in goal.items()}
-        result = solver.solve(self.x, goals, hold=tuple(hold))
+        result = self.solver(gamut).solve(self.x, goals, hold=tuple(hold))
         lab = self.lab
         lab[:, 0] = 100.0 * np.asarray(result.x, dtype=np.float64)
         label = ", ".join(f"{k}={v:.3f}" for k, v in goal.items())
         if hold:
             label += f" (holding {', '.join(hold)})"
+        if gamut != DEFAULT_GAMUT:
+            label += f" [{gamut} gamut]"
         self._push(label, lab)
         return EditResult(
             reached=dict(result.reached),
@@ -277,22 +312,143 @@ class Material:
             inside_hull=bool(result.inside_hull),
             solve_ms=float(result.solve_ms),
             message=str(result.message),
+            start_clamped=bool(result.start_clamped),
+            gamut=gamut,
         )
 
+    # ----------------------------------------------------------------- gamut
+    def solver(self, gamut: str = DEFAULT_GAMUT) -> Any:
+        """The :class:`brdfedit.solver.Solver` edits in ``gamut`` use (cached).
+
+        ``"merl"`` and any material inside the MERL hull share the default solver;
+        a material outside gets one over its :attr:`edit_hull` whose accepted targets
+        are its :meth:`reachable_ranges` (widened to [0, 1]).
+        """
+        from . import solver as solver_module
+
+        if gamut not in GAMUTS:
+            raise InputError(f"unknown gamut {gamut!r}; choose from {', '.join(GAMUTS)}")
+        default = solver_module.default_solver()
+        if gamut == "merl" or not self.outside_merl_gamut:
+            return default
+        if self._own_solver is None:
+            reach = self.reachable_ranges()
+            lo = np.array([reach[k][0] for k in default.attributes])
+            hi = np.array([reach[k][1] for k in default.attributes])
+            self._own_solver = solver_module.Solver(
+                self.edit_hull,
+                default.functionals,
+                default.normalisation,
+                default.tol,
+                target_bounds=(lo, hi),
+            )
+        return self._own_solver
+
+    @property
+    def edit_hull(self) -> Any:
+        """The hull edits of this material move in (a :class:`brdfedit.hull.Hull`).
+
+        ``conv(MERL points ∪ {x_source})``: the MERL hull itself when the source lies
+        inside it, else that hull with the source as one more vertex (cached).
+        """
+        if self._edit_hull is None:
+            from . import gamut, hull
+
+            self._edit_hull = gamut.edit_hull_for(self.x_source, hull.load_hull())
+            if self._edit_hull is not hull.load_hull():
+                _log.info(
+                    "%s lies outside the MERL gamut (by %.4g in x): edit hull of %d facets",
+                    self.name,
+                    self.gamut_distance,
+                    self._edit_hull.n_facets,
+                )
+        return self._edit_hull
+
+    @property
+    def gamut_distance(self) -> float:
+        """Distance in x = L/100 from the source point to the MERL hull; 0.0 inside."""
+        if self._source_distance is None:
+            from . import gamut, hull
+
+            self._source_distance = gamut.distance_to_hull(hull.load_hull(), self.x_source)
+        return self._source_distance
+
+    @property
+    def outside_merl_gamut(self) -> bool:
+        """Whether the source point lies outside the MERL hull."""
+        return self.gamut_distance > 0.0
+
+    def distance_to_merl_gamut(self, x: npt.ArrayLike | None = None) -> float:
+        """Distance in x from ``x`` (default: the current state) to the MERL hull."""
+        from . import gamut, hull
+
+        point = self.x if x is None else np.asarray(x, dtype=np.float64).reshape(5)
+        key = point.tobytes()
+        if self._distance_memo is not None and self._distance_memo[0] == key:
+            return self._distance_memo[1]
+        value = gamut.distance_to_hull(hull.load_hull(), point)
+        self._distance_memo = (key, value)
+        return value
+
+    def reachable_ranges(self) -> dict[str, tuple[float, float]]:
+        """Normalised (MERL scale) min and max of each attribute over :attr:`edit_hull`.
+
+        (0, 1) for every attribute of a material inside the MERL hull; for one outside,
+        the MERL range widened by the extremes found in the extra part of its edit hull
+        (so it includes the source's own values); see
+        :func:`brdfedit.gamut.reachable_ranges` for the method. Cached per material.
+        """
+        if self._reach is None:
+            from . import gamut, hull, solver
+
+            self._reach = gamut.reachable_ranges(
+                self.edit_hull, hull.load_hull(), solver.default_solver()
+            )
+        return dict(self._reach)
+
+    def bring_into_gamut(self, keep: Sequence[str] | str | None = None) -> GamutResult:
+        """Move the current state into the MERL hull, keeping chosen attributes.
+
+        Solves ``min Σ_{k∈keep} (ŷ_k(x) − ŷ_k(x₀))² + λ‖x − x₀‖²`` over the MERL hull
+        from the current point x₀ (:func:`brdfedit.gamut.map_into_gamut`).
+
+        Parameters
+        ----------
+        keep
+            ``None`` (or ``"none"``): the geometrically nearest point; ``"all"``: the
+            nearest point in attribute space; else attribute names (a sequence or
+            ``"a,b"``) to keep.
+
+        Returns
+        -------
+        GamutResult
+            Before/after attributes, the distance moved, which kept attributes are held
+            within 0.01 and a message. When the state moves it is a new history entry
+            (undoable); a state already inside the MERL hull is left as it is.
+        """
+        from . import gamut, hull, solver
+
+        result = gamut.map_into_gamut(self.x, keep, hull.load_hull(), solver.default_solver())
+        if result.moved:
+            lab = self.lab
+            lab[:, 0] = 100.0 * result.x
+            kept = gamut.parse_keep(keep, tuple(result.before))
+            what = "all" if len(kept) == len(result.before) else (", ".join(kept) or "nearest")
+            self._push(f"into the MERL gamut (keeping {what})", lab)
+        return result
+
     def jump_to(self, x: npt.ArrayLike, label: str = "jump") -> bool:
-        """Move to a point x (5,); a point outside the hull is moved to the nearest inside.
+        """Move to a point x (5,); a point outside the edit hull is moved to its nearest.
 
         Returns
         -------
         bool
-            Whether x was inside the hull.
+            Whether x was inside :attr:`edit_hull`.
         """
-        from . import hull
-
         point = np.asarray(x, dtype=np.float64).reshape(5)
         if not np.all(np.isfinite(point)):
             raise InputError(f"jump target must be finite, found {point}")
-        h = hull.load_hull()
+        h = self.edit_hull
         inside = bool(h.contains(point))
         if not inside:
             point = h.project(point)
@@ -531,5 +687,11 @@ class Material:
             out["attributes"] = self.attributes()
             out["attributes_raw"] = self.attributes_raw()
         except (ImportError, AttributeError):
-            pass  # the attribute models are not available in this build
+            _log.info("attribute models unavailable: info without attributes")
+            return out
+        # Of the current state (what a saved file would show); the source's own
+        # distance is the property gamut_distance.
+        distance = self.distance_to_merl_gamut()
+        out["outside_merl_gamut"] = bool(distance > 0.0)
+        out["gamut_distance"] = float(distance)
         return out

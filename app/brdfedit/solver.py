@@ -2,13 +2,15 @@
 
 An edit starts from a material's ``x`` (``L / 100`` of its 5 components), sets some
 normalised attributes ŷ_k to targets y_k, optionally holds others at their current
-values, and returns a new ``x`` inside the convex hull of the MERL materials
-(:mod:`brdfedit.hull`), preferring the solution nearest the start (DESIGN §5).
+values, and returns a new ``x`` inside a hull — the convex hull of the MERL materials
+(:mod:`brdfedit.hull`), or a material's own edit hull, that hull plus the material's
+source point (:mod:`brdfedit.gamut`) — preferring the solution nearest the start
+(DESIGN §5, §5.1).
 
 Method (:meth:`Solver.solve`):
 
-1. A start outside the hull (some loaded materials are) is first moved to the
-   nearest hull point; the message says so. Held values are those at this start.
+1. A start outside the hull (a material from elsewhere edited in the MERL hull) is
+   first moved to the nearest hull point; the message says so. Held values are those at this start.
 2. *Nearest point attaining the targets*: minimise ``‖x − x_s‖²`` subject to
    ``ŷ_k(x) = y_k`` for the targets, ``ŷ_h(x) = ŷ_h(x_s)`` for the held attributes
    and ``A·x ≤ b`` — SLSQP with analytic Jacobians, given only the facets near the
@@ -176,6 +178,10 @@ class Solver:
         (:func:`brdfedit.hull.normalisation_ranges`).
     tol
         A target is reached, and a hold respected, within this distance (normalised).
+    target_bounds
+        ``(lo, hi)``, each ``(n_attributes,)``: the targets accepted per attribute
+        (normalised). Default [0, 1], the range over the MERL hull; a hull that
+        reaches further (a material's own edit hull) may accept more.
     """
 
     def __init__(
@@ -184,6 +190,7 @@ class Solver:
         functionals: Functionals | None = None,
         normalisation: Normalisation | None = None,
         tol: float = 0.01,
+        target_bounds: tuple[ArrayLike, ArrayLike] | None = None,
     ) -> None:
         if functionals is None:
             from . import functionals as _functionals
@@ -196,6 +203,12 @@ class Solver:
         self.normalisation = normalisation
         self.attributes = normalisation.attributes
         self.tol = float(tol)
+        n_attr = len(self.attributes)
+        if target_bounds is None:
+            self.target_lo, self.target_hi = np.zeros(n_attr), np.ones(n_attr)
+        else:
+            self.target_lo = np.broadcast_to(np.asarray(target_bounds[0], float), n_attr).copy()
+            self.target_hi = np.broadcast_to(np.asarray(target_bounds[1], float), n_attr).copy()
         self._lo = np.asarray(normalisation.lo, dtype=np.float64)
         self._scale = np.asarray(normalisation.scale, dtype=np.float64)
         self._models: dict[tuple[int, ...], _Model] = {}
@@ -260,8 +273,11 @@ class Solver:
             if isinstance(value, bool) or not isinstance(value, Real):
                 raise InputError(f"target for {name!r} must be a number, got {value!r}")
             number = float(value)
-            if not (math.isfinite(number) and 0.0 <= number <= 1.0):
-                raise InputError(f"target for {name!r} must be in [0, 1], got {value!r}")
+            lo, hi = float(self.target_lo[index]), float(self.target_hi[index])
+            if not (math.isfinite(number) and lo <= number <= hi):
+                raise InputError(
+                    f"target for {name!r} must be in [{lo:.4g}, {hi:.4g}], got {value!r}"
+                )
             target_idx.append(index)
             target_val.append(number)
         if isinstance(hold, (str, int)):
@@ -297,7 +313,8 @@ class Solver:
         x0
             ``(5,)`` start (``L / 100``); moved to the nearest hull point if outside.
         targets
-            Attribute (key or index) → normalised target in [0, 1].
+            Attribute (key or index) → normalised target in [0, 1] (or in
+            ``target_bounds``).
         hold
             Attributes (keys or indices) to keep at their value at the start
             (within ``tol``).

@@ -1,0 +1,355 @@
+"""Where a material stands against the MERL gamut, its own edit hull, gamut mapping.
+
+DESIGN §5.1. A measured material is plausible because it was measured, so the set an
+edit of it may move in is its *edit hull*, ``conv(MERL points ∪ {x_source})``
+(:func:`edit_hull_for`): the MERL hull itself for a material inside it, one more
+vertex otherwise. Such a material can stay where it is, and its edits move locally
+(towards or along the MERL set) instead of first jumping to the MERL boundary.
+
+Attribute values stay normalised on the MERL scale (min/max over the MERL hull), so
+values outside [0, 1] are real and reported as such; :func:`reachable_ranges` gives
+each attribute's range over an edit hull.
+
+:func:`map_into_gamut` maps a material into the MERL hull keeping chosen attributes
+(paper §7, Fig. 15): ``min Σ_{k∈keep} (ŷ_k(x) − ŷ_k(x₀))² + λ‖x − x₀‖²`` over the MERL
+hull, λ = :data:`GAMUT_LAMBDA`.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import QhullError
+
+from .errors import InputError
+from .hull import Hull
+from .solver import Solver
+
+__all__ = [
+    "DEFAULT_GAMUT",
+    "GAMUTS",
+    "GAMUT_LAMBDA",
+    "INSIDE_TOL",
+    "KEEP_TOL",
+    "GamutResult",
+    "distance_to_hull",
+    "edit_hull_for",
+    "map_into_gamut",
+    "parse_keep",
+    "reachable_ranges",
+]
+
+_log = logging.getLogger(__name__)
+
+#: The feasible sets an edit can use: ``"own"`` = the material's edit hull
+#: (MERL hull plus its source point), ``"merl"`` = the MERL hull alone (the start is
+#: first moved to its nearest point, the behaviour before issue 8).
+GAMUTS = ("own", "merl")
+DEFAULT_GAMUT = "own"
+#: A source this far outside the MERL hull (largest facet violation, units of x) or
+#: less counts as inside: the solver's own tolerance on hull membership.
+INSIDE_TOL = 1e-9
+#: Weight of the proximity term of the gamut mapping: small, it only breaks ties
+#: towards the nearest point (a miss of 0.01 costs 1e-4, a move of 0.5 costs 2.5e-5).
+GAMUT_LAMBDA = 1e-4
+#: A kept attribute is "held" when within this distance of its value before (normalised).
+KEEP_TOL = 0.01
+#: Name of the extra vertex of an edit hull.
+SOURCE_NAME = "source"
+#: Fractions along the segments source → MERL vertex sampled to seed the range search.
+_SEGMENT_FRACTIONS = (0.05, 0.2, 0.5)
+#: Fraction of the way towards the centre a start at a vertex is moved (SLSQP is slow
+#: where many facets meet).
+_NUDGE = 0.02
+#: Up to this many kept attributes, the gamut mapping also starts near their extremes.
+_EXTREME_STARTS_UP_TO = 3
+
+
+@dataclass(frozen=True)
+class GamutResult:
+    """Outcome of :func:`map_into_gamut` / :meth:`Material.bring_into_gamut`.
+
+    Attributes
+    ----------
+    before, after
+        All 14 normalised attributes before and after (MERL scale; may leave [0, 1]).
+    distance
+        Distance moved, ``‖x_after − x_before‖`` in x = L/100.
+    kept
+        For each attribute asked to be kept, whether it is within :data:`KEEP_TOL`.
+    message
+        One line for a user; says which kept attributes could not be held and why.
+    x
+        The new point ``(5,)``, inside the MERL hull.
+    moved
+        Whether the material moved (it was outside the MERL hull).
+    """
+
+    before: dict[str, float]
+    after: dict[str, float]
+    distance: float
+    kept: dict[str, bool]
+    message: str
+    x: NDArray[np.float64] = field(default_factory=lambda: np.zeros(5))
+    moved: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (for ``brdfedit gamut --json``)."""
+        return {
+            "before": dict(self.before),
+            "after": dict(self.after),
+            "distance": float(self.distance),
+            "kept": dict(self.kept),
+            "message": self.message,
+            "moved": self.moved,
+            "L_after": [float(100.0 * v) for v in self.x],
+        }
+
+
+def distance_to_hull(hull: Hull, x: ArrayLike) -> float:
+    """Euclidean distance (units of x) from ``x`` ``(5,)`` to ``hull``; 0 inside."""
+    point = np.asarray(x, dtype=np.float64).reshape(5)
+    if float(hull.violation(point)) <= INSIDE_TOL:
+        return 0.0
+    return float(np.linalg.norm(hull.project(point) - point))
+
+
+def edit_hull_for(x_source: ArrayLike, merl_hull: Hull) -> Hull:
+    """The hull a material's edits move in: ``conv(MERL points ∪ {x_source})``.
+
+    A source inside the MERL hull (within :data:`INSIDE_TOL`) gets ``merl_hull`` itself
+    (same object). Otherwise Qhull runs on the MERL points plus the source, which is
+    then a vertex; if Qhull fails (degenerate input) the MERL hull is returned and the
+    failure logged, so edits fall back to clamping.
+    """
+    point = np.asarray(x_source, dtype=np.float64).reshape(5)
+    if not np.all(np.isfinite(point)):
+        raise InputError(f"source point must be finite, found {point}")
+    if float(merl_hull.violation(point)) <= INSIDE_TOL:
+        return merl_hull
+    try:
+        return Hull(
+            np.vstack([merl_hull.points, point[None, :]]),
+            (*merl_hull.names, SOURCE_NAME),
+        )
+    except (QhullError, InputError) as exc:
+        _log.warning("edit hull with the source point failed (%s); using the MERL hull", exc)
+        return merl_hull
+
+
+def _nudge(hull: Hull, x: NDArray[np.float64]) -> NDArray[np.float64]:
+    return x + _NUDGE * (hull.centre - x)
+
+
+def reachable_ranges(
+    edit_hull: Hull, merl_hull: Hull, solver: Solver
+) -> dict[str, tuple[float, float]]:
+    """Normalised (MERL-scale) minimum and maximum of each attribute over ``edit_hull``.
+
+    Over the MERL hull they are (0, 1) by the normalisation's definition, so an edit
+    hull equal to it returns that. Otherwise the edit hull is the MERL hull plus the
+    cone of segments from the source to it, and its extremes are those of the MERL
+    hull or lie in that extra part. The extra part is searched: each attribute is
+    evaluated at the source and along the segments from it to every MERL vertex
+    (fractions :data:`_SEGMENT_FRACTIONS`), and a local SLSQP over the edit hull
+    (:meth:`Hull.minimize`) runs from the best two of those and from the source
+    (moved 2 % towards the centre). The result is the MERL range widened by the best
+    value found.
+
+    Parameters
+    ----------
+    edit_hull, merl_hull
+        The material's edit hull and the MERL hull.
+    solver
+        Gives the functionals and the MERL normalisation.
+    """
+    names = solver.attributes
+    if edit_hull is merl_hull:
+        return {k: (0.0, 1.0) for k in names}
+    source = edit_hull.points[-1]
+    vertices = merl_hull.vertices
+    along = [source + t * (vertices - source) for t in _SEGMENT_FRACTIONS]
+    candidates = np.concatenate([source[None, :], *along])
+    values = solver.values(candidates)
+    funcs: Any = solver.functionals
+    norm = solver.normalisation
+    fast = getattr(funcs, "value_and_gradient_one", None)
+    out: dict[str, tuple[float, float]] = {}
+    for j, key in enumerate(names):
+        scale = float(norm.scale[j])
+        low, high = 0.0, 1.0
+        for sign in (1.0, -1.0):
+
+            def objective(
+                x: NDArray[np.float64], j: int = j, sign: float = sign, scale: float = scale
+            ) -> tuple[float, NDArray[np.float64]]:
+                if fast is not None:
+                    value, grad = fast(x, j)
+                else:
+                    value, grad = funcs.evaluate(x)[j], funcs.gradient(x)[j]
+                return sign * scale * float(value), sign * scale * np.asarray(grad, float)
+
+            score = sign * values[:, j]
+            best = float(np.min(score))
+            order = np.argsort(score)[:2]
+            starts = [_nudge(edit_hull, source), *candidates[order]]
+            for start in starts:
+                opt = edit_hull.minimize(objective, start, ftol=1e-10, maxiter=150, near=0.005)
+                value = float(solver.values(opt.x)[j])
+                best = min(best, sign * value)
+            if sign > 0:
+                low = min(low, best)
+            else:
+                high = max(high, -best)
+        out[key] = (float(low), float(high))
+    return out
+
+
+def parse_keep(keep: Sequence[str] | str | None, attributes: Sequence[str]) -> tuple[str, ...]:
+    """The attributes to keep: ``None``/``"none"``/empty → none (geometric nearest),
+    ``"all"`` → all, ``"a,b"`` or a sequence of names → those.
+
+    Raises
+    ------
+    InputError
+        For an unknown attribute name.
+    """
+    if keep is None:
+        return ()
+    if isinstance(keep, str):
+        text = keep.strip()
+        if text in ("", "none"):
+            return ()
+        if text == "all":
+            return tuple(attributes)
+        items = [p.strip() for p in text.split(",") if p.strip()]
+    else:
+        items = [str(k) for k in keep]
+        if items == ["all"]:
+            return tuple(attributes)
+        if items == ["none"]:
+            return ()
+    out: list[str] = []
+    for name in items:
+        if name not in attributes:
+            raise InputError(f"unknown attribute {name!r} to keep (known: {', '.join(attributes)})")
+        if name not in out:
+            out.append(name)
+    return tuple(out)
+
+
+def _seed_points(hull: Hull) -> NDArray[np.float64]:
+    """Hull points to seed the gamut mapping: the MERL points, facet centroids and
+    random interior points (fixed seed)."""
+    return np.concatenate(
+        [hull.points, hull.facet_centroids(), hull.random_points(1000, np.random.default_rng(15))]
+    )
+
+
+def map_into_gamut(
+    x: ArrayLike,
+    keep: Sequence[str] | str | None,
+    merl_hull: Hull,
+    solver: Solver,
+    lam: float = GAMUT_LAMBDA,
+) -> GamutResult:
+    """Map ``x`` into the MERL hull keeping chosen attributes as close as possible.
+
+    Solves ``min Σ_{k∈keep} (ŷ_k(y) − ŷ_k(x))² + λ‖y − x‖²`` s.t. ``y ∈ merl_hull``
+    (DESIGN §5.1). With nothing to keep it is the nearest hull point (Euclidean in x);
+    with ``keep="all"`` the nearest point in attribute space. The objective has
+    several local minima, so SLSQP (:meth:`Hull.minimize`) runs from the nearest
+    hull point, from the two MERL-hull sample points (MERL points, facet centroids,
+    1,000 random points) with the lowest objective, and the best optimum is kept.
+
+    Parameters
+    ----------
+    x
+        ``(5,)`` the material's point (L/100).
+    keep
+        See :func:`parse_keep`.
+    merl_hull
+        The MERL hull.
+    solver
+        Its functionals and the MERL normalisation.
+    lam
+        λ (units: normalised² per x²).
+
+    Returns
+    -------
+    GamutResult
+        A point inside the MERL hull; ``x`` itself when it is already inside.
+    """
+    point = np.asarray(x, dtype=np.float64).reshape(5)
+    names = solver.attributes
+    keys = parse_keep(keep, names)
+    idx = [names.index(k) for k in keys]
+    before_values = solver.values(point)
+    before = {k: float(v) for k, v in zip(names, before_values, strict=True)}
+    if float(merl_hull.violation(point)) <= INSIDE_TOL:
+        return GamutResult(
+            before,
+            dict(before),
+            0.0,
+            {k: True for k in keys},
+            "already inside the MERL gamut: nothing to do",
+            point.copy(),
+            False,
+        )
+    nearest = merl_hull.project(point)
+    best = nearest
+    norm = solver.normalisation
+    if idx:
+        goal = before_values[idx]
+        funcs = solver.functionals
+
+        def objective(y: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+            r = norm.normalise(funcs.evaluate(y))[idx] - goal
+            jac = norm.normalise_gradient(funcs.gradient(y))[idx]
+            d = y - point
+            return float(r @ r + lam * (d @ d)), 2.0 * (r @ jac) + 2.0 * lam * d
+
+        seeds = _seed_points(merl_hull)
+        seed_values = solver.values(seeds)[:, idx]
+        score = np.sum((seed_values - goal) ** 2, axis=1) + lam * np.sum(
+            (seeds - point) ** 2, axis=1
+        )
+        starts = [nearest, *[_nudge(merl_hull, s) for s in seeds[np.argsort(score)[:2]]]]
+        if len(idx) <= _EXTREME_STARTS_UP_TO:
+            # Towards where each kept attribute's MERL extreme on the side of its old
+            # value is attained: the kept value is on the segment from there.
+            at_nearest = solver.values(nearest)[idx]
+            for j, g, c in zip(idx, goal, at_nearest, strict=True):
+                extreme = norm.argmax[j] if g > c else norm.argmin[j]
+                starts.append(_nudge(merl_hull, np.asarray(extreme, dtype=np.float64)))
+        best_value = objective(nearest)[0]
+        for start in starts:
+            opt = merl_hull.minimize(objective, start, ftol=1e-12, maxiter=200)
+            value = objective(opt.x)[0]
+            if value < best_value:
+                best, best_value = opt.x, value
+    after_values = solver.values(best)
+    after = {k: float(v) for k, v in zip(names, after_values, strict=True)}
+    kept = {k: bool(abs(after[k] - before[k]) <= KEEP_TOL) for k in keys}
+    distance = float(np.linalg.norm(best - point))
+    notes: list[str] = []
+    if not keys:
+        notes.append(f"moved to the nearest point of the MERL gamut ({distance:.3g} in x)")
+    else:
+        held = [k for k in keys if kept[k]]
+        missed = [k for k in keys if not kept[k]]
+        if held:
+            notes.append(f"kept {', '.join(held)} within {KEEP_TOL:g}")
+        for k in missed:
+            notes.append(
+                f"{k}: cannot be kept within {KEEP_TOL:g} inside the MERL gamut"
+                f"{' together with the other kept attributes' if len(keys) > 1 else ''} "
+                f"(was {before[k]:.3f}, closest {after[k]:.3f})"
+            )
+        notes.append(f"moved {distance:.3g} in x")
+    return GamutResult(before, after, distance, kept, "; ".join(notes), best.copy(), True)
