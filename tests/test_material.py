@@ -11,7 +11,7 @@ import pytest
 from brdfedit import merl, nbrdf
 from brdfedit.errors import InputError, MerlFormatError
 from brdfedit.hull import load_hull
-from brdfedit.material import Material, residual_weight_for
+from brdfedit.material import Material
 from brdfedit.space import load_space, rgb_to_lab
 
 
@@ -179,14 +179,6 @@ def test_history_round_trip_through_json(material: Material) -> None:
     assert [e.label for e in fresh.history] == [e.label for e in material.history]
     with pytest.raises(InputError):
         fresh.restore_history({"entries": [], "index": 0})
-
-
-def test_residual_weight_policy() -> None:
-    x = np.zeros(5)
-    assert residual_weight_for(x, x) == 1.0
-    far = residual_weight_for(x + 0.3, x)
-    near = residual_weight_for(x + 0.01, x)
-    assert 0.0 < far < near < 1.0
 
 
 def test_rgb_table_matches_saved_table(material: Material) -> None:

@@ -31,26 +31,31 @@ import numpy as np
 import numpy.typing as npt
 
 from . import merl, nbrdf
-from .errors import InputError, MerlFormatError
+from .errors import DatasetError, InputError, MerlFormatError
 from .gamut import DEFAULT_GAMUT, GAMUTS, GamutResult
 from .space import FastReconstructor, Projection, Space, load_space, rgb_to_lab
 
 __all__ = [
+    "RESIDUAL_ATTRIBUTE_RANGE",
     "RESIDUAL_DISTANCE",
     "EditResult",
     "GamutResult",
     "HistoryEntry",
     "Material",
     "open_source",
+    "residual_fade",
     "residual_weight_for",
 ]
 
-#: Distance in x = L/100 over which an edit lets go of the source's residual: the
-#: kept share is exp(−‖x − x_source‖ / RESIDUAL_DISTANCE). Small edits keep the
-#: source's fine detail (e.g. a sharp highlight the 5 components cannot hold); large
-#: ones become the 5-component material, so an old highlight does not linger on a
-#: material made rough. Colour-only edits keep all of it.
-RESIDUAL_DISTANCE = 0.15
+#: RMS change of the 14 normalised attributes (MERL scale) over which an edit lets go
+#: of the source's residual: the kept share is 1 − smoothstep(rms / this), so 1 at the
+#: source, flat there (no first-step jump), 0.5 at rms = 0.125 and 0 from 0.25 on.
+#: Chosen by measurement (``benchmarks/bench_residual.py``, docs/residual-rule.md).
+RESIDUAL_ATTRIBUTE_RANGE = 0.25
+
+#: The same fall-off in x = L/100, used only when the attribute models cannot be
+#: loaded: 0.25 × the measured median ratio ‖Δx‖ / rms(Δŷ) ≈ 1.7 of small edits.
+RESIDUAL_DISTANCE = 0.43
 
 #: Weight of the size of the a/b shifts against the colour error (in a*, b* units)
 #: when :meth:`Material.shift_ab` fits them.
@@ -59,10 +64,58 @@ _COLOUR_PENALTY = 1e-5
 _log = logging.getLogger(__name__)
 
 
+def residual_fade(distance: float, scale: float) -> float:
+    """``1 − smoothstep(distance / scale)``: 1 at 0 with zero slope, 0 from ``scale`` on."""
+    t = min(max(distance / scale, 0.0), 1.0)
+    return float(1.0 - t * t * (3.0 - 2.0 * t))
+
+
 def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
-    """Share of the source's residual an edited material keeps, in (0, 1]."""
-    distance = float(np.linalg.norm(np.asarray(x, float) - np.asarray(x_source, float)))
-    return float(np.exp(-distance / RESIDUAL_DISTANCE))
+    """Share of the source's residual an edited material keeps, in [0, 1].
+
+    The residual is the source's detail that its 5 components cannot hold (e.g. a
+    sharp highlight). It fades with how far the edit moved the material's *look*: the
+    RMS change r of the 14 normalised attributes (MERL scale) between ``x`` and
+    ``x_source``, as ``w = 1 − smoothstep(r / RESIDUAL_ATTRIBUTE_RANGE)``. So:
+
+    - w = 1 at the source, and 1 − w grows as r² for small edits: the first nudge is no
+      bigger a jump than the next ones (the old rule exp(−‖Δx‖/0.15) lost most residual
+      on the first step);
+    - a ±0.05 single-attribute edit (r ≈ 0.02–0.08 on the test materials) keeps
+      ≥ 0.78 of it;
+    - from r = 0.25 on, none is kept: a MERL material's residual moved to another
+      material's coordinates that far away makes its image worse, not better, so an
+      old highlight does not linger on a material made rough.
+
+    Measured in attribute units rather than in x because the same 0.05 nudge moves x
+    by 0.03 to 0.16 depending on the material, but the attributes by a similar RMS.
+    Colour-only edits (a, b) leave x, so they keep all of the residual. When the
+    attribute models cannot be loaded, the same fall-off applies to ‖Δx‖ over
+    :data:`RESIDUAL_DISTANCE`.
+
+    Parameters
+    ----------
+    x, x_source
+        Current and source coordinates x = L/100, shape (5,).
+
+    Returns
+    -------
+    float
+        The kept share, 1.0 exactly when ``x == x_source``.
+    """
+    point = np.asarray(x, dtype=np.float64).reshape(5)
+    source = np.asarray(x_source, dtype=np.float64).reshape(5)
+    if np.array_equal(point, source):
+        return 1.0
+    try:
+        from .solver import default_solver
+
+        values = default_solver().values(np.stack([point, source]))
+    except (ImportError, OSError, DatasetError) as exc:
+        _log.warning("attribute models unavailable (%s); residual fades with distance in x", exc)
+        return residual_fade(float(np.linalg.norm(point - source)), RESIDUAL_DISTANCE)
+    rms = float(np.sqrt(np.mean((values[0] - values[1]) ** 2)))
+    return residual_fade(rms, RESIDUAL_ATTRIBUTE_RANGE)
 
 
 def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
