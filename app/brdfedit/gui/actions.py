@@ -177,7 +177,12 @@ def begin_edit(state: AppState, key: str, value: float, *, new_gesture: bool) ->
         state.gesture += 1
     state.last_targets = {key: float(value)}
     hold = tuple(sorted(k for k in state.locks if k != key))
-    targets = {key: float(np.clip(value, 0.0, 1.0))}
+    # A material from outside the MERL gamut may reach values beyond [0, 1].
+    low, high = 0.0, 1.0
+    if state.snap is not None and key in state.snap.reachable:
+        low = min(low, state.snap.reachable[key][0])
+        high = max(high, state.snap.reachable[key][1])
+    targets = {key: float(np.clip(value, low, high))}
     gesture = f"edit-{state.gesture}"
 
     def job(material: Any, w: MaterialWorker) -> dict[str, Any]:
@@ -197,6 +202,24 @@ def begin_edit(state: AppState, key: str, value: float, *, new_gesture: bool) ->
         probe.seq = seq
         probe.armed = True
     return seq
+
+
+def bring_into_gamut(state: AppState, keep: Sequence[str] | str | None) -> int:
+    """Ask the worker to map the material into the MERL hull, keeping ``keep``.
+
+    ``None``: the nearest point; ``"all"``: nearest in attribute space; else the names
+    of the attributes to keep (:meth:`brdfedit.material.Material.bring_into_gamut`).
+    """
+    chosen = keep if keep is None or isinstance(keep, str) else tuple(keep)
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        if material is None:
+            raise InputError("no material is open")
+        message = backend.bring_into_gamut(material, chosen)
+        w.invalidate_table()
+        return message
+
+    return _submit(state, Job("gamut", job))
 
 
 def set_colour(state: AppState, channel: str, value: float, *, new_gesture: bool) -> int:

@@ -131,6 +131,9 @@ class AppState:
     last_targets: dict[str, float] = field(default_factory=dict)
     locks: set[str] = field(default_factory=set)
     new_gesture: bool = True
+    # bringing a material into the MERL gamut (gamut_ui)
+    gamut_keep_mode: str = ""
+    gamut_keep: set[str] = field(default_factory=set)
     # colour
     colour_active: str | None = None
     colour_value: float = 0.0

@@ -24,10 +24,12 @@ __all__ = [
     "TOOLTIPS",
     "CoreModels",
     "attach_context",
+    "bring_into_gamut",
     "create_renderer",
     "default_material",
     "describe",
     "describe_context",
+    "describe_gamut",
     "edit",
     "history_record",
     "is_preset",
@@ -160,7 +162,35 @@ def describe(material: Any) -> dict[str, Any]:
         "history_index": int(material.history_index),
         "colour": np.asarray(material.colour(), dtype=np.float64).copy(),
         "swatch": tuple(float(c) for c in material.swatch_srgb()),
+        **describe_gamut(material),
     }
+
+
+def describe_gamut(material: Any) -> dict[str, Any]:
+    """Where the material stands against the MERL gamut (snapshot fields, worker thread).
+
+    The edit hull and the reachable ranges are cached by the material; the current
+    state's distance costs a small QP only when it lies outside the MERL hull.
+    """
+    return {
+        "gamut_distance": float(material.gamut_distance),
+        "merl_distance": float(material.distance_to_merl_gamut()),
+        "reachable": {
+            k: (float(lo), float(hi)) for k, (lo, hi) in material.reachable_ranges().items()
+        },
+        "edit_hull": material.edit_hull,
+    }
+
+
+def bring_into_gamut(material: Any, keep: Sequence[str] | str | None) -> str:
+    """Map the current state into the MERL hull keeping ``keep`` (worker thread).
+
+    Returns the message for the status bar (which kept attributes were held).
+    """
+    result = material.bring_into_gamut(keep)
+    if not result.moved:
+        return "already inside the MERL gamut"
+    return f"into the MERL gamut (moved {result.distance:.3f} in x): {result.message}"
 
 
 def material_table(material: Any) -> NDArray[np.float32]:

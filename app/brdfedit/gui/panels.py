@@ -15,7 +15,7 @@ import numpy as np
 from imgui_bundle import hello_imgui, imgui, implot
 from numpy.typing import NDArray
 
-from . import actions, backend, slicing
+from . import actions, backend, gamut_ui, slicing
 from .library import THUMBNAIL_SIZE, filter_names
 
 if TYPE_CHECKING:
@@ -70,6 +70,7 @@ def attributes_panel(state: AppState) -> None:
         "Drag a slider to change the material. 0..1 spans what is reachable inside the "
         "space of measured materials. Tick the box on the left to hold an attribute."
     )
+    gamut_ui.gamut_notice(state)
     imgui.separator()
     for key in backend.ATTRIBUTES:
         _attribute_row(state, key)
@@ -90,10 +91,22 @@ def _attribute_row(state: AppState, key: str) -> None:
     if locked:
         imgui.begin_disabled()
     value = state.value(key)
-    moved, new = imgui.slider_float(backend.DISPLAY_NAMES[key], value, 0.0, 1.0, "%.3f")
+    # Values outside the MERL scale are shown as they are, in the warning colour.
+    span = gamut_ui.slider_range(state, key, value)
+    off_scale = gamut_ui.outside_scale(value)
+    if off_scale:
+        imgui.push_style_color(imgui.Col_.text.value, WARN)
+    moved, new = imgui.slider_float(backend.DISPLAY_NAMES[key], value, span[0], span[1], "%.3f")
+    if off_scale:
+        imgui.pop_style_color()
     activated = imgui.is_item_activated()
     deactivated = imgui.is_item_deactivated()
-    imgui.set_item_tooltip(backend.TOOLTIPS[key])
+    gamut_ui.draw_reach_band(state, key, span, backend.DISPLAY_NAMES[key])
+    imgui.set_item_tooltip(
+        backend.TOOLTIPS[key]
+        + ("\nOutside the MERL scale 0..1." if off_scale else "")
+        + _reach_tip(state, key)
+    )
     if locked:
         imgui.end_disabled()
     if activated:
@@ -109,6 +122,14 @@ def _attribute_row(state: AppState, key: str) -> None:
         state.active_attr = None
         state.new_gesture = True
         actions.after_snapshot(state)
+
+
+def _reach_tip(state: AppState, key: str) -> str:
+    snap = state.snap
+    if snap is None or key not in snap.reachable:
+        return ""
+    low, high = snap.reachable[key]
+    return f"\nReachable from this material: {low:.2f} to {high:.2f} (blue band)"
 
 
 def _unreachable_note(state: AppState) -> None:
@@ -368,22 +389,33 @@ def _space_data(state: AppState) -> dict[str, Any] | None:
     if cached is not None and cached["key"] == key:
         return cached
     ranges = state.space_cache.get("ranges")
-    if ranges is None:
-        ranges = slicing.axis_ranges(core.vertices)
+    if ranges is None or state.space_cache.get("ranges_generation") != snap.generation:
+        # Wide enough for the material's own point when it lies outside the MERL hull.
+        vertices = core.vertices if snap.edit_hull is None else snap.edit_hull.vertices
+        ranges = slicing.axis_ranges(vertices)
         state.space_cache["ranges"] = ranges
+        state.space_cache["ranges_generation"] = snap.generation
     box = np.stack([ranges[i], ranges[j]])
 
     def attribute(points: NDArray[np.float64]) -> NDArray[np.float64]:
         return core.attribute(points, s.attribute)
 
     heat = slicing.heat_grid(attribute, snap.x, i, j, box, HEAT_CELLS)
-    polygon = slicing.slice_polygon(core.A, core.b, snap.x, i, j, box)
+    # The hull edits use: the MERL hull plus the material's own point when it lies
+    # outside; the MERL hull alone is then drawn too, dimmer.
+    edit_hull = snap.edit_hull
+    A, b = (core.A, core.b) if edit_hull is None else (edit_hull.A, edit_hull.b)
+    polygon = slicing.slice_polygon(A, b, snap.x, i, j, box)
+    merl_polygon = (
+        polygon if edit_hull is None else slicing.slice_polygon(core.A, core.b, snap.x, i, j, box)
+    )
     ts, values = slicing.profiles(attribute, snap.x, ranges, 64)
-    intervals = [slicing.line_interval(core.A, core.b, snap.x, k) for k in range(5)]
+    intervals = [slicing.line_interval(A, b, snap.x, k) for k in range(5)]
     data = {
         "key": key,
         "heat": np.ascontiguousarray(heat),
         "polygon": polygon,
+        "merl_polygon": merl_polygon,
         "box": box,
         "ts": ts,
         "values": values,
@@ -443,6 +475,16 @@ def space_panel(state: AppState) -> None:
             implot.Point(box[0, 1], box[1, 1]),
         )
         polygon = data["polygon"]
+        merl_polygon = data["merl_polygon"]
+        if merl_polygon is not polygon and merl_polygon.shape[0] >= 3:
+            closed = np.vstack([merl_polygon, merl_polygon[:1]])
+            spec = implot.Spec(line_color=imgui.ImVec4(0.7, 0.7, 0.75, 0.6), line_weight=1.0)
+            implot.plot_line(
+                "MERL hull",
+                np.ascontiguousarray(closed[:, 0]),
+                np.ascontiguousarray(closed[:, 1]),
+                spec,
+            )
         if polygon.shape[0] >= 3:
             closed = np.vstack([polygon, polygon[:1]])
             spec = implot.Spec(line_color=imgui.ImVec4(1, 1, 1, 0.95), line_weight=2.0)

@@ -83,6 +83,14 @@ class Snapshot:
         CIE L*a*b* of the material's albedo (what the colour controls act on).
     swatch
         That colour as display sRGB in [0, 1].
+    gamut_distance
+        How far the material as opened lies outside the MERL hull (x = L/100; 0 inside).
+    merl_distance
+        How far the current state lies outside the MERL hull (0 inside).
+    reachable
+        Attribute → (low, high) normalised range over the edit hull (MERL scale).
+    edit_hull
+        The :class:`brdfedit.hull.Hull` edits move in (``None`` before the first open).
     """
 
     seq: int
@@ -108,6 +116,10 @@ class Snapshot:
     history_index: int = -1
     colour: NDArray[np.float64] = field(default_factory=lambda: np.full(3, np.nan))
     swatch: tuple[float, float, float] = (0.5, 0.5, 0.5)
+    gamut_distance: float = 0.0
+    merl_distance: float = 0.0
+    reachable: dict[str, tuple[float, float]] = field(default_factory=dict)
+    edit_hull: Any = None
 
 
 @dataclass(eq=False)
