@@ -63,13 +63,36 @@ def test_published_coordinates_read_every_file() -> None:
 
 
 @needs_data
-def test_hull_counts_match_scipy_and_design(hull: Hull, scipy_hull: ConvexHull) -> None:
+def test_published_hull_counts_match_scipy_and_design(scipy_hull: ConvexHull) -> None:
     # DESIGN §5: 68 vertices and 1,044 facets with the published coordinates.
+    published = hull_module.load_published_hull()
     assert len(scipy_hull.vertices) == 68
     assert scipy_hull.nsimplex == 1044
-    assert len(hull.vertices) == len(scipy_hull.vertices)
-    assert hull.n_facets == scipy_hull.nsimplex
-    assert set(hull.vertex_indices.tolist()) == set(scipy_hull.vertices.tolist())
+    assert len(published.vertices) == len(scipy_hull.vertices)
+    assert published.n_facets == scipy_hull.nsimplex
+    assert set(published.vertex_indices.tolist()) == set(scipy_hull.vertices.tolist())
+
+
+@needs_data
+def test_merl_hull_is_of_our_projections_of_the_presets(hull: Hull) -> None:
+    # Issue 8: the MERL hull is built from the 100 presets as our space projects them,
+    # the coordinates a preset opens with (checked independently: open a few presets).
+    from brdfedit import nbrdf
+    from brdfedit.space import load_space
+
+    names = nbrdf.list_materials()
+    assert len(names) == 100 and list(hull.names) == names
+    assert hull.points.shape == (100, 5)
+    space = load_space()
+    for name in ("blue-fabric", "white-paint", "chrome"):
+        x = space.project(nbrdf.preset(name)).x
+        np.testing.assert_array_equal(hull.points[names.index(name)], x)
+    # Its own counts, against scipy run on the same points.
+    ours = ConvexHull(hull.points)
+    assert len(hull.vertices) == len(ours.vertices)
+    assert hull.n_facets == ours.nsimplex
+    # Every preset starts inside: no point violates a facet by more than rounding.
+    assert float(hull.violation(hull.points).max()) <= 1e-12
 
 
 @needs_data
@@ -103,7 +126,9 @@ def test_contains_agrees_with_linear_programme(hull: Hull) -> None:
     inner = hull.random_points(150, rng)
     # Scale around the centre so that about half the points land outside.
     scale = rng.uniform(0.8, 2.5, size=(150, 1))
-    far = hull.centre + scale * (hull.vertices[rng.integers(0, 68, 150)] - hull.centre)
+    far = hull.centre + scale * (
+        hull.vertices[rng.integers(0, len(hull.vertices), 150)] - hull.centre
+    )
     pts = np.concatenate([inner, far])
     inside = hull.contains(pts)
     assert inside.shape == (300,)
@@ -279,7 +304,7 @@ def test_every_merl_material_normalises_into_unit_interval(
 ) -> None:
     norm, funcs = released
     values = norm.normalise(funcs.evaluate(hull.points))  # type: ignore[attr-defined]
-    assert values.shape == (94, 14)
+    assert values.shape == (100, 14)
     assert values.min() >= -1e-12
     assert values.max() <= 1.0 + 1e-12
     # The extremes are attained inside the hull.
@@ -302,7 +327,7 @@ def test_no_hull_point_beats_the_ranges(hull: Hull, released: tuple[Normalisatio
     values = norm.normalise(funcs.evaluate(samples))  # type: ignore[attr-defined]
     assert values.min() >= -1e-9
     assert values.max() <= 1.0 + 1e-9
-    # Independent local optimisation with all 1,044 facets (no working set) from
+    # Independent local optimisation with all facets (no working set) from
     # random boundary points, for a few attributes.
     full = {"type": "ineq", "fun": lambda y: hull.b - hull.A @ y, "jac": lambda y: -hull.A}
     for j in (2, 8, 13):

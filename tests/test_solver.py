@@ -29,6 +29,9 @@ pytestmark = pytest.mark.skipif(not HAVE_DATA, reason="serrano2016 dataset not a
 TOL = 0.01
 N_EDITS = 10_000  # property test: hypothesis examples + seeded loop together
 N_HYPOTHESIS = 400
+#: Vertices of the MERL hull of our own projections of the 100 presets (issue 8); the
+#: hypothesis strategy needs the number before the fixtures run.
+N_VERTICES = 72
 
 
 @pytest.fixture(scope="module")
@@ -172,7 +175,8 @@ def test_several_reachable_targets(solver: Solver, facets: NDArray[np.float64]) 
     hull = solver.hull
     for i in range(30):
         x0 = hull.random_points(1, rng)[0]
-        other = hull.points[rng.integers(94)] if i % 2 else hull.random_points(1, rng)[0]
+        n = len(hull.points)
+        other = hull.points[rng.integers(n)] if i % 2 else hull.random_points(1, rng)[0]
         keys = rng.choice(14, size=2 + i % 3, replace=False)
         wanted = solver.values(other)
         result = solver.solve(x0, {int(k): float(wanted[k]) for k in keys})
@@ -243,7 +247,7 @@ def _best_other_method(
     h: int,
     rng: np.random.Generator,
 ) -> float:
-    """Best |ŷ_k − y| keeping ŷ_h: plain SLSQP with all 1,044 facets, several starts."""
+    """Best |ŷ_k − y| keeping ŷ_h: plain SLSQP with all the facets, several starts."""
     hull = solver.hull
     norm = solver.normalisation
     funcs = solver.functionals
@@ -324,7 +328,9 @@ def test_conflicting_targets(solver: Solver, facets: NDArray[np.float64]) -> Non
     suppress_health_check=[HealthCheck.too_slow],
 )
 @given(
-    weights=st.lists(st.floats(0.0, 1.0), min_size=68, max_size=68).filter(lambda w: sum(w) > 0),
+    weights=st.lists(st.floats(0.0, 1.0), min_size=N_VERTICES, max_size=N_VERTICES).filter(
+        lambda w: sum(w) > 0
+    ),
     k=st.integers(0, 13),
     y=st.floats(0.0, 1.0),
     hold_offset=st.one_of(st.none(), st.integers(1, 13)),
@@ -338,6 +344,7 @@ def test_property_random_edits_stay_inside_hypothesis(
     hold_offset: int | None,
 ) -> None:
     w = np.asarray(weights)
+    assert len(solver.hull.vertices) == N_VERTICES
     x0 = (w / w.sum()) @ solver.hull.vertices
     hold = () if hold_offset is None else ((k + hold_offset) % 14,)
     _check_edit(solver, facets, x0, k, y, hold)

@@ -27,6 +27,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "brdfedit.commands.space",
     "brdfedit.commands.functionals",
     "brdfedit.commands.edit",
+    "brdfedit.commands.gamut",
     "brdfedit.commands.render",
     "brdfedit.commands.gui",
 )

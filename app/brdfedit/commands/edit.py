@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
+from ..gamut import DEFAULT_GAMUT, GAMUTS
 from ..material import Material, open_source
 from ..space import load_space
 from ._common import print_json, stage_progress
@@ -22,7 +24,8 @@ def register(subparsers: Any) -> None:
         help="edit a material's attributes or colour and save it",
         description="Set perceptual attributes (normalised to [0, 1] over what the MERL "
         "materials span) and shift the colour, staying inside the convex hull of the MERL "
-        "materials; write the result as a MERL binary. IN may be a preset name.",
+        "materials plus the input's own point (see --gamut); write the result as a MERL "
+        "binary. IN may be a preset name.",
     )
     parser.add_argument("input", metavar="IN", help="MERL .binary file or preset name")
     parser.add_argument("-o", "--output", metavar="OUT", required=True, help="output .binary")
@@ -42,6 +45,14 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument(
         "--chroma", metavar="SCALE", type=float, help="multiply a* and b* (0 = grey, 1 = same)"
+    )
+    parser.add_argument(
+        "--gamut",
+        choices=GAMUTS,
+        default=DEFAULT_GAMUT,
+        help="where edits may move: 'own' (default) = the MERL hull plus this material's "
+        "own point, so a material from outside the MERL gamut moves locally; 'merl' = the "
+        "MERL hull only (a material outside is first moved to its nearest point)",
     )
     parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
     parser.add_argument("--json", action="store_true", help="print a JSON report")
@@ -76,7 +87,13 @@ def parse_ab(text: str) -> tuple[float, float]:
     return da, db
 
 
-def _targets(args: argparse.Namespace, current: dict[str, float]) -> dict[str, float]:
+def _targets(
+    args: argparse.Namespace,
+    current: dict[str, float],
+    ranges: Callable[[], dict[str, tuple[float, float]]] | None = None,
+) -> dict[str, float]:
+    """The absolute targets; ``ranges`` gives the accepted range of each attribute
+    (asked only for a target outside [0, 1]; default [0, 1])."""
     targets: dict[str, float] = {}
     for text in args.sets:
         name, value, relative = parse_set(text)
@@ -87,9 +104,16 @@ def _targets(args: argparse.Namespace, current: dict[str, float]) -> dict[str, f
         if name in targets:
             raise InputError(f"--set {text!r}: attribute {name!r} is set twice")
         goal = current[name] + value if relative else value
-        if not 0.0 <= goal <= 1.0:
+        lo, hi = 0.0, 1.0
+        if not lo <= goal <= hi and ranges is not None:
+            lo, hi = ranges()[name]
+            lo, hi = min(lo, 0.0), max(hi, 1.0)
+        if not lo <= goal <= hi:
             what = f"{current[name]:.3f} {value:+.3f} = {goal:.3f}" if relative else f"{goal}"
-            raise InputError(f"--set {text!r}: target must be in [0, 1], found {what}")
+            raise InputError(
+                f"--set {text!r}: target must be in [{lo:.4g}, {hi:.4g}] (what this material "
+                f"can reach), found {what}"
+            )
         targets[name] = goal
     for name in args.hold:
         if name not in current:
@@ -115,8 +139,9 @@ def run(args: argparse.Namespace) -> int:
         space = load_space(progress)
     material = Material(source=table, name=name, space=space)
     before = material.info()
-    targets = _targets(args, before["attributes"])
-    result = material.edit(targets, hold=args.hold) if targets else None
+    own = args.gamut == "own"
+    targets = _targets(args, before["attributes"], material.reachable_ranges if own else None)
+    result = material.edit(targets, hold=args.hold, gamut=args.gamut) if targets else None
     if ab is not None:
         material.shift_ab(*ab)
     if args.chroma is not None:
@@ -135,6 +160,10 @@ def run(args: argparse.Namespace) -> int:
         "solve_ms": result.solve_ms if result else 0.0,
         "residual_weight": material.residual_weight,
         "message": result.message if result else "",
+        "gamut": args.gamut,
+        "outside_merl_gamut": material.outside_merl_gamut,
+        "gamut_distance": material.gamut_distance,
+        "start_clamped": result.start_clamped if result else False,
     }
     if args.json:
         print_json(report)

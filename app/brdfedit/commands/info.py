@@ -37,7 +37,15 @@ def format_info(info: dict[str, Any]) -> str:
     if "attributes" in info:
         lines.append("attributes (normalised / raw):")
         for key, value in info["attributes"].items():
-            lines.append(f"  {key:<10} {value:6.3f}   {info['attributes_raw'][key]:6.3f}")
+            flag = "  (outside the MERL scale)" if not 0.0 <= value <= 1.0 else ""
+            lines.append(f"  {key:<10} {value:6.3f}   {info['attributes_raw'][key]:6.3f}{flag}")
+    if "gamut_distance" in info:
+        where = (
+            f"outside the MERL gamut by {info['gamut_distance']:.4f} (in x = L/100)"
+            if info["outside_merl_gamut"]
+            else "inside the MERL gamut"
+        )
+        lines.append(f"gamut:          {where}")
     return "\n".join(lines)
 
 

@@ -11,7 +11,14 @@ import numpy as np
 from ..space import load_space, published_merl_coordinates, space_cache_key
 from ._common import print_json, stage_progress
 
-__all__ = ["attribute_agreement", "five_component_error", "register", "run_build", "run_report"]
+__all__ = [
+    "attribute_agreement",
+    "five_component_error",
+    "hull_report",
+    "register",
+    "run_build",
+    "run_report",
+]
 
 
 def register(subparsers: Any) -> None:
@@ -82,6 +89,30 @@ def five_component_error(stride: int = 37) -> dict[str, float]:
     }
 
 
+def hull_report() -> dict[str, Any]:
+    """The MERL hull (our projections of the presets) and the published points against it.
+
+    ``published_outside`` counts the 94 published points outside the hull; the
+    distances (Euclidean, x = L/100) are to the hull, 0 for a point inside.
+    """
+    from ..gamut import distance_to_hull
+    from ..hull import load_hull
+
+    merl_hull = load_hull()
+    names, published = published_merl_coordinates()
+    distances = np.array([distance_to_hull(merl_hull, p / 100.0) for p in published])
+    worst = int(np.argmax(distances))
+    return {
+        "points": len(merl_hull.points),
+        "vertices": len(merl_hull.vertices),
+        "facets": merl_hull.n_facets,
+        "published_outside": int(np.count_nonzero(distances > 0.0)),
+        "published_distance_mean": float(distances.mean()),
+        "published_distance_max": float(distances.max()),
+        "published_farthest": names[worst],
+    }
+
+
 def run_build(args: argparse.Namespace) -> int:
     """Run ``brdfedit space build``."""
     start = time.perf_counter()
@@ -103,6 +134,7 @@ def run_report(args: argparse.Namespace) -> int:
     report = space.report_dict()
     report["cache_key"] = space_cache_key()
     report["five_component_error"] = five_component_error()
+    report["merl_hull"] = hull_report()
     try:
         report["attribute_agreement"] = attribute_agreement()
     except ImportError:  # pragma: no cover - functionals always ship
@@ -114,6 +146,8 @@ def run_report(args: argparse.Namespace) -> int:
         if isinstance(value, list):
             value = " ".join(f"{v:.4f}" for v in value)
         elif isinstance(value, dict):
-            value = ", ".join(f"{k} {v:.4f}" for k, v in value.items())
+            value = ", ".join(
+                f"{k} {v:.4f}" if isinstance(v, float) else f"{k} {v}" for k, v in value.items()
+            )
         print(f"{key:<28} {value}")
     return 0

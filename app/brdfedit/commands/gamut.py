@@ -1,0 +1,89 @@
+"""``brdfedit gamut IN -o OUT --keep ATTR[,ATTR…]|all``: map a material into the MERL gamut."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+from ..functionals import ATTRIBUTES
+from ..gamut import KEEP_TOL, parse_keep
+from ..material import Material, open_source
+from ..space import load_space
+from ._common import print_json, stage_progress
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``gamut`` subcommand."""
+    parser = subparsers.add_parser(
+        "gamut",
+        help="map a material into the MERL gamut, keeping chosen attributes",
+        description="Move a material that lies outside the convex hull of the MERL "
+        "materials to a point inside it, keeping the chosen attributes as close as "
+        f"possible (within {KEEP_TOL:g} when that is possible; the report says when not), "
+        "and save it as a MERL binary. IN may be a preset name (presets are inside).",
+    )
+    parser.add_argument("input", metavar="IN", help="MERL .binary file or preset name")
+    parser.add_argument("-o", "--output", metavar="OUT", required=True, help="output .binary")
+    parser.add_argument(
+        "--keep",
+        metavar="ATTR[,ATTR...]",
+        help="attributes to keep (comma-separated), 'all' (nearest in attribute space) "
+        "or 'none' (nearest point)",
+    )
+    parser.add_argument(
+        "--nearest", action="store_true", help="the geometrically nearest point (= --keep none)"
+    )
+    parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
+    parser.add_argument("--json", action="store_true", help="print a JSON report")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``brdfedit gamut``."""
+    out = Path(args.output)
+    if out.exists() and not args.force:
+        raise InputError(f"{out}: file exists (use --force to overwrite)")
+    if not out.parent.is_dir() and str(out.parent):
+        raise InputError(f"{out}: folder {out.parent} does not exist")
+    if args.nearest and args.keep is not None:
+        raise InputError("--nearest and --keep exclude each other (--nearest = --keep none)")
+    if not args.nearest and args.keep is None:
+        raise InputError("say what to keep: --keep ATTR[,ATTR...], --keep all, or --nearest")
+    keep = None if args.nearest else args.keep
+    keys = parse_keep(keep, tuple(ATTRIBUTES))  # bad names fail before the space loads
+    # Read the input first: a malformed one fails at once, before the space loads.
+    table, name = open_source(args.input)
+    with stage_progress() as progress:
+        space = load_space(progress)
+    material = Material(source=table, name=name, space=space)
+    distance_before = material.gamut_distance
+    result = material.bring_into_gamut(keys if keys else None)
+    material.save(out, overwrite=args.force)
+    report: dict[str, Any] = {
+        "input": str(args.input),
+        "output": str(out),
+        "keep": list(keys),
+        "outside_merl_gamut": material.outside_merl_gamut,
+        "gamut_distance": distance_before,
+        **result.to_dict(),
+        "residual_weight": material.residual_weight,
+    }
+    if args.json:
+        print_json(report)
+        return 0
+    if not result.moved:
+        print(f"{name}: {result.message}")
+    else:
+        print(f"{name}: {distance_before:.4f} outside the MERL gamut (in x = L/100)")
+        for key in result.before:
+            mark = ""
+            if key in result.kept:
+                mark = "kept" if result.kept[key] else "NOT kept"
+            print(f"  {key:<10} {result.before[key]:7.3f} -> {result.after[key]:7.3f}  {mark}")
+        print(result.message)
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,159 @@
+"""Locality of edits from materials outside the MERL gamut (issue 8, "Done when").
+
+Usage::
+
+    python benchmarks/bench_gamut.py [--presets 20] [--attributes all|glossy,metallic]
+
+For every out-of-gamut test material of :mod:`brdfedit.synthetic` and every attribute,
+a single-attribute edit of ±0.05 and ±0.1 from the source, in its own edit hull
+(``gamut="own"``, the default) and, for comparison, in the MERL hull (``gamut="merl"``,
+the old behaviour: clamp first). Printed per material:
+
+- the largest change of another (not held) attribute, against the largest change the
+  same edit (attribute, step) causes on a sample of in-hull MERL presets;
+- the share of the source's residual kept after ±0.05 (:func:`residual_weight_for`);
+- the first/second step ratio: the change of all 14 attributes (Euclidean, normalised)
+  on the first +0.05 (or −0.05) step from the source over that on the second.
+
+Edits whose target lies outside the attribute's reachable range are counted as
+refused (the API says why) and left out of the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from brdfedit import hull, nbrdf, synthetic
+from brdfedit.material import Material, residual_weight_for
+from brdfedit.solver import Solver, default_solver
+
+STEPS = (0.05, -0.05, 0.1, -0.1)
+
+
+def _edit(solver: Solver, x0: NDArray[np.float64], k: int, target: float) -> NDArray[np.float64]:
+    return np.asarray(solver.solve(x0, {k: target}).x, dtype=np.float64)
+
+
+def in_hull_bounds(
+    attributes: list[int], n_presets: int
+) -> tuple[dict[tuple[int, float], float], list[float]]:
+    """Largest other-attribute change per (attribute, step) over in-hull presets."""
+    solver = default_solver()
+    names, points = hull.merl_coordinates()
+    pick = np.linspace(0, len(names) - 1, n_presets).round().astype(int)
+    bound: dict[tuple[int, float], float] = {}
+    kept: list[float] = []
+    for i in pick:
+        x0 = points[i]
+        a0 = solver.values(x0)
+        for k in attributes:
+            for step in STEPS:
+                target = a0[k] + step
+                if not 0.0 <= target <= 1.0:
+                    continue
+                x1 = _edit(solver, x0, k, target)
+                change = np.abs(solver.values(x1) - a0)
+                change[k] = 0.0
+                key = (k, step)
+                bound[key] = max(bound.get(key, 0.0), float(change.max()))
+                if abs(step) == 0.05:
+                    kept.append(residual_weight_for(x1, x0))
+    return bound, kept
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--presets", type=int, default=20, help="in-hull presets sampled")
+    parser.add_argument("--attributes", default="all", help="attributes (comma list) or all")
+    args = parser.parse_args()
+    solver = default_solver()
+    names = list(solver.attributes)
+    attrs = (
+        list(range(len(names)))
+        if args.attributes == "all"
+        else [names.index(a) for a in args.attributes.split(",")]
+    )
+    t0 = time.perf_counter()
+    bound, kept_in = in_hull_bounds(attrs, args.presets)
+    print(
+        f"in-hull presets: {args.presets}, edits {len(bound)} (attribute, step) pairs; "
+        f"residual kept at ±0.05: min {min(kept_in):.3f}, median {np.median(kept_in):.3f}"
+    )
+    print(
+        f"in-hull bound per step: {', '.join(f'{s:+.2f}: max {max(v for (k, st), v in bound.items() if st == s):.3f}' for s in STEPS)}"
+    )
+    header = (
+        f"{'material':<40} {'dist':>6} {'own>bnd':>8} {'worst':>6} {'merl worst':>10} "
+        f"{'res.05 min':>10} {'ratio max':>9} {'refused':>7}"
+    )
+    print(header)
+    totals = {"over": 0, "edits": 0, "ratio_over": 0}
+    all_ratio: list[float] = []
+    all_kept: list[float] = []
+    for name, table in synthetic.iter_outside_materials():
+        m = Material(source=table, name=name)
+        own = m.solver("own")
+        merl_solver = m.solver("merl")
+        x0 = m.x_source
+        a0 = solver.values(x0)
+        reach = m.reachable_ranges()
+        worst_excess = -np.inf
+        worst_merl = 0.0
+        over = 0
+        refused = 0
+        kept: list[float] = []
+        ratios: list[float] = []
+        for k in attrs:
+            lo, hi = reach[names[k]]
+            for step in STEPS:
+                target = a0[k] + step
+                if not lo <= target <= hi:
+                    refused += 1
+                    continue
+                x1 = _edit(own, x0, k, target)
+                change = np.abs(solver.values(x1) - a0)
+                change[k] = 0.0
+                b = bound.get((k, step), 0.0)
+                worst_excess = max(worst_excess, float(change.max()) - b)
+                over += int(change.max() > b)
+                totals["edits"] += 1
+                if 0.0 <= target <= 1.0:
+                    xm = _edit(merl_solver, x0, k, target)
+                    cm = np.abs(solver.values(xm) - a0)
+                    cm[k] = 0.0
+                    worst_merl = max(worst_merl, float(cm.max()))
+                if abs(step) == 0.05:
+                    kept.append(residual_weight_for(x1, x0))
+                    two = a0[k] + 2 * step
+                    if lo <= two <= hi:
+                        x2 = _edit(own, x1, k, two)
+                        a1, a2 = solver.values(x1), solver.values(x2)
+                        ratios.append(
+                            float(np.linalg.norm(a1 - a0) / max(np.linalg.norm(a2 - a1), 1e-12))
+                        )
+        totals["over"] += over
+        totals["ratio_over"] += sum(r > 1.5 for r in ratios)
+        all_ratio += ratios
+        all_kept += kept
+        print(
+            f"{name:<40} {m.gamut_distance:6.3f} {over:8d} {worst_excess:+6.3f} "
+            f"{worst_merl:10.3f} {min(kept) if kept else float('nan'):10.3f} "
+            f"{max(ratios) if ratios else float('nan'):9.2f} {refused:7d}"
+        )
+    print(
+        f"out-of-gamut edits: {totals['edits']}, other-attribute change above the in-hull "
+        f"bound: {totals['over']}; residual kept at ±0.05: min {min(all_kept):.3f}, "
+        f"share >= 0.5: {np.mean(np.asarray(all_kept) >= 0.5):.3f}; "
+        f"step ratio: max {max(all_ratio):.2f}, > 1.5: {totals['ratio_over']}"
+    )
+    print(
+        f"took {time.perf_counter() - t0:.0f} s (presets tabulated: {len(nbrdf.list_materials())})"
+    )
+
+
+if __name__ == "__main__":
+    main()
