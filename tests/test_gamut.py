@@ -1,0 +1,436 @@
+"""Materials outside the MERL gamut: own edit hull, local edits, gamut mapping (issue 8).
+
+Independent expectations: hulls and distances are recomputed here with scipy (Qhull and
+SLSQP over all facets), the in-hull locality bound is measured here on MERL presets with
+the same edits, and the test materials come from :mod:`brdfedit.synthetic` (analytic
+Lambert + microfacet tables, presets pushed past a facet, extrapolated blends).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+from scipy.spatial import ConvexHull
+
+from brdfedit import cli, config, hull, merl, nbrdf, synthetic
+from brdfedit.errors import InputError
+from brdfedit.gamut import KEEP_TOL, parse_keep
+from brdfedit.material import Material
+from brdfedit.solver import default_solver
+from cli_helpers import run_cli
+
+try:
+    config.serrano_dir()
+    HAVE_DATA = True
+except Exception:  # pragma: no cover - depends on the machine
+    HAVE_DATA = False
+
+pytestmark = pytest.mark.skipif(not HAVE_DATA, reason="datasets not available")
+
+#: Out-of-gamut test materials used here: near the hull (pushed / blended by 0.03-0.1)
+#: and far from it (an analytic table 0.67 out).
+NEAR = ("pushed-gray-plastic", "blend-pink-fabric-past-black-phenolic")
+FAR = ("lambert-white",)
+STEPS = (0.05, -0.05, 0.1, -0.1)
+#: Attributes the locality checks edit (a spread of the 14).
+EDITED = ("glossy", "metallic", "bright", "rough", "matte", "plastic")
+#: In-hull presets that measure the locality bound.
+N_BOUND_PRESETS = 12
+
+
+def _distance_scipy(points: NDArray[np.float64], x: NDArray[np.float64]) -> float:
+    """Distance from x to conv(points): SLSQP over all of Qhull's facets."""
+    eq = ConvexHull(points).equations
+    if np.max(eq[:, :5] @ x + eq[:, 5]) <= 0:
+        return 0.0
+    res = minimize(
+        lambda y: (float((y - x) @ (y - x)), 2 * (y - x)),
+        points.mean(axis=0),
+        jac=True,
+        method="SLSQP",
+        constraints=[{"type": "ineq", "fun": lambda y: -(eq[:, :5] @ y + eq[:, 5])}],
+        options={"ftol": 1e-14, "maxiter": 500},
+    )
+    return float(np.linalg.norm(res.x - x))
+
+
+@pytest.fixture(scope="module")
+def outside() -> dict[str, Material]:
+    return {
+        name: Material(source=synthetic.outside_material(name), name=name) for name in NEAR + FAR
+    }
+
+
+@pytest.fixture(scope="module")
+def bound() -> dict[tuple[str, float], float]:
+    """Largest change of another attribute that each edit causes on in-hull presets."""
+    solver = default_solver()
+    names, points = hull.merl_coordinates()
+    out: dict[tuple[str, float], float] = {}
+    for i in np.linspace(0, len(names) - 1, N_BOUND_PRESETS).round().astype(int):
+        a0 = solver.values(points[i])
+        for key in EDITED:
+            k = solver.attributes.index(key)
+            for step in STEPS:
+                if not 0.0 <= a0[k] + step <= 1.0:
+                    continue
+                result = solver.solve(points[i], {key: a0[k] + step})
+                assert not result.start_clamped
+                change = np.abs(solver.values(result.x) - a0)
+                change[k] = 0.0
+                out[(key, step)] = max(out.get((key, step), 0.0), float(change.max()))
+    return out
+
+
+# -- every preset starts inside -------------------------------------------------------------
+
+
+def test_every_preset_starts_inside_the_hull() -> None:
+    merl_hull = hull.load_hull()
+    names, points = hull.merl_coordinates()
+    assert len(names) == 100
+    # Independently: Qhull's own facets hold every point (no clamp needed).
+    eq = ConvexHull(points).equations
+    assert float(np.max(points @ eq[:, :5].T + eq[:, 5])) <= 1e-12
+    solver = default_solver()
+    for x in points:
+        assert float(merl_hull.violation(x)) <= 1e-12
+        result = solver.solve(x, {"glossy": float(solver.values(x)[8])})
+        assert not result.start_clamped and "outside the hull" not in result.message
+
+
+@pytest.mark.slow
+def test_every_preset_opens_inside_the_gamut() -> None:
+    for name in nbrdf.list_materials():
+        material = Material.open(name)
+        assert not material.outside_merl_gamut, name
+        assert material.gamut_distance == 0.0
+        assert material.edit_hull is hull.load_hull()
+
+
+def test_preset_edit_behaves_as_before() -> None:
+    material = Material.open("blue-fabric")
+    assert not material.outside_merl_gamut
+    assert material.reachable_ranges() == {k: (0.0, 1.0) for k in material.attributes()}
+    before = material.attributes()["glossy"]
+    own = material.edit({"glossy": before + 0.05})
+    x_own = material.x
+    material.undo()
+    old = material.edit({"glossy": before + 0.05}, gamut="merl")
+    np.testing.assert_array_equal(material.x, x_own)  # same hull, same solver
+    assert not own.start_clamped and not old.start_clamped
+    assert "outside the hull" not in own.message
+    info = material.info()
+    assert info["outside_merl_gamut"] is False and info["gamut_distance"] == 0.0
+
+
+# -- where an outside material stands -------------------------------------------------------
+
+
+def test_outside_material_distance_and_edit_hull(outside: dict[str, Material]) -> None:
+    merl_hull = hull.load_hull()
+    for name, material in outside.items():
+        assert material.outside_merl_gamut, name
+        expected = _distance_scipy(merl_hull.points, material.x_source)
+        assert material.gamut_distance == pytest.approx(expected, abs=1e-6), name
+        # conv(MERL ∪ {source}): the source is a vertex and Qhull agrees on the facets.
+        edit_hull = material.edit_hull
+        points = np.vstack([merl_hull.points, material.x_source])
+        ref = ConvexHull(points)
+        assert len(points) - 1 in set(ref.vertices.tolist())
+        assert edit_hull.n_facets == ref.nsimplex
+        assert float(edit_hull.violation(material.x_source)) <= 1e-12
+        assert float(edit_hull.violation(merl_hull.points).max()) <= 1e-12
+        assert material.edit_hull is edit_hull  # cached
+        info = material.info()
+        assert info["outside_merl_gamut"] is True
+        assert info["gamut_distance"] == pytest.approx(material.gamut_distance, abs=1e-12)
+
+
+def test_reachable_ranges_cover_the_merl_scale_and_the_source(
+    outside: dict[str, Material],
+) -> None:
+    solver = default_solver()
+    for name, material in outside.items():
+        ranges = material.reachable_ranges()
+        values = material.attributes()
+        rng = np.random.default_rng(8)
+        # Random points of the edit hull (convex combinations of its vertices).
+        samples = material.edit_hull.random_points(2000, rng)
+        sampled = solver.values(samples)
+        for j, key in enumerate(solver.attributes):
+            lo, hi = ranges[key]
+            assert lo <= 0.0 and hi >= 1.0, (name, key)
+            assert lo - 1e-9 <= values[key] <= hi + 1e-9, (name, key)  # truthful, unclamped
+            assert lo - 1e-7 <= sampled[:, j].min() and sampled[:, j].max() <= hi + 1e-7
+
+
+def test_far_material_reports_values_outside_the_merl_scale(outside: dict[str, Material]) -> None:
+    material = outside[FAR[0]]
+    raw = material.attributes_raw()
+    norm = hull.load_normalisation()
+    values = material.attributes()
+    # Normalised on the MERL scale, not clamped: the formula on the raw values.
+    for j, key in enumerate(norm.attributes):
+        expected = (raw[key] - norm.lo[j]) / (norm.hi[j] - norm.lo[j])
+        assert values[key] == pytest.approx(expected, abs=1e-12)
+    assert any(not 0.0 <= v <= 1.0 for v in values.values())
+
+
+# -- edits from outside stay local ----------------------------------------------------------
+
+
+def test_outside_material_stays_when_nothing_is_asked(outside: dict[str, Material]) -> None:
+    for material in outside.values():
+        material.goto(0)
+        result = material.edit({})
+        np.testing.assert_array_equal(material.x, material.x_source)
+        assert result.reached == {}
+        # Holding alone asks for nothing either.
+        material.edit({}, hold=["glossy"])
+        np.testing.assert_array_equal(material.x, material.x_source)
+
+
+def _other_change(
+    material: Material, key: str, step: float, gamut: str
+) -> tuple[float, float, NDArray[np.float64]]:
+    """Largest change of another attribute, share of the residual kept, new point."""
+    material.goto(0)
+    a0 = material.attributes()
+    result = material.edit({key: step}, relative=True, gamut=gamut)
+    assert result.reached[key], result.message
+    a1 = material.attributes()
+    other = max(abs(a1[k] - a0[k]) for k in a0 if k != key)
+    return other, material.residual_weight, material.x
+
+
+def test_edits_from_outside_start_where_the_material_is(outside: dict[str, Material]) -> None:
+    for name, material in outside.items():
+        ranges = material.reachable_ranges()
+        for key in EDITED:
+            lo, hi = ranges[key]
+            for step in STEPS:
+                material.goto(0)
+                target = material.attributes()[key] + step
+                if not lo <= target <= hi:
+                    # Says why not: the target is beyond what its edit hull reaches.
+                    with pytest.raises(InputError, match="must be in"):
+                        material.edit({key: target})
+                    continue
+                result = material.edit({key: target})
+                assert not result.start_clamped and "outside the hull" not in result.message
+                assert result.inside_hull
+                if not result.reached[key]:
+                    assert "unreachable" in result.message, (name, key, step)
+                # Old behaviour, for contrast: the start is first clamped.
+                material.goto(0)
+                if 0.0 <= target <= 1.0:
+                    old = material.edit({key: target}, gamut="merl")
+                    assert old.start_clamped and "outside the hull" in old.message
+
+
+def test_near_materials_edit_as_locally_as_presets(
+    outside: dict[str, Material], bound: dict[tuple[str, float], float]
+) -> None:
+    """Done-when of issue 8 on materials 0.03-0.1 outside: no other attribute changes
+    more than the same edit changes it on in-hull presets, and the first 0.05 step
+    changes the attributes no more than 1.5 times the second."""
+    for name in NEAR:
+        material = outside[name]
+        ranges = material.reachable_ranges()
+        material.goto(0)
+        start = material.attributes()
+        for key in EDITED:
+            lo, hi = ranges[key]
+            for step in STEPS:
+                if (key, step) not in bound or not lo <= start[key] + step <= hi:
+                    continue
+                other, _, _ = _other_change(material, key, step, "own")
+                assert other <= bound[(key, step)] + 1e-9, (name, key, step, other)
+                if abs(step) != 0.05 or not lo <= start[key] + 2 * step <= hi:
+                    continue
+                first = material.attributes()
+                material.edit({key: start[key] + 2 * step})
+                second = material.attributes()
+                d1 = np.linalg.norm([first[k] - start[k] for k in start])
+                d2 = np.linalg.norm([second[k] - first[k] for k in start])
+                assert d1 <= 1.5 * d2, (name, key, step, d1, d2)
+
+
+def test_own_gamut_edits_beat_the_clamp(outside: dict[str, Material]) -> None:
+    """Every test material, near or far: the worst other-attribute change of ±0.05 edits
+    in the own gamut is below that of the old clamp-first behaviour."""
+    for name, material in outside.items():
+        worst_own, worst_merl = 0.0, 0.0
+        for key in EDITED:
+            material.goto(0)
+            a0 = material.attributes()[key]
+            for step in (0.05, -0.05):
+                if not 0.0 <= a0 + step <= 1.0:
+                    continue
+                worst_own = max(worst_own, _other_change(material, key, step, "own")[0])
+                worst_merl = max(worst_merl, _other_change(material, key, step, "merl")[0])
+        assert worst_own < worst_merl, (name, worst_own, worst_merl)
+
+
+# -- gamut mapping --------------------------------------------------------------------------
+
+
+def test_parse_keep() -> None:
+    attrs = ("a", "b", "c")
+    assert parse_keep(None, attrs) == ()
+    assert parse_keep("none", attrs) == ()
+    assert parse_keep("all", attrs) == attrs
+    assert parse_keep("b, a,b", attrs) == ("b", "a")
+    assert parse_keep(["c"], attrs) == ("c",)
+    with pytest.raises(InputError, match="unknown attribute 'd'"):
+        parse_keep("a,d", attrs)
+
+
+def test_nearest_is_the_euclidean_projection(outside: dict[str, Material]) -> None:
+    merl_hull = hull.load_hull()
+    eq = ConvexHull(merl_hull.points).equations
+    for material in outside.values():
+        material.goto(0)
+        x0 = material.x
+        result = material.bring_into_gamut(None)
+        assert result.moved and result.kept == {}
+        assert float(np.max(eq[:, :5] @ material.x + eq[:, 5])) <= 1e-9
+        expected = _distance_scipy(merl_hull.points, x0)
+        assert result.distance == pytest.approx(expected, abs=1e-5)
+        assert material.info()["outside_merl_gamut"] is False
+        assert material.undo()
+        np.testing.assert_array_equal(material.x, x0)
+
+
+def test_keep_one_attribute_within_tolerance_when_possible(outside: dict[str, Material]) -> None:
+    merl_hull = hull.load_hull()
+    for name, material in outside.items():
+        for key in EDITED:
+            material.goto(0)
+            before = material.attributes()[key]
+            result = material.bring_into_gamut([key])
+            assert bool(merl_hull.contains(material.x, 1e-9))
+            assert result.after == pytest.approx(material.attributes(), abs=1e-12)
+            # The MERL hull is connected and spans [0, 1] for each attribute, so the
+            # source's value can be kept exactly when it lies in [0, 1].
+            if 0.0 <= before <= 1.0:
+                assert result.kept[key], (name, key, result.message)
+                assert abs(result.after[key] - before) <= KEEP_TOL
+            else:
+                assert not result.kept[key]
+                assert "cannot be kept" in result.message and key in result.message
+                # The closest a hull point gets is the MERL extreme on that side.
+                assert result.after[key] == pytest.approx(0.0 if before < 0 else 1.0, abs=2e-3)
+
+
+def test_keep_all_is_nearest_in_attribute_space(outside: dict[str, Material]) -> None:
+    solver = default_solver()
+    merl_hull = hull.load_hull()
+    rng = np.random.default_rng(9)
+    samples = np.concatenate([merl_hull.points, merl_hull.random_points(20000, rng)])
+    for material in outside.values():
+        material.goto(0)
+        a0 = solver.values(material.x)
+        result = material.bring_into_gamut("all")
+        ours = float(np.sum((np.array(list(result.after.values())) - a0) ** 2))
+        sampled = float(np.min(np.sum((solver.values(samples) - a0) ** 2, axis=1)))
+        assert ours <= sampled + 1e-6
+        assert set(result.kept) == set(solver.attributes)
+
+
+def test_bring_into_gamut_of_a_preset_does_nothing() -> None:
+    material = Material.open("gray-plastic")
+    result = material.bring_into_gamut("glossy")
+    assert not result.moved and result.distance == 0.0 and "already inside" in result.message
+    assert not material.can_undo
+
+
+# -- the command line -----------------------------------------------------------------------
+
+
+def _main_json(*args: str) -> dict[str, Any]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = cli.main([*args, "--json"])
+    assert status == 0, err.getvalue()
+    data: dict[str, Any] = json.loads(out.getvalue())
+    return data
+
+
+@pytest.fixture(scope="module")
+def outside_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("gamut") / "gray-pushed.binary"
+    merl.write(path, synthetic.outside_material(NEAR[0]))
+    return path
+
+
+def test_cli_info_and_gamut_keep(outside_file: Path, tmp_path: Path) -> None:
+    info = _main_json("info", str(outside_file))
+    assert info["outside_merl_gamut"] is True and info["gamut_distance"] > 0.0
+    out = tmp_path / "in.binary"
+    report = _main_json("gamut", str(outside_file), "-o", str(out), "--keep", "glossy,bright")
+    assert set(report["before"]) == set(report["after"]) == set(info["attributes"])
+    assert len(report["before"]) == 14
+    assert report["before"] == pytest.approx(info["attributes"], abs=1e-12)
+    assert report["kept"] == {"glossy": True, "bright": True}
+    assert report["distance"] > 0.0 and report["moved"]
+    again = _main_json("info", str(out))
+    assert again["outside_merl_gamut"] is False
+    # The saved file, re-opened, has the attributes the report promised (within the
+    # re-projection error of a save).
+    for key in ("glossy", "bright"):
+        assert abs(again["attributes"][key] - info["attributes"][key]) <= 0.03
+
+
+def test_cli_edit_gamut_choice(outside_file: Path, tmp_path: Path) -> None:
+    own = _main_json(
+        "edit", str(outside_file), "-o", str(tmp_path / "a.binary"), "--set", "glossy=+0.05"
+    )
+    merl_rep = _main_json(
+        "edit",
+        str(outside_file),
+        "-o",
+        str(tmp_path / "b.binary"),
+        "--set",
+        "glossy=+0.05",
+        "--gamut",
+        "merl",
+    )
+    assert own["gamut"] == "own" and not own["start_clamped"]
+    assert merl_rep["gamut"] == "merl" and merl_rep["start_clamped"]
+    assert "outside the hull" in merl_rep["message"]
+    assert own["outside_merl_gamut"] is True
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--keep", "shiny"], "unknown attribute 'shiny'"),
+        ([], "say what to keep"),
+        (["--keep", "glossy", "--nearest"], "exclude each other"),
+    ],
+)
+def test_cli_gamut_errors(outside_file: Path, tmp_path: Path, args: list[str], match: str) -> None:
+    out = tmp_path / "x.binary"
+    proc = run_cli("gamut", str(outside_file), "-o", str(out), *args)
+    assert proc.returncode == 2
+    assert match in proc.stderr and proc.stderr.count("\n") == 1
+    assert "Traceback" not in proc.stderr and proc.stdout == ""
+    assert not out.exists()
+
+
+def test_cli_gamut_refuses_to_overwrite(outside_file: Path, tmp_path: Path) -> None:
+    out = tmp_path / "exists.binary"
+    out.write_bytes(b"keep me")
+    proc = run_cli("gamut", str(outside_file), "-o", str(out), "--nearest")
+    assert proc.returncode == 2 and "file exists" in proc.stderr
+    assert out.read_bytes() == b"keep me"
