@@ -42,8 +42,6 @@ FAR = ("lambert-white",)
 STEPS = (0.05, -0.05, 0.1, -0.1)
 #: Attributes the locality checks edit (a spread of the 14).
 EDITED = ("glossy", "metallic", "bright", "rough", "matte", "plastic")
-#: In-hull presets that measure the locality bound.
-N_BOUND_PRESETS = 12
 
 
 def _distance_scipy(points: NDArray[np.float64], x: NDArray[np.float64]) -> float:
@@ -75,7 +73,7 @@ def bound() -> dict[tuple[str, float], float]:
     solver = default_solver()
     names, points = hull.merl_coordinates()
     out: dict[tuple[str, float], float] = {}
-    for i in np.linspace(0, len(names) - 1, N_BOUND_PRESETS).round().astype(int):
+    for i in range(len(names)):  # all 100 presets, as the issue defines the bound
         a0 = solver.values(points[i])
         for key in EDITED:
             k = solver.attributes.index(key)
