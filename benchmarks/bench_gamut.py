@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_gamut.py [--presets 20] [--attributes all|glossy,metallic]
+    python benchmarks/bench_gamut.py [--presets 100] [--attributes all|glossy,metallic]
 
 For every out-of-gamut test material of :mod:`brdfedit.synthetic` and every attribute,
 a single-attribute edit of ±0.05 and ±0.1 from the source, in its own edit hull
@@ -67,7 +67,9 @@ def in_hull_bounds(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--presets", type=int, default=20, help="in-hull presets sampled")
+    parser.add_argument(
+        "--presets", type=int, default=100, help="in-hull presets that set the bound (all 100)"
+    )
     parser.add_argument("--attributes", default="all", help="attributes (comma list) or all")
     args = parser.parse_args()
     solver = default_solver()
@@ -83,9 +85,10 @@ def main() -> None:
         f"in-hull presets: {args.presets}, edits {len(bound)} (attribute, step) pairs; "
         f"residual kept at ±0.05: min {min(kept_in):.3f}, median {np.median(kept_in):.3f}"
     )
-    print(
-        f"in-hull bound per step: {', '.join(f'{s:+.2f}: max {max(v for (k, st), v in bound.items() if st == s):.3f}' for s in STEPS)}"
+    per_step = ", ".join(
+        f"{s:+.2f}: max {max(v for (_, st), v in bound.items() if st == s):.3f}" for s in STEPS
     )
+    print(f"in-hull bound per step: {per_step}")
     header = (
         f"{'material':<40} {'dist':>6} {'own>bnd':>8} {'worst':>6} {'merl worst':>10} "
         f"{'res.05 min':>10} {'ratio max':>9} {'refused':>7}"
