@@ -2,8 +2,8 @@
 
 Successful edits run in process through :func:`brdfedit.cli.main` (the space stays
 loaded); the headline preset edit and every error case run as real subprocesses, to see
-exactly what a user sees. Independent expectations: the hull is rebuilt here from the
-published coordinates with scipy, the colour of a saved file is its cosine-weighted
+exactly what a user sees. Independent expectations: the hull is rebuilt here with scipy
+from the presets' points, the colour of a saved file is its cosine-weighted
 albedo integrated here from the table and turned into CIELab with colour-science.
 """
 
@@ -23,10 +23,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-import scipy.io
 from scipy.spatial import ConvexHull
 
-from brdfedit import cli, config, hull, merl, space
+from brdfedit import cli, hull, merl, space
 from brdfedit.commands.edit import parse_ab, parse_set
 from brdfedit.errors import InputError
 from cli_helpers import run_cli
@@ -68,21 +67,18 @@ def write_raw(path: Path, stored: np.ndarray) -> None:
         fh.write(np.ascontiguousarray(stored, dtype="<f8").tobytes())
 
 
-def published_hull() -> tuple[np.ndarray, np.ndarray]:
-    """Facet normals and offsets (n·x + d ≤ 0 inside) of the hull of the 94 published
-    MERL points x = L/100, built here with Qhull."""
-    folder = config.serrano_dir() / "projections_Lab"
-    points = [
-        np.asarray(scipy.io.loadmat(p)["L"], dtype=float).ravel() / 100.0
-        for p in sorted(folder.glob("* _5PCs.mat"))
-    ]
-    assert len(points) == 94
-    equations = ConvexHull(np.stack(points)).equations
+def merl_hull_facets() -> tuple[np.ndarray, np.ndarray]:
+    """Facet normals and offsets (n·x + d ≤ 0 inside) of the MERL hull, built here with
+    Qhull from the 100 presets' points x = L/100 (issue 8: our own projections of the
+    presets; test_hull checks those points against opening the presets)."""
+    names, points = hull.merl_coordinates()
+    assert len(names) == 100
+    equations = ConvexHull(points).equations
     return equations[:, :-1], equations[:, -1]
 
 
-def inside_published_hull(x: np.ndarray, tol: float = 1e-9) -> bool:
-    normals, offsets = published_hull()
+def inside_merl_hull(x: np.ndarray, tol: float = 1e-9) -> bool:
+    normals, offsets = merl_hull_facets()
     return bool(np.all(normals @ x + offsets <= tol))
 
 
@@ -192,7 +188,7 @@ def test_metallic_target(metallic_edit: tuple[Path, dict[str, Any]]) -> None:
     else:
         assert "metallic" in report["message"] and "unreachable" in report["message"]
     assert report["inside_hull"] is True
-    assert inside_published_hull(np.asarray(report["after"]["L"]) / 100.0)
+    assert inside_merl_hull(np.asarray(report["after"]["L"]) / 100.0)
     assert report["targets"] == {"metallic": 0.3}
     assert report["solve_ms"] > 0
     # Attribute edits leave a and b alone.
@@ -225,7 +221,7 @@ def test_glossy_with_bright_held(preset_file: Path, folder: Path, before: dict[s
     assert abs(end["bright"] - start["bright"]) <= TOL
     assert report["hold"] == ["bright"]
     assert report["inside_hull"] is True
-    assert inside_published_hull(np.asarray(report["after"]["L"]) / 100.0)
+    assert inside_merl_hull(np.asarray(report["after"]["L"]) / 100.0)
     saved = info(out)
     assert abs(saved["attributes"]["bright"] - start["bright"]) <= TOL
     assert abs(saved["attributes"]["glossy"] - 0.2) <= TOL
