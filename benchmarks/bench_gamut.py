@@ -40,13 +40,14 @@ def _edit(solver: Solver, x0: NDArray[np.float64], k: int, target: float) -> NDA
 
 def in_hull_bounds(
     attributes: list[int], n_presets: int
-) -> tuple[dict[tuple[int, float], float], list[float]]:
+) -> tuple[dict[tuple[int, float], float], list[float], list[float]]:
     """Largest other-attribute change per (attribute, step) over in-hull presets."""
     solver = default_solver()
     names, points = hull.merl_coordinates()
     pick = np.linspace(0, len(names) - 1, n_presets).round().astype(int)
     bound: dict[tuple[int, float], float] = {}
     kept: list[float] = []
+    changes: list[float] = []
     for i in pick:
         x0 = points[i]
         a0 = solver.values(x0)
@@ -60,9 +61,10 @@ def in_hull_bounds(
                 change[k] = 0.0
                 key = (k, step)
                 bound[key] = max(bound.get(key, 0.0), float(change.max()))
+                changes.append(float(change.max()))
                 if abs(step) == 0.05:
                     kept.append(residual_weight_for(x1, x0))
-    return bound, kept
+    return bound, kept, changes
 
 
 def main() -> None:
@@ -80,7 +82,7 @@ def main() -> None:
         else [names.index(a) for a in args.attributes.split(",")]
     )
     t0 = time.perf_counter()
-    bound, kept_in = in_hull_bounds(attrs, args.presets)
+    bound, kept_in, changes_in = in_hull_bounds(attrs, args.presets)
     print(
         f"in-hull presets: {args.presets}, edits {len(bound)} (attribute, step) pairs; "
         f"residual kept at ±0.05: min {min(kept_in):.3f}, median {np.median(kept_in):.3f}"
@@ -97,6 +99,7 @@ def main() -> None:
     totals = {"over": 0, "edits": 0, "ratio_over": 0}
     all_ratio: list[float] = []
     all_kept: list[float] = []
+    changes_out: list[float] = []
     for name, table in synthetic.iter_outside_materials():
         m = Material(source=table, name=name)
         own = m.solver("own")
@@ -122,6 +125,7 @@ def main() -> None:
                 change[k] = 0.0
                 b = bound.get((k, step), 0.0)
                 worst_excess = max(worst_excess, float(change.max()) - b)
+                changes_out.append(float(change.max()))
                 over += int(change.max() > b)
                 totals["edits"] += 1
                 if 0.0 <= target <= 1.0:
@@ -147,15 +151,19 @@ def main() -> None:
             f"{worst_merl:10.3f} {min(kept) if kept else float('nan'):10.3f} "
             f"{max(ratios) if ratios else float('nan'):9.2f} {refused:7d}"
         )
+    for label, values in (("in-hull presets", changes_in), ("out-of-gamut", changes_out)):
+        q = np.percentile(values, [50, 90, 99, 100])
+        print(
+            f"largest other-attribute change per edit, {label}: median {q[0]:.3f}, "
+            f"p90 {q[1]:.3f}, p99 {q[2]:.3f}, max {q[3]:.3f} ({len(values)} edits)"
+        )
     print(
         f"out-of-gamut edits: {totals['edits']}, other-attribute change above the in-hull "
         f"bound: {totals['over']}; residual kept at ±0.05: min {min(all_kept):.3f}, "
         f"share >= 0.5: {np.mean(np.asarray(all_kept) >= 0.5):.3f}; "
         f"step ratio: max {max(all_ratio):.2f}, > 1.5: {totals['ratio_over']}"
     )
-    print(
-        f"took {time.perf_counter() - t0:.0f} s (presets tabulated: {len(nbrdf.list_materials())})"
-    )
+    print(f"took {time.perf_counter() - t0:.0f} s ({len(nbrdf.list_materials())} presets)")
 
 
 if __name__ == "__main__":
