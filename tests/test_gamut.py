@@ -432,3 +432,19 @@ def test_cli_gamut_refuses_to_overwrite(outside_file: Path, tmp_path: Path) -> N
     proc = run_cli("gamut", str(outside_file), "-o", str(out), "--nearest")
     assert proc.returncode == 2 and "file exists" in proc.stderr
     assert out.read_bytes() == b"keep me"
+
+
+def test_space_report_cross_checks_the_published_points() -> None:
+    from brdfedit.commands.space import hull_report
+
+    report = hull_report()
+    names, published = hull.published_merl_coordinates()
+    points = hull.merl_coordinates()[1]
+    eq = ConvexHull(points).equations
+    x = published / 100.0
+    outside_ref = np.max(x @ eq[:, :5].T + eq[:, 5], axis=1) > 1e-9
+    assert report["points"] == 100 and report["facets"] == len(eq)
+    assert report["published_outside"] == int(outside_ref.sum())
+    far = names.index(report["published_farthest"])
+    expected = _distance_scipy(points, x[far])
+    assert report["published_distance_max"] == pytest.approx(expected, abs=1e-6)
