@@ -40,7 +40,7 @@ def _edit(solver: Solver, x0: NDArray[np.float64], k: int, target: float) -> NDA
 
 def in_hull_bounds(
     attributes: list[int], n_presets: int
-) -> tuple[dict[tuple[int, float], float], list[float], list[float]]:
+) -> tuple[dict[tuple[int, float], float], list[float], list[float], list[float]]:
     """Largest other-attribute change per (attribute, step) over in-hull presets."""
     solver = default_solver()
     names, points = hull.merl_coordinates()
@@ -48,6 +48,7 @@ def in_hull_bounds(
     bound: dict[tuple[int, float], float] = {}
     kept: list[float] = []
     changes: list[float] = []
+    ratios: list[float] = []
     for i in pick:
         x0 = points[i]
         a0 = solver.values(x0)
@@ -64,7 +65,16 @@ def in_hull_bounds(
                 changes.append(float(change.max()))
                 if abs(step) == 0.05:
                     kept.append(residual_weight_for(x1, x0))
-    return bound, kept, changes
+                    if 0.0 <= a0[k] + 2 * step <= 1.0:
+                        x2 = _edit(solver, x1, k, a0[k] + 2 * step)
+                        a1, a2 = solver.values(x1), solver.values(x2)
+                        ratios.append(_ratio(a0, a1, a2))
+    return bound, kept, changes, ratios
+
+
+def _ratio(a0: NDArray[np.float64], a1: NDArray[np.float64], a2: NDArray[np.float64]) -> float:
+    """Change of all attributes on the first step over that on the second."""
+    return float(np.linalg.norm(a1 - a0) / max(float(np.linalg.norm(a2 - a1)), 1e-12))
 
 
 def main() -> None:
@@ -82,10 +92,12 @@ def main() -> None:
         else [names.index(a) for a in args.attributes.split(",")]
     )
     t0 = time.perf_counter()
-    bound, kept_in, changes_in = in_hull_bounds(attrs, args.presets)
+    bound, kept_in, changes_in, ratios_in = in_hull_bounds(attrs, args.presets)
     print(
         f"in-hull presets: {args.presets}, edits {len(bound)} (attribute, step) pairs; "
-        f"residual kept at ±0.05: min {min(kept_in):.3f}, median {np.median(kept_in):.3f}"
+        f"residual kept at ±0.05: min {min(kept_in):.3f}, median {np.median(kept_in):.3f}, "
+        f"share >= 0.5: {np.mean(np.asarray(kept_in) >= 0.5):.3f}; step ratio: max "
+        f"{max(ratios_in):.2f}, > 1.5: {sum(r > 1.5 for r in ratios_in)} of {len(ratios_in)}"
     )
     per_step = ", ".join(
         f"{s:+.2f}: max {max(v for (_, st), v in bound.items() if st == s):.3f}" for s in STEPS
@@ -100,6 +112,7 @@ def main() -> None:
     all_ratio: list[float] = []
     all_kept: list[float] = []
     changes_out: list[float] = []
+    details: list[str] = []
     for name, table in synthetic.iter_outside_materials():
         m = Material(source=table, name=name)
         own = m.solver("own")
@@ -127,6 +140,11 @@ def main() -> None:
                 worst_excess = max(worst_excess, float(change.max()) - b)
                 changes_out.append(float(change.max()))
                 over += int(change.max() > b)
+                if change.max() > b:
+                    details.append(
+                        f"  {name} {names[k]} {step:+.2f}: other {change.max():.3f} > bound "
+                        f"{b:.3f}; moved {np.linalg.norm(x1 - x0):.3f} in x"
+                    )
                 totals["edits"] += 1
                 if 0.0 <= target <= 1.0:
                     xm = _edit(merl_solver, x0, k, target)
@@ -139,9 +157,7 @@ def main() -> None:
                     if lo <= two <= hi:
                         x2 = _edit(own, x1, k, two)
                         a1, a2 = solver.values(x1), solver.values(x2)
-                        ratios.append(
-                            float(np.linalg.norm(a1 - a0) / max(np.linalg.norm(a2 - a1), 1e-12))
-                        )
+                        ratios.append(_ratio(a0, a1, a2))
         totals["over"] += over
         totals["ratio_over"] += sum(r > 1.5 for r in ratios)
         all_ratio += ratios
@@ -151,6 +167,8 @@ def main() -> None:
             f"{worst_merl:10.3f} {min(kept) if kept else float('nan'):10.3f} "
             f"{max(ratios) if ratios else float('nan'):9.2f} {refused:7d}"
         )
+    print("edits above the in-hull bound:")
+    print("\n".join(details) or "  none")
     for label, values in (("in-hull presets", changes_in), ("out-of-gamut", changes_out)):
         q = np.percentile(values, [50, 90, 99, 100])
         print(
@@ -161,7 +179,7 @@ def main() -> None:
         f"out-of-gamut edits: {totals['edits']}, other-attribute change above the in-hull "
         f"bound: {totals['over']}; residual kept at ±0.05: min {min(all_kept):.3f}, "
         f"share >= 0.5: {np.mean(np.asarray(all_kept) >= 0.5):.3f}; "
-        f"step ratio: max {max(all_ratio):.2f}, > 1.5: {totals['ratio_over']}"
+        f"step ratio: max {max(all_ratio):.2f}, > 1.5: {totals['ratio_over']} of {len(all_ratio)}"
     )
     print(f"took {time.perf_counter() - t0:.0f} s ({len(nbrdf.list_materials())} presets)")
 
