@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from brdfedit import merl, synthetic
-from brdfedit.gui import gamut_ui
+from brdfedit.gui import gamut_ui, slicing
 from test_gui import _settled, _slider, _wait, gui, run_gui, user_dirs, x_display
 
 __all__ = ["user_dirs", "x_display"]  # fixtures used from test_gui
@@ -29,6 +29,23 @@ def outside_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("gamut") / f"{MATERIAL}.binary"
     merl.write(path, synthetic.outside_material(MATERIAL))
     return path
+
+
+def test_shadow_polygon_is_the_projection_of_the_hull() -> None:
+    rng = np.random.default_rng(7)
+    points = rng.normal(size=(60, 5))
+    polygon = slicing.shadow_polygon(points, 1, 3)
+    projected = points[:, [1, 3]]
+    # Its corners are projected points, every projected point lies in it, and it is
+    # counter-clockwise (what point_in_polygon expects).
+    assert all(any(np.allclose(c, p) for p in projected) for c in polygon)
+    assert all(slicing.point_in_polygon(p, polygon) for p in projected)
+    u, v = polygon[:, 0], polygon[:, 1]
+    assert 0.5 * np.sum(u * np.roll(v, -1) - np.roll(u, -1) * v) > 0
+    # A slice through a far vertex can be a point; the projection still has area.
+    tip = np.vstack([points, [[0.0, 0.0, 9.0, 0.0, 9.0]]])
+    assert slicing.shadow_polygon(tip, 0, 1).shape[0] >= 3
+    assert slicing.shadow_polygon(points[:2], 0, 1).shape == (0, 2)
 
 
 @gui

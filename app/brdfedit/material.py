@@ -84,7 +84,8 @@ def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
       bigger a jump than the next ones (the old rule exp(−‖Δx‖/0.15) lost most residual
       on the first step);
     - a ±0.05 single-attribute edit (r ≈ 0.02–0.08 on the test materials) keeps
-      ≥ 0.78 of it;
+      ≥ 0.78 of it (measured: median 0.93 in-hull, 0.91 out-of-hull; 0.36 for one
+      edit near an attribute's extreme that moves all attributes by r ≈ 0.15);
     - from r = 0.25 on, none is kept: a MERL material's residual moved to another
       material's coordinates that far away makes its image worse, not better, so an
       old highlight does not linger on a material made rough.

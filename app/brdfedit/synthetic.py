@@ -40,7 +40,7 @@ from scipy.special import erf
 
 from . import merl
 from .errors import InputError
-from .hull import Hull, load_hull
+from .hull import Hull, load_hull, published_merl_coordinates
 
 __all__ = [
     "DEFAULT_MARGIN",
@@ -279,7 +279,10 @@ def reference_hull() -> Hull:
 
     space = load_space()
     own = space.alpha_to_lab(space.training_alpha)[:, :, 0] / 100.0
-    points = np.unique(np.concatenate([load_hull().points, own]), axis=0)
+    _, published = published_merl_coordinates()
+    # load_hull() is one of the two (the editing hull); both are named explicitly so the
+    # guarantee holds whichever it is.
+    points = np.unique(np.concatenate([published / 100.0, own, load_hull().points]), axis=0)
     return Hull(points)
 
 

@@ -409,6 +409,11 @@ def _space_data(state: AppState) -> dict[str, Any] | None:
     merl_polygon = (
         polygon if edit_hull is None else slicing.slice_polygon(core.A, core.b, snap.x, i, j, box)
     )
+    # Outline of the edit hull along the other components (a slice through its tip,
+    # where an outside material sits, may be a single point).
+    shadow = (
+        np.zeros((0, 2)) if edit_hull is None else slicing.shadow_polygon(edit_hull.vertices, i, j)
+    )
     ts, values = slicing.profiles(attribute, snap.x, ranges, 64)
     intervals = [slicing.line_interval(A, b, snap.x, k) for k in range(5)]
     data = {
@@ -416,6 +421,7 @@ def _space_data(state: AppState) -> dict[str, Any] | None:
         "heat": np.ascontiguousarray(heat),
         "polygon": polygon,
         "merl_polygon": merl_polygon,
+        "shadow": shadow,
         "box": box,
         "ts": ts,
         "values": values,
@@ -476,6 +482,16 @@ def space_panel(state: AppState) -> None:
         )
         polygon = data["polygon"]
         merl_polygon = data["merl_polygon"]
+        shadow = data["shadow"]
+        if snap.merl_distance > gamut_ui.SHOW_DISTANCE and shadow.shape[0] >= 3:
+            closed = np.vstack([shadow, shadow[:1]])
+            spec = implot.Spec(line_color=imgui.ImVec4(0.55, 0.75, 1.0, 0.7), line_weight=1.0)
+            implot.plot_line(
+                "edit hull outline",
+                np.ascontiguousarray(closed[:, 0]),
+                np.ascontiguousarray(closed[:, 1]),
+                spec,
+            )
         if merl_polygon is not polygon and merl_polygon.shape[0] >= 3:
             closed = np.vstack([merl_polygon, merl_polygon[:1]])
             spec = implot.Spec(line_color=imgui.ImVec4(0.7, 0.7, 0.75, 0.6), line_weight=1.0)
@@ -528,6 +544,18 @@ def space_panel(state: AppState) -> None:
     imgui.same_line()
     implot.colormap_scale("##scale", 0.0, 1.0, imgui.ImVec2(60.0, height))
     implot.pop_colormap()
+    if snap.merl_distance > gamut_ui.SHOW_DISTANCE:
+        imgui.push_text_wrap_pos(0.0)
+        imgui.text_disabled(
+            "White: the hull edits use (MERL + this material) through the material; "
+            "grey: the MERL hull; blue: the edit hull's outline over all other components."
+            + (
+                " Here the slice is only the material's own point (a tip of the edit hull)."
+                if data["polygon"].shape[0] < 3
+                else ""
+            )
+        )
+        imgui.pop_text_wrap_pos()
     _profiles(state, data)
 
 

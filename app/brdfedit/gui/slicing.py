@@ -24,6 +24,7 @@ __all__ = [
     "line_interval",
     "point_in_polygon",
     "profiles",
+    "shadow_polygon",
     "slice_polygon",
 ]
 
@@ -139,6 +140,41 @@ def slice_polygon(
         if polygon.shape[0] == 0:
             break
     return polygon
+
+
+def shadow_polygon(vertices: ArrayLike, i: int, j: int) -> NDArray[np.float64]:
+    """The hull's outline seen along the other components: its projection on (i, j).
+
+    A slice through a point at the hull's tip (a material outside the MERL hull is a
+    vertex of its edit hull) can be a single point; the projection shows where the
+    hull lies in the plane whatever the other components are.
+
+    Parameters
+    ----------
+    vertices
+        The hull's vertices ``(n, d)``.
+    i, j
+        The plane's components (``i != j``).
+
+    Returns
+    -------
+    ndarray
+        Vertices ``(k, 2)`` of the convex polygon, counter-clockwise; empty when the
+        projected points are fewer than 3 or collinear.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    if i == j:
+        raise ValueError("the two components of a projection must differ")
+    points = np.asarray(vertices, dtype=np.float64)[:, [i, j]]
+    if points.shape[0] < 3:
+        return np.zeros((0, 2))
+    try:
+        hull = ConvexHull(points)
+    except QhullError:
+        return np.zeros((0, 2))
+    # In 2-D, Qhull lists the hull's vertices counter-clockwise.
+    return np.ascontiguousarray(points[hull.vertices])
 
 
 def point_in_polygon(point: ArrayLike, polygon: ArrayLike) -> bool:
