@@ -55,6 +55,8 @@ def test_outside_material_is_flagged_edits_locally_and_can_be_brought_in(
     seen: dict[str, Any] = {}
 
     def body(ctx: Any, state: Any) -> None:
+        from imgui_bundle import imgui
+
         snap = state.snap
         seen["distance"] = snap.merl_distance
         seen["notice"] = bool(ctx.item_exists(f"//Attributes/{gamut_ui.BRING_BUTTON}"))
@@ -71,7 +73,12 @@ def test_outside_material_is_flagged_edits_locally_and_can_be_brought_in(
             unreachable=state.snap.unreachable,
             message=state.snap.message,
         )
-        # Bring it in, keeping the nearest point (the popup's default choice).
+        # Back to the material as opened (outside), then bring it in, keeping the
+        # nearest point (the popup's default choice).
+        ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.z)
+        _wait(ctx, lambda: _settled(state) and not state.snap.can_undo, 60.0, "the undo")
+        seen["distance_undone"] = state.snap.merl_distance
+        ctx.yield_(3)
         ctx.item_click(f"//Attributes/{gamut_ui.BRING_BUTTON}")
         ctx.yield_(2)
         ctx.item_click("//$FOCUSED/Bring in")
@@ -92,5 +99,6 @@ def test_outside_material_is_flagged_edits_locally_and_can_be_brought_in(
     assert "outside the hull" not in seen["message"]  # no clamp to the boundary first
     assert seen["moved"] < 0.2
     assert seen["residual"] >= 0.5  # the source's detail is largely kept
+    assert seen["distance_undone"] == pytest.approx(seen["distance"])
     assert seen["after_bring"] == 0.0 and not seen["notice_after"]
     assert "into the MERL gamut" in seen["history"][-1]
