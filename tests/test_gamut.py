@@ -24,7 +24,7 @@ from brdfedit import cli, config, hull, merl, nbrdf, synthetic
 from brdfedit.errors import InputError
 from brdfedit.gamut import KEEP_TOL, parse_keep
 from brdfedit.material import Material
-from brdfedit.solver import default_solver
+from brdfedit.solver import LARGE_MOVE, default_solver
 from cli_helpers import run_cli
 
 try:
@@ -261,6 +261,33 @@ def test_near_materials_edit_as_locally_as_presets(
                 d1 = np.linalg.norm([first[k] - start[k] for k in start])
                 d2 = np.linalg.norm([second[k] - first[k] for k in start])
                 assert d1 <= 1.5 * d2, (name, key, step, d1, d2)
+
+
+def test_small_edits_from_near_materials_keep_half_the_residual(
+    outside: dict[str, Material],
+) -> None:
+    for name in NEAR:
+        material = outside[name]
+        for key in EDITED:
+            for step in (0.05, -0.05):
+                material.goto(0)
+                if not 0.0 <= material.attributes()[key] + step <= 1.0:
+                    continue
+                _, kept, _ = _other_change(material, key, step, "own")
+                assert kept >= 0.5, (name, key, step, kept)
+
+
+def test_a_large_move_is_said(outside: dict[str, Material]) -> None:
+    solver = default_solver()
+    rng = np.random.default_rng(13)
+    said = 0
+    for x0 in solver.hull.random_points(30, rng):
+        k = int(rng.integers(14))
+        result = solver.solve(x0, {k: float(rng.random())})
+        moved = float(np.linalg.norm(result.x - x0))
+        assert ("a large move" in result.message) == (moved > LARGE_MOVE), result.message
+        said += moved > LARGE_MOVE
+    assert said > 0  # the sample does contain large moves
 
 
 def test_own_gamut_edits_beat_the_clamp(outside: dict[str, Material]) -> None:

@@ -36,6 +36,7 @@ __all__ = [
     "GAMUT_LAMBDA",
     "INSIDE_TOL",
     "KEEP_TOL",
+    "OUTSIDE_TOL",
     "GamutResult",
     "distance_to_hull",
     "edit_hull_for",
@@ -54,6 +55,11 @@ DEFAULT_GAMUT = "own"
 #: A source this far outside the MERL hull (largest facet violation, units of x) or
 #: less counts as inside: the solver's own tolerance on hull membership.
 INSIDE_TOL = 1e-9
+#: A material whose source lies at most this far from the MERL hull (Euclidean, units
+#: of x) is reported inside the MERL gamut: saving a material re-projects it to within
+#: about 5e-6 of its coordinates, so one mapped onto the hull's boundary and saved must
+#: still count as inside when re-opened (attributes move by ~1e-4 at most over 1e-4).
+OUTSIDE_TOL = 1e-4
 #: Weight of the proximity term of the gamut mapping: small, it only breaks ties
 #: towards the nearest point (a miss of 0.01 costs 1e-4, a move of 0.5 costs 2.5e-5).
 GAMUT_LAMBDA = 1e-4

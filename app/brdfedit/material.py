@@ -384,8 +384,10 @@ class Material:
 
         if gamut not in GAMUTS:
             raise InputError(f"unknown gamut {gamut!r}; choose from {', '.join(GAMUTS)}")
+        from . import hull
+
         default = solver_module.default_solver()
-        if gamut == "merl" or not self.outside_merl_gamut:
+        if gamut == "merl" or self.edit_hull is hull.load_hull():
             return default
         if self._own_solver is None:
             # Targets are checked against reachable_ranges() by edit(), and only when
@@ -409,7 +411,8 @@ class Material:
             number = float(value)
             if 0.0 <= number <= 1.0:
                 continue
-            if gamut == "own" and self.outside_merl_gamut and math.isfinite(number):
+            own = gamut == "own" and self.solver("own") is not self.solver("merl")
+            if own and math.isfinite(number):
                 reach = self.reachable_ranges()
                 if key not in reach:
                     continue  # the solver names the unknown attribute
@@ -455,8 +458,11 @@ class Material:
 
     @property
     def outside_merl_gamut(self) -> bool:
-        """Whether the source point lies outside the MERL hull."""
-        return self.gamut_distance > 0.0
+        """Whether the source point lies outside the MERL hull (by more than
+        :data:`brdfedit.gamut.OUTSIDE_TOL`, the re-projection noise of a saved file)."""
+        from .gamut import OUTSIDE_TOL
+
+        return self.gamut_distance > OUTSIDE_TOL
 
     def distance_to_merl_gamut(self, x: npt.ArrayLike | None = None) -> float:
         """Distance in x from ``x`` (default: the current state) to the MERL hull."""
@@ -771,7 +777,9 @@ class Material:
             return out
         # Of the current state (what a saved file would show); the source's own
         # distance is the property gamut_distance.
+        from .gamut import OUTSIDE_TOL
+
         distance = self.distance_to_merl_gamut()
-        out["outside_merl_gamut"] = bool(distance > 0.0)
+        out["outside_merl_gamut"] = bool(distance > OUTSIDE_TOL)
         out["gamut_distance"] = float(distance)
         return out

@@ -46,12 +46,15 @@ from .errors import InputError
 from .hull import Functionals, Hull, Normalisation, load_hull, load_normalisation
 from .hull import normalisation_ranges as _normalisation_ranges
 
-__all__ = ["SolveResult", "Solver", "default_solver", "solve"]
+__all__ = ["LARGE_MOVE", "SolveResult", "Solver", "default_solver", "solve"]
 
 #: Internal accuracy the optimiser aims for (well inside the reported ``tol``).
 _ACCURACY = 1e-4
 #: Weight of the proximity term in the best-attainable stage.
 _MU = 1e-6
+#: A move longer than this (units of x = L/100; the MERL points span about 1.5 per
+#: component) is reported in the message: a different material, not a nudge.
+LARGE_MOVE = 0.4
 
 
 @dataclass(frozen=True)
@@ -371,6 +374,11 @@ class Solver:
                     f"{name}: target {yi:.2f} unreachable inside the hull{held_phrase}; "
                     f"nearest reachable {values[i]:.2f}"
                 )
+        moved = float(np.linalg.norm(x - start))
+        if t_idx and moved > LARGE_MOVE:
+            # The target is only attained far away (the attribute is at a local
+            # extreme of the hull near the start): say so rather than jump silently.
+            notes.append(f"a large move ({moved:.2f} in x): no point nearer the start attains this")
         for name, d in drift.items():
             if d > self.tol:
                 notes.append(f"{name}: could not be held (moved by {d:.3f})")
