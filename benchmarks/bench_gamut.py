@@ -34,8 +34,16 @@ from brdfedit.solver import Solver, default_solver
 STEPS = (0.05, -0.05, 0.1, -0.1)
 
 
-def _edit(solver: Solver, x0: NDArray[np.float64], k: int, target: float) -> NDArray[np.float64]:
-    return np.asarray(solver.solve(x0, {k: target}).x, dtype=np.float64)
+#: Solve times (ms) of the edits, by kind: "in-hull", "own", "merl".
+TIMES: dict[str, list[float]] = {"in-hull": [], "own": [], "merl": []}
+
+
+def _edit(
+    solver: Solver, x0: NDArray[np.float64], k: int, target: float, kind: str = "in-hull"
+) -> NDArray[np.float64]:
+    result = solver.solve(x0, {k: target})
+    TIMES[kind].append(result.solve_ms)
+    return np.asarray(result.x, dtype=np.float64)
 
 
 def in_hull_bounds(
@@ -133,7 +141,7 @@ def main() -> None:
                 if not lo <= target <= hi:
                     refused += 1
                     continue
-                x1 = _edit(own, x0, k, target)
+                x1 = _edit(own, x0, k, target, "own")
                 change = np.abs(solver.values(x1) - a0)
                 change[k] = 0.0
                 b = bound.get((k, step), 0.0)
@@ -147,7 +155,7 @@ def main() -> None:
                     )
                 totals["edits"] += 1
                 if 0.0 <= target <= 1.0:
-                    xm = _edit(merl_solver, x0, k, target)
+                    xm = _edit(merl_solver, x0, k, target, "merl")
                     cm = np.abs(solver.values(xm) - a0)
                     cm[k] = 0.0
                     worst_merl = max(worst_merl, float(cm.max()))
@@ -155,7 +163,7 @@ def main() -> None:
                     kept.append(residual_weight_for(x1, x0))
                     two = a0[k] + 2 * step
                     if lo <= two <= hi:
-                        x2 = _edit(own, x1, k, two)
+                        x2 = _edit(own, x1, k, two, "own")
                         a1, a2 = solver.values(x1), solver.values(x2)
                         ratios.append(_ratio(a0, a1, a2))
         totals["over"] += over
@@ -181,6 +189,10 @@ def main() -> None:
         f"share >= 0.5: {np.mean(np.asarray(all_kept) >= 0.5):.3f}; "
         f"step ratio: max {max(all_ratio):.2f}, > 1.5: {totals['ratio_over']} of {len(all_ratio)}"
     )
+    times = ", ".join(
+        f"{kind} {np.median(v):.1f} / {np.percentile(v, 90):.1f}" for kind, v in TIMES.items()
+    )
+    print(f"solve time, median / p90 (ms): {times}")
     print(f"took {time.perf_counter() - t0:.0f} s ({len(nbrdf.list_materials())} presets)")
 
 
