@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 
 from imgui_bundle import imgui
 
+from ..gamut import OUTSIDE_TOL
 from . import actions, backend
 
 if TYPE_CHECKING:
@@ -39,9 +40,9 @@ BAND = (90, 170, 255, 150)
 TICK = (255, 255, 255, 170)
 #: Height of the band in pixels.
 BAND_HEIGHT = 3.0
-#: Distances (x = L/100) below this count as inside (the hull's own tolerance is 1e-9;
-#: a notice for 1e-7 would only confuse).
-SHOW_DISTANCE = 1e-6
+#: Distances (x = L/100) up to this count as inside: the re-projection noise of a saved
+#: file, as for ``Material.outside_merl_gamut``.
+SHOW_DISTANCE = OUTSIDE_TOL
 BRING_BUTTON = "Bring into the MERL gamut…"
 BRING_POPUP = "Bring into the MERL gamut"
 #: Choices of the popup: label → what :meth:`Material.bring_into_gamut` gets.
