@@ -102,3 +102,30 @@ def test_outside_material_is_flagged_edits_locally_and_can_be_brought_in(
     assert seen["distance_undone"] == pytest.approx(seen["distance"])
     assert seen["after_bring"] == 0.0 and not seen["notice_after"]
     assert "into the MERL gamut" in seen["history"][-1]
+
+
+@gui
+def test_bring_into_gamut_keeping_a_chosen_attribute(
+    x_display: str, user_dirs: Path, outside_file: Path
+) -> None:
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        seen["before"] = dict(state.snap.attributes)
+        ctx.item_click(f"//Attributes/{gamut_ui.BRING_BUTTON}")
+        ctx.yield_(2)
+        ctx.item_click(f"//$FOCUSED/{gamut_ui.KEEP_MODES[2]}")
+        ctx.yield_(2)
+        ctx.item_check("//$FOCUSED/Glossy##keep-glossy")
+        ctx.item_click("//$FOCUSED/Bring in")
+        _wait(ctx, lambda: _settled(state) and state.snap.merl_distance == 0.0, 60.0, "bring in")
+        seen["after"] = dict(state.snap.attributes)
+        seen["message"] = state.snap.message
+        seen["label"] = state.snap.history[-1]
+
+    run_gui(body, source=str(outside_file))
+    before, after = seen["before"], seen["after"]
+    # Keeping glossy is possible inside the MERL hull for this material (it lies 0.03
+    # outside, with glossy well inside 0..1): it is kept within the gamut tolerance.
+    assert abs(after["glossy"] - before["glossy"]) <= 0.01, seen["message"]
+    assert "glossy" in seen["label"]
