@@ -28,6 +28,11 @@ COMMAND_MODULES: tuple[str, ...] = (
     "brdfedit.commands.functionals",
     "brdfedit.commands.edit",
     "brdfedit.commands.render",
+    "brdfedit.commands.compare",
+    "brdfedit.commands.similar",
+    "brdfedit.commands.sweep",
+    "brdfedit.commands.interpolate",
+    "brdfedit.commands.analysis",
     "brdfedit.commands.gui",
 )
 

@@ -30,7 +30,7 @@ import json
 import logging
 import os
 import tempfile
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -358,7 +358,7 @@ def folder_coordinates(
 
 def similar(
     a: Material,
-    candidates: dict[str, npt.ArrayLike] | None = None,
+    candidates: Mapping[str, npt.ArrayLike] | None = None,
     by: Sequence[str] | None = None,
     top: int = DEFAULT_TOP,
 ) -> list[tuple[str, float]]:

@@ -1,0 +1,58 @@
+"""``brdfedit compare A B``: per-attribute distances and global BRDF metrics (paper Fig. 13)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ._common import print_json
+
+__all__ = ["format_comparison", "register", "run"]
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``compare`` subcommand."""
+    parser = subparsers.add_parser(
+        "compare",
+        help="compare two materials attribute by attribute and with global metrics",
+        description="Print the 14 per-attribute distances |Δŷ| and the attribute-space "
+        "distance of two materials (files or presets), with the global metrics for contrast: "
+        "RMSE, cosine-weighted RMSE and the cube-root metric (Fores et al. 2012) over the "
+        "entries both measured, per channel then averaged, and ΔE2000 of the albedo colours.",
+    )
+    parser.add_argument("a", metavar="A", help="MERL .binary file or preset name")
+    parser.add_argument("b", metavar="B", help="MERL .binary file or preset name")
+    parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.set_defaults(func=run)
+
+
+def format_comparison(data: dict[str, Any]) -> str:
+    """Human-readable form of :meth:`brdfedit.compare.Comparison.to_dict`."""
+    lines = [f"{'attribute':<10} {data['a'][:10]:>10} {data['b'][:10]:>10}   |Δ|"]
+    for key, dist in data["attribute_distance"].items():
+        lines.append(
+            f"{key:<10} {data['attributes_a'][key]:10.3f} {data['attributes_b'][key]:10.3f}"
+            f"   {dist:.3f}"
+        )
+    lines += [
+        f"attribute-space distance   {data['attribute_space_distance']:.4f}",
+        f"RMSE                       {data['rmse']:.6g}",
+        f"cosine-weighted RMSE       {data['cosine_weighted_rmse']:.6g}",
+        f"cube-root metric           {data['cube_root']:.6g}",
+        f"ΔE2000 of albedo colours   {data['delta_e2000']:.3f}",
+    ]
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``brdfedit compare``."""
+    from ..compare import compare
+    from ._apps import open_materials
+
+    a, b = open_materials([args.a, args.b])
+    data = compare(a, b).to_dict()
+    if args.json:
+        print_json(data)
+    else:
+        print(format_comparison(data))
+    return 0

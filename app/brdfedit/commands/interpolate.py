@@ -1,0 +1,94 @@
+"""``brdfedit interpolate A B --steps N -o strip.png``: linear vs perceptual rows (Fig. 10).
+
+Two rows of N + 1 frames from A to B. Linear: straight in the PC space (L, a and b of
+every component). Perceptual: each step solved for attribute values equally spaced on
+the line between A's and B's, inside the hull, from the previous step (a and b as in
+the linear row). Both rows use the plain 5-component reconstruction, so they differ
+only in the path. The uniformity of each row is the coefficient of variation of the
+mean per-pixel ΔE2000 between successive frames (lower is more even); both are printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ..errors import InputError
+from ._common import print_json
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``interpolate`` subcommand."""
+    from ._apps import add_render_options
+
+    parser = subparsers.add_parser(
+        "interpolate",
+        help="interpolate two materials linearly and perceptually; measure evenness",
+        description=__doc__.split("\n\n")[1] if __doc__ else None,
+    )
+    parser.add_argument("a", metavar="A", help="MERL .binary file or preset name")
+    parser.add_argument("b", metavar="B", help="MERL .binary file or preset name")
+    parser.add_argument("--steps", type=int, default=6, metavar="N", help="steps (default 6)")
+    parser.add_argument(
+        "-o", "--output", required=True, metavar="STRIP.png", help="strip (PNG/JPEG)"
+    )
+    add_render_options(parser)
+    parser.add_argument("--force", action="store_true", help="overwrite an existing strip")
+    parser.add_argument("--json", action="store_true", help="print a JSON report")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``brdfedit interpolate``."""
+    from ..sweep import MAX_STEPS, frame_differences, interpolate, plain_tables, uniformity
+    from ._apps import (
+        check_image_output,
+        compose_strip,
+        open_materials,
+        render_frames,
+        scene_from_args,
+        strip_writer,
+    )
+    from .render import write_atomic
+
+    out = check_image_output(args.output, args.force)
+    if not 1 <= args.steps <= MAX_STEPS:
+        raise InputError(f"--steps {args.steps}: must be within 1..{MAX_STEPS}")
+    if args.steps < 2:
+        raise InputError("--steps must be >= 2 to measure uniformity (two differences at least)")
+    scene = scene_from_args(args)
+    a, b = open_materials([args.a, args.b])
+    result = interpolate(a, b, args.steps)
+    labs = [s.lab for s in result.linear] + [s.lab for s in result.perceptual]
+    frames = render_frames(plain_tables(a.space, labs), scene)
+    n = args.steps + 1
+    rows = {"linear": frames[:n], "perceptual": frames[n:]}
+    diffs = {k: frame_differences(v) for k, v in rows.items()}
+    cvs = {k: uniformity(v) for k, v in rows.items()}
+    labels = [[f"t={s.t:.2f}" for s in result.linear], [f"t={s.t:.2f}" for s in result.perceptual]]
+    titles = [f"linear\nCV {cvs['linear']:.3f}", f"perceptual\nCV {cvs['perceptual']:.3f}"]
+    strip = compose_strip([rows["linear"], rows["perceptual"]], labels, titles)
+    write_atomic([(out, strip_writer(out, strip))])
+    report = result.to_dict()
+    report.update(
+        {
+            "output": str(out),
+            "delta_e2000_steps": diffs,
+            "uniformity_cv": cvs,
+            "uniformity_definition": "population std / mean of the per-step mean per-pixel "
+            "CIE 2000 difference of the sRGB frames (lower = more even)",
+            "reconstruction": "plain 5-component reconstruction for both rows",
+        }
+    )
+    if args.json:
+        print_json(report)
+    else:
+        for k in ("linear", "perceptual"):
+            steps = " ".join(f"{d:.2f}" for d in diffs[k])
+            print(f"{k:<10} uniformity (CV of ΔE2000 steps) {cvs[k]:.3f}   steps: {steps}")
+        for note in result.notes:
+            print(note)
+        print(f"wrote {out}")
+    return 0

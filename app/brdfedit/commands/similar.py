@@ -1,0 +1,70 @@
+"""``brdfedit similar A``: the nearest presets (or files of a folder) in attribute space."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from ..compare import DEFAULT_TOP
+from ..errors import InputError
+from ._common import print_json
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``similar`` subcommand."""
+    parser = subparsers.add_parser(
+        "similar",
+        help="find the materials nearest to one in attribute space",
+        description="Rank the 100 presets (or the .binary files of a folder, --in) by the "
+        "Euclidean distance of their normalised attributes to A's, over all 14 attributes "
+        "or only those given with --by. A itself, if among them, comes first at 0.",
+    )
+    parser.add_argument("a", metavar="A", help="MERL .binary file or preset name")
+    parser.add_argument("--by", metavar="ATTR,...", help="compare on these attributes only")
+    parser.add_argument(
+        "--top", type=int, default=DEFAULT_TOP, metavar="K", help=f"results (default {DEFAULT_TOP})"
+    )
+    parser.add_argument("--in", dest="folder", metavar="DIR", help="rank the .binary files of DIR")
+    parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``brdfedit similar``."""
+    from ..compare import folder_coordinates, parse_attributes, similar
+    from ._apps import open_materials
+
+    if args.top < 1:
+        raise InputError(f"--top must be >= 1, got {args.top}")
+    by = parse_attributes(args.by.split(",")) if args.by else None
+    if args.folder is not None:
+        from pathlib import Path
+
+        if not Path(args.folder).is_dir():
+            raise InputError(f"--in {args.folder}: not a folder")
+    (material,) = open_materials([args.a])
+    skipped: dict[str, str] = {}
+    if args.folder is not None:
+        candidates, skipped = folder_coordinates(args.folder, material.space)
+    else:
+        from ..compare import preset_coordinates
+
+        candidates = preset_coordinates(material.space)
+    ranked = similar(material, candidates, by=by, top=args.top)
+    data = {
+        "a": material.name,
+        "by": by or "all",
+        "among": args.folder or "presets",
+        "results": [{"name": name, "distance": dist} for name, dist in ranked],
+        "skipped": skipped,
+    }
+    if args.json:
+        print_json(data)
+    else:
+        for name, dist in ranked:
+            print(f"{dist:8.4f}  {name}")
+        for name, why in skipped.items():
+            print(f"skipped {name}: {why}")
+    return 0

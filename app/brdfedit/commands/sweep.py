@@ -1,0 +1,131 @@
+"""``brdfedit sweep IN --attr A --to V --steps N -o strip.png``: an attribute sweep (Fig. 11).
+
+IN's attribute A moves from its current value to V in N equal steps, each solved from
+the previous one inside the hull of the MERL materials; the N + 1 frames (the start
+first) are rendered headless and laid out in a labelled strip. A step the hull does
+not allow is labelled in red and reported. ``--save-dir`` keeps every frame as a MERL
+binary. Every output is checked before the work starts and written atomically at the
+end; nothing is overwritten without ``--force``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError
+from ._common import print_json
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: Any) -> None:
+    """Add the ``sweep`` subcommand."""
+    from ._apps import add_render_options
+
+    parser = subparsers.add_parser(
+        "sweep",
+        help="step one attribute to a target and render the steps as a strip",
+        description=__doc__.split("\n\n")[1] if __doc__ else None,
+    )
+    parser.add_argument("input", metavar="IN", help="MERL .binary file or preset name")
+    parser.add_argument("--attr", required=True, metavar="ATTR", help="attribute to sweep")
+    parser.add_argument("--to", required=True, type=float, metavar="V", help="target in [0, 1]")
+    parser.add_argument("--steps", type=int, default=6, metavar="N", help="steps (default 6)")
+    parser.add_argument(
+        "-o", "--output", required=True, metavar="STRIP.png", help="strip (PNG/JPEG)"
+    )
+    parser.add_argument("--save-dir", metavar="DIR", help="also save each step as a .binary")
+    add_render_options(parser)
+    parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    parser.add_argument("--json", action="store_true", help="print a JSON report")
+    parser.set_defaults(func=run)
+
+
+def _binary_writer(material: Any, lab: Any) -> Callable[[Path], None]:
+    from .. import merl
+    from ..material import residual_weight_for
+
+    def writer(tmp: Path) -> None:
+        weight = (
+            material.residual_override
+            if material.residual_override is not None
+            else residual_weight_for(lab[:, 0] / 100.0, material.x_source)
+        )
+        table = material.space.reconstruct(
+            lab, material.projection, float(weight), carry=material.source
+        )
+        merl.write(tmp, table, overwrite=True)
+
+    return writer
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``brdfedit sweep``."""
+    from ..functionals import ATTRIBUTES
+    from ..sweep import MAX_STEPS, hull_stop, step_tables, sweep
+    from ._apps import (
+        check_image_output,
+        compose_strip,
+        open_materials,
+        render_frames,
+        scene_from_args,
+        strip_writer,
+    )
+    from .render import write_atomic
+
+    out = check_image_output(args.output, args.force)
+    if args.attr not in ATTRIBUTES:
+        raise InputError(
+            f"--attr {args.attr!r}: unknown attribute (known: {', '.join(ATTRIBUTES)})"
+        )
+    if not (0.0 <= args.to <= 1.0):
+        raise InputError(f"--to {args.to}: must be in [0, 1]")
+    if not 1 <= args.steps <= MAX_STEPS:
+        raise InputError(f"--steps {args.steps}: must be within 1..{MAX_STEPS}")
+    scene = scene_from_args(args)
+    save_dir = Path(args.save_dir) if args.save_dir else None
+    if save_dir is not None and not save_dir.is_dir():
+        raise InputError(f"--save-dir {save_dir}: folder does not exist")
+    (material,) = open_materials([args.input])
+    targets: list[Path] = []
+    if save_dir is not None:
+        targets = [
+            save_dir / f"{material.name}-{args.attr}-{k:02d}.binary" for k in range(args.steps + 1)
+        ]
+        existing = [p for p in targets if p.exists()]
+        if existing and not args.force:
+            raise InputError(f"{existing[0]}: file exists (use --force to overwrite)")
+    steps = sweep(material, args.attr, args.to, args.steps)
+    frames = render_frames(step_tables(material, [s.lab for s in steps]), scene)
+    labels = [
+        f"{s.index}: {s.achieved:.2f}" + ("" if s.reached else f"\n(target {s.target:.2f})")
+        for s in steps
+    ]
+    title = f"{material.name}\n{args.attr} -> {args.to:g}"
+    strip = compose_strip([frames], [labels], [title], [[not s.reached for s in steps]])
+    items = [(out, strip_writer(out, strip))]
+    items += [(p, _binary_writer(material, s.lab)) for p, s in zip(targets, steps, strict=True)]
+    write_atomic(items)
+    stop = hull_stop(steps)
+    report = {
+        "input": str(args.input),
+        "attribute": args.attr,
+        "to": args.to,
+        "steps": [s.to_dict() for s in steps],
+        "hull_stop": stop,
+        "output": str(out),
+        "saved": [str(p) for p in targets],
+    }
+    if args.json:
+        print_json(report)
+    else:
+        for s in steps:
+            note = "" if s.reached else "  NOT reached (hull)"
+            print(f"step {s.index:2d}  target {s.target:.3f}  {args.attr} {s.achieved:.3f}{note}")
+        if stop is not None:
+            print(f"the hull stops the sweep at step {stop}: {steps[stop].message}")
+        print(f"wrote {out}" + (f" and {len(targets)} files in {save_dir}" if targets else ""))
+    return 0
