@@ -1,0 +1,250 @@
+"""Tests of the application commands: compare, similar, sweep, interpolate, analysis.
+
+Successful runs go through :func:`brdfedit.cli.main` in process (the space stays
+loaded); one error per command runs as a real subprocess, to see what a user sees.
+Renders are tiny (32×32, 2 samples per pixel). Independent expectations: the files and
+pictures written are read back here; JSON numbers are checked against formulas.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from brdfedit import cli, merl, nbrdf
+from cli_helpers import run_cli
+
+FABRIC, METAL = "blue-fabric", "chrome"
+TINY = ("--size", "32", "--spp", "2", "--quiet")
+#: Title column and label height of a strip (brdfedit.commands._apps).
+TITLE_W, LABEL_H = 150, 30
+
+
+def main_json(capsys: pytest.CaptureFixture[str], *args: str) -> dict[str, Any]:
+    capsys.readouterr()
+    assert cli.main([*args, "--json"]) == 0
+    captured = capsys.readouterr()
+    data: dict[str, Any] = json.loads(captured.out)
+    return data
+
+
+def assert_one_line_error(capsys: pytest.CaptureFixture[str], args: list[str], needle: str) -> None:
+    capsys.readouterr()
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and needle in err, err
+
+
+def assert_subprocess_error(args: list[str], needle: str) -> None:
+    proc = run_cli(*args)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert needle in proc.stderr and proc.stdout == ""
+
+
+@pytest.fixture(scope="module")
+def fabric_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("materials")
+    path = folder / "fabric.binary"
+    merl.write(path, nbrdf.preset(FABRIC))
+    merl.write(folder / "metal.binary", nbrdf.preset(METAL))
+    (folder / "broken.binary").write_bytes(b"\x00" * 100)
+    return path
+
+
+# ---------------------------------------------------------------------------- compare
+
+
+def test_compare_self_symmetry_and_file_vs_preset(
+    capsys: pytest.CaptureFixture[str], fabric_file: Path
+) -> None:
+    same = main_json(capsys, "compare", str(fabric_file), FABRIC)
+    assert same["attribute_space_distance"] == 0.0 and same["rmse"] == 0.0
+    assert same["delta_e2000"] == pytest.approx(0.0, abs=1e-12)
+    ab = main_json(capsys, "compare", FABRIC, METAL)
+    ba = main_json(capsys, "compare", METAL, FABRIC)
+    assert ab["attribute_distance"] == ba["attribute_distance"]
+    assert ab["cube_root"] == pytest.approx(ba["cube_root"], rel=1e-12)
+    dist = np.array(list(ab["attribute_distance"].values()))
+    assert ab["attribute_space_distance"] == pytest.approx(float(np.linalg.norm(dist)))
+    for key, value in ab["attribute_distance"].items():
+        assert value == pytest.approx(abs(ab["attributes_a"][key] - ab["attributes_b"][key]))
+    assert np.mean(ab["per_channel"]["rmse"]) == pytest.approx(ab["rmse"])
+    capsys.readouterr()
+    assert cli.main(["compare", FABRIC, METAL]) == 0
+    text = capsys.readouterr().out
+    assert "cube-root metric" in text and "ΔE2000" in text and "glossy" in text
+
+
+def test_compare_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    bad = tmp_path / "bad.binary"
+    bad.write_bytes(b"short")
+    assert_one_line_error(capsys, ["compare", str(bad), FABRIC], "bad.binary")
+    assert_one_line_error(capsys, ["compare", FABRIC, "no-such-preset"], "no-such-preset")
+    assert_subprocess_error(["compare", str(tmp_path / "missing.binary"), FABRIC], "missing.binary")
+
+
+# ---------------------------------------------------------------------------- similar
+
+
+def test_similar_presets_and_folder(capsys: pytest.CaptureFixture[str], fabric_file: Path) -> None:
+    data = main_json(capsys, "similar", FABRIC, "--top", "4")
+    names = [r["name"] for r in data["results"]]
+    assert names[0] == FABRIC and data["results"][0]["distance"] == 0.0 and len(names) == 4
+    assert all("fabric" in n or "felt" in n for n in names[:3])
+    dists = [r["distance"] for r in data["results"]]
+    assert dists == sorted(dists)
+    by = main_json(capsys, "similar", METAL, "--by", "glossy,refstrng", "--top", "3")
+    assert by["by"] == ["glossy", "refstrng"] and by["results"][0]["name"] == METAL
+    folder = main_json(capsys, "similar", str(fabric_file), "--in", str(fabric_file.parent))
+    assert [r["name"] for r in folder["results"]] == ["fabric", "metal"]
+    assert folder["results"][0]["distance"] == 0.0
+    assert list(folder["skipped"]) == ["broken.binary"]
+
+
+def test_similar_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert_one_line_error(capsys, ["similar", FABRIC, "--by", "glossy,shiny"], "shiny")
+    assert_one_line_error(capsys, ["similar", FABRIC, "--top", "0"], "--top")
+    assert_one_line_error(capsys, ["similar", FABRIC, "--in", str(tmp_path)], "no readable")
+    assert_subprocess_error(["similar", FABRIC, "--in", str(tmp_path / "nowhere")], "nowhere")
+
+
+# ------------------------------------------------------------------------------ sweep
+
+
+@pytest.mark.gl
+def test_sweep_strip_and_saved_steps(
+    gl_ctx: Any, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    out = tmp_path / "strip.png"
+    save = tmp_path / "steps"
+    save.mkdir()
+    args = ["sweep", FABRIC, "--attr", "metallic", "--to", "0.8", "--steps", "3", "-o", str(out)]
+    data = main_json(capsys, *args, "--save-dir", str(save), *TINY)
+    values = [s["achieved"] for s in data["steps"]]
+    start = values[0]
+    expected = start + (0.8 - start) * np.arange(4) / 3
+    if data["hull_stop"] is None:
+        assert np.max(np.abs(np.array(values) - expected)) <= 0.01
+    else:
+        assert data["hull_stop"] >= 1 and not data["steps"][data["hull_stop"]]["reached"]
+    assert np.all(np.diff(values[: data["hull_stop"]]) > 0)
+    with Image.open(out) as im:
+        assert im.size == (TITLE_W + 4 * 32, 32 + LABEL_H)
+        strip = np.asarray(im.convert("RGB")).astype(int)
+    # Frames differ: the material changes along the strip.
+    first = strip[:32, TITLE_W : TITLE_W + 32]
+    last = strip[:32, TITLE_W + 96 : TITLE_W + 128]
+    assert np.abs(first - last).mean() > 1.0
+    saved = sorted(save.iterdir())
+    assert [p.name for p in saved] == [f"blue-fabric-metallic-{k:02d}.binary" for k in range(4)]
+    # Step 0 is the material itself, bit for bit; the last has the swept attribute.
+    assert np.array_equal(merl.read(saved[0]).stored, nbrdf.preset(FABRIC).stored)
+    last_info = main_json(capsys, "info", str(saved[-1]))
+    assert last_info["attributes"]["metallic"] == pytest.approx(values[-1], abs=0.01)
+    # Existing outputs are not overwritten without --force.
+    before = out.stat().st_mtime_ns
+    assert_one_line_error(capsys, [*args, *TINY], "exists")
+    other = [*args[:-1], str(tmp_path / "other.png")]
+    assert_one_line_error(capsys, [*other, "--save-dir", str(save), *TINY], "metallic-00")
+    assert not (tmp_path / "other.png").exists()
+    assert out.stat().st_mtime_ns == before
+
+
+def test_sweep_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    out = str(tmp_path / "s.png")
+    base = ["sweep", FABRIC, "-o", out, *TINY]
+    assert_one_line_error(capsys, [*base, "--attr", "shiny", "--to", "0.5"], "shiny")
+    assert_one_line_error(capsys, [*base, "--attr", "glossy", "--to", "1.5"], "--to")
+    assert_one_line_error(
+        capsys, [*base, "--attr", "glossy", "--to", "0.5", "--steps", "0"], "steps"
+    )
+    assert_one_line_error(
+        capsys, [*base, "--attr", "glossy", "--to", "0.5", "--save-dir", str(tmp_path / "x")], "x"
+    )
+    bad_out = ["sweep", FABRIC, "--attr", "glossy", "--to", "0.5", "-o", str(tmp_path / "s.txt")]
+    assert_subprocess_error(bad_out, "s.txt")
+    assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------------ interpolate
+
+
+@pytest.mark.gl
+def test_interpolate_rows_and_uniformity(
+    gl_ctx: Any, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    out = tmp_path / "rows.jpg"
+    data = main_json(capsys, "interpolate", FABRIC, METAL, "--steps", "3", "-o", str(out), *TINY)
+    for row in ("linear", "perceptual"):
+        steps = np.array(data["delta_e2000_steps"][row])
+        assert steps.shape == (3,) and np.all(steps > 0)
+        assert data["uniformity_cv"][row] == pytest.approx(steps.std() / steps.mean())
+    xa, xb = np.array(data["linear"][0]["x"]), np.array(data["linear"][-1]["x"])
+    for k, step in enumerate(data["linear"]):
+        assert np.allclose(step["x"], (1 - k / 3) * xa + k / 3 * xb, atol=1e-12)
+    assert np.allclose(data["perceptual"][-1]["x"], xb)
+    with Image.open(out) as im:
+        assert im.format == "JPEG" and im.size == (TITLE_W + 4 * 32, 2 * (32 + LABEL_H))
+    capsys.readouterr()
+    assert cli.main(["interpolate", FABRIC, METAL, "--steps", "3", "-o", str(out), *TINY]) == 2
+    assert "exists" in capsys.readouterr().err
+
+
+def test_interpolate_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    out = tmp_path / "r.png"
+    assert_one_line_error(
+        capsys, ["interpolate", FABRIC, METAL, "--steps", "1", "-o", str(out)], "steps"
+    )
+    assert_subprocess_error(["interpolate", FABRIC, "nope", "-o", str(out), *TINY], "nope")
+    assert not out.exists()
+
+
+# --------------------------------------------------------------------------- analysis
+
+
+def test_analysis_json_and_plots(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    data = main_json(
+        capsys, "analysis", "--cluster", "metallic", "--resolution", "5", "--plots", str(tmp_path)
+    )
+    assert data["fig8"]["mos"]["n"] == 346 and data["fig8"]["functionals"]["n"] == 400
+    for key in ("mos", "functionals"):
+        r = np.array(data["fig8"][key]["pearson"])
+        assert np.allclose(r, r.T) and np.allclose(np.diag(r), 1.0)
+        assert "population" in data["fig8"][key]
+    assert "population" in data["fig7"] and "population" in data["fig9"]
+    assert list(data["fig7"]["clusters"]) == ["metallic"]
+    assert np.array(data["fig9"]["values"]["metallic"]["low"]).shape == (5, 5)
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == sorted(
+        [
+            "fig7-metallic.png",
+            "fig8-correlation-functionals.png",
+            "fig8-correlation-mos.png",
+            "fig9-slices.png",
+        ]
+    )
+    for p in tmp_path.iterdir():
+        with Image.open(p) as im:
+            assert im.format == "PNG"
+    assert_one_line_error(capsys, ["analysis", "--plots", str(tmp_path)], "exists")
+    capsys.readouterr()
+    assert cli.main(["analysis", "--cluster", "acrylic", "--resolution", "3"]) == 0
+    assert "Fig. 8 (mos, n = 346)" in capsys.readouterr().out
+
+
+def test_analysis_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert_one_line_error(capsys, ["analysis", "--cluster", "wood"], "wood")
+    assert_one_line_error(capsys, ["analysis", "--attrs", "shiny"], "shiny")
+    assert_subprocess_error(["analysis", "--plots", str(tmp_path / "none")], "none")
+
+
+def test_help_of_every_new_command() -> None:
+    for command in ("compare", "similar", "sweep", "interpolate", "analysis"):
+        proc = run_cli(command, "--help")
+        assert proc.returncode == 0 and "usage: brdfedit " + command in proc.stdout
