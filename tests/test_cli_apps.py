@@ -180,8 +180,11 @@ def test_interpolate_rows_and_uniformity(
     gl_ctx: Any, capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     out = tmp_path / "rows.jpg"
-    data = main_json(capsys, "interpolate", FABRIC, METAL, "--steps", "3", "-o", str(out), *TINY)
-    for row in ("linear", "perceptual"):
+    data = main_json(
+        capsys, "interpolate", FABRIC, METAL, "--steps", "3", "-o", str(out), "--pc-row", *TINY
+    )
+    assert set(data["uniformity_cv"]) == {"linear", "perceptual", "pc_linear"}
+    for row in ("linear", "perceptual", "pc_linear"):
         steps = np.array(data["delta_e2000_steps"][row])
         assert steps.shape == (3,) and np.all(steps > 0)
         assert data["uniformity_cv"][row] == pytest.approx(steps.std() / steps.mean())
@@ -190,7 +193,7 @@ def test_interpolate_rows_and_uniformity(
         assert np.allclose(step["x"], (1 - k / 3) * xa + k / 3 * xb, atol=1e-12)
     assert np.allclose(data["perceptual"][-1]["x"], xb)
     with Image.open(out) as im:
-        assert im.format == "JPEG" and im.size == (TITLE_W + 4 * 32, 2 * (32 + LABEL_H))
+        assert im.format == "JPEG" and im.size == (TITLE_W + 4 * 32, 3 * (32 + LABEL_H))
     capsys.readouterr()
     assert cli.main(["interpolate", FABRIC, METAL, "--steps", "3", "-o", str(out), *TINY]) == 2
     assert "exists" in capsys.readouterr().err

@@ -124,9 +124,24 @@ def test_interpolation_rows(fabric: Material, metal: Material, qhull_inside: obj
     assert np.allclose(result.perceptual[0].lab, lab_a) and np.allclose(
         result.perceptual[-1].lab, lab_b
     )
+    assert result.pc_linear == []
     data = result.to_dict()
     assert len(data["attribute_step_sizes"]["perceptual"]) == 6
     assert data["attribute_step_cv"]["perceptual"] >= 0.0
+
+
+def test_pc_row_is_straight_in_the_coefficients(fabric: Material, metal: Material) -> None:
+    result = S.interpolate(fabric, metal, 4, pc_row=True)
+    space = fabric.space
+    alpha_a, alpha_b = space.lab_to_alpha(fabric.lab), space.lab_to_alpha(metal.lab)
+    assert list(result.rows()) == ["linear", "perceptual", "pc_linear"]
+    for k, step in enumerate(result.pc_linear):
+        t = k / 4
+        assert np.allclose(space.lab_to_alpha(step.lab), (1 - t) * alpha_a + t * alpha_b, atol=1e-9)
+    assert np.allclose(result.pc_linear[0].lab, fabric.lab, atol=1e-9)
+    assert np.allclose(result.pc_linear[-1].lab, metal.lab, atol=1e-9)
+    # x = L/100 is not linear in α: the interior points differ from the linear row's.
+    assert not np.allclose(result.pc_linear[2].x, result.linear[2].x, atol=1e-3)
 
 
 def _srgb(lab: tuple[float, float, float]) -> np.ndarray:

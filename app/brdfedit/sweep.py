@@ -262,28 +262,33 @@ class Interpolation:
     linear: list[InterpolationStep]
     perceptual: list[InterpolationStep]
     notes: list[str] = field(default_factory=list)
+    #: Optional third row, straight in the (aligned) PC coefficients α per channel,
+    #: Nielsen et al.'s space itself (``interpolate(..., pc_row=True)``).
+    pc_linear: list[InterpolationStep] = field(default_factory=list)
 
     @staticmethod
     def _attribute_steps(row: Sequence[InterpolationStep]) -> list[float]:
         vec = [np.array([s.attributes[k] for k in ATTRIBUTES]) for s in row]
         return [float(np.linalg.norm(b - a)) for a, b in itertools.pairwise(vec)]
 
+    def rows(self) -> dict[str, list[InterpolationStep]]:
+        """The rows by name: ``linear``, ``perceptual`` (and ``pc_linear`` when made)."""
+        out = {"linear": self.linear, "perceptual": self.perceptual}
+        if self.pc_linear:
+            out["pc_linear"] = self.pc_linear
+        return out
+
     def attribute_step_sizes(self) -> dict[str, list[float]]:
         """Per row, the attribute-space length of each step (normalised units)."""
-        return {
-            "linear": self._attribute_steps(self.linear),
-            "perceptual": self._attribute_steps(self.perceptual),
-        }
+        return {k: self._attribute_steps(v) for k, v in self.rows().items()}
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (for JSON)."""
         sizes = self.attribute_step_sizes()
+        out: dict[str, Any] = {"a": self.name_a, "b": self.name_b, "steps": len(self.linear) - 1}
+        out.update({k: [s.to_dict() for s in v] for k, v in self.rows().items()})
         return {
-            "a": self.name_a,
-            "b": self.name_b,
-            "steps": len(self.linear) - 1,
-            "linear": [s.to_dict() for s in self.linear],
-            "perceptual": [s.to_dict() for s in self.perceptual],
+            **out,
             "attribute_step_sizes": sizes,
             "attribute_step_cv": {k: _cv(v) for k, v in sizes.items()},
             "notes": list(self.notes),
@@ -321,13 +326,24 @@ def _perceptual_step(
     return np.asarray(h.minimize(objective, start, ftol=1e-12, maxiter=200).x, dtype=np.float64)
 
 
-def interpolate(a: Material, b: Material, steps: int) -> Interpolation:
+def interpolate(a: Material, b: Material, steps: int, pc_row: bool = False) -> Interpolation:
     """The linear and the perceptual rows from ``a`` to ``b`` (current states).
+
+    Parameters
+    ----------
+    a, b
+        The end materials.
+    steps
+        Steps N (1..64); each row has N + 1 frames, ``t = k/N``.
+    pc_row
+        Also make the row straight in the PC coefficients α (per channel, aligned
+        basis): the space Nielsen et al. interpolate in, which the paper's Fig. 10
+        names; x = L/100 is a cube-root-like function of α, so this row differs from
+        the linear one.
 
     Returns
     -------
     Interpolation
-        Each row has ``steps + 1`` frames, ``t = k/steps``.
     """
     n = _check_steps(steps)
     lab_a, lab_b = a.lab, b.lab
@@ -364,13 +380,25 @@ def interpolate(a: Material, b: Material, steps: int) -> Interpolation:
                 float(np.linalg.norm(values_p - target)),
             )
         )
+    pc_linear: list[InterpolationStep] = []
+    if pc_row:
+        space = a.space
+        alpha_a, alpha_b = space.lab_to_alpha(lab_a), space.lab_to_alpha(lab_b)
+        for t in ts:
+            target = (1.0 - t) * y_a + t * y_b
+            lab_pc = space.alpha_to_lab((1.0 - t) * alpha_a + t * alpha_b)
+            values = _values(lab_pc[:, 0] / 100.0)
+            error = float(np.linalg.norm(values - target))
+            pc_linear.append(
+                InterpolationStep(t, lab_pc, _as_dict(values), _as_dict(target), error)
+            )
     worst = max(s.attribute_error for s in perceptual[1:-1]) if n > 1 else 0.0
     if worst > _TOL * math.sqrt(len(ATTRIBUTES)):
         notes.append(
             f"perceptual row: the straight line in attribute space is not attainable "
             f"everywhere inside the hull (largest attribute error {worst:.3f})"
         )
-    return Interpolation(a.name, b.name, linear, perceptual, notes)
+    return Interpolation(a.name, b.name, linear, perceptual, notes, pc_linear)
 
 
 # -------------------------------------------------------------------------- tables

@@ -6,6 +6,8 @@ the line between A's and B's, inside the hull, from the previous step (a and b a
 the linear row). Both rows use the plain 5-component reconstruction, so they differ
 only in the path. The uniformity of each row is the coefficient of variation of the
 mean per-pixel ΔE2000 between successive frames (lower is more even); both are printed.
+``--pc-row`` adds a third row, straight in the PC coefficients α themselves (the space
+of Nielsen et al. that the paper's Fig. 10 interpolates in).
 """
 
 from __future__ import annotations
@@ -34,6 +36,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "-o", "--output", required=True, metavar="STRIP.png", help="strip (PNG/JPEG)"
     )
+    parser.add_argument(
+        "--pc-row", action="store_true", help="add a row straight in the PC coefficients α"
+    )
     add_render_options(parser)
     parser.add_argument("--force", action="store_true", help="overwrite an existing strip")
     parser.add_argument("--json", action="store_true", help="print a JSON report")
@@ -60,16 +65,17 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--steps must be >= 2 to measure uniformity (two differences at least)")
     scene = scene_from_args(args)
     a, b = open_materials([args.a, args.b])
-    result = interpolate(a, b, args.steps)
-    labs = [s.lab for s in result.linear] + [s.lab for s in result.perceptual]
+    result = interpolate(a, b, args.steps, pc_row=args.pc_row)
+    named = result.rows()
+    labs = [s.lab for row in named.values() for s in row]
     frames = render_frames(plain_tables(a.space, labs), scene)
     n = args.steps + 1
-    rows = {"linear": frames[:n], "perceptual": frames[n:]}
+    rows = {k: frames[i * n : (i + 1) * n] for i, k in enumerate(named)}
     diffs = {k: frame_differences(v) for k, v in rows.items()}
     cvs = {k: uniformity(v) for k, v in rows.items()}
-    labels = [[f"t={s.t:.2f}" for s in result.linear], [f"t={s.t:.2f}" for s in result.perceptual]]
-    titles = [f"linear\nCV {cvs['linear']:.3f}", f"perceptual\nCV {cvs['perceptual']:.3f}"]
-    strip = compose_strip([rows["linear"], rows["perceptual"]], labels, titles)
+    labels = [[f"t={s.t:.2f}" for s in row] for row in named.values()]
+    titles = [f"{k.replace('_', ' ')}\nCV {cvs[k]:.3f}" for k in named]
+    strip = compose_strip(list(rows.values()), labels, titles)
     write_atomic([(out, strip_writer(out, strip))])
     report = result.to_dict()
     report.update(
@@ -85,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(report)
     else:
-        for k in ("linear", "perceptual"):
+        for k in rows:
             steps = " ".join(f"{d:.2f}" for d in diffs[k])
             print(f"{k:<10} uniformity (CV of ΔE2000 steps) {cvs[k]:.3f}   steps: {steps}")
         for note in result.notes:
