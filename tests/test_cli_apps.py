@@ -153,6 +153,10 @@ def test_sweep_strip_and_saved_steps(
     other = [*args[:-1], str(tmp_path / "other.png")]
     assert_one_line_error(capsys, [*other, "--save-dir", str(save), *TINY], "metallic-00")
     assert not (tmp_path / "other.png").exists()
+    # Without --save-dir only the strip is written.
+    plain = main_json(capsys, *other, *TINY)
+    assert plain["saved"] == [] and (tmp_path / "other.png").is_file()
+    assert [s["achieved"] for s in plain["steps"]] == pytest.approx(values, abs=1e-9)
     assert out.stat().st_mtime_ns == before
 
 

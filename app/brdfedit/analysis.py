@@ -481,6 +481,10 @@ def _save(fig: Any, path: Path) -> Path:
     # Atomic: a temporary file in the same folder, renamed into place.
     plt = _pyplot()
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    # mkstemp makes the file private; give it the mode a plain open() would.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.fchmod(fd, 0o666 & ~umask)
     os.close(fd)
     try:
         fig.savefig(tmp, format="png", dpi=100)

@@ -107,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
     title = f"{material.name}\n{args.attr} -> {args.to:g}"
     strip = compose_strip([frames], [labels], [title], [[not s.reached for s in steps]])
     items = [(out, strip_writer(out, strip))]
-    items += [(p, _binary_writer(material, s.lab)) for p, s in zip(targets, steps, strict=True)]
+    if targets:
+        items += [(p, _binary_writer(material, s.lab)) for p, s in zip(targets, steps, strict=True)]
     write_atomic(items)
     stop = hull_stop(steps)
     report = {
