@@ -20,6 +20,13 @@ from ._common import print_json
 
 __all__ = ["register", "run"]
 
+#: Row titles of the strip.
+_ROW_TITLES = {
+    "linear": "linear in x = L/100",
+    "perceptual": "perceptual",
+    "pc_linear": "linear in PC coeffs",
+}
+
 
 def register(subparsers: Any) -> None:
     """Add the ``interpolate`` subcommand."""
@@ -74,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     diffs = {k: frame_differences(v) for k, v in rows.items()}
     cvs = {k: uniformity(v) for k, v in rows.items()}
     labels = [[f"t={s.t:.2f}" for s in row] for row in named.values()]
-    titles = [f"{k.replace('_', ' ')}\nCV {cvs[k]:.3f}" for k in named]
+    titles = [f"{_ROW_TITLES[k]}\nCV {cvs[k]:.3f}" for k in named]
     strip = compose_strip(list(rows.values()), labels, titles)
     write_atomic([(out, strip_writer(out, strip))])
     report = result.to_dict()
