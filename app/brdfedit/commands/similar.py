@@ -50,8 +50,13 @@ def run(args: argparse.Namespace) -> int:
         candidates, skipped = folder_coordinates(args.folder, material.space)
     else:
         from ..compare import preset_coordinates
+        from ._common import stage_progress
 
-        candidates = preset_coordinates(material.space)
+        # The first call projects the 100 presets (about a minute); later ones read the cache.
+        with stage_progress() as progress:
+            candidates = preset_coordinates(
+                material.space, lambda f: progress("projecting the presets", f)
+            )
     ranked = similar(material, candidates, by=by, top=args.top)
     data = {
         "a": material.name,
