@@ -26,6 +26,7 @@ keyed by the space's key, so a query does not re-tabulate 100 materials.
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 import logging
 import os
@@ -280,7 +281,11 @@ def parse_attributes(names: Iterable[str] | None) -> list[str]:
 
 
 def _preset_cache_path(space: Space) -> Path:
+    # The space's key covers its inputs and build code; the projection code and the
+    # preset tabulation are hashed too (the space's key leaves them out on purpose).
     digest = hashlib.sha256(f"{PRESET_CACHE_VERSION}\n{space.key}".encode())
+    for obj in (Space.project, Space.project_alpha, Space.alpha_to_lab, nbrdf.preset):
+        digest.update(inspect.getsource(obj).encode())
     return config.cache_dir() / f"preset-coords-{digest.hexdigest()[:16]}.json"
 
 
@@ -320,6 +325,11 @@ def preset_coordinates(
     except OSError as exc:
         _LOG.warning("could not cache the preset coordinates in %s: %s", path, exc)
         Path(tmp).unlink(missing_ok=True)
+        return coords
+    for old in path.parent.glob("preset-coords-*.json"):
+        if old != path:
+            _LOG.info("removing stale preset cache %s", old)
+            old.unlink(missing_ok=True)  # made by other code or another space
     return coords
 
 
