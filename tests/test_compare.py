@@ -9,6 +9,7 @@ angles), not through the space's reconstruction.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -158,3 +159,40 @@ def test_folder_coordinates_skip_bad_files(tmp_path: Path, materials: dict[str, 
     (tmp_path / "mine.binary").unlink()
     with pytest.raises(InputError):
         C.folder_coordinates(tmp_path)
+
+
+def test_preset_cache_is_written_read_and_refreshed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    from brdfedit import config
+
+    space = load_space()
+    few = [FABRIC, METAL]
+    monkeypatch.setattr(nbrdf, "list_materials", lambda: list(few))
+    monkeypatch.setattr(config, "_cache_override", tmp_path)
+    stale = tmp_path / "preset-coords-0000000000000000.json"
+    stale.write_text("{}")
+    coords = C.preset_coordinates(space)
+    path = C._preset_cache_path(space)
+    assert path.parent == tmp_path and path.is_file() and not stale.exists()
+    for name in few:
+        assert np.array_equal(coords[name], space.project(nbrdf.preset(name)).lab)
+
+    # A second call reads the file: nothing is projected (an instance attribute, so the
+    # cache key, which hashes the projection code, stays the same).
+    def refuse(table: merl.MerlBRDF) -> None:
+        raise AssertionError("a preset was projected although cached")
+
+    space.project = refuse  # type: ignore[method-assign]
+    try:
+        again = C.preset_coordinates(space)
+    finally:
+        del space.project  # back to the class's method
+    assert all(np.array_equal(again[n], coords[n]) for n in few)
+    # A damaged file is recomputed (and said so in the log).
+    path.write_text("{not json")
+    with caplog.at_level("WARNING", logger="brdfedit.compare"):
+        fixed = C.preset_coordinates(space)
+    assert "unreadable" in caplog.text
+    assert all(np.array_equal(fixed[n], coords[n]) for n in few)
+    assert json.loads(path.read_text()).keys() == set(few)
