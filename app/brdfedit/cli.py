@@ -29,6 +29,11 @@ COMMAND_MODULES: tuple[str, ...] = (
     "brdfedit.commands.edit",
     "brdfedit.commands.gamut",
     "brdfedit.commands.render",
+    "brdfedit.commands.compare",
+    "brdfedit.commands.similar",
+    "brdfedit.commands.sweep",
+    "brdfedit.commands.interpolate",
+    "brdfedit.commands.analysis",
     "brdfedit.commands.gui",
 )
 
