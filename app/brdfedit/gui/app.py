@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import actions, backend, panels
+from . import actions, apps_panels, backend, panels
 from .glstate import egl_released
 from .library import Thumbnails
 from .settings import Settings, layout_ini_path
@@ -179,6 +179,8 @@ class AppState:
     native_dialogs: bool = True
     autosave_enabled: bool = True
     remember: bool = True
+    # the paper's applications (contours, compare, sweep, similar, analysis)
+    apps: apps_panels.AppsState = field(default_factory=apps_panels.AppsState)
 
     # ------------------------------------------------------------------ helpers
 
@@ -343,6 +345,8 @@ def _post_init(state: AppState) -> None:
 
 def _before_exit(state: AppState) -> None:
     actions.shutdown(state)
+    if state.apps.tasks is not None:
+        state.apps.tasks.stop()
     if state.thumbnails is not None:
         state.thumbnails.stop()
 

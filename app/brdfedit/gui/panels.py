@@ -15,7 +15,7 @@ import numpy as np
 from imgui_bundle import hello_imgui, imgui, implot
 from numpy.typing import NDArray
 
-from . import actions, backend, slicing
+from . import actions, apps_panels, backend, slicing
 from .library import THUMBNAIL_SIZE, filter_names
 
 if TYPE_CHECKING:
@@ -461,6 +461,7 @@ def space_panel(state: AppState) -> None:
             marker_fill_color=imgui.ImVec4(1.0, 0.3, 0.3, 1.0),
             marker_line_color=imgui.ImVec4(1, 1, 1, 1),
         )
+        apps_panels.space_overlay(state, data)
         implot.plot_scatter("current", np.array([snap.x[i]]), np.array([snap.x[j]]), spec)
         plot_pos, plot_size = implot.get_plot_pos(), implot.get_plot_size()
         state.space_cache["plot_rect"] = (
@@ -486,6 +487,7 @@ def space_panel(state: AppState) -> None:
     imgui.same_line()
     implot.colormap_scale("##scale", 0.0, 1.0, imgui.ImVec2(60.0, height))
     implot.pop_colormap()
+    apps_panels.contour_controls(state)
     _profiles(state, data)
 
 

@@ -1,0 +1,106 @@
+"""Iso-contour extraction and the walk along a contour, against analytic functions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from brdfedit.gui import contours, slicing
+
+
+def _radial(centre: tuple[float, float], i: int = 1, j: int = 3):
+    cu, cv = centre
+
+    def f(points: np.ndarray) -> np.ndarray:
+        return np.hypot(points[..., i] - cu, points[..., j] - cv)
+
+    return f
+
+
+@pytest.mark.parametrize("radius", [0.15, 0.3])
+def test_iso_segments_of_a_radial_function_are_circles(radius: float) -> None:
+    x = np.array([0.1, 0.2, 0.3, 0.4, 0.5])
+    box = np.array([[-0.5, 0.5], [-0.4, 0.6]])
+    centre = (0.05, 0.12)
+    n = 64
+    grid = slicing.heat_grid(_radial(centre), x, 1, 3, box, n)
+    segments = contours.iso_segments(grid, radius, box)
+    assert segments.shape[1:] == (2, 2) and segments.shape[0] > 20
+    ends = segments.reshape(-1, 2)
+    distance = np.hypot(ends[:, 0] - centre[0], ends[:, 1] - centre[1])
+    cell = (box[0, 1] - box[0, 0]) / n
+    # Linear interpolation of a distance function is exact along the axes and off by
+    # at most about cell² / radius elsewhere.
+    assert np.abs(distance - radius).max() < cell * cell / radius + 1e-9
+    length = np.hypot(*(segments[:, 1] - segments[:, 0]).T).sum()
+    assert length == pytest.approx(2 * np.pi * radius, rel=0.01)
+    # A closed curve: every end point is shared by exactly two segments.
+    keys, counts = np.unique(np.round(ends, 9), axis=0, return_counts=True)
+    assert np.all(counts == 2), keys[counts != 2]
+
+
+def test_iso_segments_of_a_plane_are_one_straight_line() -> None:
+    box = np.array([[0.0, 1.0], [0.0, 1.0]])
+    x = np.zeros(5)
+
+    def f(points: np.ndarray) -> np.ndarray:
+        return 2.0 * points[..., 0] + points[..., 2]
+
+    grid = slicing.heat_grid(f, x, 0, 2, box, 20)
+    segments = contours.iso_segments(grid, 1.2, box)
+    ends = segments.reshape(-1, 2)
+    np.testing.assert_allclose(2.0 * ends[:, 0] + ends[:, 1], 1.2, atol=1e-12)
+    assert contours.iso_segments(grid, 10.0, box).shape == (0, 2, 2)
+
+
+def test_a_saddle_is_split_by_the_centre_value() -> None:
+    # Corners above, below, above, below: the centre decides which corners join.
+    grid = np.array([[1.0, 0.0], [0.0, 1.0]])  # image order: TL, TR / BL, BR
+    box = np.array([[0.0, 1.0], [0.0, 1.0]])
+    low = contours.iso_segments(grid, 0.4, box)  # centre 0.5 above: TL–BR joined
+    high = contours.iso_segments(grid, 0.6, box)  # centre below: TR–BL joined
+    assert low.shape == high.shape == (2, 2, 2)
+    centre = np.array([0.5, 0.5])
+
+    # Each segment cuts off one corner; the cut-off corners are the below ones at 0.4
+    # (TR, BL) and the above ones at 0.6 (TL, BR).
+    def cut_corners(segments: np.ndarray) -> set[tuple[float, float]]:
+        corners = {(0.25, 0.25), (0.75, 0.25), (0.75, 0.75), (0.25, 0.75)}
+        out = set()
+        for seg in segments:
+            mid = seg.mean(axis=0)
+            nearest = min(corners, key=lambda c: np.hypot(*(np.array(c) - mid)))
+            assert np.hypot(*(mid - centre)) > 0.05
+            out.add(nearest)
+        return out
+
+    assert cut_corners(low) == {(0.75, 0.75), (0.25, 0.25)}
+    assert cut_corners(high) == {(0.25, 0.75), (0.75, 0.25)}
+
+
+def test_step_along_a_circle_keeps_the_radius_and_walks_the_arc() -> None:
+    centre = (0.2, -0.1)
+    f = _radial(centre, 0, 4)
+    x = np.array([0.5, 0.7, 0.1, 0.9, -0.1])  # radius 0.3 from the centre
+    step = contours.step_along_contour(f, x, 0, 4, 0.2)
+    assert step.stopped == ""
+    r = np.hypot(step.x[0] - centre[0], step.x[4] - centre[1])
+    assert r == pytest.approx(0.3, abs=contours.CONTOUR_TOLERANCE)
+    np.testing.assert_array_equal(step.x[[1, 2, 3]], x[[1, 2, 3]])
+    # Arc of length 0.2 on a circle of radius 0.3: an angle of 2/3 rad; positive
+    # distance goes counter-clockwise round a minimum's level set (gradient outward).
+    a0 = np.arctan2(x[4] - centre[1], x[0] - centre[0])
+    a1 = np.arctan2(step.x[4] - centre[1], step.x[0] - centre[0])
+    assert a1 - a0 == pytest.approx(0.2 / 0.3, abs=0.01)
+    back = contours.step_along_contour(f, step.x, 0, 4, -0.2)
+    np.testing.assert_allclose(back.x, x, atol=2e-3)
+
+
+def test_step_stops_at_the_edge_of_the_region() -> None:
+    f = _radial((0.0, 0.0), 0, 1)
+    x = np.array([0.3, 0.0, 0.0, 0.0, 0.0])
+    step = contours.step_along_contour(f, x, 0, 1, 1.0, inside=lambda p: p[1] < 0.1)
+    assert step.stopped == "outside"
+    assert step.x[1] < 0.1 and step.x[1] > 0.1 - 0.011
+    assert step.walked < 1.0
+    assert abs(step.value - 0.3) <= contours.CONTOUR_TOLERANCE
