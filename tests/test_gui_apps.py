@@ -53,3 +53,119 @@ def test_moving_along_the_contour_holds_the_attribute(
     assert seen["picture"] > 0.5
     np.testing.assert_allclose(seen["origin"][0], x0)
     assert seen["history"][-1].startswith("along the contour of glossy")
+
+
+def _show(ctx: Any, title: str) -> None:
+    """Bring a docked panel's tab to the front (and make it visible)."""
+    from imgui_bundle import hello_imgui
+
+    window = hello_imgui.get_runner_params().docking_params.dockable_window_of_name(title)
+    assert window is not None, title
+    window.is_visible = True
+    window.focus_window_at_next_frame = True
+    ctx.yield_(3)
+
+
+def _window_rect(title: str) -> tuple[float, float, float, float]:
+    from imgui_bundle import imgui
+
+    window = imgui.internal.find_window_by_name(title)
+    assert window is not None, title
+    return window.pos.x, window.pos.y, window.size.x, window.size.y
+
+
+@gui
+def test_compare_against_a_preset(x_display: str, user_dirs: Path) -> None:
+    from brdfedit.compare import compare
+    from brdfedit.functionals import ATTRIBUTES
+    from brdfedit.material import Material
+
+    shot = user_dirs / "compare.png"
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        _show(ctx, "Compare")
+        ctx.set_ref("//Compare")
+        ctx.combo_click("##reference-preset/gold-metallic-paint##reference-gold-metallic-paint")
+        _wait(ctx, lambda: state.apps.reference is not None, 120.0, "the second material")
+        _wait(
+            ctx,
+            lambda: state.apps.comparison is not None and state.apps.comparison_pending is None,
+            120.0,
+            "the comparison",
+        )
+        seen["bars"] = {k: v.copy() for k, v in state.apps.compare_bars.items()}
+        seen["comparison"] = state.apps.comparison.to_dict()
+        seen["ab_mode"] = state.ab_mode
+        seen["b_table_is_reference"] = state.viewport._original_rgb is state.apps.reference.rgb
+        # Let the split view refine, then photograph the window.
+        ctx.yield_(40)
+        seen["viewport"] = _window_rect("Viewport")
+        state.screenshot_requests.append((str(shot), "window"))
+        _wait(ctx, lambda: not state.screenshot_requests and shot.is_file(), 30.0, "the shot")
+
+    run_gui(body)
+    expected = compare(Material.open("blue-fabric"), Material.open("gold-metallic-paint"))
+    bars = seen["bars"]
+    np.testing.assert_allclose(bars["a"], [expected.attributes_a[k] for k in ATTRIBUTES], atol=1e-9)
+    np.testing.assert_allclose(bars["b"], [expected.attributes_b[k] for k in ATTRIBUTES], atol=1e-9)
+    np.testing.assert_allclose(
+        bars["distance"], [expected.attribute_distance[k] for k in ATTRIBUTES], atol=1e-9
+    )
+    got = seen["comparison"]
+    for key in ("rmse", "cosine_weighted_rmse", "cube_root", "delta_e2000"):
+        assert got[key] == pytest.approx(getattr(expected, key), rel=1e-6), key
+    assert got["a"] == "blue-fabric" and got["b"] == "gold-metallic-paint"
+    # The split view shows the chosen material on the left, the edited one on the right.
+    assert seen["ab_mode"] == 2 and seen["b_table_is_reference"]
+    from PIL import Image
+
+    with Image.open(shot) as image:
+        pixels = np.asarray(image.convert("RGB"), dtype=np.float64)
+    x, y, w, h = (round(v) for v in seen["viewport"])
+    middle = x + w // 2
+    band = pixels[y + h // 3 : y + 2 * h // 3]
+    left = band[:, middle - w // 6 : middle - 4].reshape(-1, 3).mean(axis=0)
+    right = band[:, middle + 4 : middle + w // 6].reshape(-1, 3).mean(axis=0)
+    # Gold is redder than blue, the blue fabric bluer than red.
+    assert left[0] - left[2] > right[0] - right[2] + 10.0, (left, right)
+
+
+@gui
+def test_clicking_a_sweep_thumbnail_applies_its_step(x_display: str, user_dirs: Path) -> None:
+    seen: dict[str, Any] = {}
+    k = 3
+
+    def body(ctx: Any, state: Any) -> None:
+        _show(ctx, "Sweep")
+        ctx.set_ref("//Sweep")
+        ctx.item_click("Make strip")
+        _wait(
+            ctx,
+            lambda: state.apps.sweep is not None and state.apps.thumbs.pending == 0,
+            300.0,
+            "the strip",
+        )
+        strip = state.apps.sweep
+        seen["textures"] = [state.apps.thumbs.texture_id((strip.key, n)) for n in range(7)]
+        seen["steps"] = strip.steps
+        seen["before"] = dict(state.snap.attributes)
+        ctx.item_click(f"##sweep-{k}")
+        _wait(ctx, lambda: _settled(state) and state.snap.can_undo, 60.0, "the step")
+        seen["after"] = dict(state.snap.attributes)
+        seen["x"] = state.snap.x.copy()
+        seen["history"] = state.snap.history
+
+    run_gui(body, settings=Settings(attribute="glossy"))
+    steps = seen["steps"]
+    assert len(steps) == 7  # the start and 6 steps
+    assert all(t is not None and t > 0 for t in seen["textures"])
+    start = seen["before"]["glossy"]
+    # Equal steps from the current value towards 1 (the default for a low value).
+    targets = np.array([s.target for s in steps])
+    np.testing.assert_allclose(targets, start + (1.0 - start) * np.arange(7) / 6, atol=1e-9)
+    step = steps[k]
+    assert step.reached
+    assert seen["after"]["glossy"] == pytest.approx(step.target, abs=0.01)
+    np.testing.assert_allclose(seen["x"], step.x, atol=1e-12)
+    assert seen["history"][-1].startswith(f"sweep step {k}: glossy=")

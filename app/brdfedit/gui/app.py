@@ -61,6 +61,7 @@ class PanelSpec:
     title: str
     dock: str
     draw: Callable[[AppState], None]
+    visible: bool = True  # shown at the first start (the View menu shows the others)
 
 
 #: The default arrangement of the dock spaces (hello_imgui's main space is ``MainDockSpace``).
@@ -80,6 +81,10 @@ PANELS: tuple[PanelSpec, ...] = (
     PanelSpec("Space", "RightSpace", panels.space_panel),
     PanelSpec("History", "RightBottomSpace", panels.history_panel),
     PanelSpec("Library", "BottomSpace", panels.library_panel),
+    PanelSpec("Compare", "BottomSpace", apps_panels.compare_panel),
+    PanelSpec("Sweep", "BottomSpace", apps_panels.sweep_panel),
+    PanelSpec("Similar", "RightBottomSpace", apps_panels.similar_panel),
+    PanelSpec("Analysis", "MainDockSpace", apps_panels.analysis_panel, visible=False),
 )
 
 
@@ -236,7 +241,7 @@ def _upload_table(state: AppState) -> None:
         seq, rgb = taken
         viewport.set_material(rgb, seq)
         state.uploaded_table_seq = seq
-    original = worker.original
+    original = state.apps.reference_table() or worker.original  # the A/B view's B
     if original is not None and original[0] != state.original_generation:
         state.original_generation = original[0]
         viewport.set_original(original[1])
@@ -265,6 +270,7 @@ def _frame(state: AppState) -> None:
         # ask for the picture here.
         state.picture = state.viewport.read_display()
         state.picture_request = False
+    apps_panels.frame(state)
     actions.poll_dialogs(state)
     actions.handle_shortcuts(state)
     actions.handle_drops(state)
@@ -421,6 +427,7 @@ def build_runner(state: AppState, *, ini: bool = True) -> tuple[Any, Any]:
 
         window = hello_imgui.DockableWindow(panel.title, panel.dock, draw)
         window.can_be_closed = panel.title != "Viewport"
+        window.is_visible = panel.visible
         windows.append(window)
     params.docking_params.dockable_windows = windows
 

@@ -19,7 +19,9 @@ and the UI thread alone puts them into :class:`AppsState`.
 from __future__ import annotations
 
 import logging
+import os
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -29,7 +31,9 @@ import numpy as np
 from imgui_bundle import imgui, implot
 from numpy.typing import NDArray
 
-from . import backend, contours, slicing
+from ..errors import BrdfEditError, InputError
+from . import actions, backend, contours, slicing
+from .library import filter_names
 from .worker import Job, MaterialWorker
 
 if TYPE_CHECKING:
@@ -55,14 +59,35 @@ CONTOUR_COLOUR = imgui.ImVec4(0.25, 1.0, 0.95, 1.0)
 CONTOUR_OUTSIDE = imgui.ImVec4(0.25, 1.0, 0.95, 0.35)
 ORIGIN_COLOUR = imgui.ImVec4(1.0, 0.85, 0.2, 1.0)
 WARN = imgui.ImVec4(1.0, 0.72, 0.3, 1.0)
+DIM = imgui.ImVec4(0.62, 0.62, 0.66, 1.0)
+#: Longest wait of the background thread for the worker's answer, seconds.
+CAPTURE_TIMEOUT_S = 60.0
+#: Sweep strip: default and largest number of steps, thumbnail side and samples.
+SWEEP_STEPS_DEFAULT = 6
+SWEEP_STEPS_MAX = 10
+SWEEP_THUMBNAIL = 88
+SWEEP_SAMPLES = 24
+#: Time per frame the sweep thumbnails may render, milliseconds.
+SWEEP_BUDGET_MS = 12.0
+#: Rows of the Similar list.
+SIMILAR_TOP = 8
+#: The bar colours of A and B (the first two of implot's "deep" colour map).
+COLOUR_A = imgui.ImVec4(0.298, 0.447, 0.690, 1.0)
+COLOUR_B = imgui.ImVec4(0.867, 0.518, 0.322, 1.0)
 
 
 class Tasks:
-    """One background thread for the panels' slow work; results come back as futures."""
+    """One background thread for the panels' slow work; results come back as futures.
+
+    It also keeps a private *mirror* of the edited material (same source, same space)
+    that follows the current coordinates, so comparisons, sweeps and rankings never
+    touch the worker's material and never hold up an edit.
+    """
 
     def __init__(self) -> None:
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="brdfedit-apps")
         self._lock = threading.Lock()
+        self._mirror: tuple[int, Any] | None = None  # (generation, Material); this thread only
 
     def submit(self, fn: Callable[[], Any]) -> Future[Any]:
         """Run ``fn()`` in the background."""
@@ -72,6 +97,102 @@ class Tasks:
     def stop(self) -> None:
         """Drop queued work and end the thread (the running task finishes)."""
         self._pool.shutdown(wait=False, cancel_futures=True)
+
+    def mirror(self, worker: MaterialWorker, generation: int, lab: NDArray[np.float64]) -> Any:
+        """The mirror of the worker's material at coordinates ``lab`` (background thread).
+
+        Raises
+        ------
+        BrdfEditError
+            When the material changed meanwhile (the result would be stale) or none is open.
+        """
+        from ..material import Material
+
+        if self._mirror is None or self._mirror[0] != generation:
+            captured = capture(worker).result(timeout=CAPTURE_TIMEOUT_S)
+            if captured.generation != generation:
+                raise BrdfEditError("the material changed meanwhile")
+            material = Material(source=captured.source, name=captured.name, space=captured.space)
+            material.residual_override = captured.residual_override
+            self._mirror = (generation, material)
+        material = self._mirror[1]
+        if not np.array_equal(material.lab, lab):
+            material.set_lab(np.asarray(lab, dtype=np.float64), "mirror")
+        return material
+
+
+@dataclass(frozen=True)
+class Captured:
+    """What a reference or the mirror needs of the worker's material (read on its thread)."""
+
+    generation: int
+    source: Any
+    name: str
+    space: Any
+    residual_override: float | None
+    history: tuple[NDArray[np.float64], ...]
+    labels: tuple[str, ...]
+
+
+def capture(worker: MaterialWorker) -> Future[Captured]:
+    """Ask the worker for the material's source, space and history coordinates."""
+    future: Future[Captured] = Future()
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        if material is None:
+            future.set_exception(InputError("no material is open"))
+            return ""
+        history = tuple(np.array(e.lab, dtype=np.float64) for e in material.history)
+        future.set_result(
+            Captured(
+                w.generation,
+                material.source,
+                str(material.name),
+                material.space,
+                material.residual_override,
+                history,
+                tuple(str(e.label) for e in material.history),
+            )
+        )
+        return ""
+
+    worker.submit(Job("capture", job))
+    return future
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The second material of the Compare panel and of the A/B view.
+
+    Attributes
+    ----------
+    token
+        Negative and unique: the A/B view's key for its table.
+    name
+        What the A/B view and the panel call it.
+    material
+        A private :class:`~brdfedit.material.Material` (read on the background thread).
+    rgb
+        Its display table ``(3, 90, 90, 180)`` float32.
+    attributes
+        Its normalised attribute values.
+    """
+
+    token: int
+    name: str
+    material: Any
+    rgb: NDArray[np.float32]
+    attributes: dict[str, float]
+
+
+@dataclass(frozen=True)
+class SweepStrip:
+    """A sweep of the current material along one attribute, with its thumbnails' keys."""
+
+    key: tuple[Any, ...]
+    attribute: str
+    steps: tuple[Any, ...]  # brdfedit.sweep.SweepStep
+    stop: int | None
 
 
 @dataclass
@@ -86,18 +207,157 @@ class AppsState:
         ``(x, attribute, generation)`` where the current walk along a contour began.
     contour_cache
         Segments of the drawn contour, keyed by the space view's key.
+    reference
+        The chosen second material (``None``: the A/B view shows the original).
+    comparison
+        The newest :class:`brdfedit.compare.Comparison` of the material with it, and
+        ``comparison_key`` what it was computed for.
+    compare_bars
+        The values the bar chart draws (``"a"``, ``"b"``: 14 each, ATTRIBUTES order).
+    sweep
+        The newest sweep strip; ``sweep_pending`` the one being made.
+    similar
+        The newest ranking ``[(preset, distance)]`` and ``similar_key`` its query.
     """
 
     contour_step: float = CONTOUR_STEP_DEFAULT
     contour_origin: tuple[NDArray[np.float64], str, int] | None = None
     contour_cache: dict[str, Any] = field(default_factory=dict)
     tasks: Tasks | None = None
+    # compare
+    reference: Reference | None = None
+    reference_pending: Future[Reference] | None = None
+    reference_filter: str = ""
+    reference_path: str = ""
+    next_token: int = -2
+    comparison: Any = None
+    comparison_key: tuple[Any, ...] = ()
+    comparison_pending: Future[Any] | None = None
+    comparison_pending_key: tuple[Any, ...] = ()
+    compare_bars: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    # sweep
+    sweep_steps: int = SWEEP_STEPS_DEFAULT
+    sweep_to: float | None = None
+    sweep: SweepStrip | None = None
+    sweep_pending: Future[tuple[SweepStrip, list[NDArray[np.float32]]]] | None = None
+    thumbs: TableThumbnails | None = None
+    # similar
+    similar_by_selected: bool = False
+    similar: list[tuple[str, float]] = field(default_factory=list)
+    similar_key: tuple[Any, ...] = ()
+    similar_pending: Future[list[tuple[str, float]]] | None = None
+    similar_pending_key: tuple[Any, ...] = ()
+    # analysis
+    analysis: Any = None
+    analysis_pending: Future[Any] | None = None
+    analysis_cluster: int = 0
+    analysis_attribute: str = "glossy"
+    errors: dict[str, str] = field(default_factory=dict)
 
     def background(self) -> Tasks:
         """The background thread (started on first use)."""
         if self.tasks is None:
             self.tasks = Tasks()
         return self.tasks
+
+    def reference_table(self) -> tuple[int, NDArray[np.float32]] | None:
+        """``(token, table)`` of the reference for the A/B view, if one is chosen."""
+        ref = self.reference
+        return None if ref is None else (ref.token, ref.rgb)
+
+    def ab_label(self) -> str:
+        """What the A/B view calls its second picture."""
+        return "original" if self.reference is None else self.reference.name
+
+
+class TableThumbnails:
+    """Small renders of arbitrary tables (the sweep strip), made on the UI thread.
+
+    Parameters
+    ----------
+    ctx
+        The window's moderngl context (``None``: CPU previews).
+    samples
+        Samples per pixel of each thumbnail.
+    """
+
+    def __init__(self, ctx: Any, samples: int = SWEEP_SAMPLES) -> None:
+        self.ctx = ctx
+        self.samples = samples
+        self._queue: list[tuple[Any, NDArray[np.float32]]] = []
+        self._textures: dict[Any, Any] = {}
+        self._renderer: Any = None
+        self._current: Any = None
+
+    def add(self, key: Any, rgb: NDArray[np.float32]) -> None:
+        """Queue a table (the thumbnail appears once rendered)."""
+        self._queue.append((key, rgb))
+
+    def clear(self) -> None:
+        """Forget every thumbnail and queued table."""
+        for texture in self._textures.values():
+            release = getattr(texture, "release", None)
+            if release is not None:
+                release()
+        self._textures.clear()
+        self._queue.clear()
+        self._current = None
+
+    def texture_id(self, key: Any) -> int | None:
+        """The GL texture of a thumbnail, ``None`` while it is being made."""
+        texture = self._textures.get(key)
+        return None if texture is None else int(texture.glo)
+
+    @property
+    def pending(self) -> int:
+        """Thumbnails still to be made."""
+        return len(self._queue) + (self._current is not None)
+
+    def step(self, budget_ms: float) -> None:
+        """Render for up to ``budget_ms`` (a few sample passes at a time)."""
+        start = time.perf_counter()
+        while (time.perf_counter() - start) * 1000.0 < budget_ms:
+            if self._current is None:
+                if not self._queue:
+                    return
+                key, rgb = self._queue.pop(0)
+                if self.ctx is None or self._renderer is False:
+                    self._upload(key, backend.lookup_preview(rgb, SWEEP_THUMBNAIL))
+                    continue
+                if self._renderer is None:
+                    try:
+                        renderer = backend.create_renderer(
+                            self.ctx, (SWEEP_THUMBNAIL, SWEEP_THUMBNAIL)
+                        )
+                        renderer.set_mesh("sphere")
+                        renderer.set_environment("studio")
+                        self._renderer = renderer
+                    except Exception as exc:
+                        log.warning("sweep thumbnails: no GL renderer (%s), CPU previews", exc)
+                        self._renderer = False
+                        self._queue.insert(0, (key, rgb))
+                        continue
+                self._renderer.set_material(rgb)
+                self._current = key
+            self._renderer.render_samples(1)
+            if int(self._renderer.sample_count) >= self.samples:
+                image = np.asarray(self._renderer.read_display(), dtype=np.uint8)
+                if image.shape[-1] == 3:
+                    alpha = np.full((*image.shape[:2], 1), 255, np.uint8)
+                    image = np.concatenate([image, alpha], -1)
+                self._upload(self._current, image)
+                self._current = None
+
+    def _upload(self, key: Any, image: NDArray[np.uint8]) -> None:
+        if self.ctx is None:
+            self._textures[key] = _NoTexture()
+            return
+        h, w = image.shape[:2]
+        self._textures[key] = self.ctx.texture((w, h), 4, np.ascontiguousarray(image).tobytes())
+
+
+class _NoTexture:
+    glo = 0
 
 
 # ------------------------------------------------------------------ iso-contours
@@ -253,3 +513,526 @@ def move_along_contour(state: AppState, direction: float) -> bool:
         return False
     state.worker.submit(Job("contour", job))
     return True
+
+
+# ---------------------------------------------------------------- shared plumbing
+
+
+def _idle(state: AppState) -> bool:
+    """No drag in progress and the worker idle: background work may start."""
+    worker = state.worker
+    return (
+        state.ready
+        and worker is not None
+        and not worker.busy
+        and state.active_attr is None
+        and state.colour_active is None
+    )
+
+
+def _lab_key(state: AppState) -> tuple[Any, ...]:
+    snap = state.snap
+    assert snap is not None
+    return (snap.generation, np.round(snap.lab, 9).tobytes())
+
+
+def _take(state: AppState, future: Future[Any] | None, what: str) -> tuple[bool, Any]:
+    """``(True, result)`` once ``future`` is done and succeeded; errors are reported."""
+    if future is None or not future.done():
+        return False, None
+    try:
+        return True, future.result()
+    except BrdfEditError as exc:
+        message = str(exc)
+    except Exception as exc:  # a bug in the background work: reported, not fatal
+        log.exception("%s failed", what)
+        message = f"{what} failed: {exc}"
+    state.apps.errors[what] = message
+    state.say(message)
+    return False, None
+
+
+def frame(state: AppState) -> None:
+    """Once per frame (UI thread): collect background results, schedule follow-ups."""
+    apps = state.apps
+    if apps.reference_pending is not None and apps.reference_pending.done():
+        ok, ref = _take(state, apps.reference_pending, "compare")
+        apps.reference_pending = None
+        if ok:
+            apps.reference = ref
+            apps.comparison = None
+            apps.comparison_key = ()
+            apps.compare_bars = {}
+            apps.errors.pop("compare", None)
+            state.ab_mode = 2  # show it: the split view against the chosen material
+            state.say(f"comparing with {ref.name}")
+    if apps.comparison_pending is not None and apps.comparison_pending.done():
+        ok, result = _take(state, apps.comparison_pending, "compare")
+        key, apps.comparison_pending = apps.comparison_pending_key, None
+        if ok and apps.reference is not None and key[-1] == apps.reference.token:
+            apps.comparison = result
+            apps.comparison_key = key
+            apps.compare_bars = _bars(result)
+    if apps.sweep_pending is not None and apps.sweep_pending.done():
+        ok, made = _take(state, apps.sweep_pending, "sweep")
+        apps.sweep_pending = None
+        if ok:
+            strip, tables = made
+            thumbs = _thumbs(state)
+            thumbs.clear()
+            for k, table in enumerate(tables):
+                thumbs.add((strip.key, k), table)
+            apps.sweep = strip
+            apps.errors.pop("sweep", None)
+    if apps.similar_pending is not None and apps.similar_pending.done():
+        ok, ranking = _take(state, apps.similar_pending, "similar")
+        key, apps.similar_pending = apps.similar_pending_key, None
+        if ok:
+            apps.similar = list(ranking)
+            apps.similar_key = key
+            apps.errors.pop("similar", None)
+    if apps.analysis_pending is not None and apps.analysis_pending.done():
+        ok, result = _take(state, apps.analysis_pending, "analysis")
+        apps.analysis_pending = None
+        if ok:
+            apps.analysis = result
+    _schedule_comparison(state)
+    if apps.thumbs is not None and apps.thumbs.pending:
+        apps.thumbs.step(SWEEP_BUDGET_MS)
+
+
+def _thumbs(state: AppState) -> TableThumbnails:
+    if state.apps.thumbs is None:
+        state.apps.thumbs = TableThumbnails(state.ctx)
+    return state.apps.thumbs
+
+
+def _set_lab_job(state: AppState, lab: NDArray[np.float64], label: str, message: str) -> int:
+    """Ask the worker to put the material at coordinates ``lab`` (one history entry)."""
+    target = np.array(lab, dtype=np.float64)
+    state.gesture += 1
+    gesture = f"apply-{state.gesture}"
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        if material is None:
+            raise InputError("no material is open")
+        material.set_lab(target, label)
+        w.invalidate_table()
+        w.record_path(gesture)
+        return message
+
+    if state.worker is None:
+        raise RuntimeError("the editor has not started")
+    return state.worker.submit(Job("apply", job))
+
+
+# ------------------------------------------------------------------------ compare
+
+
+def choose_reference(state: AppState, kind: str, value: str | int) -> None:
+    """Open a second material for the Compare panel and the A/B view (in the background).
+
+    Parameters
+    ----------
+    kind
+        ``"preset"`` or ``"file"`` (``value`` its name or path), or ``"history"``
+        (``value`` the index of a state of the edit history).
+    """
+    apps, worker = state.apps, state.worker
+    if worker is None:
+        return
+    token = apps.next_token
+    apps.next_token -= 1
+    if kind in ("preset", "file"):
+        source = os.path.expanduser(str(value)).strip()
+        if kind == "file" and not os.path.isfile(source):
+            message = f"{source or '(empty path)'}: no such file"
+            apps.errors["compare"] = message
+            state.say(message)
+            return
+
+        def task() -> Reference:
+            material = backend.open_material(source)
+            rgb = np.array(material.rgb_table(), dtype=np.float32)
+            return Reference(token, str(material.name), material, rgb, material.attributes())
+
+    elif kind == "history":
+        index = int(value)
+
+        def task() -> Reference:
+            from ..material import Material
+
+            captured = capture(worker).result(timeout=CAPTURE_TIMEOUT_S)
+            if not 0 <= index < len(captured.history):
+                raise InputError(f"the history has no state {index}")
+            name = f"{captured.name} · state {index}"
+            material = Material(source=captured.source, name=name, space=captured.space)
+            material.residual_override = captured.residual_override
+            material.set_lab(captured.history[index], captured.labels[index])
+            rgb = np.array(material.rgb_table(), dtype=np.float32)
+            return Reference(token, name, material, rgb, material.attributes())
+
+    else:
+        raise ValueError(f"unknown reference kind {kind!r}")
+    apps.errors.pop("compare", None)
+    apps.reference_pending = apps.background().submit(task)
+
+
+def clear_reference(state: AppState) -> None:
+    """Back to comparing with the original (the A/B view shows the material as opened)."""
+    state.apps.reference = None
+    state.apps.comparison = None
+    state.apps.comparison_key = ()
+    state.apps.compare_bars = {}
+
+
+def _schedule_comparison(state: AppState) -> None:
+    apps, ref = state.apps, state.apps.reference
+    if ref is None or apps.comparison_pending is not None or not _idle(state):
+        return
+    key = (*_lab_key(state), ref.token)
+    if key == apps.comparison_key:
+        return
+    snap, worker, tasks = state.snap, state.worker, apps.background()
+    assert snap is not None and worker is not None
+    generation, lab = snap.generation, snap.lab.copy()
+
+    def task() -> Any:
+        from ..compare import compare
+
+        return compare(tasks.mirror(worker, generation, lab), ref.material)
+
+    apps.comparison_pending_key = key
+    apps.comparison_pending = tasks.submit(task)
+
+
+def _bars(comparison: Any) -> dict[str, NDArray[np.float64]]:
+    keys = backend.ATTRIBUTES
+    return {
+        "a": np.array([comparison.attributes_a[k] for k in keys], dtype=np.float64),
+        "b": np.array([comparison.attributes_b[k] for k in keys], dtype=np.float64),
+        "distance": np.array([comparison.attribute_distance[k] for k in keys], dtype=np.float64),
+    }
+
+
+def compare_panel(state: AppState) -> None:
+    """Choose a second material; its attributes beside the material's; global metrics."""
+    snap, apps = state.snap, state.apps
+    if snap is None or not snap.attributes:
+        imgui.text_disabled("no material")
+        return
+    _reference_chooser(state)
+    ref = apps.reference
+    if apps.reference_pending is not None:
+        imgui.text_disabled("opening the second material …")
+    if "compare" in apps.errors:
+        imgui.text_colored(WARN, apps.errors["compare"])
+    if ref is None:
+        imgui.text_disabled(
+            "Choose a second material: a preset, a file or a state of the history. "
+            "The A/B view then shows it beside the edited one."
+        )
+        return
+    imgui.separator()
+    stale = apps.comparison is None or apps.comparison_key[:2] != _lab_key(state)
+    avail = imgui.get_content_region_avail()
+    plot_width = max(260.0, avail.x - 250.0)
+    _compare_bars(state, ref, imgui.ImVec2(plot_width, max(160.0, avail.y - 4.0)))
+    imgui.same_line()
+    imgui.begin_group()
+    imgui.text_colored(COLOUR_A, f"A  {snap.name}")
+    imgui.text_colored(COLOUR_B, f"B  {ref.name}")
+    comparison = apps.comparison
+    if comparison is None:
+        imgui.text_disabled("computing …")
+    else:
+        if stale:
+            imgui.text_disabled("(updating …)")
+        imgui.spacing()
+        imgui.text(f"attribute distance  {comparison.attribute_space_distance:.3f}")
+        imgui.set_item_tooltip("Euclidean norm of the 14 differences |ŷ_k(A) − ŷ_k(B)|")
+        imgui.text(f"RMSE                {comparison.rmse:.4g}")
+        imgui.set_item_tooltip("Root mean square of the BRDF differences, sr⁻¹")
+        imgui.text(f"cos-weighted RMSE   {comparison.cosine_weighted_rmse:.4g}")
+        imgui.set_item_tooltip("Weighted by cos θi · cos θo, sr⁻¹")
+        imgui.text(f"cube-root metric    {comparison.cube_root:.4g}")
+        imgui.set_item_tooltip(
+            "Cosine-weighted RMS of the cube roots (Fores et al. 2012): closer to perception"
+        )
+        imgui.text(f"ΔE2000 of albedo    {comparison.delta_e2000:.2f}")
+        imgui.spacing()
+        order = np.argsort(-apps.compare_bars["distance"])[:3]
+        names = ", ".join(backend.DISPLAY_NAMES[backend.ATTRIBUTES[k]] for k in order)
+        imgui.push_text_wrap_pos(0.0)
+        imgui.text_disabled(f"most different: {names}")
+        imgui.pop_text_wrap_pos()
+    if imgui.button("Clear##reference"):
+        clear_reference(state)
+    imgui.set_item_tooltip("Compare with the original again")
+    imgui.end_group()
+
+
+def _reference_chooser(state: AppState) -> None:
+    apps, snap = state.apps, state.snap
+    assert snap is not None
+    imgui.set_next_item_width(200.0)
+    shown = apps.reference.name if apps.reference is not None else "choose a preset"
+    if imgui.begin_combo("##reference-preset", shown, imgui.ComboFlags_.height_large.value):
+        if imgui.is_window_appearing():
+            imgui.set_keyboard_focus_here()
+        _, apps.reference_filter = imgui.input_text_with_hint(
+            "##reference-filter", "search", apps.reference_filter
+        )
+        for name in filter_names(backend.presets(), apps.reference_filter):
+            if imgui.selectable(f"{name}##reference-{name}", False)[0]:
+                choose_reference(state, "preset", name)
+        imgui.end_combo()
+    imgui.set_item_tooltip("Compare with a preset")
+    imgui.same_line()
+    imgui.set_next_item_width(120.0)
+    labels = [f"{k}: {label}" for k, label in enumerate(snap.history)]
+    if imgui.begin_combo("##reference-history", "history state"):
+        for k, label in enumerate(labels):
+            if imgui.selectable(f"{label}##reference-state-{k}", False)[0]:
+                choose_reference(state, "history", k)
+        imgui.end_combo()
+    imgui.set_item_tooltip("Compare with an earlier (or later) state of this material")
+    imgui.same_line()
+    imgui.set_next_item_width(max(120.0, imgui.get_content_region_avail().x - 110.0))
+    entered, apps.reference_path = imgui.input_text_with_hint(
+        "##reference-path",
+        "or a .binary file path",
+        apps.reference_path,
+        imgui.InputTextFlags_.enter_returns_true.value,
+    )
+    imgui.same_line()
+    if imgui.button("Compare file") or entered:
+        choose_reference(state, "file", apps.reference_path)
+
+
+def _compare_bars(state: AppState, ref: Reference, size: Any) -> None:
+    bars = state.apps.compare_bars
+    snap = state.snap
+    assert snap is not None
+    keys = backend.ATTRIBUTES
+    if bars:
+        values = np.concatenate([bars["a"], bars["b"]])
+    else:  # before the first comparison: the attribute values we already know
+        a = np.array([snap.attributes[k] for k in keys])
+        b = np.array([ref.attributes[k] for k in keys])
+        values = np.concatenate([a, b])
+    flags = (
+        implot.Flags_.no_menus.value
+        | implot.Flags_.no_box_select.value
+        | implot.Flags_.no_legend.value  # the names beside the plot say which is which
+    )
+    if implot.begin_plot("##compare-bars", size, flags):
+        lock = implot.AxisFlags_.lock.value
+        implot.setup_axes("", "", lock, lock | implot.AxisFlags_.invert.value)
+        implot.setup_axes_limits(0.0, 1.0, -0.6, len(keys) - 0.4, implot.Cond_.always.value)
+        implot.setup_axis_ticks(
+            implot.ImAxis_.y1.value,
+            [float(k) for k in range(len(keys))],
+            [backend.DISPLAY_NAMES[k] for k in keys],
+        )
+        implot.push_colormap(implot.Colormap_.deep.value)
+        spec = implot.Spec(flags=implot.BarGroupsFlags_.horizontal.value)
+        implot.plot_bar_groups([f"A {snap.name}", f"B {ref.name}"], values, 0.75, 0.0, spec)
+        implot.pop_colormap()
+        implot.end_plot()
+
+
+# -------------------------------------------------------------------------- sweep
+
+
+def make_sweep(state: AppState) -> None:
+    """Solve the sweep of the selected attribute in the background (then render it)."""
+    snap, apps, worker = state.snap, state.apps, state.worker
+    if snap is None or worker is None or not snap.attributes:
+        return
+    attribute = state.settings.attribute
+    value = float(snap.attributes[attribute])
+    to = apps.sweep_to if apps.sweep_to is not None else (1.0 if value < 0.5 else 0.0)
+    steps = int(apps.sweep_steps)
+    key = (*_lab_key(state), attribute, float(to), steps)
+    generation, lab = snap.generation, snap.lab.copy()
+    tasks = apps.background()
+
+    def task() -> tuple[SweepStrip, list[NDArray[np.float32]]]:
+        from .. import sweep as sweeping
+
+        mirror = tasks.mirror(worker, generation, lab)
+        solved = sweeping.sweep(mirror, attribute, float(to), steps)
+        labs = [s.lab for s in solved]
+        tables = [np.array(t, dtype=np.float32) for t in sweeping.step_tables(mirror, labs)]
+        strip = SweepStrip(key, attribute, tuple(solved), sweeping.hull_stop(solved))
+        return strip, tables
+
+    apps.sweep_pending = tasks.submit(task)
+
+
+def apply_sweep_step(state: AppState, index: int) -> None:
+    """Make step ``index`` of the strip the current material (one history entry)."""
+    strip, snap = state.apps.sweep, state.snap
+    if strip is None or snap is None:
+        return
+    if strip.key[0] != snap.generation:
+        state.say("this strip belongs to another material: make a new one")
+        return
+    step = strip.steps[index]
+    name = backend.DISPLAY_NAMES[strip.attribute]
+    _set_lab_job(
+        state,
+        step.lab,
+        f"sweep step {index}: {strip.attribute}={step.achieved:.3f}",
+        f"sweep step {index}: {name} {step.achieved:.3f}",
+    )
+
+
+def sweep_panel(state: AppState) -> None:
+    """A strip of thumbnails along the selected attribute; a click applies a step."""
+    snap, apps, s = state.snap, state.apps, state.settings
+    if snap is None or not snap.attributes:
+        imgui.text_disabled("no material")
+        return
+    names = [backend.DISPLAY_NAMES[k] for k in backend.ATTRIBUTES]
+    index = backend.ATTRIBUTES.index(s.attribute) if s.attribute in backend.ATTRIBUTES else 0
+    imgui.set_next_item_width(180.0)
+    changed, index = imgui.combo("##sweep-attribute", index, names)
+    if changed:
+        s.attribute = backend.ATTRIBUTES[index]
+    imgui.set_item_tooltip("The attribute to sweep (the space view's attribute)")
+    imgui.same_line()
+    value = float(snap.attributes[s.attribute])
+    to = apps.sweep_to if apps.sweep_to is not None else (1.0 if value < 0.5 else 0.0)
+    imgui.set_next_item_width(100.0)
+    moved, to = imgui.slider_float("to##sweep", to, 0.0, 1.0, "%.2f")
+    if moved:
+        apps.sweep_to = float(to)
+    imgui.same_line()
+    imgui.set_next_item_width(90.0)
+    _, apps.sweep_steps = imgui.slider_int("steps##sweep", apps.sweep_steps, 2, SWEEP_STEPS_MAX)
+    imgui.same_line()
+    busy = apps.sweep_pending is not None
+    imgui.begin_disabled(busy)
+    if imgui.button("Make strip"):
+        make_sweep(state)
+    imgui.end_disabled()
+    imgui.set_item_tooltip(
+        f"From the current {backend.DISPLAY_NAMES[s.attribute]} ({value:.2f}) to {to:.2f} "
+        "in equal steps, each solved from the previous one inside the space"
+    )
+    strip = apps.sweep
+    imgui.same_line()
+    if busy:
+        imgui.text_disabled("solving the steps …")
+    elif strip is not None and strip.key[:2] != _lab_key(state):
+        imgui.text_disabled("(made for an earlier state)")
+    if "sweep" in apps.errors:
+        imgui.text_colored(WARN, apps.errors["sweep"])
+    if strip is None:
+        imgui.text_disabled("Make a strip to see the material along the attribute.")
+        return
+    if strip.stop is not None:
+        imgui.text_colored(
+            WARN, f"The space stops the sweep from step {strip.stop} on (shown in orange)."
+        )
+    thumbs = _thumbs(state)
+    placeholder = state.thumbnails.placeholder_id() if state.thumbnails is not None else 0
+    size = imgui.ImVec2(SWEEP_THUMBNAIL, SWEEP_THUMBNAIL)
+    for k, step in enumerate(strip.steps):
+        if k:
+            imgui.same_line()
+        imgui.begin_group()
+        texture = thumbs.texture_id((strip.key, k)) or placeholder
+        warn = not step.reached
+        if warn:
+            imgui.push_style_color(imgui.Col_.button, imgui.ImVec4(0.9, 0.5, 0.2, 1.0))
+        clicked = imgui.image_button(f"##sweep-{k}", imgui.ImTextureRef(texture), size)
+        if warn:
+            imgui.pop_style_color()
+        imgui.set_item_tooltip(
+            f"step {k}: {backend.DISPLAY_NAMES[strip.attribute]} {step.achieved:.3f} "
+            f"(target {step.target:.3f}); click to apply"
+        )
+        imgui.text(f"{step.achieved:.2f}" if k else f"{step.achieved:.2f} now")
+        imgui.end_group()
+        if clicked:
+            apply_sweep_step(state, k)
+
+
+# ------------------------------------------------------------------------ similar
+
+
+def _schedule_similar(state: AppState) -> None:
+    apps = state.apps
+    if apps.similar_pending is not None or not _idle(state):
+        return
+    by = (state.settings.attribute,) if apps.similar_by_selected else None
+    key = (*_lab_key(state), by)
+    if key == apps.similar_key or ("similar" in apps.errors and key == apps.similar_pending_key):
+        return
+    snap, worker, tasks = state.snap, state.worker, apps.background()
+    assert snap is not None and worker is not None
+    generation, lab = snap.generation, snap.lab.copy()
+
+    def task() -> list[tuple[str, float]]:
+        from ..compare import similar
+
+        return similar(tasks.mirror(worker, generation, lab), None, by, SIMILAR_TOP)
+
+    apps.similar_pending_key = key
+    apps.similar_pending = tasks.submit(task)
+
+
+def similar_panel(state: AppState) -> None:
+    """The presets nearest to the material in attribute space; a click opens one."""
+    snap, apps = state.snap, state.apps
+    if snap is None or not snap.attributes:
+        imgui.text_disabled("no material")
+        return
+    _schedule_similar(state)
+    name = backend.DISPLAY_NAMES[state.settings.attribute]
+    if imgui.radio_button("all attributes", not apps.similar_by_selected):
+        apps.similar_by_selected = False
+    imgui.same_line()
+    if imgui.radio_button(f"only {name}##similar-by", apps.similar_by_selected):
+        apps.similar_by_selected = True
+    current_key = (
+        *_lab_key(state),
+        (state.settings.attribute,) if apps.similar_by_selected else None,
+    )
+    if apps.similar_pending is not None:
+        imgui.same_line()
+        imgui.text_disabled(
+            "ranking the presets (the first time tabulates them, about a minute) …"
+            if not apps.similar
+            else "updating …"
+        )
+    if "similar" in apps.errors:
+        imgui.text_colored(WARN, apps.errors["similar"])
+    if not apps.similar:
+        return
+    if apps.similar_key != current_key:
+        imgui.text_disabled("(for an earlier state)")
+    imgui.separator()
+    for rank, (preset, distance) in enumerate(apps.similar):
+        if imgui.small_button(f"B##similar-compare-{preset}"):
+            choose_reference(state, "preset", preset)
+        imgui.set_item_tooltip(f"Compare with {preset}")
+        imgui.same_line()
+        selected = preset == snap.source
+        clicked = imgui.selectable(
+            f"{rank + 1:2d}. {preset}   {distance:.3f}##similar-{preset}", selected
+        )[0]
+        imgui.set_item_tooltip("Click to open this preset")
+        if clicked and not selected:
+            actions.request_open_source(state, preset)
+
+
+# ----------------------------------------------------------------------- analysis
+
+
+def analysis_panel(state: AppState) -> None:
+    """The correlation matrix (Fig. 8), a cluster's scores (Fig. 7), α1–α2 slices (Fig. 9)."""
+    imgui.text_disabled("the analysis views are not available yet")

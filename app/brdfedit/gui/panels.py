@@ -316,7 +316,9 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
             imgui.get_color_u32(imgui.ImVec4(1, 1, 1, 0.8)),
             1.5,
         )
-        draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, "original")
+        draw.add_text(
+            imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, state.apps.ab_label()
+        )
         draw.add_text(imgui.ImVec2(end.x - 50, top_left.y + 4), 0xFFFFFFFF, "edited")
     else:
         original = state.ab_mode == 1 and state.show_original
@@ -328,7 +330,7 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
             imgui.ImVec2(1.0, v1),
         )
         if state.ab_mode == 1:
-            label = "original" if original else "edited"
+            label = state.apps.ab_label() if original else "edited"
             draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, label)
     w, h = viewport.size
     draw.add_text(
