@@ -169,3 +169,44 @@ def test_clicking_a_sweep_thumbnail_applies_its_step(x_display: str, user_dirs: 
     assert seen["after"]["glossy"] == pytest.approx(step.target, abs=0.01)
     np.testing.assert_allclose(seen["x"], step.x, atol=1e-12)
     assert seen["history"][-1].startswith(f"sweep step {k}: glossy=")
+
+
+@gui
+def test_the_analysis_window_shows_the_correlation_matrix(x_display: str, user_dirs: Path) -> None:
+    from brdfedit import analysis
+
+    shot = user_dirs / "analysis.png"
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        _show(ctx, "Analysis")
+        _wait(ctx, lambda: "pearson" in state.apps.analysis_drawn, 120.0, "the analysis")
+        ctx.yield_(2)
+        drawn = state.apps.analysis_drawn
+        seen["mos"] = (drawn["population"], drawn["pearson"].copy(), drawn["codes"].copy())
+        state.screenshot_requests.append((str(shot), "window"))
+        _wait(ctx, lambda: not state.screenshot_requests and shot.is_file(), 30.0, "the shot")
+        ctx.item_click("//Analysis/**/400 materials##population-functionals")
+        ctx.yield_(3)
+        drawn = state.apps.analysis_drawn
+        seen["functionals"] = (drawn["population"], drawn["pearson"].copy())
+
+    run_gui(body)
+    population, matrix, codes = seen["mos"]
+    assert population == "mos"
+    # Pearson's r of the 346 stimuli's mean opinion scores, straight from numpy.
+    _, scores = analysis.mos_population()
+    np.testing.assert_allclose(matrix, np.corrcoef(scores, rowvar=False), atol=1e-9)
+    np.testing.assert_allclose(matrix, matrix.T)
+    np.testing.assert_allclose(np.diag(matrix), 1.0)
+    # The shading classes follow the paper's rule from r and p.
+    from scipy import stats
+
+    for i, j in [(0, 1), (2, 3), (6, 7), (8, 9), (4, 12)]:
+        r, p = stats.pearsonr(scores[:, i], scores[:, j])
+        expected = 0 if p > 0.05 else int(np.sign(r)) * (1 + (abs(r) > 0.7) + (abs(r) > 0.8))
+        assert codes[i, j] == expected, (i, j, r, p)
+    population, matrix = seen["functionals"]
+    assert population == "functionals"
+    np.testing.assert_allclose(matrix, analysis.correlation("functionals").pearson, atol=1e-12)
+    assert shot.is_file()

@@ -251,7 +251,8 @@ class AppsState:
     analysis: Any = None
     analysis_pending: Future[Any] | None = None
     analysis_cluster: int = 0
-    analysis_attribute: str = "glossy"
+    analysis_attribute: str = "metallic"
+    analysis_drawn: dict[str, Any] = field(default_factory=dict)
     errors: dict[str, str] = field(default_factory=dict)
 
     def background(self) -> Tasks:
@@ -923,10 +924,11 @@ def sweep_panel(state: AppState) -> None:
         "in equal steps, each solved from the previous one inside the space"
     )
     strip = apps.sweep
-    imgui.same_line()
     if busy:
+        imgui.same_line()
         imgui.text_disabled("solving the steps …")
     elif strip is not None and strip.key[:2] != _lab_key(state):
+        imgui.same_line()
         imgui.text_disabled("(made for an earlier state)")
     if "sweep" in apps.errors:
         imgui.text_colored(WARN, apps.errors["sweep"])
@@ -940,8 +942,12 @@ def sweep_panel(state: AppState) -> None:
     thumbs = _thumbs(state)
     placeholder = state.thumbnails.placeholder_id() if state.thumbnails is not None else 0
     size = imgui.ImVec2(SWEEP_THUMBNAIL, SWEEP_THUMBNAIL)
+    cell = (
+        SWEEP_THUMBNAIL + 2.0 * imgui.get_style().frame_padding.x + imgui.get_style().item_spacing.x
+    )
+    columns = max(1, int(imgui.get_content_region_avail().x // cell))
     for k, step in enumerate(strip.steps):
-        if k:
+        if k % columns:
             imgui.same_line()
         imgui.begin_group()
         texture = thumbs.texture_id((strip.key, k)) or placeholder
@@ -1032,7 +1038,269 @@ def similar_panel(state: AppState) -> None:
 
 # ----------------------------------------------------------------------- analysis
 
+#: The paper's Fig. 8 shading, by class code −3..3 (negative strong … grey … positive strong).
+SHADING_COLOURS = np.array(
+    [
+        [0.70, 0.10, 0.12, 1.0],  # negative, |r| > 0.8
+        [0.88, 0.36, 0.32, 1.0],  # negative, 0.7 < |r| <= 0.8
+        [0.98, 0.70, 0.64, 1.0],  # negative, |r| <= 0.7
+        [0.45, 0.45, 0.47, 1.0],  # not significant (p > 0.05)
+        [0.66, 0.80, 0.98, 1.0],  # positive, |r| <= 0.7
+        [0.30, 0.55, 0.92, 1.0],  # positive, 0.7 < |r| <= 0.8
+        [0.10, 0.25, 0.72, 1.0],  # positive, |r| > 0.8
+    ],
+    dtype=np.float32,
+)
+SHADING_LEGEND = (
+    ("p > 0.05", 3),
+    ("r ≤ 0.7", 4),
+    ("0.7 < r ≤ 0.8", 5),
+    ("r > 0.8", 6),
+    ("−r ≤ 0.7", 2),
+    ("0.7 < −r ≤ 0.8", 1),
+    ("−r > 0.8", 0),
+)
+POPULATIONS = ("mos", "functionals")
+_colormap: dict[str, int] = {}
+
+
+@dataclass(frozen=True)
+class AnalysisViews:
+    """What the Analysis window shows (computed once, in the background)."""
+
+    correlations: dict[str, Any]  # population → brdfedit.analysis.Correlation
+    clusters: dict[str, Any]  # cluster → brdfedit.analysis.ClusterStats
+    slices: Any  # brdfedit.analysis.Slices over all 14 attributes
+
+
+def _compute_analysis() -> AnalysisViews:
+    from .. import analysis
+
+    correlations = {p: analysis.correlation(p) for p in POPULATIONS}
+    return AnalysisViews(
+        correlations, analysis.cluster_agreement(), analysis.slices(backend.ATTRIBUTES)
+    )
+
+
+def class_codes(correlation: Any) -> NDArray[np.int64]:
+    """(14, 14) shading codes −3..3 of a correlation (0: not significant)."""
+    from ..analysis import shading_class
+
+    n = correlation.pearson.shape[0]
+    codes = np.zeros((n, n), dtype=np.int64)
+    for i in range(n):
+        for j in range(n):
+            sign, strength = shading_class(correlation.pearson[i, j], correlation.pearson_p[i, j])
+            codes[i, j] = strength if sign == "positive" else -strength
+    return codes
+
+
+def _shading_colormap() -> int:
+    if "fig8" not in _colormap:
+        _colormap["fig8"] = int(implot.add_colormap("brdfedit-fig8", SHADING_COLOURS, True))
+    return _colormap["fig8"]
+
 
 def analysis_panel(state: AppState) -> None:
     """The correlation matrix (Fig. 8), a cluster's scores (Fig. 7), α1–α2 slices (Fig. 9)."""
-    imgui.text_disabled("the analysis views are not available yet")
+    apps = state.apps
+    if apps.analysis is None:
+        if apps.analysis_pending is None and "analysis" not in apps.errors:
+            apps.analysis_pending = apps.background().submit(_compute_analysis)
+        if "analysis" in apps.errors:
+            imgui.text_colored(WARN, apps.errors["analysis"])
+        else:
+            imgui.text_disabled("computing the correlations and the survey statistics …")
+        return
+    views: AnalysisViews = apps.analysis
+    if imgui.begin_tab_bar("##analysis-tabs"):
+        if imgui.begin_tab_item("Correlations (Fig. 8)")[0]:
+            _correlation_view(state, views)
+            imgui.end_tab_item()
+        if imgui.begin_tab_item("Clusters (Fig. 7)")[0]:
+            _cluster_view(state, views)
+            imgui.end_tab_item()
+        if imgui.begin_tab_item("Slices (Fig. 9)")[0]:
+            _slice_view(state, views)
+            imgui.end_tab_item()
+        imgui.end_tab_bar()
+
+
+def _correlation_view(state: AppState, views: AnalysisViews) -> None:
+    apps = state.apps
+    population = apps.analysis_drawn.get("choice", "mos")
+    for name, label in (("mos", "rated stimuli (MOS)"), ("functionals", "400 materials")):
+        if imgui.radio_button(f"{label}##population-{name}", population == name):
+            population = name
+        imgui.same_line()
+    apps.analysis_drawn["choice"] = population
+    result = views.correlations[population]
+    spearman = result.same_trend()
+    imgui.push_text_wrap_pos(0.0)
+    imgui.text_disabled(
+        f"Pearson r over {result.n} samples: the {result.description}. Spearman's ρ agrees "
+        f"in sign and significance on {100 * spearman:.0f} % of the 91 pairs."
+    )
+    imgui.pop_text_wrap_pos()
+    codes = class_codes(result)
+    matrix = np.ascontiguousarray(result.pearson, dtype=np.float64)
+    apps.analysis_drawn.update(population=population, pearson=matrix.copy(), codes=codes.copy())
+    n = len(backend.ATTRIBUTES)
+    avail = imgui.get_content_region_avail()
+    side = max(240.0, min(avail.x - 300.0, avail.y - 4.0))
+    flags = (
+        implot.Flags_.no_legend.value
+        | implot.Flags_.no_menus.value
+        | implot.Flags_.no_box_select.value
+        | implot.Flags_.no_mouse_text.value
+    )
+    implot.push_colormap(_shading_colormap())
+    if implot.begin_plot("##correlation", imgui.ImVec2(side + 130.0, side), flags):
+        lock = implot.AxisFlags_.lock.value | implot.AxisFlags_.no_grid_lines.value
+        implot.setup_axes("", "", lock, lock)
+        implot.setup_axes_limits(0.0, n, 0.0, n, implot.Cond_.always.value)
+        centres = [k + 0.5 for k in range(n)]
+        # Numbers along x (the names do not fit under 14 columns), names with them on y.
+        implot.setup_axis_ticks(implot.ImAxis_.x1.value, centres, [str(k + 1) for k in range(n)])
+        implot.setup_axis_ticks(
+            implot.ImAxis_.y1.value,
+            [n - 0.5 - k for k in range(n)],
+            [
+                f"{backend.DISPLAY_NAMES[key]} {k + 1:2d}"
+                for k, key in enumerate(backend.ATTRIBUTES)
+            ],
+        )
+        implot.plot_heatmap(
+            "##shading",
+            np.ascontiguousarray(codes, dtype=np.float64),
+            -3.0,
+            3.0,
+            "",
+            implot.Point(0.0, 0.0),
+            implot.Point(float(n), float(n)),
+        )
+        for i in range(n):
+            for j in range(n):
+                if i != j:
+                    light = abs(int(codes[i, j])) == 1  # pale shades: dark text reads better
+                    colour = (
+                        imgui.ImVec4(0.1, 0.1, 0.12, 1.0) if light else imgui.ImVec4(1, 1, 1, 1)
+                    )
+                    implot.push_style_color(implot.Col_.inlay_text.value, colour)
+                    implot.plot_text(f"{matrix[i, j]:.2f}", j + 0.5, n - 0.5 - i)
+                    implot.pop_style_color()
+        if implot.is_plot_hovered():
+            mouse = implot.get_plot_mouse_pos()
+            j, i = int(mouse.x), n - 1 - int(mouse.y)
+            if 0 <= i < n and 0 <= j < n:
+                imgui.set_tooltip(
+                    f"{backend.DISPLAY_NAMES[backend.ATTRIBUTES[i]]} × "
+                    f"{backend.DISPLAY_NAMES[backend.ATTRIBUTES[j]]}\n"
+                    f"Pearson r {matrix[i, j]:+.3f}, p {result.pearson_p[i, j]:.2g}\n"
+                    f"Spearman ρ {result.spearman[i, j]:+.3f}, p {result.spearman_p[i, j]:.2g}"
+                )
+        implot.end_plot()
+    implot.pop_colormap()
+    imgui.same_line()
+    imgui.begin_group()
+    imgui.text("Shading (Fig. 8)")
+    for label, code in SHADING_LEGEND:
+        r, g, b, _ = (float(c) for c in SHADING_COLOURS[code])
+        imgui.color_button(f"##shade-{code}", imgui.ImVec4(r, g, b, 1.0), 0, imgui.ImVec2(14, 14))
+        imgui.same_line()
+        imgui.text(label)
+    imgui.end_group()
+
+
+def _cluster_view(state: AppState, views: AnalysisViews) -> None:
+    apps = state.apps
+    names = list(views.clusters)
+    if not names:
+        imgui.text_disabled("no cluster has rated materials")
+        return
+    apps.analysis_cluster = min(apps.analysis_cluster, len(names) - 1)
+    imgui.set_next_item_width(160.0)
+    _, apps.analysis_cluster = imgui.combo("cluster##fig7", apps.analysis_cluster, names)
+    stats = views.clusters[names[apps.analysis_cluster]]
+    imgui.same_line()
+    imgui.text_disabled(
+        f"{len(stats.materials)} rated MERL materials; bars: median over them, "
+        "whiskers: quartiles, dots: the materials"
+    )
+    avail = imgui.get_content_region_avail()
+    height = max(140.0, (avail.y - 8.0) / 2.0)
+    for title, values, top in (
+        ("Mean score", stats.mean_scores, 1.0),
+        ("Agreement (variance of the ratings)", stats.agreement, None),
+    ):
+        _box_plot(title, np.asarray(values, dtype=np.float64), top, imgui.ImVec2(-1.0, height))
+
+
+def _box_plot(title: str, values: NDArray[np.float64], top: float | None, size: Any) -> None:
+    n = len(backend.ATTRIBUTES)
+    flags = implot.Flags_.no_legend.value | implot.Flags_.no_menus.value
+    if implot.begin_plot(f"{title}##fig7-{title}", size, flags):
+        lock = implot.AxisFlags_.lock.value
+        implot.setup_axes("", "", lock, lock)
+        high = top if top is not None else float(np.nanmax(values)) * 1.1 + 1e-6
+        implot.setup_axes_limits(-0.6, n - 0.4, 0.0, high, implot.Cond_.always.value)
+        implot.setup_axis_ticks(
+            implot.ImAxis_.x1.value, [float(k) for k in range(n)], list(backend.ATTRIBUTES)
+        )
+        xs = np.arange(n, dtype=np.float64)
+        q1, median, q3 = np.nanpercentile(values, [25, 50, 75], axis=0)
+        implot.plot_bars("median", xs, np.ascontiguousarray(median), 0.6)
+        implot.plot_error_bars(
+            "quartiles",
+            xs,
+            np.ascontiguousarray(median),
+            np.ascontiguousarray(median - q1),
+            np.ascontiguousarray(q3 - median),
+        )
+        spread = np.linspace(-0.2, 0.2, values.shape[0]) if values.shape[0] > 1 else np.zeros(1)
+        points_x = (xs[None, :] + spread[:, None]).ravel()
+        spec = implot.Spec(marker=implot.Marker_.circle.value, marker_size=2.5)
+        implot.plot_scatter("materials", points_x, np.ascontiguousarray(values.ravel()), spec)
+        implot.end_plot()
+
+
+def _slice_view(state: AppState, views: AnalysisViews) -> None:
+    apps = state.apps
+    keys = list(backend.ATTRIBUTES)
+    index = keys.index(apps.analysis_attribute) if apps.analysis_attribute in keys else 0
+    imgui.set_next_item_width(200.0)
+    changed, index = imgui.combo("attribute##fig9", index, [backend.DISPLAY_NAMES[k] for k in keys])
+    if changed:
+        apps.analysis_attribute = keys[index]
+    result = views.slices
+    key = keys[index]
+    x1, x2 = result.x1, result.x2
+    avail = imgui.get_content_region_avail()
+    side = max(160.0, min((avail.x - 90.0) / 2.0 - 8.0, avail.y - 40.0))
+    implot.push_colormap(implot.Colormap_.viridis.value)
+    for n, level in enumerate(("low", "high")):
+        if n:
+            imgui.same_line()
+        rest = ", ".join(f"{v:.2f}" for v in result.levels[level])
+        imgui.begin_group()
+        imgui.text(f"α3..α5 {level}: ({rest})")
+        flags = implot.Flags_.no_legend.value | implot.Flags_.no_menus.value
+        if implot.begin_plot(f"##fig9-{level}", imgui.ImVec2(side, side), flags):
+            lock = implot.AxisFlags_.lock.value
+            implot.setup_axes("α1 (L1/100)", "α2 (L2/100)", lock, lock)
+            implot.setup_axes_limits(x1[0], x1[-1], x2[0], x2[-1], implot.Cond_.always.value)
+            grid = np.ascontiguousarray(result.values[key][level][::-1], dtype=np.float64)
+            implot.plot_heatmap(
+                f"##fig9-heat-{level}",
+                grid,
+                0.0,
+                1.0,
+                "",
+                implot.Point(float(x1[0]), float(x2[0])),
+                implot.Point(float(x1[-1]), float(x2[-1])),
+            )
+            implot.end_plot()
+        imgui.end_group()
+    imgui.same_line()
+    implot.colormap_scale("##fig9-scale", 0.0, 1.0, imgui.ImVec2(60.0, side))
+    implot.pop_colormap()
