@@ -37,6 +37,11 @@ def test_moving_along_the_contour_holds_the_attribute(
         seen["origin"] = state.apps.contour_origin
         seen["history"] = state.snap.history
         seen["picture"] = float(np.abs(_picture(ctx, state) - pixels).mean())
+        # Fig. 15: the start beside the current material, in the A/B split view.
+        ctx.item_click("//Space/Show beside the start")
+        _wait(ctx, lambda: state.apps.reference is not None, 120.0, "the start as B")
+        seen["reference"] = dict(state.apps.reference.attributes)
+        seen["ab_mode"] = state.ab_mode
 
     run_gui(body, source="red-fabric", settings=Settings(attribute="glossy", pair=(0, 1)))
     x0, x1 = seen["x0"], seen["x1"]
@@ -53,6 +58,9 @@ def test_moving_along_the_contour_holds_the_attribute(
     assert seen["picture"] > 0.5
     np.testing.assert_allclose(seen["origin"][0], x0)
     assert seen["history"][-1].startswith("along the contour of glossy")
+    for key, value in before.items():
+        assert seen["reference"][key] == pytest.approx(value, abs=1e-9), key
+    assert seen["ab_mode"] == 2
 
 
 def _show(ctx: Any, title: str) -> None:

@@ -20,10 +20,11 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -81,22 +82,62 @@ class Tasks:
 
     It also keeps a private *mirror* of the edited material (same source, same space)
     that follows the current coordinates, so comparisons, sweeps and rankings never
-    touch the worker's material and never hold up an edit.
+    touch the worker's material and never hold up an edit. The thread is a daemon:
+    closing the window never waits for a long task (e.g. the first ranking of the
+    presets).
     """
 
     def __init__(self) -> None:
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="brdfedit-apps")
-        self._lock = threading.Lock()
+        self._queue: queue.Queue[tuple[Future[Any], Callable[[], Any]] | None] = queue.Queue()
+        self._stopped = threading.Event()
         self._mirror: tuple[int, Any] | None = None  # (generation, Material); this thread only
+        self._thread = threading.Thread(target=self._loop, name="brdfedit-apps", daemon=True)
+        self._thread.start()
 
     def submit(self, fn: Callable[[], Any]) -> Future[Any]:
-        """Run ``fn()`` in the background."""
-        with self._lock:
-            return self._pool.submit(fn)
+        """Run ``fn()`` in the background (after the tasks submitted before it)."""
+        future: Future[Any] = Future()
+        if self._stopped.is_set():
+            future.cancel()
+            return future
+        self._queue.put((future, fn))
+        return future
 
     def stop(self) -> None:
-        """Drop queued work and end the thread (the running task finishes)."""
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        """Drop queued work and end the thread (a running task is abandoned)."""
+        self._stopped.set()
+        while True:
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            if item is not None:
+                item[0].cancel()
+        self._queue.put(None)
+
+    def _loop(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            future, fn = item
+            if not future.set_running_or_notify_cancel():
+                continue
+            try:
+                future.set_result(fn())
+            except BaseException as exc:  # handed to the UI thread, which reports it
+                future.set_exception(exc)
+
+    def wait(self, future: Future[Any], timeout: float = CAPTURE_TIMEOUT_S) -> Any:
+        """The result of a worker job's future (background thread); gives up on stop."""
+        deadline = time.perf_counter() + timeout
+        while not future.done():
+            if self._stopped.is_set():
+                raise BrdfEditError("the editor is closing")
+            if time.perf_counter() > deadline:
+                raise BrdfEditError("the material is busy: try again")
+            time.sleep(0.05)
+        return future.result()
 
     def mirror(self, worker: MaterialWorker, generation: int, lab: NDArray[np.float64]) -> Any:
         """The mirror of the worker's material at coordinates ``lab`` (background thread).
@@ -109,7 +150,7 @@ class Tasks:
         from ..material import Material
 
         if self._mirror is None or self._mirror[0] != generation:
-            captured = capture(worker).result(timeout=CAPTURE_TIMEOUT_S)
+            captured = self.wait(capture(worker))
             if captured.generation != generation:
                 raise BrdfEditError("the material changed meanwhile")
             material = Material(source=captured.source, name=captured.name, space=captured.space)
@@ -204,7 +245,8 @@ class AppsState:
     contour_step
         Arc length of one contour move, x units.
     contour_origin
-        ``(x, attribute, generation)`` where the current walk along a contour began.
+        ``(x, attribute, generation, history index)`` where the current walk along a
+        contour began.
     contour_cache
         Segments of the drawn contour, keyed by the space view's key.
     reference
@@ -221,7 +263,7 @@ class AppsState:
     """
 
     contour_step: float = CONTOUR_STEP_DEFAULT
-    contour_origin: tuple[NDArray[np.float64], str, int] | None = None
+    contour_origin: tuple[NDArray[np.float64], str, int, int] | None = None
     contour_cache: dict[str, Any] = field(default_factory=dict)
     tasks: Tasks | None = None
     # compare
@@ -454,6 +496,13 @@ def contour_controls(state: AppState) -> None:
         start = float(state.core.attribute(origin[0], origin[1]))
         now = float(state.core.attribute(snap.x, origin[1]))
         imgui.same_line()
+        if imgui.small_button("Show beside the start"):
+            # Fig. 15: the two points side by side, equal in this attribute, unlike in look.
+            choose_reference(state, "history", origin[3])
+        imgui.set_item_tooltip(
+            f"{name}: {start:.3f} at the start (diamond), {now:.3f} here. Show the start "
+            "beside the current material in the A/B split view."
+        )
         imgui.text_disabled(f"{name}: {start:.3f} at the start (diamond), {now:.3f} here")
     if back or forward:
         move_along_contour(state, -1.0 if back else 1.0)
@@ -493,7 +542,7 @@ def move_along_contour(state: AppState, direction: float) -> bool:
         return False
     origin = state.apps.contour_origin
     if origin is None or origin[2] != snap.generation or origin[1] != attribute:
-        state.apps.contour_origin = (start_x, attribute, snap.generation)
+        state.apps.contour_origin = (start_x, attribute, snap.generation, snap.history_index)
     target = step.x.copy()
     label = f"along the contour of {attribute}={step.level:.3f}"
     note = "" if not step.stopped else " (stopped at the edge of the space)"
@@ -644,6 +693,7 @@ def choose_reference(state: AppState, kind: str, value: str | int) -> None:
         return
     token = apps.next_token
     apps.next_token -= 1
+    tasks = apps.background()
     if kind in ("preset", "file"):
         source = os.path.expanduser(str(value)).strip()
         if kind == "file" and not os.path.isfile(source):
@@ -663,7 +713,7 @@ def choose_reference(state: AppState, kind: str, value: str | int) -> None:
         def task() -> Reference:
             from ..material import Material
 
-            captured = capture(worker).result(timeout=CAPTURE_TIMEOUT_S)
+            captured = tasks.wait(capture(worker))
             if not 0 <= index < len(captured.history):
                 raise InputError(f"the history has no state {index}")
             name = f"{captured.name} · state {index}"
@@ -676,7 +726,7 @@ def choose_reference(state: AppState, kind: str, value: str | int) -> None:
     else:
         raise ValueError(f"unknown reference kind {kind!r}")
     apps.errors.pop("compare", None)
-    apps.reference_pending = apps.background().submit(task)
+    apps.reference_pending = tasks.submit(task)
 
 
 def clear_reference(state: AppState) -> None:
