@@ -104,3 +104,77 @@ def test_step_stops_at_the_edge_of_the_region() -> None:
     assert step.x[1] < 0.1 and step.x[1] > 0.1 - 0.011
     assert step.walked < 1.0
     assert abs(step.value - 0.3) <= contours.CONTOUR_TOLERANCE
+
+
+# ----------------------------------------------------- headless parts of the app panels
+
+
+def test_tasks_run_in_order_and_report_errors() -> None:
+    from brdfedit.gui.apps_panels import Tasks
+
+    tasks = Tasks()
+    try:
+        order: list[int] = []
+        futures = [tasks.submit(lambda k=k: order.append(k) or k * k) for k in range(5)]
+        assert [f.result(timeout=10) for f in futures] == [0, 1, 4, 9, 16]
+        assert order == [0, 1, 2, 3, 4]
+
+        def fail() -> None:
+            raise ValueError("broken")
+
+        with pytest.raises(ValueError, match="broken"):
+            tasks.submit(fail).result(timeout=10)
+    finally:
+        tasks.stop()
+    assert tasks.submit(lambda: 1).cancelled()
+
+
+def test_shading_codes_follow_the_paper_rule() -> None:
+    from scipy import stats
+
+    from brdfedit.analysis import Correlation
+    from brdfedit.gui.apps_panels import class_codes
+
+    rng = np.random.default_rng(7)
+    n = 40
+    base = rng.normal(size=n)
+    # Columns with known strengths of correlation to the first one, and one unrelated.
+    columns = [base]
+    for weight in (3.0, 1.2, 0.8, -3.0, -1.2):
+        columns.append(weight * base + rng.normal(size=n))
+    columns.append(rng.normal(size=n))
+    values = np.stack(columns, axis=1)
+    m = values.shape[1]
+    r = np.corrcoef(values, rowvar=False)
+    p = np.array(
+        [
+            [stats.pearsonr(values[:, i], values[:, j]).pvalue if i != j else 0.0 for j in range(m)]
+            for i in range(m)
+        ]
+    )
+    codes = class_codes(Correlation("test", "synthetic", n, r, p, r, p))
+    for i in range(m):
+        for j in range(m):
+            size = abs(r[i, j])
+            expected = (
+                0
+                if p[i, j] > 0.05
+                else int(np.sign(r[i, j])) * (3 if size > 0.8 else 2 if size > 0.7 else 1)
+            )
+            assert codes[i, j] == expected
+    assert {abs(c) for c in codes[0, 1:]} >= {1, 3}  # the test covers several classes
+
+
+def test_table_thumbnails_without_gl_make_cpu_previews() -> None:
+    from brdfedit.gui.apps_panels import TableThumbnails
+
+    thumbs = TableThumbnails(None)
+    table = np.full((3, 90, 90, 180), 0.1, dtype=np.float32)
+    thumbs.add(("strip", 0), table)
+    thumbs.add(("strip", 1), table)
+    assert thumbs.pending == 2 and thumbs.texture_id(("strip", 0)) is None
+    thumbs.step(1000.0)
+    assert thumbs.pending == 0
+    assert thumbs.texture_id(("strip", 0)) is not None
+    thumbs.clear()
+    assert thumbs.texture_id(("strip", 1)) is None
