@@ -593,6 +593,7 @@ def _take(state: AppState, future: Future[Any] | None, what: str) -> tuple[bool,
     try:
         return True, future.result()
     except BrdfEditError as exc:
+        log.info("%s: %s", what, exc)
         message = str(exc)
     except Exception as exc:  # a bug in the background work: reported, not fatal
         log.exception("%s failed", what)
@@ -623,6 +624,7 @@ def frame(state: AppState) -> None:
             apps.comparison = result
             apps.comparison_key = key
             apps.compare_bars = _bars(result)
+            apps.errors.pop("compare", None)
     if apps.sweep_pending is not None and apps.sweep_pending.done():
         ok, made = _take(state, apps.sweep_pending, "sweep")
         apps.sweep_pending = None
@@ -742,8 +744,10 @@ def _schedule_comparison(state: AppState) -> None:
     if ref is None or apps.comparison_pending is not None or not _idle(state):
         return
     key = (*_lab_key(state), ref.token)
-    if key == apps.comparison_key:
-        return
+    if key == apps.comparison_key or (
+        "compare" in apps.errors and key == apps.comparison_pending_key
+    ):
+        return  # done, or failed for this very state (no retry loop)
     snap, worker, tasks = state.snap, state.worker, apps.background()
     assert snap is not None and worker is not None
     generation, lab = snap.generation, snap.lab.copy()
