@@ -218,3 +218,32 @@ def test_the_analysis_window_shows_the_correlation_matrix(x_display: str, user_d
     assert population == "functionals"
     np.testing.assert_allclose(matrix, analysis.correlation("functionals").pearson, atol=1e-12)
     assert shot.is_file()
+
+
+@gui
+def test_similar_presets_rank_the_material_first_and_open_on_click(
+    x_display: str, user_dirs: Path
+) -> None:
+    from brdfedit.compare import similar
+    from brdfedit.gui.apps_panels import SIMILAR_TOP
+    from brdfedit.material import Material
+
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        _show(ctx, "Similar")
+        # The first ranking ever tabulates the 100 presets (cached afterwards).
+        _wait(ctx, lambda: bool(state.apps.similar), 900.0, "the ranking")
+        seen["ranking"] = list(state.apps.similar)
+        second = seen["ranking"][1][0]
+        ctx.item_click(f"//Similar/###similar-{second}")
+        _wait(ctx, lambda: _settled(state) and state.snap.source == second, 120.0, "the preset")
+        seen["opened"] = state.snap.source
+
+    run_gui(body)
+    ranking = seen["ranking"]
+    expected = similar(Material.open("blue-fabric"), top=SIMILAR_TOP)
+    assert [name for name, _ in ranking] == [name for name, _ in expected]
+    np.testing.assert_allclose([d for _, d in ranking], [d for _, d in expected], atol=1e-9)
+    assert ranking[0] == ("blue-fabric", pytest.approx(0.0, abs=1e-12))
+    assert seen["opened"] == ranking[1][0]

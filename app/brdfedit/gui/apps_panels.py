@@ -1083,7 +1083,7 @@ def similar_panel(state: AppState) -> None:
         imgui.same_line()
         selected = preset == snap.source
         clicked = imgui.selectable(
-            f"{rank + 1:2d}. {preset}   {distance:.3f}##similar-{preset}", selected
+            f"{rank + 1:2d}. {preset}   {distance:.3f}###similar-{preset}", selected
         )[0]
         imgui.set_item_tooltip("Click to open this preset")
         if clicked and not selected:
