@@ -94,6 +94,10 @@ def test_compare_against_a_preset(x_display: str, user_dirs: Path) -> None:
     def body(ctx: Any, state: Any) -> None:
         _show(ctx, "Compare")
         ctx.set_ref("//Compare")
+        ctx.item_input_value("##reference-path", str(user_dirs / "missing.binary"))  # + Enter
+        _wait(ctx, lambda: "compare" in state.apps.errors, 10.0, "the error")
+        seen["error"] = state.apps.errors["compare"]
+        seen["after_error"] = state.apps.reference
         ctx.combo_click("##reference-preset/gold-metallic-paint##reference-gold-metallic-paint")
         _wait(ctx, lambda: state.apps.reference is not None, 120.0, "the second material")
         _wait(
@@ -113,6 +117,8 @@ def test_compare_against_a_preset(x_display: str, user_dirs: Path) -> None:
         _wait(ctx, lambda: not state.screenshot_requests and shot.is_file(), 30.0, "the shot")
 
     run_gui(body)
+    assert "missing.binary" in seen["error"] and "no such file" in seen["error"]
+    assert seen["after_error"] is None
     expected = compare(Material.open("blue-fabric"), Material.open("gold-metallic-paint"))
     bars = seen["bars"]
     np.testing.assert_allclose(bars["a"], [expected.attributes_a[k] for k in ATTRIBUTES], atol=1e-9)
