@@ -11,9 +11,10 @@
 * The Analysis window shows the correlation matrix (Fig. 8), the survey scores of a
   cluster (Fig. 7) and α1–α2 slices (Fig. 9).
 
-Slow work (opening a reference, solving a sweep, rendering its thumbnails' tables,
-ranking presets) runs on a background thread of :class:`Tasks`; it returns results
-and the UI thread alone puts them into :class:`AppsState`.
+Slow work (opening a reference, reconstructing a sweep's tables, comparing, ranking
+presets) runs on a background thread of :class:`Tasks`; solves run as worker jobs (the
+solver's caches are not meant for two threads). Both return results, and the UI thread
+alone puts them into :class:`AppsState`.
 """
 
 from __future__ import annotations
@@ -42,11 +43,29 @@ if TYPE_CHECKING:
 
 __all__ = [
     "CONTOUR_STEP_DEFAULT",
+    "SIMILAR_TOP",
+    "AnalysisViews",
     "AppsState",
+    "Captured",
+    "Reference",
+    "SweepStrip",
+    "TableThumbnails",
     "Tasks",
+    "analysis_panel",
+    "apply_sweep_step",
+    "capture",
+    "choose_reference",
+    "class_codes",
+    "clear_reference",
+    "compare_panel",
     "contour_controls",
+    "frame",
+    "make_sweep",
     "move_along_contour",
+    "on_worker",
+    "similar_panel",
     "space_overlay",
+    "sweep_panel",
 ]
 
 log = logging.getLogger(__name__)
@@ -177,28 +196,19 @@ class Captured:
 
 def capture(worker: MaterialWorker) -> Future[Captured]:
     """Ask the worker for the material's source, space and history coordinates."""
-    future: Future[Captured] = Future()
 
-    def job(material: Any, w: MaterialWorker) -> str:
-        if material is None:
-            future.set_exception(InputError("no material is open"))
-            return ""
-        history = tuple(np.array(e.lab, dtype=np.float64) for e in material.history)
-        future.set_result(
-            Captured(
-                w.generation,
-                material.source,
-                str(material.name),
-                material.space,
-                material.residual_override,
-                history,
-                tuple(str(e.label) for e in material.history),
-            )
+    def read(material: Any, generation: int) -> Captured:
+        return Captured(
+            generation,
+            material.source,
+            str(material.name),
+            material.space,
+            material.residual_override,
+            tuple(np.array(e.lab, dtype=np.float64) for e in material.history),
+            tuple(str(e.label) for e in material.history),
         )
-        return ""
 
-    worker.submit(Job("capture", job))
-    return future
+    return on_worker(worker, read, "capture")
 
 
 @dataclass(frozen=True)
@@ -900,8 +910,30 @@ def _compare_bars(state: AppState, ref: Reference, size: Any) -> None:
 # -------------------------------------------------------------------------- sweep
 
 
+def on_worker(worker: MaterialWorker, fn: Callable[[Any, int], Any], kind: str) -> Future[Any]:
+    """Run ``fn(material, generation)`` as a worker job; its result comes back as a future.
+
+    The solver keeps per-call caches, so every solve happens on the worker thread.
+    """
+    future: Future[Any] = Future()
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        if material is None:
+            future.set_exception(InputError("no material is open"))
+            return ""
+        try:
+            future.set_result(fn(material, w.generation))
+        except BaseException as exc:  # handed back through the future
+            future.set_exception(exc)
+        return ""
+
+    worker.submit(Job(kind, job))
+    return future
+
+
 def make_sweep(state: AppState) -> None:
-    """Solve the sweep of the selected attribute in the background (then render it)."""
+    """Solve the sweep of the selected attribute (on the worker, quick), then reconstruct
+    its tables in the background; the UI thread renders them."""
     snap, apps, worker = state.snap, state.apps, state.worker
     if snap is None or worker is None or not snap.attributes:
         return
@@ -909,15 +941,20 @@ def make_sweep(state: AppState) -> None:
     value = float(snap.attributes[attribute])
     to = apps.sweep_to if apps.sweep_to is not None else (1.0 if value < 0.5 else 0.0)
     steps = int(apps.sweep_steps)
-    key = (*_lab_key(state), attribute, float(to), steps)
-    generation, lab = snap.generation, snap.lab.copy()
     tasks = apps.background()
+
+    def solve(material: Any, generation: int) -> tuple[tuple[Any, ...], list[Any]]:
+        from .. import sweep as sweeping
+
+        lab = np.asarray(material.lab, dtype=np.float64)
+        key = (generation, np.round(lab, 9).tobytes(), attribute, float(to), steps)
+        return key, sweeping.sweep(material, attribute, float(to), steps)
 
     def task() -> tuple[SweepStrip, list[NDArray[np.float32]]]:
         from .. import sweep as sweeping
 
-        mirror = tasks.mirror(worker, generation, lab)
-        solved = sweeping.sweep(mirror, attribute, float(to), steps)
+        key, solved = tasks.wait(on_worker(worker, solve, "sweep"))
+        mirror = tasks.mirror(worker, key[0], solved[0].lab)
         labs = [s.lab for s in solved]
         tables = [np.array(t, dtype=np.float32) for t in sweeping.step_tables(mirror, labs)]
         strip = SweepStrip(key, attribute, tuple(solved), sweeping.hull_stop(solved))
