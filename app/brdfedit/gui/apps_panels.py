@@ -505,15 +505,12 @@ def contour_controls(state: AppState) -> None:
     if origin is not None and same and origin[2] == snap.generation:
         start = float(state.core.attribute(origin[0], origin[1]))
         now = float(state.core.attribute(snap.x, origin[1]))
-        imgui.same_line()
         if imgui.small_button("Show beside the start"):
             # Fig. 15: the two points side by side, equal in this attribute, unlike in look.
             choose_reference(state, "history", origin[3])
-        imgui.set_item_tooltip(
-            f"{name}: {start:.3f} at the start (diamond), {now:.3f} here. Show the start "
-            "beside the current material in the A/B split view."
-        )
-        imgui.text_disabled(f"{name}: {start:.3f} at the start (diamond), {now:.3f} here")
+        imgui.set_item_tooltip("The start and the current material in the A/B split view")
+        imgui.same_line()
+        imgui.text_disabled(f"{name} {start:.3f} at the start (diamond), {now:.3f} here")
     if back or forward:
         move_along_contour(state, -1.0 if back else 1.0)
 
