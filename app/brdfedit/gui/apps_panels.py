@@ -79,7 +79,6 @@ CONTOUR_COLOUR = imgui.ImVec4(0.25, 1.0, 0.95, 1.0)
 CONTOUR_OUTSIDE = imgui.ImVec4(0.25, 1.0, 0.95, 0.35)
 ORIGIN_COLOUR = imgui.ImVec4(1.0, 0.85, 0.2, 1.0)
 WARN = imgui.ImVec4(1.0, 0.72, 0.3, 1.0)
-DIM = imgui.ImVec4(0.62, 0.62, 0.66, 1.0)
 #: Longest wait of the background thread for the worker's answer, seconds.
 CAPTURE_TIMEOUT_S = 60.0
 #: Sweep strip: default and largest number of steps, thumbnail side and samples.
