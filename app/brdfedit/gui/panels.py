@@ -15,7 +15,7 @@ import numpy as np
 from imgui_bundle import hello_imgui, imgui, implot
 from numpy.typing import NDArray
 
-from . import actions, backend, gamut_ui, slicing
+from . import actions, apps_panels, backend, gamut_ui, slicing
 from .library import THUMBNAIL_SIZE, filter_names
 
 if TYPE_CHECKING:
@@ -337,7 +337,9 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
             imgui.get_color_u32(imgui.ImVec4(1, 1, 1, 0.8)),
             1.5,
         )
-        draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, "original")
+        draw.add_text(
+            imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, state.apps.ab_label()
+        )
         draw.add_text(imgui.ImVec2(end.x - 50, top_left.y + 4), 0xFFFFFFFF, "edited")
     else:
         original = state.ab_mode == 1 and state.show_original
@@ -349,7 +351,7 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
             imgui.ImVec2(1.0, v1),
         )
         if state.ab_mode == 1:
-            label = "original" if original else "edited"
+            label = state.apps.ab_label() if original else "edited"
             draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, label)
     w, h = viewport.size
     draw.add_text(
@@ -519,6 +521,7 @@ def space_panel(state: AppState) -> None:
             marker_fill_color=imgui.ImVec4(1.0, 0.3, 0.3, 1.0),
             marker_line_color=imgui.ImVec4(1, 1, 1, 1),
         )
+        apps_panels.space_overlay(state, data)
         implot.plot_scatter("current", np.array([snap.x[i]]), np.array([snap.x[j]]), spec)
         plot_pos, plot_size = implot.get_plot_pos(), implot.get_plot_size()
         state.space_cache["plot_rect"] = (
@@ -556,6 +559,7 @@ def space_panel(state: AppState) -> None:
             )
         )
         imgui.pop_text_wrap_pos()
+    apps_panels.contour_controls(state)
     _profiles(state, data)
 
 
