@@ -27,6 +27,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "brdfedit.commands.space",
     "brdfedit.commands.functionals",
     "brdfedit.commands.edit",
+    "brdfedit.commands.fit",
+    "brdfedit.commands.export",
     "brdfedit.commands.render",
     "brdfedit.commands.gui",
 )
