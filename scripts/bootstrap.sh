@@ -37,3 +37,14 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   .venv/bin/python -m pip install -q -e '.[test]'
   touch "$stamp"
 fi
+
+# The Khronos glTF validator (npm), used by the export tests, into .node/ (ignored by git).
+if command -v npm >/dev/null 2>&1; then
+  if [ ! -f .node/node_modules/gltf-validator/package.json ]; then
+    echo "bootstrap: installing gltf-validator into .node/" >&2
+    mkdir -p .node
+    npm install --silent --no-audit --no-fund --prefix .node gltf-validator@2.0.0-dev.3.10 >/dev/null
+  fi
+else
+  echo "bootstrap: npm not found; the glTF export tests will be skipped" >&2
+fi
