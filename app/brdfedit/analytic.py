@@ -37,6 +37,7 @@
 from __future__ import annotations
 
 import hashlib
+import inspect
 import json
 import logging
 import math
@@ -238,8 +239,10 @@ def stimulus_material(image: str) -> tuple[str, str]:
 
 def _batch_key(model: str) -> str:
     digest = hashlib.sha256(f"{_BATCH_VERSION}-{model}-{BATCH_ENTRIES}-{EVAL_ENTRIES}".encode())
-    digest.update(Path(__file__).read_bytes())
-    digest.update(Path(fit.__file__).read_bytes())
+    # The code that makes the batch (not the rest of this module, so that editing the
+    # functionals or the editor does not refit 400 materials).
+    for obj in (_compute_batch, stimulus_material, StudyFit, fit):
+        digest.update(inspect.getsource(obj).encode())
     from .space import space_cache_key
 
     digest.update(space_cache_key().encode())  # hashes the neural BRDFs and MERL coordinates

@@ -26,11 +26,12 @@ GGX with α = roughness², a dielectric F0 of 0.04 mixed towards ``baseColor`` b
 - S = ks·F0 is the fit's specular reflectance at normal incidence (RGB), ρd its
   diffuse albedo. With u = 1 − metallic, glTF gives diffuse u·baseColor and
   specular 0.04·u + (1 − u)·baseColor; matching both in luminance (Y) gives
-  0.04u² − (Y(ρd) + Y(S))·u + Y(ρd) = 0, whose root in [0, 1] is u; then
-  ``baseColor = ρd + S − 0.04u`` per channel, clipped to [0, 1]. A pure diffuse fit
-  gives metallic 0; one with no diffuse gives metallic 1 and baseColor S. A specular
-  weaker than glTF's 0.04 cannot be represented (metallic 0, the specular is too
-  strong).
+  0.04u² − (Y(ρd) + Y(S))·u + Y(ρd) = 0, whose smaller root, clipped to [0, 1], is
+  u; then per channel ``baseColor`` is the least-squares solution b of u·b = ρd and
+  (1 − u)·b + 0.04u = S (exact when the luminance match is), clipped to [0, 1]. A
+  dielectric fit (S ≤ 0.04) gives metallic 0 and baseColor ρd; one with no diffuse
+  gives metallic 1 and baseColor S. A specular weaker than glTF's 0.04 cannot be
+  represented (it comes out at 0.04).
 
 **MaterialX** (:func:`mtlx_document`): a ``standard_surface`` in the same metallic
 workflow as the glTF export, so the two agree: ``base`` = 1, ``base_color`` =
@@ -185,7 +186,10 @@ def gltf_material(result: FitResult) -> dict[str, Any]:
     disc = max(b * b - 4.0 * a * c, 0.0)
     u = (-b - math.sqrt(disc)) / (2.0 * a)  # the smaller root lies in [0, 1]
     u = min(max(u, 0.0), 1.0)
-    base = np.clip(kd + s - GLTF_DIELECTRIC_F0 * u, 0.0, 1.0)
+    # Per channel, the least-squares b of u·b = ρd and (1 − u)·b + 0.04u = S: exact
+    # when the luminance match is, b = ρd for a dielectric (u = 1), b = S for a metal.
+    base = (u * kd + (1.0 - u) * (s - GLTF_DIELECTRIC_F0 * u)) / (u * u + (1.0 - u) ** 2)
+    base = np.clip(base, 0.0, 1.0)
     return {
         "baseColorFactor": [float(v) for v in base],
         "metallicFactor": float(1.0 - u),
