@@ -23,6 +23,8 @@ VALIDATOR = REPO / "tests" / "gltf_validate.js"
 GGX = FitResult("ggx", (0.3, 0.2, 0.1), (0.5, 0.45, 0.4), 0.2, 0.04, source="ggx test")
 BECKMANN = FitResult("beckmann", (0.05, 0.1, 0.2), (0.8, 0.8, 0.8), 0.08, 0.3)
 MIRROR = FitResult("ggx", (0.0, 0.0, 0.0), (0.9, 0.6, 0.3), 0.05, 1.0)
+# A fabric-like fit: small F0, ks > 1 (reflectances beyond 1 at grazing angles).
+FABRIC = FitResult("ggx", (0.001, 0.001, 0.02), (0.83, 0.9, 1.4), 0.78, 0.067)
 
 
 def _analytic_sphere(result: FitResult, size: int, light: tuple[float, ...]) -> np.ndarray:
@@ -43,7 +45,9 @@ def mi():
     return mitsuba
 
 
-@pytest.mark.parametrize("result", [GGX, BECKMANN, MIRROR], ids=["ggx", "beckmann", "mirror"])
+@pytest.mark.parametrize(
+    "result", [GGX, BECKMANN, MIRROR, FABRIC], ids=["ggx", "beckmann", "mirror", "fabric"]
+)
 def test_mitsuba_scene_renders_the_fit(mi, tmp_path: Path, result: FitResult) -> None:
     size, light = 48, (0.5, 0.5, 1.0)
     path = tmp_path / "scene.xml"
@@ -65,7 +69,8 @@ def test_mitsuba_bsdf_blend_keeps_reflectances_physical() -> None:
     element = export.mitsuba_bsdf(GGX)
     weight = float(element.find("float").get("value"))
     values = {
-        e.get("name"): [float(v) for v in e.get("value").split(",")] for e in element.iter("rgb")
+        e.get("name"): [float(v) for v in e.find("rgb").get("value").split(",")]
+        for e in element.iter("texture")
     }
     assert max(values["reflectance"]) <= 1.0 and max(values["specular_reflectance"]) <= 1.0
     assert np.allclose(np.multiply(values["reflectance"], 1 - weight), GGX.diffuse)

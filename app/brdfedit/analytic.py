@@ -44,7 +44,7 @@ import math
 import os
 import tempfile
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -67,8 +67,11 @@ __all__ = [
     "StudyFit",
     "batch_report",
     "cross_validate",
+    "editor",
+    "fit_study_materials",
     "from_vector",
     "functional_slice",
+    "hull_ranges",
     "stimulus_material",
     "study_fits",
     "to_vector",
@@ -265,7 +268,11 @@ def _atomic_json(path: Path, data: Any) -> None:
         raise
 
 
-def _compute_batch(model: str, progress: Callable[[str, float], None] | None) -> list[StudyFit]:
+def _compute_batch(
+    model: str,
+    progress: Callable[[str, float], None] | None,
+    only: Collection[str] | None = None,
+) -> list[StudyFit]:
     from .space import load_space
 
     report = progress or (lambda stage, fraction: None)
@@ -288,6 +295,11 @@ def _compute_batch(model: str, progress: Callable[[str, float], None] | None) ->
     missing = [n for n, k in study_kinds.items() if k == "preset" and n not in dict(jobs)]
     if missing:
         raise DatasetError(f"study materials without a neural BRDF: {', '.join(missing[:3])}")
+    if only is not None:
+        unknown = sorted(set(only) - {name for name, _ in jobs})
+        if unknown:
+            raise InputError(f"not a preset or study material: {', '.join(unknown[:3])}")
+        jobs = [job for job in jobs if job[0] in only]
     out: list[StudyFit] = []
     for i, (name, kind) in enumerate(jobs):
         if kind == "preset":
@@ -309,6 +321,16 @@ def _compute_batch(model: str, progress: Callable[[str, float], None] | None) ->
 
 
 _BATCHES: dict[str, list[StudyFit]] = {}
+
+
+def fit_study_materials(model: str, names: Collection[str]) -> list[StudyFit]:
+    """Some materials of the batch, fitted exactly as :func:`study_fits` does (not cached).
+
+    ``names`` are preset names or synthesised stimulus numbers (``"001"``).
+    """
+    if model not in fit.MODELS:
+        raise InputError(f"unknown model {model!r} (known: {', '.join(fit.MODELS)})")
+    return _compute_batch(model, None, set(names))
 
 
 def study_fits(
@@ -450,31 +472,39 @@ class AnalyticEditor:
 
     The feasible set is the convex hull of the 400 study materials' input vectors
     (:func:`to_vector` of their fits); the functionals are :func:`train`'s, normalised
-    by their extremes over that hull (:func:`brdfedit.hull.normalisation_ranges`,
-    cached). The solve is :class:`brdfedit.solver.Solver`'s.
+    by their extremes over that hull (:func:`hull_ranges`). The solve is
+    :class:`brdfedit.solver.Solver`'s.
 
     Parameters
     ----------
     model
         ``"beckmann"`` or ``"ggx"``.
-    n_random, n_best_starts
-        Sampling settings of the normalisation ranges (fewer than for the PCA space:
-        the analytic functionals are smooth and nearly monotone; the extremes found
-        are still checked against every study material).
+    n_refine
+        Local optimisations per extreme in :func:`hull_ranges`.
+    points, functionals
+        Other hull points (n, 5) and functionals (default: the study's, :func:`train`).
     """
 
-    def __init__(self, model: str = "ggx", n_random: int = 1024, n_best_starts: int = 8) -> None:
-        from .hull import Hull, normalisation_ranges
+    def __init__(
+        self,
+        model: str = "ggx",
+        n_refine: int = 4,
+        points: npt.ArrayLike | None = None,
+        functionals: RBFNetworks | None = None,
+    ) -> None:
+        from .hull import Hull
         from .solver import Solver
 
-        fits = [f for f in study_fits(model) if f.in_study]
-        points = np.array([to_vector(f.fit) for f in fits])
+        if points is None:
+            fits = [f for f in study_fits(model) if f.in_study]
+            hull_points = np.array([to_vector(f.fit) for f in fits])
+            names: tuple[str, ...] = tuple(f.name for f in fits)
+        else:
+            hull_points, names = np.asarray(points, dtype=np.float64), ()
         self.model = model
-        self.hull = Hull(points, tuple(f.name for f in fits))
-        self.functionals = train(model)
-        self.normalisation = normalisation_ranges(
-            self.hull, self.functionals, ATTRIBUTES, n_random=n_random, n_best_starts=n_best_starts
-        )
+        self.hull = Hull(hull_points, names)
+        self.functionals = train(model) if functionals is None else functionals
+        self.normalisation = hull_ranges(self.hull, self.functionals, n_refine)
         self.solver = Solver(self.hull, self.functionals, self.normalisation)
 
     def attributes(self, params: fit.FitResult) -> dict[str, float]:
@@ -510,8 +540,49 @@ class AnalyticEditor:
         )
 
 
+def hull_ranges(hull: Any, functionals: RBFNetworks, n_refine: int = 4) -> Any:
+    """Minimum and maximum of each functional over a hull (a :class:`~brdfedit.hull.Normalisation`).
+
+    The functionals of the analytic inputs vary slowly over the hull (σ = 10 against
+    inputs spanning about 1, so they are close to linear, and a linear function's
+    extremes over a polytope are at vertices). So: evaluate at every hull point and
+    facet centroid, then refine the ``n_refine`` best candidates of each extreme by a
+    local SLSQP run inside the hull (:meth:`brdfedit.hull.Hull.minimize`) and keep the
+    best of all. Every study material therefore normalises into [0, 1].
+    """
+    from .hull import Normalisation
+
+    candidates = np.concatenate([hull.points, hull.facet_centroids()])
+    values = functionals.evaluate(candidates)
+    n_attr = values.shape[1]
+    lo, hi = np.empty(n_attr), np.empty(n_attr)
+    arg_lo, arg_hi = np.empty((n_attr, 5)), np.empty((n_attr, 5))
+    for j in range(n_attr):
+        for sign, best_out, arg_out in ((1.0, lo, arg_lo), (-1.0, hi, arg_hi)):
+            score = sign * values[:, j]
+            order = np.argsort(score)
+            best, best_x = float(score[order[0]]), candidates[order[0]].copy()
+
+            def objective(
+                x: npt.NDArray[np.float64], j: int = j, sign: float = sign
+            ) -> tuple[float, npt.NDArray[np.float64]]:
+                value, grad = functionals.value_and_gradient_one(x, j)
+                return sign * value, sign * grad
+
+            for k in order[:n_refine]:
+                # Nudged towards the centre: SLSQP is slow at a vertex where many facets meet.
+                start = candidates[k] + 0.02 * (hull.centre - candidates[k])
+                x = hull.minimize(objective, start, ftol=1e-10, maxiter=200, near=0.005).x
+                value = sign * float(functionals.evaluate(x)[j])
+                if value < best:
+                    best, best_x = value, x
+            best_out[j], arg_out[j] = sign * best, best_x
+    return Normalisation(tuple(ATTRIBUTES[:n_attr]), lo, hi, arg_lo, arg_hi)
+
+
 @lru_cache(maxsize=2)
-def _editor(model: str) -> AnalyticEditor:
+def editor(model: str = "ggx") -> AnalyticEditor:
+    """A shared :class:`AnalyticEditor` per model (built once: a few seconds)."""
     return AnalyticEditor(model)
 
 

@@ -5,16 +5,17 @@ lobe with roughness α and Schlick F0). How each target represents it:
 
 **Mitsuba 3** (scene XML, :func:`mitsuba_scene_xml`): a ``blendbsdf`` of weight w of a
 ``diffuse`` (reflectance ρd/(1 − w)) and a ``roughconductor`` (the fit's distribution,
-``alpha`` = α, ``specular_reflectance`` = ks/w, real index ``eta`` =
-(1 + √F0)/(1 − √F0) and ``k`` = 0, so that its Fresnel term is the dielectric Fresnel
-equation whose normal-incidence value is F0 — Schlick's formula approximates exactly
-that curve). The blend's w = max ks / (max ks + max ρd) keeps both reflectances ≤ 1
-when max ks + max ρd ≤ 1. Mitsuba's microfacet plugins use the same D and separable
-Smith G as :mod:`brdfedit.fit` (Beckmann: the same rational G1), so the BSDF equals
-the fit up to Fresnel (exact vs Schlick) and F0 ≥ :data:`F0_MIRROR` uses a perfect
-mirror (``material="none"``). The scene adds a unit sphere, a directional light and an
-orthographic camera matching the project's reference view (``[−1, 1]²``, looking
-along −z, +y up).
+``alpha`` = α, ``specular_reflectance`` = ks/w, real index ``eta`` = (1 + √F0)/(1 − √F0)
+and ``k`` = 0, so that its Fresnel term is the dielectric Fresnel equation whose
+normal-incidence value is F0 — Schlick's formula approximates exactly that curve). The
+blend's w = max ks / (max ks + max ρd) keeps both reflectances ≤ 1 when max ks + max ρd
+≤ 1; they are written as unbounded ``srgb`` textures, since a fit's ks may exceed 1 (its
+ks·F does only at grazing angles when F0 is small). Mitsuba's microfacet plugins use the
+same D and separable Smith G as :mod:`brdfedit.fit` (Beckmann: the same rational G1), so
+the BSDF equals the fit up to Fresnel (exact vs Schlick) and F0 ≥ :data:`F0_MIRROR` uses
+a perfect mirror (``material="none"``). The scene adds a unit sphere, a directional
+light and an orthographic camera matching the project's reference view (``[−1, 1]²``,
+looking along −z, +y up).
 
 **glTF 2.0** (:func:`gltf_bytes`; ``.glb`` or ``.gltf`` with the buffer embedded as a
 data URI): a UV sphere with one ``pbrMetallicRoughness`` material. glTF's model is
@@ -97,6 +98,14 @@ def _rgb(values: npt.ArrayLike) -> str:
 # ---------------------------------------------------------------------- Mitsuba 3
 
 
+def _rgb_texture(parent: ET.Element, name: str, values: npt.ArrayLike) -> None:
+    # An <rgb> reflectance must lie in [0, 1]; a fit's ks·F can exceed 1 at grazing
+    # angles (e.g. a small F0 with a large ks), so the value is declared unbounded.
+    texture = ET.SubElement(parent, "texture", type="srgb", name=name)
+    ET.SubElement(texture, "rgb", name="color", value=_rgb(values))
+    ET.SubElement(texture, "boolean", name="unbounded", value="true")
+
+
 def mitsuba_bsdf(result: FitResult) -> ET.Element:
     """The fit as a Mitsuba 3 ``<bsdf>`` element (see the module docstring)."""
     kd = np.asarray(result.diffuse, dtype=np.float64)
@@ -107,7 +116,7 @@ def mitsuba_bsdf(result: FitResult) -> ET.Element:
     blend = ET.Element("bsdf", type="blendbsdf", id="material")
     ET.SubElement(blend, "float", name="weight", value=f"{weight:.9g}")
     diffuse = ET.SubElement(blend, "bsdf", type="diffuse")
-    ET.SubElement(diffuse, "rgb", name="reflectance", value=_rgb(kd / (1.0 - weight)))
+    _rgb_texture(diffuse, "reflectance", kd / (1.0 - weight))
     lobe = ET.SubElement(blend, "bsdf", type="roughconductor")
     ET.SubElement(lobe, "string", name="distribution", value=result.model)
     ET.SubElement(lobe, "float", name="alpha", value=f"{result.roughness:.9g}")
@@ -116,7 +125,7 @@ def mitsuba_bsdf(result: FitResult) -> ET.Element:
     else:
         ET.SubElement(lobe, "float", name="eta", value=f"{eta_from_f0(result.f0):.9g}")
         ET.SubElement(lobe, "float", name="k", value="0")
-    ET.SubElement(lobe, "rgb", name="specular_reflectance", value=_rgb(ks / weight))
+    _rgb_texture(lobe, "specular_reflectance", ks / weight)
     return blend
 
 

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from .. import functionals, survey
-from ..errors import DatasetError
+from ..errors import DatasetError, InputError
 from ..functionals import ATTRIBUTES
 
 __all__ = ["build_report", "register", "run"]
@@ -97,6 +97,12 @@ def run(args: argparse.Namespace) -> int:
     if args.action != "report":
         args.print_help()
         return 2
+    if getattr(args, "plots", None) and not getattr(args, "model", None):
+        raise InputError("--plots needs --model (the Fig. 14 slices are of analytic models)")
+    if getattr(args, "model", None):  # functionals of an analytic model's parameters
+        from . import analytic_report
+
+        return analytic_report.run(args)
     report = build_report(folds=args.folds, seed=args.seed)
     if args.json:
         print(json.dumps(report, indent=2))
@@ -121,4 +127,12 @@ def register(subparsers: Any) -> None:
     report.add_argument("--json", action="store_true", help="print the report as JSON")
     report.add_argument("--folds", type=int, default=10, help="cross-validation folds (10)")
     report.add_argument("--seed", type=int, default=0, help="fold shuffling seed (0)")
+    report.add_argument(
+        "--model",
+        choices=("beckmann", "ggx"),
+        help="functionals of this analytic model's fitted parameters, beside the PCA ones",
+    )
+    report.add_argument(
+        "--plots", metavar="DIR", help="with --model: write the Fig. 14 slices (PNG) to DIR"
+    )
     parser.set_defaults(func=run, action=None, print_help=parser.print_help)

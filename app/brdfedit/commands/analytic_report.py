@@ -1,0 +1,143 @@
+"""``brdfedit functionals report --model ggx|beckmann``: functionals of analytic parameters.
+
+Trains the paper's RBF recipe on the fitted parameters of the 346 rated stimuli
+(:mod:`brdfedit.analytic`) and prints its 10-fold CV MSE per attribute beside the PCA
+functionals' (same recipe, same folds). ``--plots DIR`` also writes the Fig. 14 view:
+a functional over (specular scale, roughness) with a material's other parameters held.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import analytic, survey
+from ..errors import InputError
+from ..functionals import ATTRIBUTES, DISPLAY_NAMES
+from ._common import print_json
+from .render import write_atomic
+
+__all__ = ["PLOT_ATTRIBUTES", "PLOT_MATERIAL", "build_report", "run", "write_plots"]
+
+#: The material of the paper's Fig. 14 and the attributes plotted for it.
+PLOT_MATERIAL = "blue-fabric"
+PLOT_ATTRIBUTES: tuple[str, ...] = ("refstrng", "glossy", "refsharp", "metallic")
+
+
+def build_report(model: str, folds: int = 10, seed: int = 0) -> dict[str, Any]:
+    """CV MSE of the analytic and PCA functionals on the same folds, and the fit errors."""
+    pca = survey.cross_validate(folds, seed, fit=survey.paper_recipe)
+    ours = analytic.cross_validate(model, folds, seed)
+    data = analytic.training_set(model)
+    networks = analytic.train(model)
+    train_mse = np.mean((networks.evaluate(data.x) - data.y) ** 2, axis=0)
+    batch = analytic.batch_report(model)
+    return {
+        "model": model,
+        "inputs": list(analytic.INPUT_NAMES),
+        "n_stimuli": len(data.names),
+        "cv": {
+            "folds": folds,
+            "seed": seed,
+            "analytic_mse": ours,
+            "analytic_mean": float(np.mean(list(ours.values()))),
+            "pca_mse": pca,
+            "pca_mean": float(np.mean(list(pca.values()))),
+        },
+        "analytic_train_mse": {a: float(v) for a, v in zip(ATTRIBUTES, train_mse, strict=True)},
+        "fit_errors": batch["summary"],
+    }
+
+
+def _print(report: dict[str, Any]) -> None:
+    cv = report["cv"]
+    print(
+        f"Functionals of the {report['model']} fit's parameters ({', '.join(report['inputs'])}),"
+        f" paper recipe, {report['n_stimuli']} rated stimuli"
+    )
+    header = f"{'attribute':<26}{'CV analytic':>13}{'CV PCA (L/100)':>16}{'train analytic':>16}"
+    print(header)
+    print("-" * len(header))
+    for key in ATTRIBUTES:
+        print(
+            f"{DISPLAY_NAMES[key]:<26}{cv['analytic_mse'][key]:>13.4f}{cv['pca_mse'][key]:>16.4f}"
+            f"{report['analytic_train_mse'][key]:>16.4f}"
+        )
+    print("-" * len(header))
+    print(f"{'mean':<26}{cv['analytic_mean']:>13.4f}{cv['pca_mean']:>16.4f}")
+    print(f"({cv['folds']}-fold MSE, shuffled KFold seed {cv['seed']}, the same folds for both)")
+    for group, stats in report["fit_errors"].items():
+        print(
+            f"fit relative error, {group:<11} median {stats['median']:.4f}  p95 {stats['p95']:.4f}"
+        )
+
+
+def write_plots(model: str, folder: Path, material: str = PLOT_MATERIAL) -> list[Path]:
+    """Fig. 14: PNGs of functionals over (ks, α) at ``material``'s other parameters.
+
+    Raises
+    ------
+    InputError
+        If matplotlib is missing, the folder does not exist or the material is unknown.
+    """
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise InputError("matplotlib is not installed: pip install 'brdfedit[plots]'") from None
+    if not folder.is_dir():
+        raise InputError(f"{folder}: folder does not exist")
+    by_name = {f.name: f for f in analytic.study_fits(model)}
+    if material not in by_name:
+        raise InputError(f"{material}: not a preset")
+    base = analytic.to_vector(by_name[material].fit)
+    networks = analytic.train(model)
+    items: list[tuple[Path, Callable[[Path], None]]] = []
+    for attribute in PLOT_ATTRIBUTES:
+        ks, alpha, values = analytic.functional_slice(networks, attribute, base)
+        fig, ax = plt.subplots(figsize=(4.6, 3.8), dpi=100)
+        mesh = ax.pcolormesh(ks, alpha, values, shading="auto", cmap="viridis")
+        ax.contour(ks, alpha, values, levels=8, colors="white", linewidths=0.6)
+        point = by_name[material].fit
+        ax.plot(
+            [float(analytic.LUMINANCE @ point.specular)], [point.roughness], "r*", markersize=12
+        )
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("specular scale Y(ks)")
+        ax.set_ylabel(f"roughness α ({model})")
+        ax.set_title(f"{DISPLAY_NAMES[attribute]} — {material}", fontsize=10)
+        fig.colorbar(mesh, ax=ax, label="functional (MOS)")
+        fig.tight_layout()
+        path = folder / f"fig14-{model}-{material}-{attribute}.png"
+
+        def save(tmp: Path, fig: Any = fig) -> None:
+            fig.savefig(tmp, format="png")
+
+        items.append((path, save))
+    write_atomic(items)
+    plt.close("all")
+    return [path for path, _ in items]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``brdfedit functionals report --model MODEL``."""
+    plots = Path(args.plots) if args.plots else None
+    if plots is not None and not plots.is_dir():
+        raise InputError(f"--plots {plots}: folder does not exist")
+    report = build_report(args.model, folds=args.folds, seed=args.seed)
+    if plots is not None:
+        report["plots"] = [str(p) for p in write_plots(args.model, plots)]
+    if args.json:
+        print_json(report)
+    else:
+        _print(report)
+        for path in report.get("plots", []):
+            print(f"wrote {path}")
+    return 0
