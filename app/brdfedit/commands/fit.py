@@ -71,6 +71,10 @@ def run(args: argparse.Namespace) -> int:
                     f"  p95 {stats['p95']:.4f}  max {stats['max']:.4f}"
                 )
             print(
+                "synthesized: the 306 study materials published only as coordinates, fitted "
+                "on tables reconstructed from the space (5 components, a = b = 0)"
+            )
+            print(
                 f"({report['model']}; batch of {report['n_entries']} entries per fit, "
                 f"errors on {report['n_eval_entries']} other entries; "
                 f"{report['seconds']:.1f} s)"
