@@ -72,6 +72,7 @@ __all__ = [
     "from_vector",
     "functional_slice",
     "hull_ranges",
+    "slice_inputs",
     "stimulus_material",
     "study_fits",
     "to_vector",
@@ -620,8 +621,17 @@ def functional_slice(
         raise InputError(f"grid size must be >= 2, got {n}")
     ks = np.geomspace(*ks_range, n)
     alpha = np.geomspace(*alpha_range, n)
-    x = np.broadcast_to(np.asarray(base, dtype=np.float64).reshape(5), (n, n, 5)).copy()
-    x[..., 1] = ((np.log10(ks) - _KS_LOG_MIN) / _KS_LOG_SPAN)[None, :]
-    x[..., 2] = ((np.log10(alpha) - _ALPHA_LOG_MIN) / _ALPHA_LOG_SPAN)[:, None]
-    values = functionals.evaluate(x)[..., ATTRIBUTES.index(attribute)]
+    values = functionals.evaluate(slice_inputs(base, ks, alpha))[..., ATTRIBUTES.index(attribute)]
     return ks, alpha, values
+
+
+def slice_inputs(
+    base: npt.ArrayLike, ks: npt.ArrayLike, alpha: npt.ArrayLike
+) -> npt.NDArray[np.float64]:
+    """Input vectors (n_alpha, n_ks, 5) of ``base`` with Y(ks) and α set on a grid."""
+    k = np.asarray(ks, dtype=np.float64).reshape(-1)
+    a = np.asarray(alpha, dtype=np.float64).reshape(-1)
+    x = np.broadcast_to(np.asarray(base, dtype=np.float64).reshape(5), (a.size, k.size, 5)).copy()
+    x[..., 1] = ((np.log10(k) - _KS_LOG_MIN) / _KS_LOG_SPAN)[None, :]
+    x[..., 2] = ((np.log10(a) - _ALPHA_LOG_MIN) / _ALPHA_LOG_SPAN)[:, None]
+    return x

@@ -98,12 +98,25 @@ def write_plots(model: str, folder: Path, material: str = PLOT_MATERIAL) -> list
         raise InputError(f"{material}: not a preset")
     base = analytic.to_vector(by_name[material].fit)
     networks = analytic.train(model)
+    from ..hull import Hull
+
+    hull = Hull(np.array([analytic.to_vector(f.fit) for f in by_name.values() if f.in_study]))
     items: list[tuple[Path, Callable[[Path], None]]] = []
     for attribute in PLOT_ATTRIBUTES:
         ks, alpha, values = analytic.functional_slice(networks, attribute, base)
         fig, ax = plt.subplots(figsize=(4.6, 3.8), dpi=100)
         mesh = ax.pcolormesh(ks, alpha, values, shading="auto", cmap="viridis")
         ax.contour(ks, alpha, values, levels=8, colors="white", linewidths=0.6)
+        # Pale: the slice outside the 400 materials' hull (what the editor cannot reach).
+        # A material on the hull's boundary may meet its slice only at its own point.
+        outside = ~hull.contains(analytic.slice_inputs(base, ks, alpha))
+        note = "pale: outside the hull"
+        if outside.all():
+            note = "the slice meets the hull only at the material"
+        else:
+            ax.contourf(
+                ks, alpha, outside.astype(float), levels=[0.5, 1.5], colors=["white"], alpha=0.55
+            )
         point = by_name[material].fit
         ax.plot(
             [float(analytic.LUMINANCE @ point.specular)], [point.roughness], "r*", markersize=12
@@ -112,7 +125,7 @@ def write_plots(model: str, folder: Path, material: str = PLOT_MATERIAL) -> list
         ax.set_yscale("log")
         ax.set_xlabel("specular scale Y(ks)")
         ax.set_ylabel(f"roughness α ({model})")
-        ax.set_title(f"{DISPLAY_NAMES[attribute]} — {material}", fontsize=10)
+        ax.set_title(f"{DISPLAY_NAMES[attribute]} — {material}\n({note})", fontsize=9)
         fig.colorbar(mesh, ax=ax, label="functional (MOS)")
         fig.tight_layout()
         path = folder / f"fig14-{model}-{material}-{attribute}.png"
