@@ -208,3 +208,18 @@ def test_cli_export_bad_input(
     assert needle in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert list(tmp_path.glob("a.*")) == []
+
+
+@pytest.mark.parametrize(
+    ("module", "call"),
+    [
+        ("pygltflib", lambda: export.gltf_bytes(GGX)),
+        ("MaterialX", lambda: export.mtlx_document(GGX)),
+    ],
+)
+def test_missing_optional_package_names_the_extra(monkeypatch, module: str, call) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, module, None)  # makes `import module` fail
+    with pytest.raises(export.InputError, match=r"brdfedit\[export\]"):
+        call()
