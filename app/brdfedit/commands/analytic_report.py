@@ -28,9 +28,21 @@ PLOT_MATERIAL = "blue-fabric"
 PLOT_ATTRIBUTES: tuple[str, ...] = ("refstrng", "glossy", "refsharp", "metallic")
 
 
+class _MeanScore:
+    """A baseline model: the mean training score of each attribute, whatever the input."""
+
+    def __init__(self, x: np.ndarray, y: np.ndarray) -> None:
+        self.value = np.asarray(y, dtype=np.float64).mean(axis=0)
+
+    def evaluate(self, x: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self.value, (len(x), len(self.value))).copy()
+
+
 def build_report(model: str, folds: int = 10, seed: int = 0) -> dict[str, Any]:
     """CV MSE of the analytic and PCA functionals on the same folds, and the fit errors."""
     pca = survey.cross_validate(folds, seed, fit=survey.paper_recipe)
+    # A floor to read the two against: predicting the training folds' mean score.
+    mean = survey.cross_validate(folds, seed, fit=_MeanScore)
     ours = analytic.cross_validate(model, folds, seed)
     data = analytic.training_set(model)
     networks = analytic.train(model)
@@ -47,6 +59,8 @@ def build_report(model: str, folds: int = 10, seed: int = 0) -> dict[str, Any]:
             "analytic_mean": float(np.mean(list(ours.values()))),
             "pca_mse": pca,
             "pca_mean": float(np.mean(list(pca.values()))),
+            "mean_score_mse": mean,
+            "mean_score_mean": float(np.mean(list(mean.values()))),
         },
         "analytic_train_mse": {a: float(v) for a, v in zip(ATTRIBUTES, train_mse, strict=True)},
         "fit_errors": batch["summary"],
@@ -59,16 +73,22 @@ def _print(report: dict[str, Any]) -> None:
         f"Functionals of the {report['model']} fit's parameters ({', '.join(report['inputs'])}),"
         f" paper recipe, {report['n_stimuli']} rated stimuli"
     )
-    header = f"{'attribute':<26}{'CV analytic':>13}{'CV PCA (L/100)':>16}{'train analytic':>16}"
+    header = (
+        f"{'attribute':<26}{'CV analytic':>13}{'CV PCA (L/100)':>16}{'CV mean score':>15}"
+        f"{'train analytic':>16}"
+    )
     print(header)
     print("-" * len(header))
     for key in ATTRIBUTES:
         print(
             f"{DISPLAY_NAMES[key]:<26}{cv['analytic_mse'][key]:>13.4f}{cv['pca_mse'][key]:>16.4f}"
-            f"{report['analytic_train_mse'][key]:>16.4f}"
+            f"{cv['mean_score_mse'][key]:>15.4f}{report['analytic_train_mse'][key]:>16.4f}"
         )
     print("-" * len(header))
-    print(f"{'mean':<26}{cv['analytic_mean']:>13.4f}{cv['pca_mean']:>16.4f}")
+    print(
+        f"{'mean':<26}{cv['analytic_mean']:>13.4f}{cv['pca_mean']:>16.4f}"
+        f"{cv['mean_score_mean']:>15.4f}"
+    )
     print(f"({cv['folds']}-fold MSE, shuffled KFold seed {cv['seed']}, the same folds for both)")
     for group, stats in report["fit_errors"].items():
         print(
