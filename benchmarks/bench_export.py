@@ -16,8 +16,9 @@ compare with two numpy renders of the same view and light
 The error is the per-pixel relative error of the RGB sum, |Σ mitsuba − Σ ref| / Σ ref,
 over the sphere's pixels within radius 0.95 (the silhouette is left out: Mitsuba
 integrates over the pixel, the references sample its centre) with Σ ref > 1e-4;
-the median and 90th percentile over those pixels are printed, then the median over
-the presets.
+the median and 90th percentile over those pixels are printed, and for *vs table* also
+the relative L1 error Σ|Σ mitsuba − Σ ref| / Σ Σ ref over the same pixels (per-pixel
+ratios blow up on the near-black flanks of metals); then the medians over the presets.
 """
 
 from __future__ import annotations
@@ -60,11 +61,14 @@ def _closed_form(result: fit.FitResult, size: int) -> np.ndarray:
     return result.evaluate_dirs(wi, wo) * cos_i[..., None] * inside[..., None]
 
 
-def _errors(image: np.ndarray, ref: np.ndarray, keep: np.ndarray) -> tuple[float, float]:
+def _errors(image: np.ndarray, ref: np.ndarray, keep: np.ndarray) -> tuple[float, float, float]:
     a, b = image.sum(-1), ref.sum(-1)
     use = keep & (b > 1e-4)
     rel = np.abs(a - b)[use] / b[use]
-    return float(np.median(rel)), float(np.percentile(rel, 90))
+    # Σ|a − b| / Σ b over the same pixels: not dominated by near-black pixels, where a
+    # per-pixel ratio of a metal's dark flank explodes.
+    l1 = float(np.abs(a - b)[use].sum() / b[use].sum())
+    return float(np.median(rel)), float(np.percentile(rel, 90)), l1
 
 
 def main() -> None:
@@ -84,7 +88,7 @@ def main() -> None:
     print(f"model {args.model}, {args.size}x{args.size}, {args.spp} spp, light {LIGHT}")
     print(
         f"{'preset':<22}{'fit rel.err':>12}{'vs fit med':>12}{'p90':>8}"
-        f"{'vs table med':>14}{'p90':>8}{'render s':>10}"
+        f"{'vs table med':>14}{'p90':>8}{'L1':>8}{'render s':>10}"
     )
     with tempfile.TemporaryDirectory() as folder:
         for name in presets:
@@ -100,13 +104,16 @@ def main() -> None:
             ours_table, _, _ = render_sphere_reference(table.rgb, args.size, LIGHT)
             vs_fit = _errors(image, _closed_form(result, args.size), keep)
             vs_table = _errors(image, ours_table, keep)
-            rows.append((vs_fit[0], vs_table[0]))
+            rows.append((vs_fit[0], vs_table[0], vs_table[2]))
             print(
                 f"{name:<22}{result.relative_error:>12.4f}{vs_fit[0]:>12.4f}{vs_fit[1]:>8.4f}"
-                f"{vs_table[0]:>14.4f}{vs_table[1]:>8.4f}{seconds:>10.2f}"
+                f"{vs_table[0]:>14.4f}{vs_table[1]:>8.4f}{vs_table[2]:>8.4f}{seconds:>10.2f}"
             )
     med = np.median(np.array(rows), axis=0)
-    print(f"median over {len(rows)} presets: vs fit {med[0]:.4f}, vs table {med[1]:.4f}")
+    print(
+        f"median over {len(rows)} presets: vs fit {med[0]:.4f}; vs table {med[1]:.4f} "
+        f"(per-pixel median), {med[2]:.4f} (L1)"
+    )
 
 
 if __name__ == "__main__":
