@@ -181,6 +181,18 @@ def test_study_editor_and_report(tmp_path: Path) -> None:
         assert Path(path).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
+def test_cli_fit_set_edits_the_parameters() -> None:
+    # Needs the cached batch, as above.
+    proc = run_cli("fit", "red-plastic", "--set", "glossy=+0.2", "--json")
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    edit = data["edit"]
+    assert edit["reached"]["glossy"] and edit["inside_hull"]
+    assert edit["after"]["glossy"] == pytest.approx(edit["before"]["glossy"] + 0.2, abs=0.01)
+    assert edit["params"]["roughness"] < data["roughness"]  # glossier is smoother
+
+
 @pytest.mark.parametrize(
     ("args", "needle"),
     [

@@ -187,12 +187,17 @@ def test_cli_fit_json_on_a_file(tmp_path: Path) -> None:
         (("{truncated}", "--model", "phong"), "invalid choice"),
         ((), "give IN"),
         (("{truncated}", "--all"), "takes no IN"),
+        (("{good}", "--set", "shiny=0.5"), "unknown attribute 'shiny'"),
+        (("{good}", "--set", "glossy"), "expected ATTR=VALUE"),
+        (("{good}", "--hold", "glossy"), "--hold needs --set"),
     ],
 )
 def test_cli_fit_bad_input(tmp_path: Path, args: tuple[str, ...], needle: str) -> None:
     bad = tmp_path / "bad.binary"
     bad.write_bytes(b"\x5a\x00\x00\x00" * 3 + b"\x00" * 16)
-    argv = [a.replace("{truncated}", str(bad)) for a in args]
+    good = tmp_path / "good.binary"
+    merl.write(good, merl.MerlBRDF.from_rgb(ggx_table(0.2, (0.1, 0.1, 0.1), (0.2, 0.2, 0.2))))
+    argv = [a.replace("{truncated}", str(bad)).replace("{good}", str(good)) for a in args]
     proc = run_cli("--cache", str(tmp_path / "c"), "fit", *argv)
     assert proc.returncode == 2
     assert needle in proc.stderr

@@ -33,11 +33,23 @@ def register(subparsers: Any) -> None:
         "--all", action="store_true", help="fit all presets and study materials (cached batch)"
     )
     parser.add_argument("--no-cache", action="store_true", help="fit again, ignoring the cache")
+    parser.add_argument(
+        "--set",
+        dest="sets",
+        metavar="ATTR=VALUE",
+        action="append",
+        default=[],
+        help="then edit the fit's parameters: a normalised attribute target ATTR=0.3 or a "
+        "change ATTR=+0.1 (repeatable), inside the hull of the 400 study materials' fits",
+    )
+    parser.add_argument(
+        "--hold", metavar="ATTR", action="append", default=[], help="with --set: keep ATTR"
+    )
     parser.add_argument("--json", action="store_true", help="print a JSON report")
     parser.set_defaults(func=run)
 
 
-def _print_fit(result: fit_module.FitResult, name: str) -> None:
+def _print_fit(result: fit_module.FitResult, name: str, fitted: bool = True) -> None:
     def rgb(values: Any) -> str:
         return "(" + ", ".join(f"{v:.4f}" for v in values) + ")"
 
@@ -46,6 +58,8 @@ def _print_fit(result: fit_module.FitResult, name: str) -> None:
     print(f"  specular scale  {rgb(result.specular)}")
     print(f"  roughness alpha {result.roughness:.5f}")
     print(f"  F0              {result.f0:.4f}")
+    if not fitted:
+        return
     print(
         f"  error           {result.error:.3e} (cube-root loss), "
         f"relative {result.relative_error:.4f}"
@@ -85,11 +99,65 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     table, name = open_source(args.input)
     result = fit_module.fit(table, args.model, use_cache=not args.no_cache, source=name)
+    edit = _edit(args, result) if args.sets or args.hold else None
     if args.json:
         out = result.to_dict()
         out["input"] = str(args.input)
         out["wall_seconds"] = time.perf_counter() - t0
+        if edit is not None:
+            out["edit"] = edit
         print_json(out)
     else:
         _print_fit(result, name)
+        if edit is not None:
+            print()
+            _print_fit(fit_module.FitResult.from_dict(edit["params"]), f"{name}, edited", False)
+            for key, goal in edit["targets"].items():
+                flag = "reached" if edit["reached"][key] else "NOT reached"
+                print(
+                    f"  {key:<10} {edit['before'][key]:.3f} -> {edit['after'][key]:.3f} "
+                    f"(target {goal:.3f}, {flag})"
+                )
+            for key in args.hold:
+                print(f"  {key:<10} {edit['before'][key]:.3f} -> {edit['after'][key]:.3f} (held)")
+            print(f"  {edit['message']}")
     return 0
+
+
+def _edit(args: argparse.Namespace, result: fit_module.FitResult) -> dict[str, Any]:
+    """Edit the fit's parameters with the analytic functionals (``--set``/``--hold``)."""
+    from ..analytic import editor
+    from ..functionals import ATTRIBUTES
+    from .edit import parse_set
+
+    parsed = [parse_set(text) for text in args.sets]  # bad syntax fails before the set-up
+    for text, (key, _, _) in zip(args.sets, parsed, strict=True):
+        if key not in ATTRIBUTES:
+            raise InputError(f"--set {text!r}: unknown attribute {key!r}")
+    for key in args.hold:
+        if key not in ATTRIBUTES:
+            raise InputError(f"--hold {key!r}: unknown attribute")
+    if not parsed:
+        raise InputError("--hold needs --set (an attribute to change)")
+    tool = editor(result.model)
+    before = tool.attributes(result)
+    targets: dict[str, float] = {}
+    for text, (key, value, relative) in zip(args.sets, parsed, strict=True):
+        goal = before[key] + value if relative else value
+        if not 0.0 <= goal <= 1.0:
+            raise InputError(f"--set {text!r}: target must be in [0, 1], found {goal:.3f}")
+        targets[key] = goal
+    change = tool.edit(result, targets, hold=args.hold)
+    edited = change.params.to_dict()
+    edited["source"] = f"{result.source} (edited)"
+    return {
+        "targets": targets,
+        "hold": list(args.hold),
+        "before": before,
+        "after": change.attributes,
+        "reached": change.reached,
+        "inside_hull": change.inside_hull,
+        "start_clamped": change.start_clamped,
+        "message": change.message,
+        "params": edited,
+    }
