@@ -28,6 +28,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "brdfedit.commands.functionals",
     "brdfedit.commands.edit",
     "brdfedit.commands.gamut",
+    "brdfedit.commands.fit",
+    "brdfedit.commands.export",
     "brdfedit.commands.render",
     "brdfedit.commands.compare",
     "brdfedit.commands.similar",
