@@ -2,15 +2,14 @@
 
 Expectations are independent of the plugin:
 
-- per-direction values against :func:`render_reference.trilinear_lookup` (numpy);
+- (the evaluator and the sampling math alone are tested in ``test_merl_bsdf.py``);
 - Mitsuba's render of the plugin's sphere under one directional light against
   :func:`render_reference.render_sphere_reference`: median relative error over lit
   pixels ≤ 2 % (the issue's bar; measured ≈ 2e-7 with pixel-centre samples, float32);
 - a constant environment (furnace) rendered with Mitsuba's path tracer, i.e. through the
   plugin's sampling and MIS, against the directional albedo integrated in numpy;
-- the sampling density: its integral over the hemisphere against the closed-form
-  fraction of lobe samples that stay above the horizon, a χ² test of drawn directions
-  against the density integrated per bin, and sample weights equal to eval/pdf.
+- the plugin's sampling through Mitsuba's interface: a χ² test of drawn directions
+  against its pdf integrated per bin, and sample weights equal to eval/pdf.
 """
 
 from __future__ import annotations
@@ -25,14 +24,13 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-from brdfedit import merl
+from brdfedit import merl, merl_bsdf
 from render_reference import (
     directional_albedo,
     ggx_table,
     ortho_sphere,
     probe_table,
     render_sphere_reference,
-    trilinear_lookup,
 )
 
 mi_mod = pytest.importorskip("mitsuba", reason="Mitsuba 3 is not installed (the 'export' extra)")
@@ -99,33 +97,6 @@ def _random_directions(rng: np.random.Generator, n: int) -> npt.NDArray[np.float
     v = rng.normal(size=(n, 3))
     v[:, 2] = np.abs(v[:, 2]) + 1e-3
     return v / np.linalg.norm(v, axis=1, keepdims=True)
-
-
-def test_values_equal_numpy_trilinear_lookup(tmp_path: Path) -> None:
-    table = probe_table()
-    path = _write(tmp_path, "probe", table)
-    evaluator, _ = bm.load_table(path)
-    rng = np.random.default_rng(1)
-    wi, wo = _random_directions(rng, 400), _random_directions(rng, 400)
-    # Near-specular pairs exercise the dense θh bins and the θh = 0 frame.
-    wo[:50] = wi[:50] * [-1, -1, 1] + rng.normal(scale=1e-3, size=(50, 3))
-    wo /= np.linalg.norm(wo, axis=1, keepdims=True)
-    ref = trilinear_lookup(merl.MerlBRDF.from_rgb(table).rgb, wi, wo)
-    got = np.array([evaluator(tuple(a), tuple(b)) for a, b in zip(wi, wo, strict=True)])
-    # The table is float32 (as on the GPU); the reference float64.
-    np.testing.assert_allclose(got, ref, rtol=2e-6, atol=1e-7)
-    assert evaluator((0.0, 0.6, -0.8), (0.0, 0.0, 1.0)) == (0.0, 0.0, 0.0)
-
-
-def test_unmeasured_entries_are_filled_not_read(tmp_path: Path) -> None:
-    # Constant 0.2 everywhere except a block of unmeasured entries (stored −1).
-    rgb = np.full((3, *merl.SHAPE), 0.2)
-    valid = np.ones(merl.SHAPE, dtype=bool)
-    valid[10:30, 40:70, :] = False
-    evaluator, _ = bm.load_table(_write(tmp_path, "holed", rgb, valid))
-    rng = np.random.default_rng(2)
-    for a, b in zip(_random_directions(rng, 200), _random_directions(rng, 200), strict=True):
-        np.testing.assert_allclose(evaluator(tuple(a), tuple(b)), 0.2, rtol=1e-6)
 
 
 @pytest.mark.parametrize("name", ["ggx-0.2", "probe", "gold-metallic-paint"])
@@ -196,26 +167,6 @@ def _hemisphere_grid(n_mu: int, n_phi: int) -> tuple[npt.NDArray[np.float64], fl
     s = np.sqrt(1.0 - m**2)
     dirs = np.stack([s * np.cos(p), s * np.sin(p), m], axis=-1)
     return dirs, (1.0 / n_mu) * (2.0 * np.pi / n_phi)
-
-
-@pytest.mark.parametrize(
-    ("distribution", "alpha", "expected_spec_fraction"),
-    [
-        # At normal incidence the reflection stays above the horizon iff θh < 45°, i.e.
-        # tan²θh < 1: P = 1/(1 + α²) for GGX, 1 − exp(−1/α²) for Beckmann.
-        ("ggx", 0.5, 1.0 / (1.0 + 0.25)),
-        ("beckmann", 0.6, 1.0 - math.exp(-1.0 / 0.36)),
-    ],
-)
-def test_pdf_integrates_to_the_probability_of_a_valid_sample(
-    distribution: str, alpha: float, expected_spec_fraction: float
-) -> None:
-    lobe = bm.SamplingLobe(distribution, alpha, 0.6)
-    dirs, d_omega = _hemisphere_grid(400, 200)
-    wi = (0.0, 0.0, 1.0)
-    total = sum(bm.mixture_pdf(lobe, wi, tuple(d)) for d in dirs.reshape(-1, 3)) * d_omega
-    expected = 0.4 + 0.6 * expected_spec_fraction
-    assert total == pytest.approx(expected, rel=5e-3)
 
 
 def _merl_bsdf(tmp_path: Path, **lobe: Any) -> Any:
@@ -295,7 +246,7 @@ def test_scene_file_parameters_and_relative_filename(tmp_path: Path) -> None:
     )
     scene = mi.load_file(str(scene_xml))
     bsdf = scene.shapes()[0].bsdf()
-    assert bsdf.lobe == bm.SamplingLobe("beckmann", 0.2, 0.3)
+    assert bsdf.lobe == merl_bsdf.SamplingLobe("beckmann", 0.2, 0.3)
     value = bsdf.eval(
         mi.BSDFContext(), _interaction(np.array([0.0, 0.0, 1.0])), mi.Vector3f(0, 0.6, 0.8)
     )
