@@ -123,6 +123,12 @@ def test_lobe_from_fit_shares_the_albedo() -> None:
     assert lobe.specular_probability == pytest.approx(0.75)
     matte = lobe_from_fit(SimpleNamespace(**{**vars(fit), "specular": np.zeros(3)}))
     assert matte.specular_probability == pytest.approx(0.02)
+    from brdfedit.fit import FitResult
+
+    real = FitResult("ggx", np.full(3, 0.1), np.full(3, 0.3), 0.2, 1.0)
+    lobe = lobe_from_fit(real)
+    assert (lobe.distribution, lobe.alpha) == ("ggx", 0.2)
+    assert lobe.specular_probability == pytest.approx(0.75)
 
 
 def test_bsdf_xml_is_a_mitsuba_bsdf_element(tmp_path: Path) -> None:

@@ -251,8 +251,8 @@ def lobe_from_fit(fit: Any) -> SamplingLobe:
     Parameters
     ----------
     fit
-        A :class:`brdfedit.fit.FitResult` (``model``, ``roughness``, ``diffuse``,
-        ``specular``, ``f0``).
+        A :class:`brdfedit.fit.FitResult` (``model``, ``roughness``, and
+        ``lobe_weights()`` or ``diffuse``, ``specular``, ``f0``).
 
     Notes
     -----
@@ -260,11 +260,16 @@ def lobe_from_fit(fit: Any) -> SamplingLobe:
     ks·F̄ for the microfacet term (∫ D·G/(4cosθi·cosθo)·cosθo dω ≈ 1 when G ≈ 1, and F̄
     the cosine-weighted average of Schlick's Fresnel) against ρd for the diffuse term.
     """
-    f0 = float(fit.f0)
-    fresnel = f0 + (1.0 - f0) * _SCHLICK_AVERAGE
-    spec = float(np.mean(fit.specular)) * fresnel
-    diff = float(np.mean(fit.diffuse))
-    share = spec / (spec + diff) if spec + diff > 0 else 0.5
+    weights = getattr(fit, "lobe_weights", None)
+    if callable(weights):
+        # The fit's own estimate (luminance-weighted, same Fresnel average).
+        share = float(weights()[1])
+    else:
+        f0 = float(fit.f0)
+        fresnel = f0 + (1.0 - f0) * _SCHLICK_AVERAGE
+        spec = float(np.mean(fit.specular)) * fresnel
+        diff = float(np.mean(fit.diffuse))
+        share = spec / (spec + diff) if spec + diff > 0 else 0.5
     return SamplingLobe(str(fit.model), float(fit.roughness), share)
 
 

@@ -20,7 +20,7 @@ import platformdirs
 from numpy.typing import NDArray
 
 from ..errors import BrdfEditError, InputError
-from . import backend, settings
+from . import backend, fitted, settings
 from .worker import Job, MaterialWorker
 
 if TYPE_CHECKING:
@@ -423,6 +423,8 @@ def finish_path(state: AppState, kind: str, path: str) -> None:
     elif kind == "environment":
         state.settings.environment = path
         apply_view_settings(state)
+    elif fitted.is_export_dialog(kind):
+        fitted.finish_export_path(state, kind, path)
 
 
 def confirm_exit(state: AppState) -> bool:

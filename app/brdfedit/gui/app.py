@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import actions, backend, panels
+from . import actions, backend, fitted, panels
 from .glstate import egl_released
 from .library import Thumbnails
 from .settings import Settings, layout_ini_path
@@ -139,6 +139,7 @@ class AppState:
     show_original: bool = False
     split: float = 0.5
     original_generation: int = -1
+    fit_view: Any = None  # fitted.FitView: the fitted-model view and exports
     uploaded_table_seq: int = 0
     last_pixels_change: float = 0.0
     # space view
@@ -255,6 +256,7 @@ def _frame(state: AppState) -> None:
     state.frame_count += 1
     _pick_up_snapshot(state)
     _upload_table(state)
+    fitted.update(state)
     if state.viewport is not None and state.ready:
         if state.viewport.update(ab=state.ab_mode != 0):
             _pixels_changed(state)
@@ -267,6 +269,7 @@ def _frame(state: AppState) -> None:
     actions.handle_shortcuts(state)
     actions.handle_drops(state)
     panels.modals(state)
+    fitted.modals(state)
     _automation(state)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 from imgui_bundle import hello_imgui, imgui, implot
 from numpy.typing import NDArray
 
-from . import actions, backend, slicing
+from . import actions, backend, fitted, slicing
 from .library import THUMBNAIL_SIZE, filter_names
 
 if TYPE_CHECKING:
@@ -250,6 +250,7 @@ def viewport_panel(state: AppState) -> None:
         imgui.same_line()
         imgui.set_next_item_width(90.0)
         _, state.split = imgui.slider_float("Split", state.split, 0.0, 1.0, "%.2f")
+    fitted.draw_controls(state)
     imgui.same_line()
     if imgui.button("Mesh file…"):
         _ask_path(state, "mesh")
@@ -316,8 +317,10 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
             imgui.get_color_u32(imgui.ImVec4(1, 1, 1, 0.8)),
             1.5,
         )
-        draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, "original")
-        draw.add_text(imgui.ImVec2(end.x - 50, top_left.y + 4), 0xFFFFFFFF, "edited")
+        left, right = fitted.labels(state)
+        draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, left)
+        right_x = end.x - imgui.calc_text_size(right).x - 6
+        draw.add_text(imgui.ImVec2(right_x, top_left.y + 4), 0xFFFFFFFF, right)
     else:
         original = state.ab_mode == 1 and state.show_original
         draw.add_image(
@@ -633,6 +636,7 @@ def menus(state: AppState) -> None:
             actions.request_save(state, save_as=False)
         if imgui.menu_item("Save as…", "Ctrl+Shift+S", False, state.snap is not None)[0]:
             actions.request_save(state, save_as=True)
+        fitted.export_menu(state)
         imgui.separator()
         if imgui.menu_item("Screenshot of the window", "F12", False)[0]:
             actions.take_screenshot(state)
@@ -753,7 +757,8 @@ def _path_dialog(state: AppState) -> None:
     dialog = state.dialog
     assert dialog is not None
     kind = dialog["kind"]
-    title = {"open": "Open a MERL BRDF", "save": "Save as"}.get(kind, f"Choose a {kind} file")
+    fallback = "Export" if fitted.is_export_dialog(kind) else f"Choose a {kind} file"
+    title = {"open": "Open a MERL BRDF", "save": "Save as"}.get(kind, fallback)
 
     def body() -> None:
         imgui.text("File path:")

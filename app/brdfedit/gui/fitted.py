@@ -1,0 +1,374 @@
+"""The editor's analytic-model view and its exports.
+
+- **Fitted model** (a checkbox beside the A/B mode): the A/B split shows the edited
+  table against its fit to Lambert + Cook–Torrance (:mod:`brdfedit.fit`, GGX or
+  Beckmann), tabulated on the MERL grid, with the fit's error. The fit runs on a
+  background thread whenever the table changed and the previous fit is done; the UI
+  thread only picks the result up. Turning the view off brings the original back.
+- **File ▸ Export**: the current material as a Mitsuba 3 scene (fitted model, or the
+  table itself through the ``merl`` plugin), a glTF 2.0 sphere or a MaterialX
+  document (:mod:`brdfedit.export`). The export runs as a job on the material's
+  worker; its message (or error) comes back in the status bar. An existing file is
+  replaced only after the user says so.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import logging
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import BrdfEditError
+from .worker import Job, MaterialWorker
+
+if TYPE_CHECKING:
+    from .app import AppState
+
+__all__ = [
+    "EXPORT_KINDS",
+    "FIT_MODELS",
+    "ExportKind",
+    "FitView",
+    "draw_controls",
+    "export_menu",
+    "export_to",
+    "finish_export_path",
+    "labels",
+    "modals",
+    "request_export",
+    "update",
+    "view",
+]
+
+log = logging.getLogger(__name__)
+
+#: Analytic models the view can fit.
+FIT_MODELS: tuple[str, ...] = ("ggx", "beckmann")
+#: Seconds the table must stay unchanged before a new fit starts (dragging refits less).
+REFIT_AFTER_S = 0.5
+#: The A/B mode that shows two pictures side by side (see ``panels.AB_MODES``).
+_AB_SPLIT = 2
+_DIALOG_PREFIX = "export:"
+
+
+@dataclass(frozen=True)
+class ExportKind:
+    """One entry of the Export menu.
+
+    Attributes
+    ----------
+    key
+        Dialog kind suffix and :func:`export_to` argument.
+    label
+        Menu text.
+    target, table
+        The export format (``mitsuba``, ``gltf``, ``mtlx``) and, for Mitsuba, whether
+        the scene renders the table through the ``merl`` plugin.
+    suffix
+        File name extension added when the user gives none.
+    """
+
+    key: str
+    label: str
+    target: str
+    table: bool
+    suffix: str
+
+
+EXPORT_KINDS: tuple[ExportKind, ...] = (
+    ExportKind("mitsuba", "Mitsuba 3 scene (fitted model)…", "mitsuba", False, ".xml"),
+    ExportKind(
+        "mitsuba-table", "Mitsuba 3 scene (the table, merl plugin)…", "mitsuba", True, ".xml"
+    ),
+    ExportKind("gltf", "glTF 2.0 sphere (fitted model)…", "gltf", False, ".gltf"),
+    ExportKind("mtlx", "MaterialX document (fitted model)…", "mtlx", False, ".mtlx"),
+)
+_KINDS = {kind.key: kind for kind in EXPORT_KINDS}
+
+
+@dataclass
+class FitView:
+    """State of the fitted-model view (one per window).
+
+    Attributes
+    ----------
+    enabled
+        Whether the B side of the A/B view shows the fit.
+    model
+        ``"ggx"`` or ``"beckmann"``.
+    key
+        ``(generation, table_seq, model)`` of :attr:`table`.
+    result, table
+        The newest fit and its tabulation (float32 (3, 90, 90, 180), physical).
+    pending, pending_key
+        The running fit, if any, and what it fits.
+    uploaded
+        ``(original_generation, key)`` last given to the viewport as its B picture.
+    error
+        Why the last fit failed (shown instead of the error figure).
+    confirm
+        ``(kind key, path)`` of an export waiting for the user to allow replacing a file.
+    """
+
+    enabled: bool = False
+    model: str = FIT_MODELS[0]
+    key: tuple[int, int, str] | None = None
+    result: Any = None
+    table: NDArray[np.float32] | None = None
+    pending: concurrent.futures.Future[Any] | None = None
+    pending_key: tuple[int, int, str] | None = None
+    uploaded: tuple[int, tuple[int, int, str]] | None = None
+    error: str | None = None
+    restored: bool = True
+    confirm: tuple[str, str] | None = None
+    last_table_seq: int = 0
+    table_changed_at: float = field(default_factory=time.perf_counter)
+
+
+_executor: concurrent.futures.ThreadPoolExecutor | None = None
+
+
+def _pool() -> concurrent.futures.ThreadPoolExecutor:
+    global _executor
+    if _executor is None:
+        _executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="brdfedit-fit")
+    return _executor
+
+
+def view(state: AppState) -> FitView:
+    """The window's :class:`FitView` (made on first use)."""
+    if state.fit_view is None:
+        state.fit_view = FitView()
+    assert isinstance(state.fit_view, FitView)
+    return state.fit_view
+
+
+# ---------------------------------------------------------------------- fitting
+
+
+def _fit_table(rgb: NDArray[np.float32], model: str) -> tuple[Any, NDArray[np.float32]]:
+    """Fit (background thread): the result and its float32 tabulation."""
+    from .. import fit, merl
+
+    table = merl.MerlBRDF.from_rgb(np.asarray(rgb, dtype=np.float64))
+    # Edited states are transient: keep them out of the fit cache.
+    result = fit.fit(table, model, use_cache=False, source="editor")
+    return result, np.asarray(result.table().rgb, dtype=np.float32)
+
+
+def update(state: AppState) -> None:
+    """Once per frame (UI thread): start fits, pick up results, feed the viewport."""
+    fv = view(state)
+    worker, viewport = state.worker, state.viewport
+    if worker is None or viewport is None or not state.ready or state.snap is None:
+        return
+    if fv.pending is not None and fv.pending.done():
+        future, key = fv.pending, fv.pending_key
+        fv.pending = fv.pending_key = None
+        try:
+            result, table = future.result()
+        except BrdfEditError as exc:
+            fv.error = str(exc)
+            state.say(f"fit failed: {exc}")
+        except Exception as exc:  # a bug in the fit must not take the window down
+            log.exception("fit of the edited table failed")
+            fv.error = f"fit failed: {exc}"
+            state.say(fv.error)
+        else:
+            fv.result, fv.table, fv.key, fv.error = result, table, key, None
+            state.say(f"fitted {result.model}: relative error {_percent(result)}")
+    if not fv.enabled:
+        if not fv.restored:
+            # Give the A/B view its original back.
+            original = worker.original
+            viewport.set_original(original[1] if original is not None else None)
+            fv.restored = True
+            fv.uploaded = None
+        return
+    if state.ab_mode != _AB_SPLIT:
+        state.ab_mode = _AB_SPLIT
+    taken = worker.take_table(0)
+    if taken is None:
+        return
+    seq, rgb = taken
+    now = time.perf_counter()
+    if seq != fv.last_table_seq:
+        fv.last_table_seq, fv.table_changed_at = seq, now
+    want = (state.snap.generation, seq, fv.model)
+    if (
+        fv.key != want
+        and fv.pending is None
+        and now - fv.table_changed_at >= REFIT_AFTER_S
+        and not (fv.error is not None and fv.key is None and fv.pending_key == want)
+    ):
+        fv.pending_key = want
+        fv.pending = _pool().submit(_fit_table, rgb, fv.model)
+    if fv.table is not None and fv.key is not None and fv.key[0] == state.snap.generation:
+        shown = (state.original_generation, fv.key)
+        if fv.uploaded != shown:
+            viewport.set_original(fv.table)
+            fv.uploaded = shown
+            fv.restored = False
+
+
+def _percent(result: Any) -> str:
+    value = float(getattr(result, "relative_error", float("nan")))
+    return "–" if not np.isfinite(value) else f"{100.0 * value:.1f} %"
+
+
+def status_text(state: AppState) -> str:
+    """What the view shows about the fit: model, error, and whether it is up to date."""
+    fv = view(state)
+    if fv.error is not None and fv.pending is None:
+        return fv.error
+    if fv.result is None:
+        return f"fitting {fv.model}…"
+    text = f"{fv.result.model.upper()} fit: error {_percent(fv.result)}"
+    current = state.snap is not None and fv.key == (
+        state.snap.generation,
+        fv.last_table_seq,
+        fv.model,
+    )
+    return text if current else text + " (refitting…)"
+
+
+def labels(state: AppState) -> tuple[str, str]:
+    """Labels of the A/B split's two sides (left: B, right: the edited table)."""
+    if view(state).enabled:
+        return status_text(state), "table"
+    return "original", "edited"
+
+
+def draw_controls(state: AppState) -> None:
+    """The "Fitted model" checkbox and model choice (viewport panel, after A/B)."""
+    from imgui_bundle import imgui
+
+    fv = view(state)
+    imgui.same_line()
+    changed, fv.enabled = imgui.checkbox("Fitted model", fv.enabled)
+    imgui.set_item_tooltip(
+        "A/B split: the fitted Lambert + Cook–Torrance model (left) against the table"
+    )
+    if changed and fv.enabled:
+        fv.table_changed_at = 0.0  # fit at once
+    if fv.enabled:
+        imgui.same_line()
+        imgui.set_next_item_width(90.0)
+        if imgui.begin_combo("##fitmodel", fv.model.upper()):
+            for model in FIT_MODELS:
+                if imgui.selectable(model.upper(), model == fv.model)[0] and model != fv.model:
+                    fv.model = model
+                    fv.table_changed_at = 0.0
+            imgui.end_combo()
+        imgui.same_line()
+        imgui.text_disabled(status_text(state))
+
+
+# ---------------------------------------------------------------------- exports
+
+
+def export_menu(state: AppState) -> None:
+    """The File ▸ Export submenu."""
+    from imgui_bundle import imgui
+
+    if imgui.begin_menu("Export", state.snap is not None):
+        for kind in EXPORT_KINDS:
+            if imgui.menu_item(kind.label, "", False)[0]:
+                request_export(state, kind.key)
+        imgui.end_menu()
+
+
+def request_export(state: AppState, key: str) -> None:
+    """Ask where to export (native dialog if possible, else the in-app path dialog)."""
+    kind = _KINDS[key]
+    name = state.snap.name if state.snap is not None else "material"
+    suggestion = str(Path.cwd() / f"{name}{kind.suffix}")
+    dialog_kind = _DIALOG_PREFIX + key
+    if state.native_dialogs:
+        from imgui_bundle import portable_file_dialogs as pfd
+
+        filters = [kind.label.rstrip("…"), f"*{kind.suffix}", "All files", "*"]
+        # pfd asks before replacing; the answer still goes through our own check.
+        native = pfd.save_file("Export", suggestion, filters)
+        state.dialog = {"kind": dialog_kind, "native": native}
+    else:
+        state.dialog = {"kind": dialog_kind, "native": None, "path": suggestion, "opened": False}
+
+
+def is_export_dialog(kind: str) -> bool:
+    """Whether a dialog kind belongs to an export."""
+    return kind.startswith(_DIALOG_PREFIX)
+
+
+def finish_export_path(state: AppState, kind: str, path: str) -> None:
+    """A path came back from an export dialog: ask before replacing, then export."""
+    key = kind[len(_DIALOG_PREFIX) :]
+    if not path or key not in _KINDS:
+        return
+    if not Path(path).suffix:
+        path += _KINDS[key].suffix
+    if os.path.exists(path):
+        view(state).confirm = (key, path)  # never replace a file without asking
+        return
+    export_to(state, key, path, overwrite=False)
+
+
+def export_to(state: AppState, key: str, path: str, overwrite: bool) -> int:
+    """Export the current material as a worker job; returns the job's number."""
+    kind = _KINDS[key]
+    target = os.fspath(path)
+    model = view(state).model
+
+    def job(material: Any, w: MaterialWorker) -> str:
+        from .. import export
+
+        table = material.to_merl()
+        written = export.export_table(
+            table,
+            target,
+            to=kind.target,
+            model=model,
+            table_scene=kind.table,
+            overwrite=overwrite,
+            name=getattr(material, "name", "") or "material",
+        )
+        return f"exported {written}"
+
+    if state.worker is None:
+        raise RuntimeError("the editor has not started")
+    return state.worker.submit(Job("export", job))
+
+
+def modals(state: AppState) -> None:
+    """The "replace file?" question of an export (called with the other modals)."""
+    fv = view(state)
+    if fv.confirm is None:
+        return
+    from imgui_bundle import imgui
+
+    title = "Replace exported file?"
+    if not imgui.is_popup_open(title):
+        imgui.open_popup(title)
+    centre = imgui.get_main_viewport().get_center()
+    imgui.set_next_window_pos(centre, imgui.Cond_.appearing.value, imgui.ImVec2(0.5, 0.5))
+    if imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize.value)[0]:
+        key, path = fv.confirm
+        imgui.text(f"{path} already exists.")
+        imgui.text("Replace it with the export?")
+        if imgui.button("Replace"):
+            fv.confirm = None
+            imgui.close_current_popup()
+            export_to(state, key, path, overwrite=True)
+        imgui.same_line()
+        if imgui.button("Cancel"):
+            fv.confirm = None
+            imgui.close_current_popup()
+            state.say("export cancelled")
+        imgui.end_popup()

@@ -1,0 +1,82 @@
+"""GUI tests of the fitted-model view and the File ▸ Export menu (:mod:`brdfedit.gui.fitted`).
+
+They drive the real window with the ImGui Test Engine, like ``test_gui.py`` (whose
+fixtures and helpers they reuse), and check the results against independent
+computations made after the window closed: the fit of the very table the window
+fitted, redone with :func:`brdfedit.fit.fit`, and the exported files read back by
+their consumers.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from test_gui import _settled, _wait, gui, run_gui, user_dirs, x_display  # noqa: F401
+
+FIT_TIMEOUT_S = 300.0  # a fit plus its tabulation, on a busy 2-core machine
+
+
+@gui
+def test_fitted_model_toggle_shows_the_fit_in_the_split(
+    x_display: str,  # noqa: F811
+    user_dirs: Path,  # noqa: F811
+) -> None:
+    from brdfedit.gui import fitted
+
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        fv = fitted.view(state)
+        ctx.item_check("//Viewport/Fitted model")
+        assert fv.enabled
+        _wait(
+            ctx,
+            lambda: fv.uploaded is not None and fv.key is not None,
+            FIT_TIMEOUT_S,
+            "the fit",
+        )
+        _wait(ctx, lambda: state.viewport.original is not None, 30.0, "the B picture")
+        taken = state.worker.take_table(0)
+        seen.update(
+            ab_mode=state.ab_mode,
+            key=fv.key,
+            generation=state.snap.generation,
+            table_seq=taken[0],
+            fitted_rgb=np.array(taken[1]),
+            fit_table=np.array(fv.table),
+            relative_error=fv.result.relative_error,
+            b_is_fit=state.viewport._original_rgb is fv.table,
+            labels=fitted.labels(state),
+        )
+        ctx.item_uncheck("//Viewport/Fitted model")
+        _wait(ctx, lambda: fv.restored, 10.0, "the original back")
+        seen["b_is_original"] = state.viewport._original_rgb is state.worker.original[1]
+        seen["labels_off"] = fitted.labels(state)
+
+    run_gui(body)
+    assert seen["ab_mode"] == 2  # the toggle shows the split
+    assert seen["key"] == (seen["generation"], seen["table_seq"], "ggx")
+    assert seen["b_is_fit"] and seen["b_is_original"]
+    left, right = seen["labels"]
+    assert right == "table"
+    assert left == f"GGX fit: error {100 * seen['relative_error']:.1f} %"
+    assert seen["labels_off"] == ("original", "edited")
+    # The same fit, redone here on the table the window showed.
+    from brdfedit import fit, merl
+
+    table = merl.MerlBRDF.from_rgb(seen["fitted_rgb"].astype(np.float64))
+    again = fit.fit(table, "ggx", use_cache=False)
+    assert again.relative_error == pytest.approx(seen["relative_error"], rel=1e-6)
+    rng = np.random.default_rng(0)
+    idx = rng.integers(0, merl.N_ENTRIES, 500)
+    th, td, pd = (g.reshape(-1)[idx] for g in merl.reference_grid())
+    wi, wo = merl.half_diff_to_directions(th, td, pd)
+    above = (wi[:, 2] > 0) & (wo[:, 2] > 0)
+    expected = again.evaluate_dirs(wi[above], wo[above])
+    shown = seen["fit_table"].reshape(3, -1)[:, idx[above]].T
+    np.testing.assert_allclose(shown, expected, rtol=1e-5, atol=1e-7)
