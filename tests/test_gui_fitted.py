@@ -9,7 +9,6 @@ their consumers.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
