@@ -144,3 +144,23 @@ def test_bsdf_xml_is_a_mitsuba_bsdf_element(tmp_path: Path) -> None:
     }
     bare = ET.fromstring(bsdf_xml("x.binary"))
     assert [child.attrib["name"] for child in bare] == ["filename"]
+
+
+def test_table_scene_replaces_the_material_only() -> None:
+    from brdfedit.merl_bsdf import table_scene_xml
+
+    scene = (
+        '<scene version="3.0.0"><integrator type="direct"/>'
+        '<bsdf type="blendbsdf" id="material"><float name="weight" value="0.5"/></bsdf>'
+        '<shape type="sphere"><ref id="material"/></shape></scene>'
+    )
+    text = table_scene_xml(scene, "mat.binary", SamplingLobe("beckmann", 0.1, 0.7))
+    assert text.startswith("<!--") and "import brdfedit.mitsuba" in text.splitlines()[0]
+    root = ET.fromstring(text)
+    assert [child.tag for child in root] == ["integrator", "bsdf", "shape"]
+    bsdf = root[1]
+    assert bsdf.attrib == {"type": "merl", "id": "material"}
+    assert {c.attrib["name"]: c.attrib["value"] for c in bsdf}["filename"] == "mat.binary"
+    assert root[2][0].attrib == {"id": "material"}
+    with pytest.raises(InputError, match="no top-level <bsdf id='other'>"):
+        table_scene_xml(scene, "mat.binary", bsdf_id="other")

@@ -15,8 +15,9 @@ Mitsuba import so that scene files can be written, and the math tested, without 
   the pdf is the density of exactly what :meth:`SamplingLobe.sample` draws, so any lobe
   parameters give unbiased estimates and a good fit only lowers noise.
 - :func:`lobe_from_fit`: the lobe of a fitted Cook–Torrance model
-  (:class:`brdfedit.fit.FitResult`), and :func:`bsdf_xml`: the ``<bsdf type="merl">``
-  element of a Mitsuba scene file.
+  (:class:`brdfedit.fit.FitResult`); :func:`bsdf_xml`, the ``<bsdf type="merl">``
+  element of a Mitsuba scene file, and :func:`table_scene_xml`, a scene whose material
+  becomes that element.
 
 The evaluator works one direction pair per call with plain float math on a float32
 table, because Mitsuba's ``scalar_rgb`` variant calls a Python BSDF once per sample.
@@ -25,6 +26,7 @@ table, because Mitsuba's ``scalar_rgb`` variant calls a Python BSDF once per sam
 from __future__ import annotations
 
 import math
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from typing import Any
 from xml.sax.saxutils import quoteattr
@@ -44,6 +46,7 @@ __all__ = [
     "bsdf_xml",
     "lobe_from_fit",
     "mixture_pdf",
+    "table_scene_xml",
 ]
 
 #: The plugin's type name in Mitsuba scene files.
@@ -298,3 +301,40 @@ def bsdf_xml(filename: str, lobe: SamplingLobe | None = None, bsdf_id: str = "ma
         ]
     parts.append("</bsdf>")
     return "\n".join(parts)
+
+
+def table_scene_xml(
+    scene_xml: str, filename: str, lobe: SamplingLobe | None = None, bsdf_id: str = "material"
+) -> str:
+    """A Mitsuba 3 scene that renders the table: its ``<bsdf id=bsdf_id>`` becomes ``merl``.
+
+    Parameters
+    ----------
+    scene_xml
+        A scene file's text with a top-level ``<bsdf>`` of id ``bsdf_id`` (for example
+        :func:`brdfedit.export.mitsuba_scene_xml` of a fit).
+    filename
+        The MERL file as the scene should name it (relative to the scene's folder).
+    lobe
+        The sampling lobe to write (e.g. :func:`lobe_from_fit`); None lets the plugin fit
+        one on load.
+
+    Raises
+    ------
+    InputError
+        If the scene has no such ``<bsdf>`` element.
+    """
+    root = ET.fromstring(scene_xml)
+    for index, child in enumerate(list(root)):
+        if child.tag == "bsdf" and child.get("id") == bsdf_id:
+            root.remove(child)
+            root.insert(index, ET.fromstring(bsdf_xml(filename, lobe, bsdf_id)))
+            break
+    else:
+        raise InputError(f"scene has no top-level <bsdf id={bsdf_id!r}> to replace")
+    ET.indent(root)
+    comment = (
+        f"<!-- brdfedit export: the MERL table {filename} through the '{PLUGIN_NAME}' "
+        "BSDF plugin; run `import brdfedit.mitsuba` before mitsuba.load_file() -->\n"
+    )
+    return comment + ET.tostring(root, encoding="unicode") + "\n"
