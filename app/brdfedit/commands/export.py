@@ -12,7 +12,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .. import export
+from .. import export, export_files
 from .. import fit as fit_module
 from ..errors import InputError
 from ..material import open_source
@@ -44,6 +44,13 @@ def register(subparsers: Any) -> None:
     parser.add_argument("-o", "--output", metavar="OUT", required=True, help="output file")
     parser.add_argument(
         "--model", choices=fit_module.MODELS, default="ggx", help="analytic model (ggx)"
+    )
+    parser.add_argument(
+        "--table",
+        action="store_true",
+        help="Mitsuba only: render the MERL table itself through the merl plugin "
+        "(import brdfedit.mitsuba before loading); the table is written beside OUT as "
+        "OUT's name with .binary, the fit only steers the plugin's sampling",
     )
     parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
     parser.add_argument("--json", action="store_true", help="print a JSON report")
@@ -86,17 +93,34 @@ def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit export``."""
     out = Path(args.output)
     _check_output(out, args.to, args.force)
+    if args.table and args.to != "mitsuba":
+        raise InputError(f"--table: only Mitsuba scenes can render the table (not --to {args.to})")
     table, name = open_source(args.input)
-    result = fit_module.fit(table, args.model, source=name)
-    # Everything is made in memory first: a failure leaves no partial file.
-    data = _content(args.to, result, out)
-    write_atomic([(out, _writer(data))])
+    if args.table:
+        written = export_files.write_export(
+            table,
+            out,
+            "mitsuba",
+            args.model,
+            with_table=True,
+            overwrite=args.force,
+            source=name,
+            table_file=args.input if Path(args.input).is_file() else None,
+        )
+        result = written.fit
+    else:
+        result = fit_module.fit(table, args.model, source=name)
+        # Everything is made in memory first: a failure leaves no partial file.
+        data = _content(args.to, result, out)
+        write_atomic([(out, _writer(data))])
     report: dict[str, Any] = {
         "input": str(args.input),
         "output": str(out),
         "format": args.to,
         "fit": result.to_dict(),
     }
+    if args.table:
+        report["table"] = str(export_files.table_path_for(out))
     if args.to == "gltf":
         report["gltf_material"] = export.gltf_material(result)
     if args.json:

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import BrdfEditError
+from ..export_files import table_path_for
 from .worker import Job, MaterialWorker
 
 if TYPE_CHECKING:
@@ -314,7 +315,8 @@ def finish_export_path(state: AppState, kind: str, path: str) -> None:
         return
     if not Path(path).suffix:
         path += _KINDS[key].suffix
-    if os.path.exists(path):
+    taken = [path] + ([str(table_path_for(path))] if _KINDS[key].table else [])
+    if any(os.path.exists(p) for p in taken):
         view(state).confirm = (key, path)  # never replace a file without asking
         return
     export_to(state, key, path, overwrite=False)
@@ -327,19 +329,20 @@ def export_to(state: AppState, key: str, path: str, overwrite: bool) -> int:
     model = view(state).model
 
     def job(material: Any, w: MaterialWorker) -> str:
-        from .. import export
+        from .. import export_files
 
-        table = material.to_merl()
-        written = export.export_table(
-            table,
+        name = getattr(material, "name", "") or "material"
+        written = export_files.write_export(
+            material.to_merl(),
             target,
-            to=kind.target,
-            model=model,
-            table_scene=kind.table,
+            kind.target,
+            model,
+            with_table=kind.table,
             overwrite=overwrite,
-            name=getattr(material, "name", "") or "material",
+            source=name,
         )
-        return f"exported {written}"
+        files = " and ".join(str(p) for p in written.paths)
+        return f"exported {files} ({written.fit.model} fit, error {_percent(written.fit)})"
 
     if state.worker is None:
         raise RuntimeError("the editor has not started")
@@ -360,7 +363,10 @@ def modals(state: AppState) -> None:
     imgui.set_next_window_pos(centre, imgui.Cond_.appearing.value, imgui.ImVec2(0.5, 0.5))
     if imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize.value)[0]:
         key, path = fv.confirm
-        imgui.text(f"{path} already exists.")
+        if _KINDS[key].table:
+            imgui.text(f"{path} or the table {table_path_for(path).name} already exists.")
+        else:
+            imgui.text(f"{path} already exists.")
         imgui.text("Replace it with the export?")
         if imgui.button("Replace"):
             fv.confirm = None

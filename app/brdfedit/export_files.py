@@ -1,0 +1,205 @@
+"""Writing a material's export to disk, for the editor's Export menu and ``--table``.
+
+:func:`write_export` fits a table (:func:`brdfedit.fit.fit`), renders the chosen format
+with :mod:`brdfedit.export`, and writes every file atomically as a set: all files go
+to temporary names in their folders first and are renamed into place only when all
+were written, so a failure leaves no partial output. Existing files are replaced only
+with ``overwrite``.
+
+With ``with_table`` (Mitsuba only) the scene renders the table itself through the
+``merl`` BSDF plugin (:mod:`brdfedit.mitsuba`): the MERL file is written beside the
+scene (:func:`table_path_for`) and named by a relative path, and the fit supplies the
+plugin's sampling lobe (:func:`brdfedit.merl_bsdf.lobe_from_fit`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import export, merl
+from .errors import InputError
+from .fit import FitResult, fit
+from .merl_bsdf import lobe_from_fit, table_scene_xml
+
+__all__ = ["SUFFIXES", "ExportWritten", "content", "table_path_for", "write_export"]
+
+#: Output suffixes each format accepts.
+SUFFIXES: dict[str, tuple[str, ...]] = {
+    "mitsuba": (".xml",),
+    "gltf": (".glb", ".gltf"),
+    "mtlx": (".mtlx",),
+}
+_TABLE_SUFFIX = ".binary"
+
+
+@dataclass(frozen=True)
+class ExportWritten:
+    """What :func:`write_export` wrote.
+
+    Attributes
+    ----------
+    fit
+        The fit the export was made from.
+    paths
+        The files written (the scene or document first; the table second, unless it
+        was already in place).
+    """
+
+    fit: FitResult
+    paths: tuple[Path, ...]
+
+
+def table_path_for(out: str | os.PathLike[str]) -> Path:
+    """The MERL file written beside a table scene: the scene's name with ``.binary``."""
+    return Path(out).with_suffix(_TABLE_SUFFIX)
+
+
+def content(
+    fmt: str, result: FitResult, out: str | os.PathLike[str], table_filename: str | None = None
+) -> bytes:
+    """The bytes of one export of ``result`` to ``out``.
+
+    Parameters
+    ----------
+    fmt
+        ``mitsuba``, ``gltf`` or ``mtlx``.
+    result
+        The fit.
+    out
+        Destination (its suffix picks ``.glb`` or ``.gltf``).
+    table_filename
+        Mitsuba only: render this MERL file (as the scene names it) through the ``merl``
+        plugin instead of the fitted BSDF.
+    """
+    if fmt == "mitsuba":
+        scene = export.mitsuba_scene_xml(result)
+        if table_filename is not None:
+            scene = table_scene_xml(scene, table_filename, lobe_from_fit(result))
+        return scene.encode("utf-8")
+    if table_filename is not None:
+        raise InputError(f"only Mitsuba scenes can render the table itself, not {fmt}")
+    if fmt == "gltf":
+        return export.gltf_bytes(result, binary=Path(out).suffix.lower() == ".glb")
+    if fmt == "mtlx":
+        return export.mtlx_document(result).encode("utf-8")
+    raise InputError(f"export format must be one of {', '.join(SUFFIXES)}, found {fmt!r}")
+
+
+def _check(path: Path, overwrite: bool) -> None:
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise InputError(f"{path}: folder {folder} does not exist")
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder")
+    if path.exists() and not overwrite:
+        raise InputError(f"{path}: file exists (use --force to overwrite)")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and a.samefile(b)
+    except OSError:
+        return False
+
+
+def _temp_in(folder: Path, name: str, suffix: str) -> Path:
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=suffix, dir=folder)
+    os.close(fd)
+    return Path(tmp)
+
+
+def _write_all(data: list[tuple[Path, bytes | merl.MerlBRDF]]) -> None:
+    """Write every file to a temporary name, then rename all into place."""
+    temps: list[Path] = []
+    try:
+        for path, payload in data:
+            folder = path.parent if str(path.parent) else Path(".")
+            tmp = _temp_in(folder, path.name, path.suffix)
+            temps.append(tmp)
+            if isinstance(payload, merl.MerlBRDF):
+                merl.write(tmp, payload)  # itself atomic, with a plain file's mode
+            else:
+                tmp.write_bytes(payload)
+                # mkstemp makes the file private; give it the mode a plain open() would.
+                umask = os.umask(0)
+                os.umask(umask)
+                tmp.chmod(0o666 & ~umask)
+        for (path, _), tmp in zip(data, temps, strict=True):
+            os.replace(tmp, path)
+    except OSError as exc:
+        raise InputError(f"cannot write the export: {exc.strerror or exc}") from None
+    finally:
+        for tmp in temps:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+
+
+def write_export(
+    table: merl.MerlBRDF,
+    out: str | os.PathLike[str],
+    fmt: str,
+    model: str = "ggx",
+    *,
+    with_table: bool = False,
+    overwrite: bool = False,
+    source: str = "",
+    table_file: str | os.PathLike[str] | None = None,
+) -> ExportWritten:
+    """Fit ``table`` and write its export to ``out`` (and the table beside it).
+
+    Parameters
+    ----------
+    table
+        The material.
+    out
+        The scene or document to write; its suffix must suit ``fmt`` (see
+        :data:`SUFFIXES`).
+    fmt
+        ``mitsuba``, ``gltf`` or ``mtlx``.
+    model
+        ``ggx`` or ``beckmann``.
+    with_table
+        Mitsuba only: the scene renders ``table`` through the ``merl`` plugin; the table
+        is written to :func:`table_path_for` ``(out)``.
+    overwrite
+        Replace existing files.
+    source
+        Name of the material, recorded in the fit (and the scene's comment).
+    table_file
+        A MERL file that already holds ``table`` (the file it was read from); when it
+        is the file beside ``out`` the scene names it and it is not rewritten.
+
+    Raises
+    ------
+    InputError
+        For a wrong suffix or format, an existing file without ``overwrite``, a missing
+        folder, or a write that fails (nothing is left behind then).
+    """
+    path = Path(out)
+    if fmt not in SUFFIXES:
+        raise InputError(f"export format must be one of {', '.join(SUFFIXES)}, found {fmt!r}")
+    if path.suffix.lower() not in SUFFIXES[fmt]:
+        raise InputError(f"{path}: a {fmt} export is a {' or '.join(SUFFIXES[fmt])} file")
+    if with_table and fmt != "mitsuba":
+        raise InputError(f"{path}: only Mitsuba scenes can render the table itself")
+    _check(path, overwrite)
+    files: list[tuple[Path, bytes | merl.MerlBRDF]] = []
+    table_name = None
+    rewrite_table = with_table
+    if with_table:
+        table_path = table_path_for(path)
+        table_name = table_path.name
+        if table_file is not None and _same_file(table_path, Path(table_file)):
+            rewrite_table = False
+        else:
+            _check(table_path, overwrite)
+    result = fit(table, model, source=source)
+    files.append((path, content(fmt, result, path, table_name)))
+    if rewrite_table:
+        files.append((table_path, table))
+    _write_all(files)
+    return ExportWritten(fit=result, paths=tuple(p for p, _ in files))
