@@ -79,3 +79,63 @@ def test_fitted_model_toggle_shows_the_fit_in_the_split(
     expected = again.evaluate_dirs(wi[above], wo[above])
     shown = seen["fit_table"].reshape(3, -1)[:, idx[above]].T
     np.testing.assert_allclose(shown, expected, rtol=1e-5, atol=1e-7)
+
+
+@gui
+def test_export_menu_writes_gltf_and_a_table_scene(
+    x_display: str,  # noqa: F811
+    user_dirs: Path,  # noqa: F811
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from brdfedit.gui import fitted
+
+    monkeypatch.setenv("BRDFEDIT_NO_NATIVE_DIALOGS", "1")
+    gltf_out = user_dirs / "sphere.gltf"
+    scene_out = user_dirs / "scene.xml"
+    seen: dict[str, Any] = {}
+
+    def export(ctx: Any, state: Any, label: str, path: Path) -> None:
+        ctx.set_ref("")
+        ctx.menu_click(f"//##MainMenuBar/File/Export/{label}")
+        _wait(ctx, lambda: state.dialog is not None, 5.0, "the export dialog")
+        ctx.set_ref("//Export")
+        ctx.item_input_value("##path", str(path))  # typed, then Enter: the dialog's OK
+        ctx.set_ref("")
+
+    def body(ctx: Any, state: Any) -> None:
+        labels = {kind.key: kind.label for kind in fitted.EXPORT_KINDS}
+        export(ctx, state, labels["gltf"], gltf_out)
+        _wait(ctx, lambda: _settled(state) and gltf_out.exists(), 300.0, "the glTF export")
+        seen["gltf_message"] = state.status
+        export(ctx, state, labels["mitsuba-table"], scene_out)
+        _wait(ctx, lambda: _settled(state) and scene_out.exists(), 300.0, "the scene export")
+        seen["scene_message"] = state.status
+        seen["table"] = state.worker.material.to_merl().stored.copy()
+        # Exporting onto an existing file asks first; cancelling leaves it alone.
+        seen["mtime"] = gltf_out.stat().st_mtime_ns
+        export(ctx, state, labels["gltf"], gltf_out)
+        fv = fitted.view(state)
+        _wait(ctx, lambda: fv.confirm is not None, 5.0, "the replace question")
+        ctx.set_ref("//Replace exported file?")
+        ctx.item_click("Cancel")
+        ctx.set_ref("")
+        _wait(ctx, lambda: fv.confirm is None, 5.0, "the cancel")
+
+    run_gui(body)
+    assert seen["gltf_message"].startswith(f"exported {gltf_out}")
+    assert gltf_out.stat().st_mtime_ns == seen["mtime"]
+    import pygltflib
+
+    gltf = pygltflib.GLTF2().load(str(gltf_out))
+    assert len(gltf.materials) == 1 and gltf.materials[0].pbrMetallicRoughness is not None
+    assert len(gltf.meshes) == 1
+    # The scene and the table beside it: the editor's material, bit for bit.
+    from brdfedit import merl
+
+    beside = user_dirs / "scene.binary"
+    assert seen["scene_message"].startswith(f"exported {scene_out} and {beside}")
+    assert np.array_equal(merl.read(beside).stored, seen["table"])
+    import xml.etree.ElementTree as ET
+
+    bsdf = ET.parse(scene_out).getroot().find("bsdf")
+    assert bsdf is not None and bsdf.get("type") == "merl"
