@@ -77,6 +77,7 @@ PANELS: tuple[PanelSpec, ...] = (
     PanelSpec("Viewport", "MainDockSpace", panels.viewport_panel),
     PanelSpec("Attributes", "LeftSpace", panels.attributes_panel),
     PanelSpec("Colour", "LeftBottomSpace", panels.colour_panel),
+    PanelSpec("Analytic model", "LeftBottomSpace", fitted.analytic_panel),
     PanelSpec("Space", "RightSpace", panels.space_panel),
     PanelSpec("History", "RightBottomSpace", panels.history_panel),
     PanelSpec("Library", "BottomSpace", panels.library_panel),

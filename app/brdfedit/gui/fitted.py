@@ -5,6 +5,10 @@
   Beckmann), tabulated on the MERL grid, with the fit's error. The fit runs on a
   background thread whenever the table changed and the previous fit is done; the UI
   thread only picks the result up. Turning the view off brings the original back.
+- **Analytic model** panel (paper §7, Fig. 14): the 14 attribute sliders on the fit's
+  parameters (ρd, ks, α, F0), solved inside the hull of the study materials' fitted
+  parameters by :class:`brdfedit.analytic.AnalyticEditor`; the B side then shows the
+  edited analytic material. The editor loads in the background on first use.
 - **File ▸ Export**: the current material as a Mitsuba 3 scene (fitted model, or the
   table itself through the ``merl`` plugin), a glTF 2.0 sphere or a MaterialX
   document (:mod:`brdfedit.export`). The export runs as a job on the material's
@@ -35,8 +39,10 @@ if TYPE_CHECKING:
 __all__ = [
     "EXPORT_KINDS",
     "FIT_MODELS",
+    "AnalyticEdits",
     "ExportKind",
     "FitView",
+    "analytic_panel",
     "draw_controls",
     "export_menu",
     "export_to",
@@ -95,6 +101,46 @@ _KINDS = {kind.key: kind for kind in EXPORT_KINDS}
 
 
 @dataclass
+class AnalyticEdits:
+    """The analytic editing of the fit (see the module docstring).
+
+    Attributes
+    ----------
+    editor, editor_model
+        The loaded :class:`brdfedit.analytic.AnalyticEditor` and its model.
+    loading
+        Its background load, while running.
+    base_key
+        :attr:`FitView.key` of the fit the edits started from.
+    params, attributes
+        The edited parameters and their 14 normalised attributes.
+    table
+        ``params`` tabulated (float32 (3, 90, 90, 180)), None while unedited.
+    version
+        Increases with each new ``table`` (so the viewport is fed once).
+    pending, queued
+        The running solve and the newest targets waiting for it.
+    dragging, drag_value
+        The slider being dragged and its value.
+    """
+
+    editor: Any = None
+    editor_model: str = ""
+    loading: concurrent.futures.Future[Any] | None = None
+    error: str | None = None
+    base_key: tuple[int, int, str] | None = None
+    params: Any = None
+    attributes: dict[str, float] = field(default_factory=dict)
+    table: NDArray[np.float32] | None = None
+    version: int = 0
+    pending: concurrent.futures.Future[Any] | None = None
+    queued: dict[str, float] | None = None
+    dragging: str | None = None
+    drag_value: float = 0.0
+    message: str = ""
+
+
+@dataclass
 class FitView:
     """State of the fitted-model view (one per window).
 
@@ -125,22 +171,25 @@ class FitView:
     table: NDArray[np.float32] | None = None
     pending: concurrent.futures.Future[Any] | None = None
     pending_key: tuple[int, int, str] | None = None
-    uploaded: tuple[int, tuple[int, int, str]] | None = None
+    uploaded: tuple[int, tuple[int, int, str], int] | None = None
     error: str | None = None
     restored: bool = True
     confirm: tuple[str, str] | None = None
     last_table_seq: int = 0
     table_changed_at: float = field(default_factory=time.perf_counter)
+    analytic: AnalyticEdits = field(default_factory=AnalyticEdits)
 
 
-_executor: concurrent.futures.ThreadPoolExecutor | None = None
+_executors: dict[str, concurrent.futures.ThreadPoolExecutor] = {}
 
 
-def _pool() -> concurrent.futures.ThreadPoolExecutor:
-    global _executor
-    if _executor is None:
-        _executor = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="brdfedit-fit")
-    return _executor
+def _pool(name: str = "fit") -> concurrent.futures.ThreadPoolExecutor:
+    """One background thread per kind of work (fits; the analytic editor and its solves)."""
+    if name not in _executors:
+        _executors[name] = concurrent.futures.ThreadPoolExecutor(
+            1, thread_name_prefix=f"brdfedit-{name}"
+        )
+    return _executors[name]
 
 
 def view(state: AppState) -> FitView:
@@ -211,10 +260,13 @@ def update(state: AppState) -> None:
     ):
         fv.pending_key = want
         fv.pending = _pool().submit(_fit_table, rgb, fv.model)
+    _update_analytic(state, fv)
     if fv.table is not None and fv.key is not None and fv.key[0] == state.snap.generation:
-        shown = (state.original_generation, fv.key)
+        edits = fv.analytic
+        edited = edits.table is not None and edits.base_key == fv.key
+        shown = (state.original_generation, fv.key, edits.version if edited else -1)
         if fv.uploaded != shown:
-            viewport.set_original(fv.table)
+            viewport.set_original(edits.table if edited else fv.table)
             fv.uploaded = shown
             fv.restored = False
 
@@ -242,7 +294,11 @@ def status_text(state: AppState) -> str:
 
 def labels(state: AppState) -> tuple[str, str]:
     """Labels of the A/B split's two sides (left: B, right: the edited table)."""
-    if view(state).enabled:
+    fv = view(state)
+    if fv.enabled:
+        edits = fv.analytic
+        if edits.table is not None and edits.base_key == fv.key and edits.params is not None:
+            return f"{edits.params.model.upper()} fit, edited (Analytic model panel)", "table"
         return status_text(state), "table"
     return "original", "edited"
 
@@ -270,6 +326,126 @@ def draw_controls(state: AppState) -> None:
             imgui.end_combo()
         imgui.same_line()
         imgui.text_disabled(status_text(state))
+
+
+# ------------------------------------------------------------- analytic editing
+
+
+def _load_editor(model: str) -> Any:
+    """Build the analytic editor (background thread; slow only the first time: cached)."""
+    from .. import analytic
+
+    return analytic.AnalyticEditor(model)
+
+
+def _solve(editor: Any, params: Any, targets: dict[str, float]) -> tuple[Any, Any]:
+    """One analytic edit and its tabulation (background thread)."""
+    edit = editor.edit(params, targets)
+    return edit, np.asarray(edit.params.table().rgb, dtype=np.float32)
+
+
+def _update_analytic(state: AppState, fv: FitView) -> None:
+    """Pick up the editor and solves; start the next solve (UI thread, per frame)."""
+    edits = fv.analytic
+    if edits.loading is not None and edits.loading.done():
+        future, edits.loading = edits.loading, None
+        try:
+            edits.editor = future.result()
+            edits.error = None
+        except Exception as exc:  # missing data or a bug: say so, keep the window
+            log.exception("analytic editor failed to load")
+            edits.error = f"analytic editor unavailable: {exc}"
+            state.say(edits.error)
+    if edits.pending is not None and edits.pending.done():
+        future, edits.pending = edits.pending, None
+        try:
+            edit, table = future.result()
+        except Exception as exc:
+            log.exception("analytic edit failed")
+            edits.message = f"analytic edit failed: {exc}"
+            state.say(edits.message)
+        else:
+            if edits.base_key == fv.key:
+                edits.params, edits.attributes = edit.params, dict(edit.attributes)
+                edits.table, edits.message = table, edit.message
+                edits.version += 1
+    editor = edits.editor
+    if editor is None or fv.result is None or editor.model != fv.result.model:
+        return
+    if edits.base_key != fv.key:
+        # A new fit: the analytic edits start again from it.
+        edits.base_key, edits.params, edits.table = fv.key, fv.result, None
+        edits.attributes = editor.attributes(fv.result)
+        edits.queued, edits.message = None, ""
+    if edits.queued and edits.pending is None:
+        targets, edits.queued = edits.queued, None
+        edits.pending = _pool("analytic").submit(_solve, editor, edits.params, targets)
+
+
+def _ensure_editor(fv: FitView) -> None:
+    edits = fv.analytic
+    wanted = fv.model
+    if edits.loading is None and (edits.editor is None or edits.editor.model != wanted):
+        if edits.error is None or edits.editor_model != wanted:
+            edits.editor_model = wanted
+            edits.error = None
+            edits.loading = _pool("analytic").submit(_load_editor, wanted)
+
+
+def analytic_panel(state: AppState) -> None:
+    """The 14 attribute sliders on the fitted model's parameters."""
+    from imgui_bundle import imgui
+
+    from . import backend
+
+    fv = view(state)
+    edits = fv.analytic
+    if not fv.enabled:
+        imgui.text_wrapped(
+            "Edit the material's analytic fit (Lambert + Cook–Torrance) with the attributes."
+        )
+        if imgui.button("Show the fitted model"):
+            fv.enabled = True
+            fv.table_changed_at = 0.0
+        return
+    _ensure_editor(fv)
+    if edits.error is not None:
+        imgui.text_wrapped(edits.error)
+        return
+    if edits.editor is None or edits.editor.model != fv.model:
+        imgui.text_wrapped(
+            f"loading the {fv.model.upper()} functionals (the first time fits the study's "
+            "400 materials; cached)…"
+        )
+        return
+    if fv.result is None or edits.params is None or edits.base_key != fv.key:
+        imgui.text_disabled(status_text(state))
+        return
+    p = edits.params
+    imgui.text(f"{p.model.upper()}: α {p.roughness:.3g} · F0 {p.f0:.2f}")
+    imgui.text_disabled(
+        "ρd "
+        + " ".join(f"{v:.3f}" for v in p.diffuse)
+        + " · ks "
+        + " ".join(f"{v:.3f}" for v in p.specular)
+    )
+    width = -imgui.calc_text_size("Sharpness of reflections").x - 8.0
+    for key in backend.ATTRIBUTES:
+        value = edits.drag_value if edits.dragging == key else edits.attributes.get(key, 0.0)
+        imgui.set_next_item_width(width)
+        moved, new = imgui.slider_float(
+            f"{backend.DISPLAY_NAMES[key]}##analytic", value, 0.0, 1.0, "%.3f"
+        )
+        if moved:
+            edits.dragging, edits.drag_value = key, float(new)
+            edits.queued = {key: float(new)}
+        if imgui.is_item_deactivated() and edits.dragging == key:
+            edits.dragging = None
+    busy = edits.pending is not None or edits.queued is not None
+    if imgui.button("Back to the fit") and not busy:
+        edits.base_key = None  # restarts from the fit on the next frame
+    imgui.same_line()
+    imgui.text_disabled("solving…" if busy else (edits.message or ""))
 
 
 # ---------------------------------------------------------------------- exports
