@@ -139,3 +139,72 @@ def test_export_menu_writes_gltf_and_a_table_scene(
 
     bsdf = ET.parse(scene_out).getroot().find("bsdf")
     assert bsdf is not None and bsdf.get("type") == "merl"
+
+
+@gui
+def test_analytic_sliders_edit_the_fit(
+    x_display: str,  # noqa: F811
+    user_dirs: Path,  # noqa: F811
+) -> None:
+    from brdfedit.gui import fitted
+
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        fv = fitted.view(state)
+        edits = fv.analytic
+        ctx.item_check("//Viewport/Fitted model")
+        _wait(ctx, lambda: fv.uploaded is not None, FIT_TIMEOUT_S, "the fit")
+        ctx.window_focus("//Analytic model")
+        # The editor's hull ranges are cached after the first build (which takes minutes).
+        _wait(
+            ctx,
+            lambda: edits.editor is not None and edits.base_key == fv.key,
+            1800.0,
+            "the analytic editor",
+        )
+        before = dict(edits.attributes)
+        target = min(1.0, before["glossy"] + 0.15)
+        ctx.item_input_value("//Analytic model/Glossy##analytic", target)
+        _wait(
+            ctx,
+            lambda: edits.table is not None and edits.pending is None and not edits.queued,
+            FIT_TIMEOUT_S,
+            "the analytic edit",
+        )
+        for _ in range(3):
+            ctx.yield_()
+        seen.update(
+            fit=fv.result,
+            target=target,
+            before=before,
+            after=dict(edits.attributes),
+            params=edits.params,
+            table=np.array(edits.table),
+            b_is_edited=state.viewport._original_rgb is edits.table,
+            label=fitted.labels(state)[0],
+        )
+
+    run_gui(body)
+    assert seen["b_is_edited"] and "edited" in seen["label"]
+    after, before = seen["after"], seen["before"]
+    assert after["glossy"] > before["glossy"] + 0.05
+    # The same edit, redone here from the same fit.
+    from brdfedit import analytic, merl
+
+    # ImGui's sliders hold float32: the window solved for the float32 target.
+    target = float(np.float32(seen["target"]))
+    again = analytic.AnalyticEditor("ggx").edit(seen["fit"], {"glossy": target})
+    assert again.params.roughness == pytest.approx(seen["params"].roughness, rel=1e-4)
+    np.testing.assert_allclose(again.params.specular, seen["params"].specular, rtol=1e-4)
+    np.testing.assert_allclose(again.params.diffuse, seen["params"].diffuse, rtol=1e-4)
+    assert again.attributes["glossy"] == pytest.approx(after["glossy"], abs=1e-4)
+    rng = np.random.default_rng(1)
+    idx = rng.integers(0, merl.N_ENTRIES, 500)
+    th, td, pd = (g.reshape(-1)[idx] for g in merl.reference_grid())
+    wi, wo = merl.half_diff_to_directions(th, td, pd)
+    above = (wi[:, 2] > 0) & (wo[:, 2] > 0)
+    shown = seen["table"].reshape(3, -1)[:, idx[above]].T
+    np.testing.assert_allclose(
+        shown, seen["params"].evaluate_dirs(wi[above], wo[above]), rtol=1e-5, atol=1e-7
+    )
