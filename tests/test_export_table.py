@@ -123,3 +123,14 @@ def test_write_export_checks_format_and_suffix(table_file: Path, tmp_path: Path)
     with pytest.raises(InputError, match="format must be one of"):
         export_files.write_export(table, tmp_path / "a.obj", "obj")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_write_export_of_given_parameters(table_file: Path, tmp_path: Path) -> None:
+    from brdfedit import export
+    from brdfedit.fit import FitResult
+
+    params = FitResult("beckmann", np.full(3, 0.2), np.full(3, 0.5), 0.3, 0.9, source="edited")
+    out = tmp_path / "edited.mtlx"
+    written = export_files.write_export(merl.read(table_file), out, "mtlx", result=params)
+    assert written.fit is params and written.paths == (out,)
+    assert out.read_text(encoding="utf-8") == export.mtlx_document(params)

@@ -148,6 +148,7 @@ def write_export(
     overwrite: bool = False,
     source: str = "",
     table_file: str | os.PathLike[str] | None = None,
+    result: FitResult | None = None,
 ) -> ExportWritten:
     """Fit ``table`` and write its export to ``out`` (and the table beside it).
 
@@ -169,6 +170,9 @@ def write_export(
         Replace existing files.
     source
         Name of the material, recorded in the fit (and the scene's comment).
+    result
+        Parameters to export instead of fitting ``table`` (e.g. an analytic edit of its
+        fit); with ``with_table`` they only steer the plugin's sampling.
     table_file
         A MERL file that already holds ``table`` (the file it was read from); when it
         is the file beside ``out`` the scene names it and it is not rewritten.
@@ -197,7 +201,8 @@ def write_export(
             rewrite_table = False
         else:
             _check(table_path, overwrite)
-    result = fit(table, model, source=source)
+    if result is None:
+        result = fit(table, model, source=source)
     files.append((path, content(fmt, result, path, table_name)))
     if rewrite_table:
         files.append((table_path, table))

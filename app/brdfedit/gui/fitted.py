@@ -13,7 +13,8 @@
   table itself through the ``merl`` plugin), a glTF 2.0 sphere or a MaterialX
   document (:mod:`brdfedit.export`). The export runs as a job on the material's
   worker; its message (or error) comes back in the status bar. An existing file is
-  replaced only after the user says so.
+  replaced only after the user says so. With an analytic edit on screen, the fitted
+  exports write the edited parameters.
 """
 
 from __future__ import annotations
@@ -502,7 +503,15 @@ def export_to(state: AppState, key: str, path: str, overwrite: bool) -> int:
     """Export the current material as a worker job; returns the job's number."""
     kind = _KINDS[key]
     target = os.fspath(path)
-    model = view(state).model
+    fv = view(state)
+    model = fv.model
+    edits = fv.analytic
+    # An analytic edit on screen is what a fitted export writes.
+    edited = (
+        edits.params
+        if fv.enabled and edits.table is not None and edits.base_key == fv.key
+        else None
+    )
 
     def job(material: Any, w: MaterialWorker) -> str:
         from .. import export_files
@@ -516,8 +525,11 @@ def export_to(state: AppState, key: str, path: str, overwrite: bool) -> int:
             with_table=kind.table,
             overwrite=overwrite,
             source=name,
+            result=edited,
         )
         files = " and ".join(str(p) for p in written.paths)
+        if edited is not None:
+            return f"exported {files} (the edited {edited.model} model)"
         return f"exported {files} ({written.fit.model} fit, error {_percent(written.fit)})"
 
     if state.worker is None:
