@@ -253,7 +253,7 @@ def test_scene_file_parameters_and_relative_filename(tmp_path: Path) -> None:
     np.testing.assert_allclose(np.array(value), 0.5 / np.pi * 0.8, rtol=1e-6)
 
 
-def test_missing_file_and_missing_filename_are_one_line_errors(tmp_path: Path) -> None:
+def test_missing_file_and_missing_filename_are_reported(tmp_path: Path) -> None:
     with pytest.raises(Exception, match="no such file"):
         mi.load_dict({"type": "merl", "filename": str(tmp_path / "absent.binary")})
     with pytest.raises(Exception, match="'filename' parameter"):
