@@ -22,7 +22,9 @@ from __future__ import annotations
 import concurrent.futures
 import logging
 import os
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -181,16 +183,27 @@ class FitView:
     analytic: AnalyticEdits = field(default_factory=AnalyticEdits)
 
 
-_executors: dict[str, concurrent.futures.ThreadPoolExecutor] = {}
+def _background(
+    name: str, function: Callable[..., Any], *args: Any
+) -> concurrent.futures.Future[Any]:
+    """Run ``function(*args)`` on a daemon thread; its result comes back in a Future.
 
+    Daemon threads, not an executor: quitting must not wait for a fit or for the first
+    build of the analytic editor (minutes). Callers keep at most one job of each kind
+    in flight, so no queue is needed.
+    """
+    future: concurrent.futures.Future[Any] = concurrent.futures.Future()
 
-def _pool(name: str = "fit") -> concurrent.futures.ThreadPoolExecutor:
-    """One background thread per kind of work (fits; the analytic editor and its solves)."""
-    if name not in _executors:
-        _executors[name] = concurrent.futures.ThreadPoolExecutor(
-            1, thread_name_prefix=f"brdfedit-{name}"
-        )
-    return _executors[name]
+    def run() -> None:
+        if not future.set_running_or_notify_cancel():
+            return
+        try:
+            future.set_result(function(*args))
+        except BaseException as exc:  # handed to the UI thread, which reports it
+            future.set_exception(exc)
+
+    threading.Thread(target=run, name=f"brdfedit-{name}", daemon=True).start()
+    return future
 
 
 def view(state: AppState) -> FitView:
@@ -260,7 +273,7 @@ def update(state: AppState) -> None:
         and not (fv.error is not None and fv.key is None and fv.pending_key == want)
     ):
         fv.pending_key = want
-        fv.pending = _pool().submit(_fit_table, rgb, fv.model)
+        fv.pending = _background("fit", _fit_table, rgb, fv.model)
     _update_analytic(state, fv)
     if fv.table is not None and fv.key is not None and fv.key[0] == state.snap.generation:
         edits = fv.analytic
@@ -380,7 +393,7 @@ def _update_analytic(state: AppState, fv: FitView) -> None:
         edits.queued, edits.message = None, ""
     if edits.queued and edits.pending is None:
         targets, edits.queued = edits.queued, None
-        edits.pending = _pool("analytic").submit(_solve, editor, edits.params, targets)
+        edits.pending = _background("analytic", _solve, editor, edits.params, targets)
 
 
 def _ensure_editor(fv: FitView) -> None:
@@ -390,7 +403,7 @@ def _ensure_editor(fv: FitView) -> None:
         if edits.error is None or edits.editor_model != wanted:
             edits.editor_model = wanted
             edits.error = None
-            edits.loading = _pool("analytic").submit(_load_editor, wanted)
+            edits.loading = _background("analytic-load", _load_editor, wanted)
 
 
 def analytic_panel(state: AppState) -> None:
