@@ -161,8 +161,8 @@ class FitView:
         The running fit, if any, and what it fits.
     uploaded
         ``(original_generation, key)`` last given to the viewport as its B picture.
-    error
-        Why the last fit failed (shown instead of the error figure).
+    error, failed
+        Why the last fit failed (shown instead of the error figure), and what it fitted.
     confirm
         ``(kind key, path)`` of an export waiting for the user to allow replacing a file.
     """
@@ -176,6 +176,7 @@ class FitView:
     pending_key: tuple[int, int, str] | None = None
     uploaded: tuple[int, tuple[int, int, str], int] | None = None
     error: str | None = None
+    failed: tuple[int, int, str] | None = None
     restored: bool = True
     confirm: tuple[str, str] | None = None
     last_table_seq: int = 0
@@ -239,11 +240,11 @@ def update(state: AppState) -> None:
         try:
             result, table = future.result()
         except BrdfEditError as exc:
-            fv.error = str(exc)
+            fv.error, fv.failed = str(exc), key
             state.say(f"fit failed: {exc}")
         except Exception as exc:  # a bug in the fit must not take the window down
             log.exception("fit of the edited table failed")
-            fv.error = f"fit failed: {exc}"
+            fv.error, fv.failed = f"fit failed: {exc}", key
             state.say(fv.error)
         else:
             fv.result, fv.table, fv.key, fv.error = result, table, key, None
@@ -270,7 +271,7 @@ def update(state: AppState) -> None:
         fv.key != want
         and fv.pending is None
         and now - fv.table_changed_at >= REFIT_AFTER_S
-        and not (fv.error is not None and fv.key is None and fv.pending_key == want)
+        and want != fv.failed  # a table whose fit failed is not retried
     ):
         fv.pending_key = want
         fv.pending = _background("fit", _fit_table, rgb, fv.model)
