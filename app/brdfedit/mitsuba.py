@@ -1,0 +1,228 @@
+"""A Mitsuba 3 BSDF plugin that renders MERL tables: ``<bsdf type="merl">``.
+
+Importing this module registers the plugin ``merl`` with Mitsuba 3. It works in the
+``scalar_rgb`` variant, which is selected when no variant is set yet. Like Mitsuba's
+own ``measured`` plugin it takes a ``filename``:
+
+.. code-block:: xml
+
+    <bsdf type="merl">
+        <string name="filename" value="gold.binary"/>
+        <!-- optional: the sampling lobe (else fitted to the table, as our renderer does) -->
+        <string name="distribution" value="ggx"/>
+        <float name="alpha" value="0.12"/>
+        <float name="specular_probability" value="0.6"/>
+    </bsdf>
+
+Evaluation is the table itself, exactly as our GLSL renderer reads it, and sampling a
+mixture of a microfacet lobe and a cosine lobe (:mod:`brdfedit.merl_bsdf` has both).
+
+In ``scalar_rgb`` Mitsuba calls ``eval`` once per shading sample from C++ into Python,
+so the per-call work is a few dozen float operations on a precomputed float32 table.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from . import merl
+from .errors import BrdfEditError, InputError
+from .merl_bsdf import PLUGIN_NAME, SamplingLobe, TableEvaluator, mixture_pdf
+from .render.texture import fit_lobe
+
+__all__ = [
+    "PLUGIN_NAME",
+    "SUPPORTED_VARIANTS",
+    "MerlBSDF",
+    "MitsubaUnavailableError",
+    "load_table",
+    "register",
+]
+
+log = logging.getLogger(__name__)
+
+#: Variants the plugin works in (Python BSDFs are evaluated one sample per call).
+SUPPORTED_VARIANTS: tuple[str, ...] = ("scalar_rgb",)
+_DEFAULT_VARIANT = "scalar_rgb"
+_EXTRA_HINT = "install the 'export' extra: pip install 'brdfedit[export]'"
+
+
+class MitsubaUnavailableError(BrdfEditError, ImportError):
+    """The Mitsuba 3 Python package is missing or cannot run the needed variant."""
+
+
+try:
+    # Imported as a plain module object: the plugin API is dynamic (trampolines).
+    mi: Any = importlib.import_module("mitsuba")
+except ImportError:
+    raise MitsubaUnavailableError(
+        f"brdfedit.mitsuba needs the Mitsuba 3 Python package ({_EXTRA_HINT})"
+    ) from None
+
+
+def _ensure_variant() -> None:
+    """Select ``scalar_rgb`` when no variant is set; refuse an unsupported one."""
+    if mi.variant() is None:
+        mi.set_variant(_DEFAULT_VARIANT)
+    if mi.variant() not in SUPPORTED_VARIANTS:
+        raise MitsubaUnavailableError(
+            f"the merl plugin works in Mitsuba's {', '.join(SUPPORTED_VARIANTS)} variant, "
+            f"not in {mi.variant()}"
+        )
+
+
+# mi.BSDF is the current variant's class: the variant must be set before subclassing.
+_ensure_variant()
+
+
+# Tables already loaded, keyed by (resolved path, size, mtime): a scene that uses one
+# file on several shapes reads it once.
+_TABLE_CACHE: dict[tuple[str, int, int], tuple[TableEvaluator, SamplingLobe]] = {}
+_TABLE_CACHE_SIZE = 4
+
+
+def load_table(path: str | os.PathLike[str]) -> tuple[TableEvaluator, SamplingLobe]:
+    """Read a MERL file; return its evaluator and the sampling lobe fitted to it.
+
+    The lobe is :func:`brdfedit.render.texture.fit_lobe` (GGX), the one our renderer
+    samples. Raises :class:`brdfedit.errors.MerlFormatError` for a bad file.
+    """
+    p = Path(path).resolve()
+    try:
+        st = p.stat()
+    except OSError:
+        st = None
+    key = (str(p), st.st_size, st.st_mtime_ns) if st is not None else None
+    if key is not None and key in _TABLE_CACHE:
+        return _TABLE_CACHE[key]
+    brdf = merl.read(p)
+    evaluator = TableEvaluator(brdf)
+    fitted = fit_lobe(evaluator.prepared)
+    lobe = SamplingLobe("ggx", fitted.alpha, fitted.specular_probability)
+    log.info("merl plugin: %s: sampling lobe %s", p.name, lobe)
+    if key is not None:
+        if len(_TABLE_CACHE) >= _TABLE_CACHE_SIZE:
+            _TABLE_CACHE.clear()
+        _TABLE_CACHE[key] = (evaluator, lobe)
+    return evaluator, lobe
+
+
+def _prop(props: Any, name: str) -> Any:
+    """A property's value, or None when the scene does not set it."""
+    if isinstance(props, Mapping):
+        return props.get(name)
+    return props.get(name) if name in props else None
+
+
+class MerlBSDF(mi.BSDF):
+    """The ``merl`` BSDF: a MERL table evaluated as it is, sampled by a fitted mixture.
+
+    Scene parameters: ``filename`` (string, required), ``distribution`` (``ggx`` or
+    ``beckmann``), ``alpha`` (float in [1e-3, 1]) and ``specular_probability`` (float
+    in [0.02, 0.98]); a lobe parameter left out comes from the fit to the table.
+    One-sided: the back side is black, as with Mitsuba's ``measured``.
+    """
+
+    def __init__(self, props: Any) -> None:
+        mi.BSDF.__init__(self, props)
+        filename = _prop(props, "filename")
+        if not filename:
+            raise InputError("merl BSDF: the 'filename' parameter (a MERL .binary) is required")
+        path = Path(str(filename))
+        if not path.is_absolute():
+            # Mitsuba resolves scene-relative paths through its file resolver.
+            resolver = (
+                mi.file_resolver()
+                if hasattr(mi, "file_resolver")
+                else mi.Thread.thread().file_resolver()
+            )
+            resolved = resolver.resolve(str(path))
+            path = Path(str(resolved))
+        self.filename = str(path)
+        self.evaluator, fitted = load_table(path)
+        distribution = _prop(props, "distribution")
+        alpha = _prop(props, "alpha")
+        prob = _prop(props, "specular_probability")
+        self.lobe = SamplingLobe(
+            str(distribution) if distribution is not None else fitted.distribution,
+            float(alpha) if alpha is not None else fitted.alpha,
+            float(prob) if prob is not None else fitted.specular_probability,
+        )
+        flags = mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide
+        self.m_components = [flags]
+        self.m_flags = flags
+
+    def _enabled(self, ctx: Any) -> bool:
+        return bool(ctx.is_enabled(mi.BSDFFlags.GlossyReflection, 0))
+
+    def sample(
+        self, ctx: Any, si: Any, sample1: float, sample2: Any, active: bool = True
+    ) -> tuple[Any, Any]:
+        """Draw wo from the mixture; the weight is f·cosθo / pdf."""
+        bs = mi.BSDFSample3f()
+        wi = (si.wi.x, si.wi.y, si.wi.z)
+        if not active or wi[2] <= 0.0 or not self._enabled(ctx):
+            return bs, mi.Color3f(0.0)
+        drawn = self.lobe.sample(wi, float(sample1), float(sample2.x), float(sample2.y))
+        if drawn is None:
+            return bs, mi.Color3f(0.0)
+        # The weight must be that of the direction returned, rounded to float32.
+        bs.wo = mi.Vector3f(*drawn)
+        wo = (bs.wo.x, bs.wo.y, bs.wo.z)
+        pdf = mixture_pdf(self.lobe, wi, wo)
+        if pdf <= 0.0:
+            return bs, mi.Color3f(0.0)
+        r, g, b = self.evaluator(wi, wo)
+        scale = wo[2] / pdf
+        bs.pdf = pdf
+        bs.eta = 1.0
+        bs.sampled_type = int(mi.BSDFFlags.GlossyReflection)
+        bs.sampled_component = 0
+        return bs, mi.Color3f(r * scale, g * scale, b * scale)
+
+    def eval(self, ctx: Any, si: Any, wo: Any, active: bool = True) -> Any:
+        """f(wi, wo)·cosθo (RGB); 0 below the horizon."""
+        if not active or not self._enabled(ctx):
+            return mi.Color3f(0.0)
+        w = (wo.x, wo.y, wo.z)
+        r, g, b = self.evaluator((si.wi.x, si.wi.y, si.wi.z), w)
+        c = max(w[2], 0.0)
+        return mi.Color3f(r * c, g * c, b * c)
+
+    def pdf(self, ctx: Any, si: Any, wo: Any, active: bool = True) -> float:
+        """Density of :meth:`sample` drawing ``wo`` (per steradian)."""
+        if not active or not self._enabled(ctx):
+            return 0.0
+        return mixture_pdf(self.lobe, (si.wi.x, si.wi.y, si.wi.z), (wo.x, wo.y, wo.z))
+
+    def eval_pdf(self, ctx: Any, si: Any, wo: Any, active: bool = True) -> tuple[Any, float]:
+        """:meth:`eval` and :meth:`pdf` together."""
+        return self.eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
+
+    def traverse(self, callback: Any) -> None:
+        """Nothing is differentiable: the table is fixed data."""
+
+    def parameters_changed(self, keys: Any = None) -> None:
+        """No parameters to update."""
+
+    def to_string(self) -> str:
+        """Short description for Mitsuba's logs."""
+        return f"MerlBSDF[filename={self.filename!r}, lobe={self.lobe}]"
+
+
+def register() -> None:
+    """Register the ``merl`` plugin with Mitsuba (done once on import; idempotent).
+
+    Raises :class:`MitsubaUnavailableError` when the variant was switched to one the
+    plugin does not support.
+    """
+    _ensure_variant()
+    mi.register_bsdf(PLUGIN_NAME, lambda props: MerlBSDF(props))
+
+
+register()

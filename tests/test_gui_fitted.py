@@ -1,0 +1,210 @@
+"""GUI tests of the fitted-model view and the File ▸ Export menu (:mod:`brdfedit.gui.fitted`).
+
+They drive the real window with the ImGui Test Engine, like ``test_gui.py`` (whose
+fixtures and helpers they reuse), and check the results against independent
+computations made after the window closed: the fit of the very table the window
+fitted, redone with :func:`brdfedit.fit.fit`, and the exported files read back by
+their consumers.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from test_gui import _settled, _wait, gui, run_gui, user_dirs, x_display  # noqa: F401
+
+FIT_TIMEOUT_S = 300.0  # a fit plus its tabulation, on a busy 2-core machine
+
+
+@gui
+def test_fitted_model_toggle_shows_the_fit_in_the_split(
+    x_display: str,  # noqa: F811
+    user_dirs: Path,  # noqa: F811
+) -> None:
+    from brdfedit.gui import fitted
+
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        fv = fitted.view(state)
+        ctx.item_check("//Viewport/Fitted model")
+        assert fv.enabled
+        _wait(
+            ctx,
+            lambda: fv.uploaded is not None and fv.key is not None,
+            FIT_TIMEOUT_S,
+            "the fit",
+        )
+        _wait(ctx, lambda: state.viewport.original is not None, 30.0, "the B picture")
+        taken = state.worker.take_table(0)
+        seen.update(
+            ab_mode=state.ab_mode,
+            key=fv.key,
+            generation=state.snap.generation,
+            table_seq=taken[0],
+            fitted_rgb=np.array(taken[1]),
+            fit_table=np.array(fv.table),
+            relative_error=fv.result.relative_error,
+            b_is_fit=state.viewport._original_rgb is fv.table,
+            labels=fitted.labels(state),
+        )
+        ctx.item_uncheck("//Viewport/Fitted model")
+        _wait(ctx, lambda: fv.restored, 10.0, "the original back")
+        seen["b_is_original"] = state.viewport._original_rgb is state.worker.original[1]
+        seen["labels_off"] = fitted.labels(state)
+
+    run_gui(body)
+    assert seen["ab_mode"] == 2  # the toggle shows the split
+    assert seen["key"] == (seen["generation"], seen["table_seq"], "ggx")
+    assert seen["b_is_fit"] and seen["b_is_original"]
+    left, right = seen["labels"]
+    assert right == "table"
+    assert left == f"GGX fit: error {100 * seen['relative_error']:.1f} %"
+    assert seen["labels_off"] == ("original", "edited")
+    # The same fit, redone here on the table the window showed.
+    from brdfedit import fit, merl
+
+    table = merl.MerlBRDF.from_rgb(seen["fitted_rgb"].astype(np.float64))
+    again = fit.fit(table, "ggx", use_cache=False)
+    assert again.relative_error == pytest.approx(seen["relative_error"], rel=1e-6)
+    rng = np.random.default_rng(0)
+    idx = rng.integers(0, merl.N_ENTRIES, 500)
+    th, td, pd = (g.reshape(-1)[idx] for g in merl.reference_grid())
+    wi, wo = merl.half_diff_to_directions(th, td, pd)
+    above = (wi[:, 2] > 0) & (wo[:, 2] > 0)
+    expected = again.evaluate_dirs(wi[above], wo[above])
+    shown = seen["fit_table"].reshape(3, -1)[:, idx[above]].T
+    np.testing.assert_allclose(shown, expected, rtol=1e-5, atol=1e-7)
+
+
+@gui
+def test_export_menu_writes_gltf_and_a_table_scene(
+    x_display: str,  # noqa: F811
+    user_dirs: Path,  # noqa: F811
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from brdfedit.gui import fitted
+
+    monkeypatch.setenv("BRDFEDIT_NO_NATIVE_DIALOGS", "1")
+    gltf_out = user_dirs / "sphere.gltf"
+    scene_out = user_dirs / "scene.xml"
+    seen: dict[str, Any] = {}
+
+    def export(ctx: Any, state: Any, label: str, path: Path) -> None:
+        ctx.set_ref("")
+        ctx.menu_click(f"//##MainMenuBar/File/Export/{label}")
+        _wait(ctx, lambda: state.dialog is not None, 5.0, "the export dialog")
+        ctx.set_ref("//Export")
+        ctx.item_input_value("##path", str(path))  # typed, then Enter: the dialog's OK
+        ctx.set_ref("")
+
+    def body(ctx: Any, state: Any) -> None:
+        labels = {kind.key: kind.label for kind in fitted.EXPORT_KINDS}
+        export(ctx, state, labels["gltf"], gltf_out)
+        _wait(ctx, lambda: _settled(state) and gltf_out.exists(), 300.0, "the glTF export")
+        seen["gltf_message"] = state.status
+        export(ctx, state, labels["mitsuba-table"], scene_out)
+        _wait(ctx, lambda: _settled(state) and scene_out.exists(), 300.0, "the scene export")
+        seen["scene_message"] = state.status
+        seen["table"] = state.worker.material.to_merl().stored.copy()
+        # Exporting onto an existing file asks first; cancelling leaves it alone.
+        seen["mtime"] = gltf_out.stat().st_mtime_ns
+        export(ctx, state, labels["gltf"], gltf_out)
+        fv = fitted.view(state)
+        _wait(ctx, lambda: fv.confirm is not None, 5.0, "the replace question")
+        ctx.set_ref("//Replace exported file?")
+        ctx.item_click("Cancel")
+        ctx.set_ref("")
+        _wait(ctx, lambda: fv.confirm is None, 5.0, "the cancel")
+
+    run_gui(body)
+    assert seen["gltf_message"].startswith(f"exported {gltf_out}")
+    assert gltf_out.stat().st_mtime_ns == seen["mtime"]
+    import pygltflib
+
+    gltf = pygltflib.GLTF2().load(str(gltf_out))
+    assert len(gltf.materials) == 1 and gltf.materials[0].pbrMetallicRoughness is not None
+    assert len(gltf.meshes) == 1
+    # The scene and the table beside it: the editor's material, bit for bit.
+    from brdfedit import merl
+
+    beside = user_dirs / "scene.binary"
+    assert seen["scene_message"].startswith(f"exported {scene_out} and {beside}")
+    assert np.array_equal(merl.read(beside).stored, seen["table"])
+    import xml.etree.ElementTree as ET
+
+    bsdf = ET.parse(scene_out).getroot().find("bsdf")
+    assert bsdf is not None and bsdf.get("type") == "merl"
+
+
+@gui
+def test_analytic_sliders_edit_the_fit(
+    x_display: str,  # noqa: F811
+    user_dirs: Path,  # noqa: F811
+) -> None:
+    from brdfedit.gui import fitted
+
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        fv = fitted.view(state)
+        edits = fv.analytic
+        ctx.item_check("//Viewport/Fitted model")
+        _wait(ctx, lambda: fv.uploaded is not None, FIT_TIMEOUT_S, "the fit")
+        ctx.window_focus("//Analytic model")
+        # The editor's hull ranges are cached after the first build (which takes minutes).
+        _wait(
+            ctx,
+            lambda: edits.editor is not None and edits.base_key == fv.key,
+            1800.0,
+            "the analytic editor",
+        )
+        before = dict(edits.attributes)
+        target = min(1.0, before["glossy"] + 0.15)
+        ctx.item_input_value("//Analytic model/Glossy##analytic", target)
+        _wait(
+            ctx,
+            lambda: edits.table is not None and edits.pending is None and not edits.queued,
+            FIT_TIMEOUT_S,
+            "the analytic edit",
+        )
+        for _ in range(3):
+            ctx.yield_()
+        seen.update(
+            fit=fv.result,
+            target=target,
+            before=before,
+            after=dict(edits.attributes),
+            params=edits.params,
+            table=np.array(edits.table),
+            b_is_edited=state.viewport._original_rgb is edits.table,
+            label=fitted.labels(state)[0],
+        )
+
+    run_gui(body)
+    assert seen["b_is_edited"] and "edited" in seen["label"]
+    after, before = seen["after"], seen["before"]
+    assert after["glossy"] > before["glossy"] + 0.05
+    # The same edit, redone here from the same fit.
+    from brdfedit import analytic, merl
+
+    # ImGui's sliders hold float32: the window solved for the float32 target.
+    target = float(np.float32(seen["target"]))
+    again = analytic.AnalyticEditor("ggx").edit(seen["fit"], {"glossy": target})
+    assert again.params.roughness == pytest.approx(seen["params"].roughness, rel=1e-4)
+    np.testing.assert_allclose(again.params.specular, seen["params"].specular, rtol=1e-4)
+    np.testing.assert_allclose(again.params.diffuse, seen["params"].diffuse, rtol=1e-4)
+    assert again.attributes["glossy"] == pytest.approx(after["glossy"], abs=1e-4)
+    rng = np.random.default_rng(1)
+    idx = rng.integers(0, merl.N_ENTRIES, 500)
+    th, td, pd = (g.reshape(-1)[idx] for g in merl.reference_grid())
+    wi, wo = merl.half_diff_to_directions(th, td, pd)
+    above = (wi[:, 2] > 0) & (wo[:, 2] > 0)
+    shown = seen["table"].reshape(3, -1)[:, idx[above]].T
+    np.testing.assert_allclose(
+        shown, seen["params"].evaluate_dirs(wi[above], wo[above]), rtol=1e-5, atol=1e-7
+    )
