@@ -24,7 +24,7 @@ from brdfedit import cli, config, hull, merl, nbrdf, synthetic
 from brdfedit.errors import InputError
 from brdfedit.gamut import KEEP_TOL, parse_keep
 from brdfedit.material import Material
-from brdfedit.solver import LARGE_MOVE, default_solver
+from brdfedit.solver import LARGE_MOVE, TRUST_PER_UNIT, TRUST_RADIUS_MIN, Solver, default_solver
 from cli_helpers import run_cli
 
 try:
@@ -42,6 +42,9 @@ FAR = ("lambert-white",)
 STEPS = (0.05, -0.05, 0.1, -0.1)
 #: Attributes the locality checks edit (a spread of the 14).
 EDITED = ("glossy", "metallic", "bright", "rough", "matte", "plastic")
+#: Attributes the done-when checks edit on every out-of-gamut test material: among them
+#: edits that need large moves from some materials (bright, rough, plastic).
+DONE_WHEN = ("glossy", "metallic", "bright", "rough", "plastic")
 
 
 def _distance_scipy(points: NDArray[np.float64], x: NDArray[np.float64]) -> float:
@@ -60,19 +63,37 @@ def _distance_scipy(points: NDArray[np.float64], x: NDArray[np.float64]) -> floa
     return float(np.linalg.norm(res.x - x))
 
 
+def _say_why(result: Any, key: str) -> None:
+    """An unreached target is explained: too far to stay local, or unreachable."""
+    assert ("to stay local" in result.message and "needs a move of" in result.message) or (
+        "unreachable" in result.message
+    ), result.message
+    assert key in result.message
+
+
 @pytest.fixture(scope="module")
-def outside() -> dict[str, Material]:
+def all_outside() -> dict[str, Material]:
+    """Every out-of-gamut test material of :mod:`brdfedit.synthetic`."""
     return {
-        name: Material(source=synthetic.outside_material(name), name=name) for name in NEAR + FAR
+        name: Material(source=synthetic.outside_material(name), name=name)
+        for name in synthetic.OUTSIDE_NAMES
     }
 
 
 @pytest.fixture(scope="module")
-def bound() -> dict[tuple[str, float], float]:
-    """Largest change of another attribute that each edit causes on in-hull presets."""
+def outside(all_outside: dict[str, Material]) -> dict[str, Material]:
+    return {name: all_outside[name] for name in NEAR + FAR}
+
+
+@pytest.fixture(scope="module")
+def in_hull_edits() -> tuple[dict[tuple[str, float], float], NDArray[np.float64]]:
+    """On in-hull presets, for the edits of :data:`EDITED` × :data:`STEPS`: the largest
+    change of another attribute per (attribute, step), and every edit's move in x per
+    unit of requested change."""
     solver = default_solver()
     names, points = hull.merl_coordinates()
     out: dict[tuple[str, float], float] = {}
+    per_unit: list[float] = []
     for i in range(len(names)):  # all 100 presets, as the issue defines the bound
         a0 = solver.values(points[i])
         for key in EDITED:
@@ -85,7 +106,16 @@ def bound() -> dict[tuple[str, float], float]:
                 change = np.abs(solver.values(result.x) - a0)
                 change[k] = 0.0
                 out[(key, step)] = max(out.get((key, step), 0.0), float(change.max()))
-    return out
+                per_unit.append(float(np.linalg.norm(result.x - points[i])) / abs(step))
+    return out, np.asarray(per_unit)
+
+
+@pytest.fixture(scope="module")
+def bound(
+    in_hull_edits: tuple[dict[tuple[str, float], float], NDArray[np.float64]],
+) -> dict[tuple[str, float], float]:
+    """Largest change of another attribute that each edit causes on in-hull presets."""
+    return in_hull_edits[0]
 
 
 # -- every preset starts inside -------------------------------------------------------------
@@ -198,20 +228,25 @@ def test_outside_material_stays_when_nothing_is_asked(outside: dict[str, Materia
 
 
 def _other_change(
-    material: Material, key: str, step: float, gamut: str
+    material: Material, key: str, step: float, gamut: str, reach: bool = True
 ) -> tuple[float, float, NDArray[np.float64]]:
-    """Largest change of another attribute, share of the residual kept, new point."""
+    """Largest change of another attribute, share of the residual kept, new point
+    (with ``reach``, the target must be reached; otherwise it may stop short, saying
+    why)."""
     material.goto(0)
     a0 = material.attributes()
     result = material.edit({key: step}, relative=True, gamut=gamut)
-    assert result.reached[key], result.message
+    if reach or result.reached[key]:
+        assert result.reached[key], result.message
+    else:
+        _say_why(result, key)
     a1 = material.attributes()
     other = max(abs(a1[k] - a0[k]) for k in a0 if k != key)
     return other, material.residual_weight, material.x
 
 
 def test_edits_from_outside_start_where_the_material_is(outside: dict[str, Material]) -> None:
-    for name, material in outside.items():
+    for material in outside.values():
         ranges = material.reachable_ranges()
         for key in EDITED:
             lo, hi = ranges[key]
@@ -227,7 +262,7 @@ def test_edits_from_outside_start_where_the_material_is(outside: dict[str, Mater
                 assert not result.start_clamped and "outside the hull" not in result.message
                 assert result.inside_hull
                 if not result.reached[key]:
-                    assert "unreachable" in result.message, (name, key, step)
+                    _say_why(result, key)
                 # Old behaviour, for contrast: the start is first clamped.
                 material.goto(0)
                 if 0.0 <= target <= 1.0:
@@ -301,9 +336,117 @@ def test_own_gamut_edits_beat_the_clamp(outside: dict[str, Material]) -> None:
             for step in (0.05, -0.05):
                 if not 0.0 <= a0 + step <= 1.0:
                     continue
-                worst_own = max(worst_own, _other_change(material, key, step, "own")[0])
+                worst_own = max(
+                    worst_own, _other_change(material, key, step, "own", reach=False)[0]
+                )
                 worst_merl = max(worst_merl, _other_change(material, key, step, "merl")[0])
         assert worst_own < worst_merl, (name, worst_own, worst_merl)
+
+
+# -- done-when of issue 8 on every out-of-gamut test material ------------------------------
+
+
+def _radius(step: float) -> float:
+    """The trust radius of a single-attribute edit asking for a change of ``step``."""
+    return max(TRUST_RADIUS_MIN, TRUST_PER_UNIT * abs(step))
+
+
+def test_trust_radius_is_what_in_hull_edits_move(
+    in_hull_edits: tuple[dict[tuple[str, float], float], NDArray[np.float64]],
+) -> None:
+    """The radius per unit of change is the in-hull presets' p90 move (per unit) of the
+    same ±0.05/±0.1 edits: most in-hull edits stay within it, a tenth do not."""
+    per_unit = in_hull_edits[1]
+    within = float(np.mean(per_unit <= TRUST_PER_UNIT))
+    assert 0.85 <= within <= 0.95, within
+    # Materials inside the MERL gamut keep the solver without a trust region.
+    assert default_solver().trust_per_unit is None
+    material = Material.open("gray-plastic")
+    assert material.solver("own") is default_solver()
+
+
+def test_every_outside_material_edits_locally(
+    all_outside: dict[str, Material], bound: dict[tuple[str, float], float]
+) -> None:
+    """Issue 8's done-when, on each out-of-gamut test material and a ±0.05/±0.1 edit of
+    each of :data:`DONE_WHEN`: the edit reaches its target or says why not (and then
+    moved no further than the trust radius); a reached edit changes no other attribute
+    more than the same edit changes it on the in-hull presets; a ±0.05 edit keeps at
+    least half the residual; the first 0.05 step changes the attributes no more than
+    1.5 times the second (when both are reached)."""
+    stopped = 0
+    for name, material in all_outside.items():
+        ranges = material.reachable_ranges()
+        material.goto(0)
+        a0 = material.attributes()
+        x0 = material.x_source
+        for key in DONE_WHEN:
+            lo, hi = ranges[key]
+            for step in STEPS:
+                if not lo <= a0[key] + step <= hi:
+                    continue  # refused with the range (test_edits_from_outside_...)
+                where = (name, key, step)
+                material.goto(0)
+                result = material.edit({key: a0[key] + step})
+                assert not result.start_clamped and result.inside_hull, where
+                a1, x1 = material.attributes(), material.x
+                moved = float(np.linalg.norm(x1 - x0))
+                assert moved <= _radius(step) + 1e-9, (*where, moved)
+                other = max(abs(a1[k] - a0[k]) for k in a0 if k != key)
+                if result.reached[key]:
+                    assert abs(a1[key] - (a0[key] + step)) <= 0.01, where
+                    assert other <= bound[(key, step)] + 1e-9, (*where, other)
+                else:
+                    _say_why(result, key)
+                    stopped += result.stopped_local
+                if abs(step) != 0.05:
+                    continue
+                kept = material.residual_weight
+                assert kept >= 0.5, (*where, kept)
+                if not lo <= a0[key] + 2 * step <= hi:
+                    continue
+                second = material.edit({key: a0[key] + 2 * step})
+                a2 = material.attributes()
+                if not (result.reached[key] and second.reached[key]):
+                    _say_why(second if result.reached[key] else result, key)
+                    continue
+                d1 = np.linalg.norm([a1[k] - a0[k] for k in a0])
+                d2 = np.linalg.norm([a2[k] - a1[k] for k in a0])
+                assert d1 <= 1.5 * d2, (*where, d1, d2)
+    assert stopped > 0  # the cases include edits that need a large move
+
+
+def test_a_stopped_edit_is_the_best_within_the_radius(all_outside: dict[str, Material]) -> None:
+    """An edit that stops to stay local: without the trust region the same solver
+    reaches the target by the move the message names, beyond the radius; within the
+    radius no sampled point of the edit hull gets nearer the target."""
+    material = all_outside["lambert-white"]
+    material.goto(0)
+    key = "plastic"
+    a0 = material.attributes()[key]
+    result = material.edit({key: a0 + 0.05})
+    assert result.stopped_local and not result.reached[key], result.message
+    own = material.solver("own")
+    free = Solver(
+        own.hull, own.functionals, own.normalisation, own.tol, (own.target_lo, own.target_hi)
+    )
+    x0 = material.x_source
+    far = free.solve(x0, {key: a0 + 0.05})
+    need = float(np.linalg.norm(far.x - x0))
+    radius = _radius(0.05)
+    assert far.reached[key] and need > radius
+    assert f"needs a move of {need:.2f}" in result.message
+    achieved = material.attributes()[key]
+    # Random points of the ball ∩ edit hull: random directions, radii, kept if inside.
+    rng = np.random.default_rng(81)
+    d = rng.normal(size=(20000, 5))
+    d *= (radius * rng.random(20000) ** 0.2 / np.linalg.norm(d, axis=1))[:, None]
+    points = x0 + d
+    points = points[own.hull.contains(points, 0.0)]
+    assert len(points) > 100
+    k = own.attributes.index(key)
+    sampled = own.values(points)[:, k]
+    assert np.min(np.abs(sampled - (a0 + 0.05))) >= abs(achieved - (a0 + 0.05)) - 1e-3
 
 
 # -- gamut mapping --------------------------------------------------------------------------

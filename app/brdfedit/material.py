@@ -178,6 +178,9 @@ class EditResult:
         state put outside with :meth:`Material.set_lab`).
     gamut
         The feasible set used, ``"own"`` or ``"merl"``.
+    stopped_local
+        Whether the edit stopped short of a target to stay within the trust radius of
+        a material from outside the MERL gamut (the message says how far it needed).
     """
 
     reached: dict[str, bool]
@@ -187,6 +190,7 @@ class EditResult:
     message: str = ""
     start_clamped: bool = False
     gamut: str = DEFAULT_GAMUT
+    stopped_local: bool = False
 
 
 def _attributes_backend() -> tuple[Any, Any, Any]:
@@ -370,6 +374,7 @@ class Material:
             message=str(result.message),
             start_clamped=bool(result.start_clamped),
             gamut=gamut,
+            stopped_local=bool(getattr(result, "stopped_local", False)),
         )
 
     # ----------------------------------------------------------------- gamut
@@ -400,6 +405,9 @@ class Material:
                 default.normalisation,
                 default.tol,
                 target_bounds=(np.full(n, -np.inf), np.full(n, np.inf)),
+                # Edits from outside the MERL gamut never jump (issue 8): each moves at
+                # most as far as the same edit typically moves an in-hull preset.
+                trust_per_unit=solver_module.TRUST_PER_UNIT,
             )
         return self._own_solver
 

@@ -24,7 +24,15 @@ Method (:meth:`Solver.solve`):
    extreme (inside the hull, which is convex) holds a point attaining the target,
    found by root finding. If the best residual attains the targets, step 2 is rerun
    from that point to get back near the start.
-4. The result is checked against every facet (``A·x ≤ b``; pulled radially inside
+4. *Trust region* (only for a solver given ``trust_per_unit``: the edit hull of a
+   material from outside the MERL gamut, DESIGN §5.1): when the point found lies
+   further from the start than ``r = max(TRUST_RADIUS_MIN, trust_per_unit · Δ)``
+   (Δ the largest requested change), the best attainable point within the ball
+   ``‖x − x_s‖ ≤ r`` is taken instead (stage 3's objective with that constraint), the
+   target is reported not reached and the message says how far it would have moved.
+   So such a material never jumps: an edit moves it no further than the same edit
+   moves the in-hull MERL presets (see :data:`TRUST_PER_UNIT`).
+5. The result is checked against every facet (``A·x ≤ b``; pulled radially inside
    otherwise) and each target is reported reached when within ``tol`` (0.01).
 """
 
@@ -46,7 +54,15 @@ from .errors import InputError
 from .hull import Functionals, Hull, Normalisation, load_hull, load_normalisation
 from .hull import normalisation_ranges as _normalisation_ranges
 
-__all__ = ["LARGE_MOVE", "SolveResult", "Solver", "default_solver", "solve"]
+__all__ = [
+    "LARGE_MOVE",
+    "TRUST_PER_UNIT",
+    "TRUST_RADIUS_MIN",
+    "SolveResult",
+    "Solver",
+    "default_solver",
+    "solve",
+]
 
 #: Internal accuracy the optimiser aims for (well inside the reported ``tol``).
 _ACCURACY = 1e-4
@@ -55,6 +71,22 @@ _MU = 1e-6
 #: A move longer than this (units of x = L/100; the MERL points span about 1.5 per
 #: component) is reported in the message: a different material, not a nudge.
 LARGE_MOVE = 0.4
+#: Fraction of the trust radius at which the in-ball search starts along the
+#: segment towards the far solution, and how far towards that point it starts from
+#: the start itself.
+_INSIDE_BALL = 0.999
+_INSIDE_BALL_NUDGE = 0.05
+#: Trust radius per unit of requested attribute change (units of x per normalised
+#: unit) for edits of a material from outside the MERL gamut: r = 5·|Δy|, so 0.25 for
+#: a ±0.05 edit and 0.5 for ±0.1. Measured (benchmarks/bench_gamut.py): the same
+#: single-attribute edits on the 100 in-hull presets move ‖Δx‖/|Δy| = median 1.66,
+#: p90 5.3 (±0.05) and 4.9 (±0.1), p99 18 and 12, so 90 % of in-hull edits of that size
+#: move no further. With it, no edit of the 11 out-of-gamut test materials changes
+#: another attribute more than the same edit does on an in-hull preset (10 of 548 did
+#: without it, by moves of 0.46-1.9).
+TRUST_PER_UNIT = 5.0
+#: Smallest trust radius (units of x), so that a tiny request may still move a little.
+TRUST_RADIUS_MIN = 0.01
 
 
 @dataclass(frozen=True)
@@ -89,6 +121,12 @@ class SolveResult:
         Whether ``x0`` was outside the hull and moved.
     values : ndarray, shape (n_attributes,)
         All normalised attributes at ``x``.
+    trust_radius : float or None
+        The largest move allowed for this edit (units of x), or ``None`` when the
+        solver has no trust region (materials inside the MERL gamut).
+    stopped_local : bool
+        Whether the point attaining the targets lay beyond ``trust_radius`` and the
+        edit stopped at the best point within it.
     """
 
     x: NDArray[np.float64]
@@ -103,6 +141,8 @@ class SolveResult:
     start: NDArray[np.float64] = field(default_factory=lambda: np.zeros(5))
     start_clamped: bool = False
     values: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
+    trust_radius: float | None = None
+    stopped_local: bool = False
 
 
 class _Model:
@@ -185,6 +225,10 @@ class Solver:
         ``(lo, hi)``, each ``(n_attributes,)``: the targets accepted per attribute
         (normalised). Default [0, 1], the range over the MERL hull; a hull that
         reaches further (a material's own edit hull) may accept more.
+    trust_per_unit
+        ``None`` (default): no trust region. Otherwise an edit moves at most
+        ``max(TRUST_RADIUS_MIN, trust_per_unit · Δ)`` in x, Δ the largest requested
+        change of a target (normalised); see the module docstring, step 4.
     """
 
     def __init__(
@@ -194,6 +238,7 @@ class Solver:
         normalisation: Normalisation | None = None,
         tol: float = 0.01,
         target_bounds: tuple[ArrayLike, ArrayLike] | None = None,
+        trust_per_unit: float | None = None,
     ) -> None:
         if functionals is None:
             from . import functionals as _functionals
@@ -206,6 +251,7 @@ class Solver:
         self.normalisation = normalisation
         self.attributes = normalisation.attributes
         self.tol = float(tol)
+        self.trust_per_unit = None if trust_per_unit is None else float(trust_per_unit)
         n_attr = len(self.attributes)
         if target_bounds is None:
             self.target_lo, self.target_hi = np.zeros(n_attr), np.ones(n_attr)
@@ -350,8 +396,14 @@ class Solver:
         held_target = self._model(tuple(h_idx)).values(start).copy() if h_idx else np.zeros(0)
         x = start
         iterations = 0
+        radius = self.trust_radius(start, t_idx, y)
+        far: NDArray[np.float64] | None = None
         if t_idx:
             x, iterations = self._solve(start, t_idx, y, h_idx, held_target)
+            if radius is not None and float(np.linalg.norm(x - start)) > radius:
+                far = x
+                x, more = self._within(start, t_idx, y, h_idx, held_target, radius, far)
+                iterations += more
         if not bool(hull.contains(x, 0.0)):
             x = hull.pull_inside(x)
         values = self.values(x)
@@ -365,17 +417,32 @@ class Solver:
             names[i]: float(abs(values[i] - v)) for i, v in zip(h_idx, held_target, strict=True)
         }
         held_phrase = f" while holding {', '.join(names[i] for i in h_idx)}" if h_idx else ""
+        far_values = self.values(far) if far is not None else None
+        stopped = False
         for i, yi in zip(t_idx, y, strict=True):
             name = names[i]
             if reached[name]:
                 notes.append(f"{name}: {values[i]:.2f} (target {yi:.2f})")
+            elif far is not None and far_values is not None and radius is not None:
+                stopped = True
+                need = float(np.linalg.norm(far - start))
+                what = (
+                    f"reaching {yi:.2f}"
+                    if abs(far_values[i] - yi) <= self.tol
+                    else f"getting nearest to {yi:.2f} ({far_values[i]:.2f})"
+                )
+                notes.append(
+                    f"{name}: {what} needs a move of {need:.2f} in x from this material"
+                    f"{held_phrase}; stopped at {values[i]:.2f} to stay local "
+                    f"(within {radius:.2f})"
+                )
             else:
                 notes.append(
                     f"{name}: target {yi:.2f} unreachable inside the hull{held_phrase}; "
                     f"nearest reachable {values[i]:.2f}"
                 )
         moved = float(np.linalg.norm(x - start))
-        if t_idx and moved > LARGE_MOVE:
+        if t_idx and moved > LARGE_MOVE and not stopped:
             # The target is only attained far away (the attribute is at a local
             # extreme of the hull near the start): say so rather than jump silently.
             notes.append(f"a large move ({moved:.2f} in x): no point nearer the start attains this")
@@ -397,7 +464,82 @@ class Solver:
             start=start,
             start_clamped=clamped,
             values=values,
+            trust_radius=radius,
+            stopped_local=stopped,
         )
+
+    def trust_radius(
+        self, start: NDArray[np.float64], t_idx: Sequence[int], y: NDArray[np.float64]
+    ) -> float | None:
+        """Largest move (units of x) allowed for targets ``y`` of attributes ``t_idx``
+        from ``start``: ``max(TRUST_RADIUS_MIN, trust_per_unit · max_k |y_k − ŷ_k|)``,
+        or ``None`` without a trust region (or without targets)."""
+        if self.trust_per_unit is None or not t_idx:
+            return None
+        current = self._model(tuple(t_idx)).values(start)
+        change = float(np.max(np.abs(np.asarray(y) - current)))
+        return max(TRUST_RADIUS_MIN, self.trust_per_unit * change)
+
+    def _within(
+        self,
+        start: NDArray[np.float64],
+        t_idx: list[int],
+        y: NDArray[np.float64],
+        h_idx: list[int],
+        held_target: NDArray[np.float64],
+        radius: float,
+        far: NDArray[np.float64],
+    ) -> tuple[NDArray[np.float64], int]:
+        """Best attainable point within ``radius`` of ``start`` (stage 3's objective,
+        the holds, the hull and ``‖x − start‖ ≤ radius``), from the start and from the
+        point at that distance on the segment towards ``far`` (inside: convex hull)."""
+        hull = self.hull
+        both = self._model(tuple(t_idx + h_idx))
+        nt = len(t_idx)
+        r2 = radius * radius
+
+        def residual(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+            r = both.values(x)[:nt] - y
+            d = x - start
+            return float(r @ r + _MU * (d @ d)), 2.0 * (r @ both.jac(x)[:nt]) + 2.0 * _MU * d
+
+        cons: list[dict[str, Any]] = [
+            {
+                "type": "ineq",
+                "fun": lambda x: np.array([r2 - float((x - start) @ (x - start))]),
+                "jac": lambda x: (-2.0 * (x - start))[None, :],
+            }
+        ]
+        if h_idx:
+            cons.append(
+                {
+                    "type": "eq",
+                    "fun": lambda x: both.values(x)[nt:] - held_target,
+                    "jac": lambda x: both.jac(x)[nt:],
+                }
+            )
+        direction = far - start
+        toward = start + direction * (_INSIDE_BALL * radius / float(np.linalg.norm(direction)))
+        # The start is a vertex of the edit hull: begin a little inside it.
+        inits = [start + _INSIDE_BALL_NUDGE * (toward - start), toward]
+        iterations = 0
+        best, best_key = start.copy(), (math.inf, math.inf)
+        for x_init in inits:
+            opt = hull.minimize(residual, x_init, cons, ftol=1e-10, maxiter=100)
+            iterations += opt.nit
+            cand = np.asarray(opt.x, dtype=np.float64)
+            d = cand - start
+            dist = float(np.sqrt(d @ d))
+            if dist > radius:  # SLSQP may end just outside the ball: back onto it
+                cand = start + d * (radius / dist)
+            vals = both.values(cand)
+            if h_idx and float(np.max(np.abs(vals[nt:] - held_target))) > _ACCURACY:
+                continue
+            r = vals[:nt] - y
+            key = (round(math.sqrt(float(r @ r)), 4), float(np.sum((cand - start) ** 2)))
+            if key < best_key:
+                best, best_key = cand, key
+        return best, iterations
 
     def _solve(
         self,

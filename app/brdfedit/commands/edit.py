@@ -164,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
         "outside_merl_gamut": material.outside_merl_gamut,
         "gamut_distance": material.gamut_distance,
         "start_clamped": result.start_clamped if result else False,
+        "stopped_local": result.stopped_local if result else False,
     }
     if args.json:
         print_json(report)
