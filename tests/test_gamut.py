@@ -449,6 +449,43 @@ def test_a_stopped_edit_is_the_best_within_the_radius(all_outside: dict[str, Mat
     assert np.min(np.abs(sampled - (a0 + 0.05))) >= abs(achieved - (a0 + 0.05)) - 1e-3
 
 
+def test_trust_region_of_the_solver() -> None:
+    """A solver given a trust region moves at most ``max(min, k·|Δy|)``; far enough it
+    is the plain solver (the same point), and without one nothing changes."""
+    plain = default_solver()
+    names, points = hull.merl_coordinates()
+    x0 = points[names.index("gray-plastic")]
+    a0 = plain.values(x0)
+    key = "glossy"
+    k = plain.attributes.index(key)
+    target = float(a0[k] + 0.1)
+    free = plain.solve(x0, {key: target})
+    need = float(np.linalg.norm(free.x - x0))
+    assert free.reached[key] and free.trust_radius is None and not free.stopped_local
+    # Radius half the move the target needs: stops on the ball, nearer the target.
+    tight = Solver(plain.hull, plain.functionals, plain.normalisation, trust_per_unit=need * 5)
+    result = tight.solve(x0, {key: target})
+    assert result.trust_radius == pytest.approx(max(TRUST_RADIUS_MIN, need * 5 * 0.1))
+    assert result.trust_radius < need and result.stopped_local and not result.reached[key]
+    moved = float(np.linalg.norm(result.x - x0))
+    assert moved == pytest.approx(result.trust_radius, rel=1e-4)
+    assert a0[k] < result.values[k] < target - 0.01
+    assert f"needs a move of {need:.2f}" in result.message and "to stay local" in result.message
+    wide = Solver(plain.hull, plain.functionals, plain.normalisation, trust_per_unit=need * 20)
+    np.testing.assert_array_equal(wide.solve(x0, {key: target}).x, free.x)
+
+
+def test_cli_edit_says_it_stopped_to_stay_local(tmp_path: Path) -> None:
+    path = tmp_path / "lambert-white.binary"
+    merl.write(path, synthetic.outside_material("lambert-white"))
+    out = tmp_path / "edited.binary"
+    report = _main_json("edit", str(path), "-o", str(out), "--set", "plastic=+0.05")
+    assert report["stopped_local"] is True and report["reached"] == {"plastic": False}
+    assert "to stay local" in report["message"] and out.exists()
+    gain = report["after"]["attributes"]["plastic"] - report["before"]["attributes"]["plastic"]
+    assert 0.0 < gain < 0.05  # moved towards the target, as far as it may
+
+
 # -- gamut mapping --------------------------------------------------------------------------
 
 

@@ -336,8 +336,10 @@ class Material:
         gamut
             ``"own"`` (default): move inside :attr:`edit_hull`, the MERL hull plus this
             material's source point; a material outside the MERL hull moves locally
-            from where it is. ``"merl"``: move inside the MERL hull only; a start
-            outside it is first moved to its nearest point (the message says so).
+            from where it is, at most :data:`brdfedit.solver.TRUST_PER_UNIT` times the
+            requested change in x (it stops short otherwise, ``stopped_local``).
+            ``"merl"``: move inside the MERL hull only; a start outside it is first
+            moved to its nearest point (the message says so).
 
         Raises
         ------
