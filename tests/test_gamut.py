@@ -393,9 +393,11 @@ def test_every_outside_material_edits_locally(
                 moved = float(np.linalg.norm(x1 - x0))
                 assert moved <= _radius(step) + 1e-9, (*where, moved)
                 other = max(abs(a1[k] - a0[k]) for k in a0 if k != key)
+                # Reached or stopped short: no other attribute moves more than the
+                # same edit moves it on some in-hull preset.
+                assert other <= bound[(key, step)] + 1e-9, (*where, other)
                 if result.reached[key]:
                     assert abs(a1[key] - (a0[key] + step)) <= 0.01, where
-                    assert other <= bound[(key, step)] + 1e-9, (*where, other)
                 else:
                     _say_why(result, key)
                     stopped += result.stopped_local
@@ -447,6 +449,14 @@ def test_a_stopped_edit_is_the_best_within_the_radius(all_outside: dict[str, Mat
     k = own.attributes.index(key)
     sampled = own.values(points)[:, k]
     assert np.min(np.abs(sampled - (a0 + 0.05))) >= abs(achieved - (a0 + 0.05)) - 1e-3
+    # With a hold, the same: within the radius, the held attribute kept.
+    material.goto(0)
+    glossy = material.attributes()["glossy"]
+    held = material.edit({key: a0 + 0.05}, hold=["glossy"])
+    assert held.stopped_local and "while holding glossy" in held.message, held.message
+    assert float(np.linalg.norm(material.x - x0)) <= radius + 1e-9
+    assert abs(material.attributes()["glossy"] - glossy) <= 0.01
+    assert a0 < material.attributes()[key] < a0 + 0.05
 
 
 def test_trust_region_of_the_solver() -> None:
