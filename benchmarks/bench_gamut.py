@@ -46,6 +46,9 @@ RATIO_LIMIT = 1.5
 #: Below this share of the residual kept at ±0.05 fails the issue's criterion.
 KEPT_LIMIT = 0.5
 
+#: A step that changes the attributes by less than this (Euclidean) did not move.
+_STILL = 1e-9
+
 #: Solve times (ms) of the edits, by kind: "in-hull", "own", "merl".
 TIMES: dict[str, list[float]] = {"in-hull": [], "own": [], "merl": []}
 
@@ -57,8 +60,10 @@ def _edit(solver: Solver, x0: NDArray[np.float64], k: int, target: float, kind: 
 
 
 def _ratio(a0: NDArray[np.float64], a1: NDArray[np.float64], a2: NDArray[np.float64]) -> float:
-    """Change of all attributes on the first step over that on the second."""
-    return float(np.linalg.norm(a1 - a0) / max(float(np.linalg.norm(a2 - a1)), 1e-12))
+    """Change of all attributes on the first step over that on the second (inf when
+    the second step changes nothing: it stopped where it was)."""
+    second = float(np.linalg.norm(a2 - a1))
+    return float(np.linalg.norm(a1 - a0)) / second if second > _STILL else float("inf")
 
 
 def _other(a1: NDArray[np.float64], a0: NDArray[np.float64], k: int) -> float:
