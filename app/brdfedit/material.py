@@ -179,6 +179,9 @@ class EditResult:
         state put outside with :meth:`Material.set_lab`).
     gamut
         The feasible set used, ``"own"`` or ``"merl"``.
+    stopped_local
+        Whether the edit stopped short of a target to stay within the trust radius of
+        a material from outside the MERL gamut (the message says how far it needed).
     """
 
     reached: dict[str, bool]
@@ -188,6 +191,7 @@ class EditResult:
     message: str = ""
     start_clamped: bool = False
     gamut: str = DEFAULT_GAMUT
+    stopped_local: bool = False
 
 
 def _attributes_backend() -> tuple[Any, Any, Any]:
@@ -332,8 +336,10 @@ class Material:
         gamut
             ``"own"`` (default): move inside :attr:`edit_hull`, the MERL hull plus this
             material's source point; a material outside the MERL hull moves locally
-            from where it is. ``"merl"``: move inside the MERL hull only; a start
-            outside it is first moved to its nearest point (the message says so).
+            from where it is, at most :data:`brdfedit.solver.TRUST_PER_UNIT` times the
+            requested change in x (it stops short otherwise, ``stopped_local``).
+            ``"merl"``: move inside the MERL hull only; a start outside it is first
+            moved to its nearest point (the message says so).
 
         Raises
         ------
@@ -371,6 +377,7 @@ class Material:
             message=str(result.message),
             start_clamped=bool(result.start_clamped),
             gamut=gamut,
+            stopped_local=bool(getattr(result, "stopped_local", False)),
         )
 
     # ----------------------------------------------------------------- gamut
@@ -401,6 +408,9 @@ class Material:
                 default.normalisation,
                 default.tol,
                 target_bounds=(np.full(n, -np.inf), np.full(n, np.inf)),
+                # Edits from outside the MERL gamut never jump (issue 8): each moves at
+                # most as far as the same edit typically moves an in-hull preset.
+                trust_per_unit=solver_module.TRUST_PER_UNIT,
             )
         return self._own_solver
 
