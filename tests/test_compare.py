@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from brdfedit import compare as C
-from brdfedit import merl, nbrdf
+from brdfedit import hull, merl, nbrdf
 from brdfedit.errors import InputError
 from brdfedit.functionals import ATTRIBUTES
 from brdfedit.material import Material
@@ -143,7 +143,9 @@ def test_preset_coordinates_are_cached_projections(materials: dict[str, Material
     coords = C.preset_coordinates()
     assert sorted(coords) == nbrdf.list_materials()
     assert np.array_equal(coords[METAL], materials[METAL].lab)
-    assert C._preset_cache_path(load_space()).is_file()
+    # The same points as the MERL hull's (one projection of the presets, one cache).
+    names, x = hull.merl_coordinates()
+    assert np.array_equal(x[names.index(METAL)], materials[METAL].x)
     ranked = C.similar(materials[METAL], top=3)
     assert ranked[0] == (METAL, pytest.approx(0.0, abs=1e-12))
 
@@ -170,29 +172,36 @@ def test_preset_cache_is_written_read_and_refreshed(
     few = [FABRIC, METAL]
     monkeypatch.setattr(nbrdf, "list_materials", lambda: list(few))
     monkeypatch.setattr(config, "_cache_override", tmp_path)
-    stale = tmp_path / "preset-coords-0000000000000000.json"
+    stale = tmp_path / "merl-points-0000-0000.json"
     stale.write_text("{}")
-    coords = C.preset_coordinates(space)
-    path = C._preset_cache_path(space)
-    assert path.parent == tmp_path and path.is_file() and not stale.exists()
-    for name in few:
-        assert np.array_equal(coords[name], space.project(nbrdf.preset(name)).lab)
-
-    # A second call reads the file: nothing is projected (an instance attribute, so the
-    # cache key, which hashes the projection code, stays the same).
-    def refuse(table: merl.MerlBRDF) -> None:
-        raise AssertionError("a preset was projected although cached")
-
-    space.project = refuse  # type: ignore[method-assign]
+    hull._merl_coordinates_cached.cache_clear()
     try:
-        again = C.preset_coordinates(space)
+        coords = C.preset_coordinates(space)
+        (path,) = tmp_path.glob("merl-points-*.json")
+        assert not stale.exists()
+        for name in few:
+            assert np.array_equal(coords[name], space.project(nbrdf.preset(name)).lab)
+
+        # A second call reads the file: nothing is projected (an instance attribute, so
+        # the cache key, which hashes the projection code, stays the same).
+        def refuse(table: merl.MerlBRDF) -> None:
+            raise AssertionError("a preset was projected although cached")
+
+        space.project = refuse  # type: ignore[method-assign]
+        hull._merl_coordinates_cached.cache_clear()
+        try:
+            again = C.preset_coordinates(space)
+        finally:
+            del space.project  # back to the class's method
+        assert all(np.array_equal(again[n], coords[n]) for n in few)
+        # A damaged file is recomputed (and said so in the log).
+        path.write_text("{not json")
+        hull._merl_coordinates_cached.cache_clear()
+        with caplog.at_level("WARNING", logger="brdfedit.hull"):
+            fixed = C.preset_coordinates(space)
+        assert "unreadable" in caplog.text
+        assert all(np.array_equal(fixed[n], coords[n]) for n in few)
+        assert json.loads(path.read_text())["names"] == few
     finally:
-        del space.project  # back to the class's method
-    assert all(np.array_equal(again[n], coords[n]) for n in few)
-    # A damaged file is recomputed (and said so in the log).
-    path.write_text("{not json")
-    with caplog.at_level("WARNING", logger="brdfedit.compare"):
-        fixed = C.preset_coordinates(space)
-    assert "unreadable" in caplog.text
-    assert all(np.array_equal(fixed[n], coords[n]) for n in few)
-    assert json.loads(path.read_text()).keys() == set(few)
+        hull._merl_coordinates_cached.cache_clear()
+        hull._load_hull_cached.cache_clear()

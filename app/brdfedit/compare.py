@@ -25,12 +25,8 @@ keyed by the space's key, so a query does not re-tabulate 100 materials.
 
 from __future__ import annotations
 
-import hashlib
-import inspect
-import json
 import logging
 import os
-import tempfile
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,14 +35,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from . import config, merl, nbrdf
+from . import merl
 from .errors import BrdfEditError, InputError
 from .functionals import ATTRIBUTES
 from .material import Material
 from .space import Space, load_space
 
 __all__ = [
-    "PRESET_CACHE_VERSION",
     "Comparison",
     "attribute_vector",
     "attributes_at",
@@ -61,8 +56,6 @@ __all__ = [
 
 _LOG = logging.getLogger(__name__)
 
-#: Part of the preset-coordinates cache key: bump when the way they are computed changes.
-PRESET_CACHE_VERSION = "preset-coords-v1"
 #: Default number of results of :func:`similar`.
 DEFAULT_TOP = 5
 
@@ -280,57 +273,24 @@ def parse_attributes(names: Iterable[str] | None) -> list[str]:
     return chosen or list(ATTRIBUTES)
 
 
-def _preset_cache_path(space: Space) -> Path:
-    # The space's key covers its inputs and build code; the projection code and the
-    # preset tabulation are hashed too (the space's key leaves them out on purpose).
-    digest = hashlib.sha256(f"{PRESET_CACHE_VERSION}\n{space.key}".encode())
-    for obj in (Space.project, Space.project_alpha, Space.alpha_to_lab, nbrdf.preset):
-        digest.update(inspect.getsource(obj).encode())
-    return config.cache_dir() / f"preset-coords-{digest.hexdigest()[:16]}.json"
-
-
 def preset_coordinates(
     space: Space | None = None, progress: Callable[[float], None] | None = None
 ) -> dict[str, npt.NDArray[np.float64]]:
     """(L, a, b) coordinates (5, 3) of every preset, as :meth:`Material.open` projects them.
 
-    Cached in the user cache under the space's key (the space's key hashes the neural
-    BRDF files and the code that builds it); the attribute values follow from the
-    coordinates with the functionals (:func:`attributes_at`), which is cheap. The first
-    call tabulates and projects the 100 presets (about a minute on two cores).
+    These are the MERL hull's own points (:func:`brdfedit.hull.merl_lab_coordinates`),
+    projected once per space and cached in the user cache; the attribute values follow
+    from them with the functionals (:func:`attributes_at`), which is cheap. ``space`` is
+    accepted for symmetry with :func:`folder_coordinates` (the hull uses the loaded
+    space); ``progress`` is told when the coordinates are ready.
     """
-    space = space or load_space()
-    path = _preset_cache_path(space)
-    names = nbrdf.list_materials()
-    if path.is_file():
-        try:
-            data = json.loads(path.read_text())
-            coords = {k: np.asarray(v, dtype=np.float64).reshape(5, 3) for k, v in data.items()}
-            if sorted(coords) == names:
-                return coords
-            _LOG.info("preset cache %s lists other presets; recomputing", path)
-        except (OSError, ValueError, KeyError) as exc:
-            _LOG.warning("preset cache %s unreadable (%s); recomputing", path, exc)
-    coords = {}
-    for i, name in enumerate(names):
-        coords[name] = space.project(nbrdf.preset(name)).lab
-        if progress is not None:
-            progress((i + 1) / len(names))
-    payload = json.dumps({k: v.tolist() for k, v in coords.items()})
-    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(payload)
-        os.replace(tmp, path)
-    except OSError as exc:
-        _LOG.warning("could not cache the preset coordinates in %s: %s", path, exc)
-        Path(tmp).unlink(missing_ok=True)
-        return coords
-    for old in path.parent.glob("preset-coords-*.json"):
-        if old != path:
-            _LOG.info("removing stale preset cache %s", old)
-            old.unlink(missing_ok=True)  # made by other code or another space
-    return coords
+    from .hull import merl_lab_coordinates
+
+    del space  # the cached points belong to the loaded space
+    names, lab = merl_lab_coordinates()
+    if progress is not None:
+        progress(1.0)
+    return {name: lab[i] for i, name in enumerate(names)}
 
 
 def folder_coordinates(

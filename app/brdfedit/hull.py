@@ -49,6 +49,7 @@ __all__ = [
     "load_normalisation",
     "load_published_hull",
     "merl_coordinates",
+    "merl_lab_coordinates",
     "normalisation_ranges",
     "normalise",
     "published_merl_coordinates",
@@ -58,7 +59,7 @@ __all__ = [
 #: "2": the ranges are over the hull of our own projections of the 100 presets.
 RANGES_VERSION = "2"
 #: Bump when the way the MERL points are computed changes (part of their cache name).
-MERL_POINTS_VERSION = "1"
+MERL_POINTS_VERSION = "2"
 #: Threads that tabulate and project the presets (numpy releases the GIL).
 _POINT_THREADS = 2
 
@@ -462,6 +463,7 @@ def _data_key() -> tuple[str, str]:
 
 
 def _compute_merl_coordinates(space: Any) -> tuple[list[str], NDArray[np.float64]]:
+    """Names and ``(100, 5, 3)`` (L, a, b) coordinates of the presets as they open."""
     from concurrent.futures import ThreadPoolExecutor
 
     from . import nbrdf
@@ -470,11 +472,24 @@ def _compute_merl_coordinates(space: Any) -> tuple[list[str], NDArray[np.float64
 
     def project(name: str) -> NDArray[np.float64]:
         # Exactly what Material.open(name) does: tabulate the preset, project it.
-        return np.asarray(space.project(nbrdf.preset(name)).x, dtype=np.float64)
+        return np.asarray(space.project(nbrdf.preset(name)).lab, dtype=np.float64)
 
     with ThreadPoolExecutor(max_workers=_POINT_THREADS) as pool:
         rows = list(pool.map(project, names))
     return names, np.stack(rows)
+
+
+def _merl_points_path(space: Any, space_key: str) -> Path:
+    # The space's key covers its inputs and build code; the projection and the preset
+    # tabulation are hashed too, so a change to either recomputes the points.
+    import inspect
+
+    from . import nbrdf
+
+    digest = hashlib.sha256(f"{MERL_POINTS_VERSION}\n{space_key}".encode())
+    for obj in (type(space).project, nbrdf.preset):
+        digest.update(inspect.getsource(obj).encode())
+    return config.cache_dir() / f"merl-points-{space_key}-{digest.hexdigest()[:12]}.json"
 
 
 @lru_cache(maxsize=4)
@@ -483,24 +498,46 @@ def _merl_coordinates_cached(key: tuple[str, str]) -> tuple[tuple[str, ...], byt
 
     space = load_space()
     space_key = space.key or space_cache_key()
-    path = config.cache_dir() / f"merl-points-{space_key}-v{MERL_POINTS_VERSION}.json"
+    path = _merl_points_path(space, space_key)
     if path.is_file():
         try:
             data = json.loads(path.read_text())
             names = [str(n) for n in data["names"]]
-            x = np.asarray(data["x"], dtype=np.float64)
-            if x.shape == (len(names), 5) and np.all(np.isfinite(x)):
-                return tuple(names), x.tobytes()
-            _log.warning("%s: malformed MERL points (shape %s); recomputing", path, x.shape)
+            lab = np.asarray(data["lab"], dtype=np.float64)
+            if lab.shape == (len(names), 5, 3) and np.all(np.isfinite(lab)):
+                return tuple(names), lab.tobytes()
+            _log.warning("%s: malformed MERL points (shape %s); recomputing", path, lab.shape)
         except (OSError, ValueError, KeyError, TypeError) as exc:
             _log.warning("%s: unreadable MERL points (%s); recomputing", path, exc)
     _log.info("projecting the MERL presets once for space %s", space_key)
-    names, x = _compute_merl_coordinates(space)
+    names, lab = _compute_merl_coordinates(space)
     # JSON floats round-trip float64 exactly (shortest repr), so the cached points
     # are bit-identical to what a preset opens with.
-    payload = {"space": space_key, "names": names, "x": x.tolist()}
+    payload = {"space": space_key, "names": names, "lab": lab.tolist()}
     _atomic_write_text(path, json.dumps(payload, indent=1))
-    return tuple(names), x.tobytes()
+    for old in path.parent.glob("merl-points-*.json"):
+        if old != path:
+            _log.info("removing stale MERL points %s", old)
+            old.unlink(missing_ok=True)
+    return tuple(names), lab.tobytes()
+
+
+def merl_lab_coordinates() -> tuple[list[str], NDArray[np.float64]]:
+    """(L, a, b) coordinates of every MERL preset as the project's space projects it.
+
+    The same cached projections as :func:`merl_coordinates` (which is ``L / 100`` of
+    these), for applications that need the colour components too (e.g.
+    :func:`brdfedit.compare.similar`).
+
+    Returns
+    -------
+    names
+        The 100 preset names, sorted.
+    lab
+        ``(100, 5, 3)`` float64: per component, L (about −150..50), a and b.
+    """
+    names, raw = _merl_coordinates_cached(_data_key())
+    return list(names), np.frombuffer(raw, dtype=np.float64).reshape(len(names), 5, 3).copy()
 
 
 def merl_coordinates() -> tuple[list[str], NDArray[np.float64]]:
@@ -518,8 +555,8 @@ def merl_coordinates() -> tuple[list[str], NDArray[np.float64]]:
     x
         ``(100, 5)`` float64 (roughly −1.5..0.5 per component).
     """
-    names, raw = _merl_coordinates_cached(_data_key())
-    return list(names), np.frombuffer(raw, dtype=np.float64).reshape(len(names), 5).copy()
+    names, lab = merl_lab_coordinates()
+    return names, lab[:, :, 0] / 100.0
 
 
 @lru_cache(maxsize=4)
