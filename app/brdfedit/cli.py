@@ -29,6 +29,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "brdfedit.commands.edit",
     "brdfedit.commands.render",
     "brdfedit.commands.gui",
+    "brdfedit.commands.datasets",
 )
 
 
@@ -46,7 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--datasets",
         metavar="DIR",
-        help="datasets folder (default: $BRDFEDIT_DATASETS or ../shared/datasets)",
+        help="datasets folder (default: $BRDFEDIT_DATASETS, the user data folder, "
+        "or ../shared/datasets beside a checkout)",
     )
     parser.add_argument("--cache", metavar="DIR", help="cache folder (default: user cache)")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)

@@ -1,13 +1,17 @@
 """Where the datasets and the cache live.
 
-The datasets default to ``../shared/datasets`` beside the repository (or beside the
-current directory), can be set with the environment variable ``BRDFEDIT_DATASETS`` or
-with :func:`set_datasets_dir` (the ``--datasets`` option). Derived artefacts go to the
-user cache directory (platformdirs), overridable with ``BRDFEDIT_CACHE``.
+The datasets folder is, in this order: the one given with :func:`set_datasets_dir`
+(the ``--datasets`` option), ``$BRDFEDIT_DATASETS``, ``datasets/`` in the user data
+folder (platformdirs, e.g. ``~/.local/share/brdfedit/datasets``), and
+``../shared/datasets`` beside a source checkout (found from this file's location when
+run from one, and from the current directory). None of this depends on where the
+package is installed. Derived artefacts go to the user cache directory (platformdirs),
+overridable with ``BRDFEDIT_CACHE``.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -16,13 +20,22 @@ import platformdirs
 from .errors import DatasetError
 
 __all__ = [
+    "CACHE_ENV",
+    "DATASETS_ENV",
     "cache_dir",
     "datasets_dir",
     "merl_nbrdf_dir",
     "serrano_dir",
     "set_cache_dir",
     "set_datasets_dir",
+    "user_datasets_dir",
 ]
+
+#: Environment variables naming the datasets and cache folders.
+DATASETS_ENV = "BRDFEDIT_DATASETS"
+CACHE_ENV = "BRDFEDIT_CACHE"
+_CHECKOUT_DATASETS = Path("..") / "shared" / "datasets"
+_log = logging.getLogger(__name__)
 
 _datasets_override: Path | None = None
 _cache_override: Path | None = None
@@ -40,31 +53,65 @@ def set_cache_dir(path: str | os.PathLike[str] | None) -> None:
     _cache_override = Path(path) if path is not None else None
 
 
+def user_datasets_dir() -> Path:
+    """``datasets/`` in the user data folder (platformdirs); it may not exist."""
+    return Path(platformdirs.user_data_dir("brdfedit", appauthor=False)) / "datasets"
+
+
+def _checkout_roots() -> list[Path]:
+    """Source checkouts this process runs from: the tree holding this file (when it is
+    a checkout, not an installed copy) and the current directory or a parent of it."""
+    roots: list[Path] = []
+    source_root = Path(__file__).resolve().parents[2]
+    if (source_root / "pyproject.toml").is_file() and (source_root / "app").is_dir():
+        roots.append(source_root)
+    cwd = Path.cwd().resolve()
+    for folder in (cwd, *cwd.parents):
+        if (folder / "pyproject.toml").is_file() and (folder / "app" / "brdfedit").is_dir():
+            roots.append(folder)
+            break
+    else:
+        roots.append(cwd)  # e.g. a folder beside ../shared
+    return roots
+
+
 def _candidates() -> list[Path]:
-    repo_root = Path(__file__).resolve().parents[2]
-    return [repo_root.parent / "shared" / "datasets", Path.cwd().parent / "shared" / "datasets"]
+    """Where to look when neither the option nor the environment names a folder."""
+    found = [user_datasets_dir()]
+    for root in _checkout_roots():
+        candidate = (root / _CHECKOUT_DATASETS).resolve()
+        if candidate not in found:
+            found.append(candidate)
+    return found
 
 
 def datasets_dir() -> Path:
-    """The datasets folder.
+    """The datasets folder (see the module docstring for the search order).
 
     Raises
     ------
     DatasetError
-        If the folder does not exist.
+        If the folder given does not exist, or none is found.
     """
     if _datasets_override is not None:
-        chosen = _datasets_override
-    elif os.environ.get("BRDFEDIT_DATASETS"):
-        chosen = Path(os.environ["BRDFEDIT_DATASETS"])
+        chosen, how = _datasets_override, "--datasets"
+    elif os.environ.get(DATASETS_ENV):
+        chosen, how = Path(os.environ[DATASETS_ENV]), DATASETS_ENV
     else:
-        for candidate in _candidates():
+        candidates = _candidates()
+        for candidate in candidates:
             if candidate.is_dir():
+                _log.debug("datasets folder: %s", candidate)
                 return candidate
-        chosen = _candidates()[0]
+        raise DatasetError(
+            f"datasets folder not found (looked in {', '.join(map(str, candidates))}): "
+            f"set {DATASETS_ENV} to the folder holding merl_nbrdf/ and serrano2016/ "
+            "(see `brdfedit datasets check`)"
+        )
     if not chosen.is_dir():
         raise DatasetError(
-            f"{chosen}: datasets folder not found (set BRDFEDIT_DATASETS or --datasets)"
+            f"{chosen}: datasets folder not found (given by {how}; "
+            f"set {DATASETS_ENV} or --datasets to the folder holding merl_nbrdf/ and serrano2016/)"
         )
     return chosen
 
@@ -95,8 +142,8 @@ def cache_dir() -> Path:
     """The cache folder for derived artefacts (created if missing)."""
     if _cache_override is not None:
         path = _cache_override
-    elif os.environ.get("BRDFEDIT_CACHE"):
-        path = Path(os.environ["BRDFEDIT_CACHE"])
+    elif os.environ.get(CACHE_ENV):
+        path = Path(os.environ[CACHE_ENV])
     else:
         path = Path(platformdirs.user_cache_dir("brdfedit", appauthor=False))
     path.mkdir(parents=True, exist_ok=True)

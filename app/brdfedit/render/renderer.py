@@ -59,7 +59,6 @@ from __future__ import annotations
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from importlib import resources
 from typing import Any
 
 import numpy as np
@@ -67,6 +66,7 @@ import numpy.typing as npt
 
 from .. import merl
 from ..errors import InputError
+from ..resources import shader
 from .camera import Camera
 from .environments import Environment, environment_from_spec, importance_tables
 from .meshes import Mesh, mesh_from_spec
@@ -96,18 +96,18 @@ _JITTER_A = (0.7548776662466927, 0.5698402909980532)
 
 
 def load_shader(name: str, defines: dict[str, int] | None = None) -> str:
-    """Source of a shader in ``brdfedit/shaders``, with ``#include "x.glsl"`` expanded
-    and ``defines`` inserted after the ``#version`` line."""
-    folder = resources.files("brdfedit") / "shaders"
+    """Source of a shader in the package data ``brdfedit.shaders`` (``shaders/`` in the
+    repository), with ``#include "x.glsl"`` expanded and ``defines`` inserted after the
+    ``#version`` line."""
 
     def expand(text: str, depth: int) -> str:
         if depth > 8:
             raise RuntimeError("shader includes nest too deep")
         return _INCLUDE.sub(
-            lambda m: expand((folder / m.group(1)).read_text(encoding="utf-8"), depth + 1), text
+            lambda m: expand(shader(m.group(1)).read_text(encoding="utf-8"), depth + 1), text
         )
 
-    text = expand((folder / name).read_text(encoding="utf-8"), 0)
+    text = expand(shader(name).read_text(encoding="utf-8"), 0)
     if defines:
         head, sep, rest = text.partition("\n")
         if not head.startswith("#version"):

@@ -1,0 +1,1 @@
+"""GLSL sources of the renderer, shipped as package data (``brdfedit.shaders``)."""
