@@ -531,7 +531,8 @@ def _released_functionals() -> Functionals:
 def _cache_key(hull: Hull, functionals: Functionals, attributes: Sequence[str]) -> str:
     digest = hashlib.sha256()
     digest.update(RANGES_VERSION.encode())
-    digest.update(Path(__file__).read_bytes())  # this code
+    # This code (the source beside a compiled module too, as in the standalone app).
+    digest.update(Path(__file__).with_suffix(".py").read_bytes())
     # The inputs: the hull's points and the released files they and the networks came from.
     digest.update(np.ascontiguousarray(hull.points).tobytes())
     try:
