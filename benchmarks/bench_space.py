@@ -6,17 +6,25 @@ Usage::
         [--repeat N] [--file PATH.binary] [--preset NAME] [--dir DIR]
 
 With no section flag, ``--recon`` and ``--load`` run (``--build`` takes a minute or
-more and is opt-in). Sections and their goals (issue 2, point 7):
+more and is opt-in).
+
+The yardstick of each step is the memory traffic it cannot avoid: the bytes it must
+read (its inputs, once) and write (its result, once). Next to each step the benchmark
+times a *stream* of the same bytes, an ``np.copyto`` between two preallocated byte
+buffers of half that total each (a copy reads and writes its size), and prints the
+ratio. Step and stream are timed alternately, so both see the same load from other
+work on the machine. Sections and their goals (issue 12, point 5):
 
 ``--recon``
-    Full-table reconstruction of an edited state: :meth:`Material.rgb_table` and
-    :meth:`FastReconstructor.table` (float32, for display) and the float64
-    :meth:`Space.reconstruct` used for saving, each against ``np.copyto`` between two
-    preallocated arrays of the same dtype and size (a memory stream of the same number
-    of bytes). Goal ≤ 3×.
+    Full-table reconstruction of an edited state for display,
+    :meth:`Material.rgb_table` / :meth:`FastReconstructor.table` (float32; reads the
+    basis, the source's values and offsets, and its residual when part of it is
+    dropped; writes the table), goal ≤ 1.5× the stream; and the float64 save paths
+    :meth:`Space.reconstruct` / :meth:`Material.to_merl` (reported, no goal).
 ``--load``
-    :func:`merl.read` + :meth:`Space.project` of a 35 MB file against a plain
-    ``np.fromfile`` of it (warm page cache). Goal ≤ 2×.
+    :func:`merl.read` + :meth:`Space.project` of a 35 MB file (reads the file and the
+    basis; writes z − μ on the grid), goal ≤ 2× the stream; also shown against a plain
+    ``np.fromfile`` of the file (warm page cache), the yardstick the issue's table used.
 ``--build``
     :func:`build_space` from the neural BRDFs into a temporary cache folder. Goal ≤ 60 s
     on 2 cores.
@@ -36,7 +44,6 @@ from pathlib import Path
 
 import numpy as np
 
-from bench_io import best_and_median, time_fromfile
 from brdfedit import config, merl, nbrdf
 from brdfedit.material import Material
 from brdfedit.space import Space, build_space, load_space
@@ -55,20 +62,35 @@ def _line(label: str, t: Timing) -> str:
     return f"  {label:<44} best {t[0] * 1e3:8.2f} ms   median {t[1] * 1e3:8.2f} ms"
 
 
-def _ratio(label: str, t: Timing, base: Timing, goal: float) -> str:
-    best, median = t[0] / base[0], t[1] / base[1]
-    verdict = "meets" if best <= goal else "misses"
-    return (
-        f"  ratio {label:<38} best {best:6.2f}x   median {median:6.2f}x   ({verdict} <= {goal:g}x)"
-    )
+def _interleaved(
+    fn: Callable[[], object], base: Callable[[], object], repeat: int
+) -> tuple[Timing, Timing]:
+    """(best, median) of ``fn`` and of ``base``, run alternately ``repeat`` times each."""
+    fn()
+    base()
+    t_fn, t_base = [], []
+    for _ in range(repeat):
+        for f, sink in ((fn, t_fn), (base, t_base)):
+            start = time.perf_counter()
+            f()
+            sink.append(time.perf_counter() - start)
+    return (min(t_fn), float(np.median(t_fn))), (min(t_base), float(np.median(t_base)))
 
 
-def _copy_timing(shape: tuple[int, ...], dtype: type, repeat: int) -> Timing:
-    """np.copyto between two preallocated arrays (both touched first)."""
-    src: np.ndarray = np.random.default_rng(0).random(shape).astype(dtype)
+def _stream(total_bytes: int) -> Callable[[], object]:
+    """A copy that reads and writes ``total_bytes`` in all (both buffers touched first)."""
+    half = max(total_bytes // 2, 1)
+    src = np.random.default_rng(0).integers(0, 255, half, dtype=np.uint8)
     dst = np.empty_like(src)
-    np.copyto(dst, src)
-    return best_and_median(lambda: np.copyto(dst, src), repeat)
+    return lambda: np.copyto(dst, src)
+
+
+def _report(label: str, t: Timing, base: Timing, nbytes: int, goal: float | None) -> None:
+    print(_line(label, t))
+    print(_line(f"  stream of the same {nbytes / 1e6:.1f} MB", base))
+    best, median = t[0] / base[0], t[1] / base[1]
+    verdict = "" if goal is None else f"   ({'meets' if best <= goal else 'misses'} <= {goal:g}x)"
+    print(f"  {'  ratio to the stream':<44} best {best:6.2f}x   median {median:6.2f}x{verdict}")
 
 
 def _source(args: argparse.Namespace) -> merl.MerlBRDF:
@@ -78,7 +100,7 @@ def _source(args: argparse.Namespace) -> merl.MerlBRDF:
 
 
 def bench_recon(space: Space, source: merl.MerlBRDF, repeat: int) -> None:
-    """Reconstruction of an edited state against a memory stream of the same bytes."""
+    """Reconstruction of an edited state against a stream of the same bytes."""
     print(f"reconstruction ({_load()}):")
     material = Material(source=source, name="bench", space=space)
     result = material.edit({"glossy": 0.3})
@@ -92,73 +114,93 @@ def bench_recon(space: Space, source: merl.MerlBRDF, repeat: int) -> None:
     fast = space.fast_reconstructor(material.projection)
     fast_plain = space.fast_reconstructor(None)
     out32 = np.zeros_like(table32)
-    out32b = np.zeros_like(table32)
+    out_rgba = fast.table_rgba(lab, weight)
+    proj = material.projection
+    n, k = space.basis.shape
+    grid = merl.N_ENTRIES
+    # The save path reads the basis, the source's values, residual and weights and the
+    # carried table; it writes the full float64 table.
+    save_bytes = 8 * (n * k + 3 * n + 3 * n + n + 3 * grid) + 8 * 3 * grid
+    _ = proj.residual  # derived once per material, not per save
 
     def save_path() -> object:
-        return space.reconstruct(lab, material.projection, weight, carry=source)
+        return space.reconstruct(lab, proj, weight, carry=source)
 
-    # (label, short name for the ratio line, function, dtype of the result)
-    runs: list[tuple[str, str, Callable[[], object], str]] = [
+    runs: list[tuple[str, Callable[[], object], int, float | None]] = [
         (
             "Material.rgb_table (float32, display)",
-            "rgb_table",
             lambda: material.rgb_table(out=out32),
-            "f4",
+            fast.streamed_bytes(weight),
+            1.5,
         ),
         (
-            "FastReconstructor.table, relative",
-            "fast relative",
-            lambda: fast.table(lab, weight, out=out32),
-            "f4",
+            "FastReconstructor.table, whole residual",
+            lambda: fast.table(lab, 1.0, out=out32),
+            fast.streamed_bytes(1.0),
+            1.5,
+        ),
+        (
+            "FastReconstructor.table_rgba (texture data)",
+            lambda: fast.table_rgba(lab, weight, out=out_rgba),
+            fast.streamed_bytes(weight, rgba=True),
+            1.5,
         ),
         (
             "FastReconstructor.table, 5 components",
-            "fast 5 components",
-            lambda: fast_plain.table(lab, out=out32b),
-            "f4",
+            lambda: fast_plain.table(lab, out=out32),
+            fast_plain.streamed_bytes(),
+            1.5,
         ),
-        ("Space.reconstruct (float64, save)", "reconstruct", save_path, "f8"),
-        ("Material.to_merl (float64, save)", "to_merl", material.to_merl, "f8"),
+        ("Space.reconstruct (float64, save)", save_path, save_bytes, None),
+        ("Material.to_merl (float64, save)", material.to_merl, save_bytes, None),
     ]
-    baselines = {
-        "f4": _copy_timing(table32.shape, np.float32, repeat),
-        "f8": _copy_timing(table32.shape, np.float64, repeat),
-    }
-    mb32 = table32.nbytes / 1e6
-    print(_line(f"np.copyto float32 ({mb32:.1f} MB)", baselines["f4"]))
-    print(_line(f"np.copyto float64 ({2 * mb32:.1f} MB)", baselines["f8"]))
-    timings = []
-    for label, short, fn, kind in runs:
-        fn()  # warm: buffers, caches
-        t = best_and_median(fn, repeat)
-        timings.append((short, t, kind))
-        print(_line(label, t))
-    for short, t, kind in timings:
-        print(_ratio(f"{short} / copyto {kind}", t, baselines[kind], 3.0))
+    for label, fn, nbytes, goal in runs:
+        t, base = _interleaved(fn, _stream(nbytes), repeat)
+        _report(label, t, base, nbytes, goal)
 
 
 def bench_load(space: Space, source: merl.MerlBRDF, folder: Path, repeat: int) -> None:
-    """merl.read + Space.project of a file against np.fromfile of the same file."""
+    """merl.read + Space.project of a file against a stream of the same bytes."""
     print(f"load + project ({_load()}):")
     path = folder / "bench_space.binary"
     merl.write(path, source)
-    size_mb = path.stat().st_size / 1e6
+    size = path.stat().st_size
 
     def read_and_project() -> object:
         return space.project(merl.read(path))
 
     read_and_project()
-    raw = time_fromfile(path, repeat)
-    both = best_and_median(read_and_project, repeat)
-    read = best_and_median(lambda: merl.read(path), repeat)
     table = merl.read(path)
-    project = best_and_median(lambda: space.project(table), repeat)
-    print(f"  file: {size_mb:.1f} MB, {table.n_valid:,} valid entries")
-    print(_line("np.fromfile", raw))
-    print(_line("merl.read", read))
-    print(_line("Space.project", project))
-    print(_line("merl.read + Space.project", both))
-    print(_ratio("read + project / np.fromfile", both, raw, 2.0))
+    print(f"  file: {size / 1e6:.1f} MB, {table.n_valid:,} valid entries")
+    grid = merl.N_ENTRIES
+    k = space.basis.shape[1]
+    # Reads: the file, the basis, weights and offsets on the grid; writes: the table in
+    # memory, z − μ and the measured flags on the grid.
+    project_bytes = 8 * grid * (k + 2) + 8 * 3 * grid + 8 * 3 * grid + grid
+    both_bytes = size + 8 * 3 * grid + project_bytes
+    t, base = _interleaved(lambda: merl.read(path), _stream(2 * size), repeat)
+    _report("merl.read", t, base, 2 * size, None)
+    t, base = _interleaved(lambda: space.project(table), _stream(project_bytes), repeat)
+    _report("Space.project", t, base, project_bytes, None)
+    t, base = _interleaved(read_and_project, _stream(both_bytes), repeat)
+    _report("merl.read + Space.project", t, base, both_bytes, 2.0)
+    t, raw = _interleaved(
+        read_and_project,
+        lambda: np.fromfile(path, dtype="<f8", offset=merl.HEADER_BYTES),
+        repeat,
+    )
+    print(_line("np.fromfile of the file (warm page cache)", raw))
+    print(
+        f"  {'  ratio read + project / np.fromfile':<44} best {t[0] / raw[0]:6.2f}x   "
+        f"median {t[1] / raw[1]:6.2f}x"
+    )
+    proj = space.project(table)
+    start = time.perf_counter()
+    space.fast_reconstructor(proj, table)
+    print(
+        f"  then, once per material: residual and display arrays "
+        f"{(time.perf_counter() - start) * 1e3:.1f} ms"
+    )
 
 
 def bench_build(folder: Path) -> None:

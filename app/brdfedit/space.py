@@ -82,6 +82,18 @@ _BUILD_VERSION = "space-v1"
 ALBEDO_STRIDE = 37
 ProgressFn = Callable[[str, float], None]
 _THREADS = 2
+#: Entries per block of the streaming kernels: a few blocks' working set fits in L2.
+_ENTRY_CHUNK = 1 << 14
+#: Largest value a display table may hold: keeps an overflowed e^Δ finite.
+_DISPLAY_MAX = np.float32(1e30)
+_POOL: list[ThreadPoolExecutor] = []
+
+
+def _pool() -> ThreadPoolExecutor:
+    """The threads of the streaming kernels (numpy releases the GIL in its loops)."""
+    if not _POOL:
+        _POOL.append(ThreadPoolExecutor(max_workers=_THREADS, thread_name_prefix="brdfedit-space"))
+    return _POOL[0]
 
 
 # --------------------------------------------------------------------------- Lab
@@ -141,29 +153,111 @@ def _l_from_y(y: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
 class Projection:
     """A table's coordinates in the space, with what it takes to rebuild it exactly.
 
+    :meth:`Space.project` computes the coordinates and the mapped values on the whole
+    MERL grid in one pass; the per-entry arrays on the space's entries (:attr:`valid`,
+    :attr:`rho`, :attr:`centred`, :attr:`residual`) are derived from them on first
+    use and kept. The projection refers to the table's stored values without copying
+    them, so that table must not be modified afterwards.
+
     Attributes
     ----------
     lab
         (L, a, b) per component, shape (5, 3), in the authors' aligned coordinates.
-    residual
-        z − Q·α − μ per channel on the space's entries, shape (3, n), float64 (0 on
-        entries the source did not measure).
-    valid
-        Which of the space's entries the source measured, shape (n,).
-    rho
-        The source's physical values on the space's entries, shape (3, n); entries it
-        did not measure hold the 5-component reconstruction instead.
+    alpha
+        The unaligned coefficients α, shape (3, k).
+    centred_grid
+        z − μ on the whole grid, shape (3, 1458000), float64: 0 outside the space's
+        mask, and Q·α on entries the source did not measure (so their residual is 0).
+    measured_grid
+        Whether the source measured each grid entry, shape (1458000,).
+    stored
+        The source table's stored values, shape (3, 1458000) (a reference).
+    fill_index, fill_rho
+        The space's entries the source did not measure, and their 5-component physical
+        values, shape (3, len(fill_index)).
+    mask_flat, basis
+        The space's mask (1458000,) and basis (n, k) (references).
     """
 
     lab: npt.NDArray[np.float64]
-    residual: npt.NDArray[np.float64]
-    valid: npt.NDArray[np.bool_]
-    rho: npt.NDArray[np.float64]
+    alpha: npt.NDArray[np.float64]
+    centred_grid: npt.NDArray[np.float64] = field(repr=False)
+    measured_grid: npt.NDArray[np.bool_] = field(repr=False)
+    stored: npt.NDArray[np.float64] = field(repr=False)
+    fill_index: npt.NDArray[np.intp] = field(repr=False)
+    fill_rho: npt.NDArray[np.float64] = field(repr=False)
+    mask_flat: npt.NDArray[np.bool_] = field(repr=False)
+    basis: npt.NDArray[np.float64] = field(repr=False)
+    _derived: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def x(self) -> npt.NDArray[np.float64]:
         """The functional input L/100, shape (5,)."""
         return self.lab[:, 0] / 100.0
+
+    def _get(self, key: str, make: Callable[[], Any]) -> Any:
+        value = self._derived.get(key)
+        if value is None:
+            value = make()
+            self._derived[key] = value
+        return value
+
+    @property
+    def valid(self) -> npt.NDArray[np.bool_]:
+        """Which of the space's entries the source measured, shape (n,)."""
+        return self._get("valid", lambda: self.measured_grid[self.mask_flat])
+
+    @property
+    def rho_grid(self) -> npt.NDArray[np.float64]:
+        """Physical values on the whole grid, ≥ 0, shape (3, 1458000), float64; the
+        space's unmeasured entries hold the 5-component values, others outside the
+        mask the source's own (0 where unmeasured)."""
+
+        def make() -> npt.NDArray[np.float64]:
+            out = np.maximum(self.stored, 0.0) * merl.SCALE[:, None]
+            out[:, self.fill_index] = self.fill_rho
+            return out
+
+        return self._get("rho_grid", make)
+
+    @property
+    def rho(self) -> npt.NDArray[np.float64]:
+        """The source's physical values on the space's entries, shape (3, n); entries
+        it did not measure hold the 5-component reconstruction instead."""
+        return self._get("rho", lambda: self.rho_grid[:, self.mask_flat])
+
+    @property
+    def centred(self) -> npt.NDArray[np.float64]:
+        """z − μ on the space's entries, shape (3, n) (Q·α where unmeasured)."""
+        return self._get("centred", lambda: self.centred_grid[:, self.mask_flat])
+
+    @property
+    def residual(self) -> npt.NDArray[np.float64]:
+        """z − Q·α − μ per channel on the space's entries, shape (3, n), float64 (0 on
+        entries the source did not measure)."""
+        return self._get(
+            "residual", lambda: _residual(self.centred, self.alpha, self.basis, self.valid)
+        )
+
+
+def _residual(
+    centred: npt.NDArray[np.float64],
+    alpha: npt.NDArray[np.float64],
+    basis: npt.NDArray[np.float64],
+    valid: npt.NDArray[np.bool_],
+) -> npt.NDArray[np.float64]:
+    out = np.empty_like(centred)
+    n = centred.shape[1]
+
+    def block(s: int) -> None:
+        e = min(s + _ENTRY_CHUNK, n)
+        np.matmul(alpha, basis[s:e].T, out=out[:, s:e])
+        np.subtract(centred[:, s:e], out[:, s:e], out=out[:, s:e])
+
+    with single_threaded_blas():
+        list(_pool().map(block, range(0, n, _ENTRY_CHUNK)))
+    out[:, ~valid] = 0.0
+    return out
 
 
 @dataclass(eq=False)
@@ -292,35 +386,110 @@ class Space:
             self._fast["gram"] = self.basis.T @ self.basis
         return self._fast["gram"]
 
-    @with_single_threaded_blas
+    def _grid_constants(
+        self,
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Weights, z offsets and basis on the whole grid (made once per space).
+
+        Outside the mask the weight is 0, the offset ln ε (so z − μ is exactly 0 there)
+        and the basis 0 (so those entries add nothing to a projection).
+        """
+        if "grid" not in self._fast:
+            flat = self.mask.reshape(-1)
+            weights = np.zeros(merl.N_ENTRIES)
+            weights[flat] = self.weights
+            # z − μ = ln(ρ·w + ε) − (ln(m + ε) + μ): one subtraction per value.
+            offset = np.full(merl.N_ENTRIES, np.log(EPSILON))
+            offset[flat] = np.log(self.median + EPSILON) + self.mean
+            basis = np.zeros((merl.N_ENTRIES, self.basis.shape[1]))
+            basis[flat] = self.basis
+            self._fast["grid"] = (weights, offset, basis)
+        grid: tuple[
+            npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]
+        ] = self._fast["grid"]
+        return grid
+
     def project(self, brdf: merl.MerlBRDF) -> Projection:
         """Coordinates of a table, its invalid entries excluded.
+
+        One streaming pass over the whole grid, in threads over blocks that stay in
+        cache: each block of the file's values is scaled, mapped (z − μ) and multiplied
+        into the right-hand side of the damped least squares with the same block of
+        the basis, so the table and the basis are each read once and z − μ is written
+        once; float64 throughout. Working on the grid, not on the space's entries,
+        avoids a gather (the weights and the basis are 0 outside the mask). Entries
+        the source did not measure are left out of the fit, then given the
+        5-component values.
 
         Raises
         ------
         InputError
             If the table has too few valid entries on the space's grid to project.
         """
-        # Gather the space's entries first, then scale: a third of the work.
-        rho = brdf.stored.reshape(3, -1)[:, self.mask.reshape(-1)]
-        valid = np.all(rho >= 0.0, axis=0)
-        rho *= merl.SCALE[:, None]
-        n_valid = int(np.count_nonzero(valid))
+        weights, offset, basis = self._grid_constants()
+        flat_mask = self.mask.reshape(-1)
+        stored = brdf.stored.reshape(3, merl.N_ENTRIES)
+        centred = np.empty((3, merl.N_ENTRIES))
+        measured = np.empty(merl.N_ENTRIES, dtype=bool)
+        scale = merl.SCALE[:, None]
+
+        def block(s: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.intp] | None]:
+            e = min(s + _ENTRY_CHUNK, merl.N_ENTRIES)
+            raw = stored[:, s:e]
+            ok = measured[s:e]
+            np.greater_equal(raw.min(axis=0), 0.0, out=ok)
+            c = centred[:, s:e]
+            np.maximum(raw, 0.0, out=c)
+            c *= scale
+            c *= weights[s:e]
+            c += EPSILON
+            np.log(c, out=c)
+            c -= offset[s:e]
+            bad = None
+            if not ok.all():
+                holes = np.flatnonzero(~ok)
+                c[:, holes] = 0.0  # out of the fit; filled below
+                bad = holes[flat_mask[s:e][holes]] + s
+            return c @ basis[s:e], bad
+
+        with single_threaded_blas():
+            parts = list(_pool().map(block, range(0, merl.N_ENTRIES, _ENTRY_CHUNK)))
+        rhs = np.zeros((3, basis.shape[1]))
+        bad_parts = []
+        for part, bad in parts:
+            rhs += part
+            if bad is not None:
+                bad_parts.append(bad)
+        bad_all = np.concatenate(bad_parts) if bad_parts else np.zeros(0, dtype=np.intp)
+        n_valid = self.n_entries - int(bad_all.size)
         if n_valid < 1000:
             where = f"{brdf.path}: " if brdf.path else ""
             raise InputError(
                 f"{where}too few measured entries to project: expected >= 1000, found {n_valid}"
             )
-        alpha, z = self.project_alpha(rho, valid)
-        lab = self.alpha_to_lab(alpha)
-        z_hat = alpha @ self.basis.T + self.mean
-        residual = z - z_hat
-        residual[:, ~valid] = 0.0
-        if n_valid == valid.size:
-            filled = np.maximum(rho, 0.0)
-        else:
-            filled = np.where(valid, np.maximum(rho, 0.0), self.from_z(z_hat))
-        return Projection(lab=lab, residual=residual, valid=valid, rho=filled)
+        gram = self._gram_full()
+        q_bad = basis[bad_all]
+        if bad_all.size:
+            gram = gram - q_bad.T @ q_bad
+        damped = gram + TIKHONOV_ETA**2 * np.eye(gram.shape[0])
+        alpha = np.asarray(np.linalg.solve(damped, rhs.T).T, dtype=np.float64)
+        fill_rho = np.zeros((3, 0))
+        if bad_all.size:
+            fitted = alpha @ q_bad.T
+            centred[:, bad_all] = fitted
+            entry = np.cumsum(flat_mask)[bad_all] - 1  # grid index → the space's entry
+            fill_rho = self.from_z(fitted + self.mean[entry], entry)
+        return Projection(
+            lab=self.alpha_to_lab(alpha),
+            alpha=alpha,
+            centred_grid=centred,
+            measured_grid=measured,
+            stored=stored,
+            fill_index=bad_all,
+            fill_rho=fill_rho,
+            mask_flat=flat_mask,
+            basis=self.basis,
+        )
 
     # ------------------------------------------------------------ reconstruction
     @with_single_threaded_blas
@@ -524,7 +693,7 @@ class FastReconstructor:
     cache-sized chunks shared by two threads (numpy releases the GIL in its loops).
     """
 
-    _CHUNK = 1 << 15
+    _CHUNK = _ENTRY_CHUNK
 
     def __init__(
         self,
@@ -541,7 +710,10 @@ class FastReconstructor:
             out[:, flat_mask] = values
             return out
 
-        self.basis_t = full(space.basis.T, space.basis.shape[1])
+        # The basis on the whole grid is the same for every material: made once per space.
+        if "basis_t32" not in space._fast:
+            space._fast["basis_t32"] = full(space.basis.T, space.basis.shape[1])
+        self.basis_t: npt.NDArray[np.float32] = space._fast["basis_t32"]
         scale_b = EPSILON / space.weights
         if source is None:
             self.mean = full(space.mean[None], 1)[0]
@@ -550,41 +722,76 @@ class FastReconstructor:
         else:
             self.alpha_src = space.lab_to_alpha(source.lab)
             # Outside the mask the display shows the source's own values (≥ 0).
-            base = np.maximum(source.rho, 0.0)
-            self.rho_src = np.zeros((3, merl.N_ENTRIES), dtype=np.float32)
-            if table is not None:
-                np.multiply(
-                    np.maximum(table.stored.reshape(3, -1), 0.0),
-                    merl.SCALE[:, None],
-                    out=self.rho_src,
+            self.rho_src = np.empty((3, merl.N_ENTRIES), dtype=np.float32)
+            self.scale_c = np.empty((3, merl.N_ENTRIES), dtype=np.float32)
+            self.residual = np.empty((3, merl.N_ENTRIES), dtype=np.float32)
+            offset_b = full(scale_b[None], 1)[0]
+            _, _, basis = space._grid_constants()
+            rho = source.rho_grid
+
+            def prepare(s: int) -> None:
+                e = min(s + _ENTRY_CHUNK, merl.N_ENTRIES)
+                self.rho_src[:, s:e] = rho[:, s:e]
+                np.add(rho[:, s:e], offset_b[s:e], out=self.scale_c[:, s:e], casting="same_kind")
+                fitted = source.alpha @ basis[s:e].T
+                np.subtract(
+                    source.centred_grid[:, s:e],
+                    fitted,
+                    out=self.residual[:, s:e],
                     casting="same_kind",
                 )
-            self.rho_src[:, flat_mask] = base
-            self.scale_c = full(base + scale_b, 3)
-            self.residual = full(source.residual, 3)
+
+            with single_threaded_blas():
+                list(_pool().map(prepare, range(0, merl.N_ENTRIES, _ENTRY_CHUNK)))
         self._starts = list(range(0, merl.N_ENTRIES, self._CHUNK))
-        self._pool = ThreadPoolExecutor(max_workers=_THREADS)
+        self._pool = _pool()
 
     def _fill(
-        self, out: npt.NDArray[np.float32], coef: npt.NDArray[np.float32], weight: float, s: int
+        self,
+        out: npt.NDArray[np.float32],
+        coef: npt.NDArray[np.float32],
+        weight: float,
+        s: int,
     ) -> None:
-        e = s + self._CHUNK
-        q = self.basis_t[:, s:e]
-        for c in range(3):
-            row = out[c, s:e]
-            np.dot(coef[c], q, out=row)
-            if self.source is None:
-                row += self.mean[s:e]
-                np.exp(row, out=row)
-                row *= self.scale_a[s:e]
-                row -= self.scale_b[s:e]
-            else:
-                if weight != 1.0:
-                    row -= np.float32(1.0 - weight) * self.residual[c, s:e]
-                np.expm1(row, out=row)
-                row *= self.scale_c[c, s:e]
-                row += self.rho_src[c, s:e]
-            np.maximum(row, 0.0, out=row)
+        """One block of entries, fused: every input is read once, the result written once.
+
+        ``out`` is (3, N) planar or a (3, N) view of an (N, 4) interleaved array.
+        """
+        e = min(s + self._CHUNK, merl.N_ENTRIES)
+        tmp = np.empty((3, e - s), dtype=np.float32)
+        np.matmul(coef, self.basis_t[:, s:e], out=tmp)
+        if self.source is None:
+            tmp += self.mean[s:e]
+            np.exp(tmp, out=tmp)
+            tmp *= self.scale_a[s:e]
+            tmp -= self.scale_b[s:e]
+        else:
+            if weight != 1.0:
+                scratch = np.multiply(self.residual[:, s:e], np.float32(1.0 - weight))
+                tmp -= scratch
+            np.expm1(tmp, out=tmp)
+            tmp *= self.scale_c[:, s:e]
+            tmp += self.rho_src[:, s:e]
+        # ≥ 0, and finite even where e^Δ overflowed (a texture must hold no inf).
+        np.clip(tmp, 0.0, _DISPLAY_MAX, out=out[:, s:e])
+
+    def streamed_bytes(self, residual_weight: float = 1.0, rgba: bool = False) -> int:
+        """Bytes one :meth:`table` call must read and write (its memory-traffic floor)."""
+        arrays = [self.basis_t]
+        if self.source is None:
+            arrays += [self.mean, self.scale_a, self.scale_b]
+        else:
+            arrays += [self.scale_c, self.rho_src]
+            if residual_weight != 1.0:
+                arrays.append(self.residual)
+        written = merl.N_ENTRIES * (4 if rgba else 3) * 4
+        return int(sum(a.nbytes for a in arrays)) + written
+
+    def _coefficients(self, lab: npt.ArrayLike) -> npt.NDArray[np.float32]:
+        alpha = self.space.lab_to_alpha(lab)
+        if self.source is not None:
+            alpha = alpha - self.alpha_src
+        return np.ascontiguousarray(alpha, dtype=np.float32)
 
     def table(
         self,
@@ -597,14 +804,34 @@ class FastReconstructor:
             out = np.empty((3, *merl.SHAPE), dtype=np.float32)
         if out.shape != (3, *merl.SHAPE) or out.dtype != np.float32 or not out.flags.c_contiguous:
             raise InputError(f"output must be a C-contiguous float32 {(3, *merl.SHAPE)} array")
-        alpha = self.space.lab_to_alpha(lab)
-        if self.source is not None:
-            alpha = alpha - self.alpha_src
-        coef = np.ascontiguousarray(alpha, dtype=np.float32)
-        flat = out.reshape(3, -1)
-        with single_threaded_blas():
-            list(self._pool.map(lambda s: self._fill(flat, coef, residual_weight, s), self._starts))
+        self._run(out.reshape(3, -1), lab, residual_weight)
         return out
+
+    def table_rgba(
+        self,
+        lab: npt.ArrayLike,
+        residual_weight: float = 1.0,
+        out: npt.NDArray[np.float32] | None = None,
+    ) -> npt.NDArray[np.float32]:
+        """The same table as texture data: (90, 90, 180, 4) float32, RGB + 1, C order.
+
+        Every entry is finite and ≥ 0, so it can be uploaded as it is (see
+        :func:`brdfedit.render.texture.prepare_table`, which this skips).
+        """
+        shape = (*merl.SHAPE, 4)
+        if out is None:
+            out = np.empty(shape, dtype=np.float32)
+            out[..., 3] = 1.0
+        if out.shape != shape or out.dtype != np.float32 or not out.flags.c_contiguous:
+            raise InputError(f"output must be a C-contiguous float32 {shape} array")
+        flat = out.reshape(-1, 4)
+        self._run(flat[:, :3].T, lab, residual_weight)
+        return out
+
+    def _run(self, flat: npt.NDArray[np.float32], lab: npt.ArrayLike, weight: float) -> None:
+        coef = self._coefficients(lab)
+        with single_threaded_blas():
+            list(self._pool.map(lambda s: self._fill(flat, coef, weight, s), self._starts))
 
 
 # ------------------------------------------------------------------------ build
