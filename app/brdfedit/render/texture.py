@@ -26,15 +26,19 @@ from .. import merl
 from ..errors import InputError
 
 __all__ = [
+    "LOBE_THETA_D_BINS",
     "BrdfTexture",
     "LobeFit",
     "fill_invalid",
     "fit_lobe",
+    "fit_lobe_profile",
     "prepare_table",
     "validity_mask",
 ]
 
 _TABLE_SHAPE = (3, *merl.SHAPE)
+#: θd bins (from 0) averaged into the profile the sampling lobe is fitted to.
+LOBE_THETA_D_BINS = 10
 
 
 def validity_mask(
@@ -193,7 +197,16 @@ def fit_lobe(texture_data: npt.NDArray[np.float32]) -> LobeFit:
     texture_data
         Output of :func:`prepare_table`, shape (90, 90, 180, 4).
     """
-    g = texture_data[:, :10, :, :3].mean(axis=(1, 2, 3)).astype(np.float64)
+    g = texture_data[:, :LOBE_THETA_D_BINS, :, :3].mean(axis=(1, 2, 3)).astype(np.float64)
+    return fit_lobe_profile(g)
+
+
+def fit_lobe_profile(profile: npt.ArrayLike) -> LobeFit:
+    """:func:`fit_lobe` from its profile g(θh), shape (90,): the channel-mean BRDF over
+    the first :data:`LOBE_THETA_D_BINS` θd bins (all φd), sr⁻¹ (e.g. computed on the GPU)."""
+    g = np.asarray(profile, dtype=np.float64)
+    if g.shape != (merl.N_THETA_H,):
+        raise InputError(f"lobe profile must have shape ({merl.N_THETA_H},), found {g.shape}")
     theta_h, _, _ = merl.bin_reference_angles()
     far = theta_h > np.radians(30.0)
     level = max(float(np.min(g[far])), 0.0)
@@ -242,6 +255,15 @@ class BrdfTexture:
     ) -> None:
         """Prepare and upload a new table (see :func:`prepare_table`) and refit the lobe."""
         data = prepare_table(rgb, valid)
+        self.texture.write(data)
+        self.lobe = fit_lobe(data)
+
+    def update_prepared(self, data: npt.NDArray[np.float32]) -> None:
+        """Upload texture data that is already prepared (finite, ≥ 0, (90, 90, 180, 4)
+        float32, e.g. :meth:`brdfedit.space.FastReconstructor.table_rgba`) and refit
+        the lobe, skipping :func:`prepare_table`."""
+        if data.shape != (*merl.SHAPE, 4) or data.dtype != np.float32:
+            raise InputError(f"texture data must be float32 {(*merl.SHAPE, 4)}, found {data.shape}")
         self.texture.write(data)
         self.lobe = fit_lobe(data)
 

@@ -1,0 +1,143 @@
+"""The display table reconstructed by a compute shader against the CPU path."""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import pytest
+
+from brdfedit import merl, nbrdf, space
+from brdfedit.material import Material
+from brdfedit.render.gpu_reconstruct import (
+    GpuReconstructor,
+    choose_path,
+    compute_available,
+)
+from brdfedit.render.texture import BrdfTexture, fit_lobe
+
+pytestmark = pytest.mark.gl
+
+#: The agreement the issue asks of the two paths, relative on valid entries (the
+#: space's entries). Both evaluate e^Δ in float32, whose error lives on the scale
+#: ρ + ε/w of the log-domain mapping, so that is the denominator; where ρ ≫ ε/w it is
+#: the plain relative difference, also checked.
+TOLERANCE = 1e-5
+
+
+@pytest.fixture(scope="module")
+def edited() -> Material:
+    m = Material.open("blue-metallic-paint2")
+    m.edit({"glossy": 0.3})
+    assert 0.0 < m.residual_weight < 1.0  # part of the residual is dropped
+    return m
+
+
+@pytest.fixture()
+def compute_gl(gl: Any) -> Any:
+    if not compute_available(gl):
+        pytest.skip("the context has no compute shaders (OpenGL < 4.3)")
+    return gl
+
+
+def _read(texture: BrdfTexture) -> npt.NDArray[np.float32]:
+    return np.frombuffer(texture.texture.read(), dtype=np.float32).reshape(*merl.SHAPE, 4)
+
+
+def _assert_same_table(
+    gpu: npt.NDArray[np.float32], cpu: npt.NDArray[np.float32], sp: space.Space
+) -> None:
+    assert np.all(gpu[..., 3] == 1.0)
+    assert np.all(np.isfinite(gpu)) and gpu.min() >= 0.0
+    m = sp.mask
+    # Outside the space's mask both carry the source's own values (or 0) unchanged.
+    assert np.array_equal(gpu[~m], cpu[~m])
+    g, c = gpu[m][:, :3].astype(np.float64), cpu[m][:, :3].astype(np.float64)
+    scale = (space.EPSILON / sp.weights)[:, None]
+    diff = np.abs(g - c)
+    assert np.max(diff / (c + scale)) <= TOLERANCE
+    # Plain relative difference where the value is well above ε/w.
+    big = c > 10 * scale
+    assert big.mean() > 0.3
+    assert np.max(diff[big] / c[big]) <= TOLERANCE
+
+
+@pytest.mark.parametrize("keep_all_residual", [False, True])
+def test_gpu_and_cpu_paths_give_the_same_table(
+    compute_gl: Any, edited: Material, keep_all_residual: bool
+) -> None:
+    weight = 1.0 if keep_all_residual else edited.residual_weight
+    fast = edited._fast()
+    texture = BrdfTexture(compute_gl)
+    recon = GpuReconstructor(compute_gl)
+    try:
+        recon.load(fast)
+        recon.write(texture, edited.lab, weight)
+        gpu = _read(texture)
+        cpu = fast.table_rgba(edited.lab, weight)
+        _assert_same_table(gpu, cpu, edited.space)
+        # Both are the float64 reconstruction within float32 precision of Δ (a large
+        # edit: Δ up to a few units, so a few 1e-6 relative).
+        exact = edited.space.reconstruct(edited.lab, edited.projection, weight).rgb
+        m = edited.space.mask
+        bound = 2e-5 * (exact[:, m] + space.EPSILON / edited.space.weights)
+        assert np.all(np.abs(np.moveaxis(gpu[..., :3], -1, 0)[:, m] - exact[:, m]) <= bound)
+        # The lobe from the GPU's 90-value profile is the CPU fit of the same table.
+        assert texture.lobe == pytest.approx(fit_lobe(cpu))
+        assert recon.write_bytes == 15 * 4 + 4  # an edit sends 15 coefficients (+ weight)
+    finally:
+        recon.release()
+        texture.release()
+
+
+def test_gpu_plain_reconstruction_matches_cpu(compute_gl: Any, edited: Material) -> None:
+    fast = edited.space.fast_reconstructor(None)
+    texture = BrdfTexture(compute_gl)
+    recon = GpuReconstructor(compute_gl)
+    try:
+        recon.load(fast)
+        recon.write(texture, edited.lab)
+        _assert_same_table(_read(texture), fast.table_rgba(edited.lab), edited.space)
+    finally:
+        recon.release()
+        texture.release()
+
+
+def test_unedited_source_comes_back(compute_gl: Any) -> None:
+    table = nbrdf.preset("red-fabric")
+    m = Material(source=table, name="red-fabric")
+    texture = BrdfTexture(compute_gl)
+    recon = GpuReconstructor(compute_gl)
+    try:
+        recon.load(m._fast())
+        recon.write(texture, m.lab, 1.0)
+        gpu = np.moveaxis(_read(texture)[..., :3], -1, 0)
+        rgb = table.rgb
+        assert np.allclose(gpu, rgb, rtol=1e-6, atol=0)  # Δ = 0: the source itself
+    finally:
+        recon.release()
+        texture.release()
+
+
+def test_choice_is_measured_and_logged(
+    compute_gl: Any, edited: Material, caplog: pytest.LogCaptureFixture
+) -> None:
+    with caplog.at_level(logging.INFO, logger="brdfedit.render.gpu_reconstruct"):
+        choice = choose_path(compute_gl, edited._fast(), edited.lab, edited.residual_weight, 1)
+    assert choice.cpu_ms > 0 and choice.gpu_ms > 0
+    assert choice.gpu == (choice.gpu_ms < choice.cpu_ms)
+    assert any("display reconstruction on the" in r.getMessage() for r in caplog.records)
+
+
+def test_no_compute_falls_back_to_cpu(edited: Material) -> None:
+    class OldContext:  # an OpenGL 3.3 driver: the choice must not even try compute
+        version_code = 330
+
+        def __getattr__(self, name: str) -> Any:
+            raise AssertionError(f"{name} used on a context without compute")
+
+    assert not compute_available(OldContext())
+    with pytest.raises(Exception, match="compute shaders"):
+        GpuReconstructor(OldContext())
