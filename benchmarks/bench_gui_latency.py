@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from typing import Any
@@ -124,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
             frame_ms_median=round(float(np.median(parts["frame"])), 1),
             render_size=list(state.viewport.size),
             gl_renderer=state.gl_renderer,
+            display_path=state.display_mode.reason,
+            load_average=[round(v, 2) for v in os.getloadavg()],
             ratio_median_to_goal_100ms=round(float(np.median(lat)) / GOAL_MS, 2),
         )
 

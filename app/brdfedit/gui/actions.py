@@ -20,7 +20,7 @@ import platformdirs
 from numpy.typing import NDArray
 
 from ..errors import BrdfEditError, InputError
-from . import backend, settings
+from . import backend, display, settings
 from .worker import Job, MaterialWorker
 
 if TYPE_CHECKING:
@@ -66,7 +66,8 @@ QUIT = "\0quit"
 def start(state: AppState) -> None:
     """Start the worker: load (or build) the space, then open the first material."""
     state.native_dialogs = native_dialogs_available()
-    worker = MaterialWorker(backend.describe, backend.material_table)
+    mode = state.display_mode
+    worker = MaterialWorker(backend.describe, lambda m: display.display_table(m, mode))
     worker.after_job = lambda material: _autosave(state, material)
     state.worker = worker
     source = state.initial_source

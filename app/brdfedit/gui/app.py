@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import actions, backend, panels
+from . import actions, backend, display, panels
 from .glstate import egl_released
 from .library import Thumbnails
 from .settings import Settings, layout_ini_path
@@ -173,6 +173,7 @@ class AppState:
     latency: LatencyProbe = field(default_factory=LatencyProbe)
     panel_errors: list[str] = field(default_factory=list)
     gl_renderer: str = ""
+    display_mode: display.DisplayMode = field(default_factory=display.DisplayMode)
     awaiting_edit: bool = False
     picture_request: bool = False
     picture: NDArray[np.uint8] | None = None
@@ -232,6 +233,8 @@ def _upload_table(state: AppState) -> None:
     taken = worker.take_table(state.uploaded_table_seq)
     if taken is not None:
         seq, rgb = taken
+        if isinstance(rgb, display.DisplayTable) and not state.display_mode.chosen:
+            display.choose(state.ctx, rgb, state.display_mode)  # once, at start-up
         viewport.set_material(rgb, seq)
         state.uploaded_table_seq = seq
     original = worker.original

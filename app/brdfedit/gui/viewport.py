@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from ..errors import BrdfEditError
 from . import backend
+from .display import DisplayTable
 
 __all__ = ["FRAME_BUDGET_MS", "IDLE_AFTER_S", "MAX_SAMPLES", "OrbitCamera", "Viewport"]
 
@@ -97,8 +98,8 @@ class CpuPreview:
         self._done = True
         self.samples = 0
 
-    def set_material(self, rgb: NDArray[np.float32]) -> None:
-        self._rgb = rgb
+    def set_material(self, rgb: Any) -> None:
+        self._rgb = rgb.planar() if isinstance(rgb, DisplayTable) else rgb
         self._done = False
 
     def render_samples(self, n: int) -> int:
@@ -170,10 +171,11 @@ class Viewport:
         self.last_render_ms = 0.0
         self.upload_ms = 0.0
         self.px_cost_ms = float("nan")  # per pixel and pass, measured
-        self._rgb: NDArray[np.float32] | None = None
-        self._original_rgb: NDArray[np.float32] | None = None
+        self._rgb: Any = None
+        self._original_rgb: Any = None
         self._original_version = 0
         self._options: dict[str, Any] = {}
+        self._gpu: Any = None  # the GpuReconstructor, made on the first GPU table
 
     def _make(self, size: tuple[int, int]) -> Any:
         try:
@@ -199,13 +201,15 @@ class Viewport:
 
     # ------------------------------------------------------------------ inputs
 
-    def set_material(self, rgb: NDArray[np.float32], version: int) -> None:
-        """A new table (UI thread); ``version`` identifies it for latency checks."""
+    def set_material(self, rgb: Any, version: int) -> None:
+        """A new table (UI thread): planar (3, 90, 90, 180) or a
+        :class:`~brdfedit.gui.display.DisplayTable`; ``version`` identifies it for
+        latency checks."""
         self._rgb = rgb
         self.material_version = version
         self.last_change = time.perf_counter()
 
-    def set_original(self, rgb: NDArray[np.float32] | None) -> None:
+    def set_original(self, rgb: Any) -> None:
         """The unedited table for the A/B view."""
         self._original_rgb = rgb
         self._original_version += 1
@@ -254,10 +258,25 @@ class Viewport:
         if "background" in o and hasattr(renderer, "set_background"):
             renderer.set_background(o["background"])
 
-    def _bring_up_to_date(self, tier: _Tier, rgb: NDArray[np.float32] | None, version: int) -> None:
+    def _send_material(self, renderer: Any, rgb: Any) -> None:
+        """Give a renderer a table: planar, prepared texture data, or GPU coordinates."""
+        if not isinstance(rgb, DisplayTable) or self.is_preview:
+            renderer.set_material(rgb)
+        elif rgb.rgba is not None:
+            renderer.set_material_prepared(rgb.rgba)
+        else:
+            if self._gpu is None:
+                from ..render.gpu_reconstruct import GpuReconstructor
+
+                self._gpu = GpuReconstructor(self.ctx)
+            if self._gpu.fast is not rgb.fast:
+                self._gpu.load(rgb.fast)  # once per material
+            renderer.set_material_gpu(self._gpu, rgb.lab, rgb.weight)
+
+    def _bring_up_to_date(self, tier: _Tier, rgb: Any, version: int) -> None:
         if rgb is not None and tier.material_version != version:
             start = time.perf_counter()
-            tier.renderer.set_material(rgb)
+            self._send_material(tier.renderer, rgb)
             self.upload_ms = (time.perf_counter() - start) * 1000.0
             tier.material_version = version
         key = self._view_key()

@@ -93,7 +93,7 @@ class Snapshot:
     lab: NDArray[np.float64]
     attributes: dict[str, float]
     table_seq: int
-    rgb: NDArray[np.float32] | None
+    rgb: Any
     can_undo: bool
     can_redo: bool
     dirty: bool
@@ -154,7 +154,7 @@ class MaterialWorker:
     def __init__(
         self,
         describe: Callable[[Any], dict[str, Any]],
-        table: Callable[[Any], NDArray[np.float32]],
+        table: Callable[[Any], Any],
         on_error: Callable[[Job, BaseException], None] | None = None,
     ) -> None:
         self._describe = describe
@@ -179,7 +179,7 @@ class MaterialWorker:
         #: Called with the material after each successful job (worker thread).
         self.after_job: Callable[[Any], None] | None = None
         #: ``(generation, table)`` of the material as opened, for the A/B view.
-        self.original: tuple[int, NDArray[np.float32]] | None = None
+        self.original: tuple[int, Any] | None = None
         self._thread = threading.Thread(target=self._loop, name="brdfedit-worker", daemon=True)
         self._thread.start()
 
@@ -209,7 +209,7 @@ class MaterialWorker:
         with self._cond:
             return self._latest
 
-    def take_table(self, after_seq: int) -> tuple[int, NDArray[np.float32]] | None:
+    def take_table(self, after_seq: int) -> tuple[int, Any] | None:
         """The newest table if it is newer than ``after_seq``: ``(table_seq, rgb)``."""
         with self._cond:
             snap = self._latest
@@ -217,7 +217,7 @@ class MaterialWorker:
                 return None
             return snap.table_seq, self._last_rgb
 
-    _last_rgb: NDArray[np.float32] | None = None
+    _last_rgb: Any = None
 
     def wait_table(self, after_seq: int, timeout: float) -> None:
         """Block up to ``timeout`` s while a job runs that may bring a table newer than
@@ -356,14 +356,14 @@ class MaterialWorker:
             if error is not None:
                 self._set_error_only(job, error)
             return
-        rgb: NDArray[np.float32] | None = None
+        rgb: Any = None
         recon_ms = float("nan")
         now = time.perf_counter()
         stale = self.newer_pending(job) and now - self._table_time < MAX_PICTURE_AGE_S
         if self._need_table and not stale:
             start = time.perf_counter()
             try:
-                rgb = np.asarray(self._table(self.material), dtype=np.float32)
+                rgb = self._table(self.material)  # an array or a display.DisplayTable
             except BrdfEditError as exc:
                 error = str(exc)
             recon_ms = (time.perf_counter() - start) * 1000.0

@@ -128,7 +128,8 @@ class GpuReconstructor:
             prog["u_drop"].value = float(1.0 - residual_weight)
         self.write_bytes = coef.nbytes + 4
         self._basis.bind_to_storage_buffer(_BIND_BASIS)
-        for binding, buf in zip((_BIND_SCALE, _BIND_BASE, _BIND_RESIDUAL), self._arrays, strict=True):
+        bindings = (_BIND_SCALE, _BIND_BASE, _BIND_RESIDUAL)
+        for binding, buf in zip(bindings, self._arrays, strict=True):
             buf.bind_to_storage_buffer(binding)
         texture.texture.bind_to_image(_IMAGE_UNIT, read=False, write=True)
         prog.run(group_x=(merl.N_ENTRIES + _GROUP - 1) // _GROUP)

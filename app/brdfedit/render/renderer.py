@@ -254,6 +254,18 @@ class Renderer:
         self._brdf.update(rgb, valid)
         self.reset()
 
+    def set_material_prepared(self, data: npt.NDArray[np.float32]) -> None:
+        """Upload texture data that is already prepared, (90, 90, 180, 4) float32,
+        finite and ≥ 0 (e.g. ``FastReconstructor.table_rgba``). Resets the accumulation."""
+        self._brdf.update_prepared(data)
+        self.reset()
+
+    def set_material_gpu(self, recon: Any, lab: npt.ArrayLike, residual_weight: float) -> None:
+        """Have a loaded :class:`~brdfedit.render.gpu_reconstruct.GpuReconstructor`
+        write this renderer's BRDF texture at ``lab``. Resets the accumulation."""
+        recon.write(self._brdf, lab, residual_weight)
+        self.reset()
+
     def set_mesh(self, mesh: Mesh | str) -> None:
         """Show ``"sphere"``, ``"teapot"``, a mesh file (via trimesh) or a :class:`Mesh`."""
         m = mesh_from_spec(mesh)
