@@ -111,6 +111,12 @@ def main(argv: list[str] | None = None) -> int:
         ctx.mouse_up(0)
         wait(ctx, settled, 60.0)
         lat = np.array(latencies)
+        # Where the measured frames' time went (Python side; the rest is ImGui and GL).
+        names = sorted({k for d in state.latency.parts_ms for k in d})
+        frame_parts = {
+            k: round(float(np.median([d.get(k, 0.0) for d in state.latency.parts_ms])), 1)
+            for k in names
+        }
         out.update(
             preset=args.preset,
             attribute=args.attribute,
@@ -123,6 +129,7 @@ def main(argv: list[str] | None = None) -> int:
             reconstruct_ms_median=round(float(np.nanmedian(parts["reconstruct"])), 1),
             upload_ms_median=round(float(np.median(parts["upload"])), 1),
             frame_ms_median=round(float(np.median(parts["frame"])), 1),
+            frame_parts_ms_median=frame_parts,
             render_size=list(state.viewport.size),
             gl_renderer=state.gl_renderer,
             display_path=state.display_mode.reason,

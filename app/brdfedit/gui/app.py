@@ -102,6 +102,8 @@ class LatencyProbe:
     armed: bool = False
     pending_frame: bool = False
     results_ms: list[float] = field(default_factory=list)
+    #: The frame parts (see ``AppState.frame_parts``) of each measured frame.
+    parts_ms: list[dict[str, float]] = field(default_factory=list)
 
 
 @dataclass
@@ -174,6 +176,11 @@ class AppState:
     panel_errors: list[str] = field(default_factory=list)
     gl_renderer: str = ""
     display_mode: display.DisplayMode = field(default_factory=display.DisplayMode)
+    #: Milliseconds of the last frame spent per part (panels by title, "viewport
+    #: update", "late update"); the rest of :attr:`frame_ms` is ImGui and GL.
+    frame_parts: dict[str, float] = field(default_factory=dict)
+    render_start: float = 0.0
+    swap_end: float = 0.0
     awaiting_edit: bool = False
     picture_request: bool = False
     picture: NDArray[np.uint8] | None = None
@@ -259,8 +266,10 @@ def _frame(state: AppState) -> None:
     _pick_up_snapshot(state)
     _upload_table(state)
     if state.viewport is not None and state.ready:
+        start = time.perf_counter()
         if state.viewport.update(ab=state.ab_mode != 0):
             _pixels_changed(state)
+        state.frame_parts["viewport update"] = (time.perf_counter() - start) * 1000.0
     if state.picture_request and state.viewport is not None:
         # GL belongs to this thread: scripts and tests (whose code may run elsewhere)
         # ask for the picture here.
@@ -282,8 +291,18 @@ def _late_update(state: AppState) -> None:
     """
     worker, viewport = state.worker, state.viewport
     if not state.awaiting_edit or worker is None or viewport is None or not state.ready:
+        state.render_start = time.perf_counter()
         return
     state.awaiting_edit = False
+    start = time.perf_counter()
+    try:
+        _show_edit_now(state, worker, viewport)
+    finally:
+        state.render_start = time.perf_counter()
+        state.frame_parts["late update"] = (state.render_start - start) * 1000.0
+
+
+def _show_edit_now(state: AppState, worker: MaterialWorker, viewport: Viewport) -> None:
     worker.wait_table(state.uploaded_table_seq, WAIT_FOR_EDIT_S)
     _pick_up_snapshot(state)
     _upload_table(state)
@@ -318,11 +337,21 @@ def _automation(state: AppState) -> None:
 
 def _after_render(state: AppState) -> None:
     """Read back the finished frame for screenshots and latency (before the swap)."""
+    now = time.perf_counter()
+    if state.render_start:
+        state.frame_parts["imgui render"] = (now - state.render_start) * 1000.0
+    if state.swap_end:
+        # From the previous frame's swap to this frame's first callback: swap, events,
+        # ImGui's new frame and layout (hello_imgui's own work).
+        state.frame_parts["swap and new frame"] = (state.last_frame - state.swap_end) * 1000.0
     probe = state.latency
     if probe.pending_frame:
         probe.results_ms.append((time.perf_counter() - probe.start) * 1000.0)
+        probe.parts_ms.append(dict(state.frame_parts))
         probe.pending_frame = False
         probe.armed = False
+    state.frame_parts = {}
+    state.swap_end = time.perf_counter()
     if state.screenshot_requests and state.ctx is not None:
         requests, state.screenshot_requests = state.screenshot_requests, []
         for path, kind in requests:
@@ -352,6 +381,7 @@ def _before_exit(state: AppState) -> None:
 
 def _guarded(state: AppState, title: str, draw: Callable[[AppState], None]) -> None:
     """Draw a panel; a bug in one panel is reported, not fatal (ImGui recovers its stacks)."""
+    start = time.perf_counter()
     try:
         draw(state)
     except Exception as exc:
@@ -359,6 +389,8 @@ def _guarded(state: AppState, title: str, draw: Callable[[AppState], None]) -> N
             traceback.print_exc()
             state.panel_errors.append(f"{title}: {exc!r}")
         state.say(f"internal error in the {title} panel: {exc}")
+    finally:
+        state.frame_parts[title] = (time.perf_counter() - start) * 1000.0
 
 
 def _direction(name: str) -> Any:

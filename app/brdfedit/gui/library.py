@@ -9,6 +9,7 @@ re-rendered only when either changes.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import queue
 import threading
@@ -42,7 +43,10 @@ def filter_names(names: tuple[str, ...] | list[str], query: str) -> list[str]:
     return out
 
 
+@functools.lru_cache(maxsize=256)
 def _weights_hash(name: str) -> str:
+    # Cached: every visible thumbnail asks for its path each frame until it exists, and
+    # the preset files do not change while the editor runs.
     digest = hashlib.sha256(THUMBNAIL_VERSION.encode())
     digest.update(f"{THUMBNAIL_SIZE}:{_SAMPLES}".encode())
     try:

@@ -367,6 +367,16 @@ def _space_data(state: AppState) -> dict[str, Any] | None:
     cached = state.space_cache.get("space")
     if cached is not None and cached["key"] == key:
         return cached
+    # While the user drags (or an edit is being worked on) the heat map and profiles
+    # stay as they were; the marker and path move at once and the plots catch up when
+    # the gesture settles, so the view costs nothing on the frames that show an edit.
+    interacting = (
+        state.active_attr is not None
+        or state.colour_active is not None
+        or (state.worker is not None and state.worker.busy)
+    )
+    if cached is not None and interacting and cached["key"][:3] == key[:3]:
+        return cached
     ranges = state.space_cache.get("ranges")
     if ranges is None:
         ranges = slicing.axis_ranges(core.vertices)
