@@ -96,6 +96,19 @@ def _pool() -> ThreadPoolExecutor:
     return _POOL[0]
 
 
+def _for_blocks(fn: Callable[[int], Any], total: int) -> list[Any]:
+    """``fn(start)`` for every block of ``_ENTRY_CHUNK`` entries of ``range(total)``,
+    one task per thread (each takes every ``_THREADS``-th block), results in a fixed
+    order (so sums over them are deterministic)."""
+    starts = range(0, total, _ENTRY_CHUNK)
+
+    def run(k: int) -> list[Any]:
+        return [fn(start) for start in starts[k::_THREADS]]
+
+    with single_threaded_blas():
+        return [r for part in _pool().map(run, range(_THREADS)) for r in part]
+
+
 # --------------------------------------------------------------------------- Lab
 
 
@@ -254,8 +267,7 @@ def _residual(
         np.matmul(alpha, basis[s:e].T, out=out[:, s:e])
         np.subtract(centred[:, s:e], out[:, s:e], out=out[:, s:e])
 
-    with single_threaded_blas():
-        list(_pool().map(block, range(0, n, _ENTRY_CHUNK)))
+    _for_blocks(block, n)
     out[:, ~valid] = 0.0
     return out
 
@@ -452,8 +464,7 @@ class Space:
                 bad = holes[flat_mask[s:e][holes]] + s
             return c @ basis[s:e], bad
 
-        with single_threaded_blas():
-            parts = list(_pool().map(block, range(0, merl.N_ENTRIES, _ENTRY_CHUNK)))
+        parts = _for_blocks(block, merl.N_ENTRIES)
         rhs = np.zeros((3, basis.shape[1]))
         bad_parts = []
         for part, bad in parts:
@@ -741,10 +752,7 @@ class FastReconstructor:
                     casting="same_kind",
                 )
 
-            with single_threaded_blas():
-                list(_pool().map(prepare, range(0, merl.N_ENTRIES, _ENTRY_CHUNK)))
-        self._starts = list(range(0, merl.N_ENTRIES, self._CHUNK))
-        self._pool = _pool()
+            _for_blocks(prepare, merl.N_ENTRIES)
 
     def _fill(
         self,
@@ -830,8 +838,7 @@ class FastReconstructor:
 
     def _run(self, flat: npt.NDArray[np.float32], lab: npt.ArrayLike, weight: float) -> None:
         coef = self._coefficients(lab)
-        with single_threaded_blas():
-            list(self._pool.map(lambda s: self._fill(flat, coef, weight, s), self._starts))
+        _for_blocks(lambda s: self._fill(flat, coef, weight, s), merl.N_ENTRIES)
 
 
 # ------------------------------------------------------------------------ build
