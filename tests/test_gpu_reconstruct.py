@@ -141,3 +141,22 @@ def test_no_compute_falls_back_to_cpu(edited: Material) -> None:
     assert not compute_available(OldContext())
     with pytest.raises(Exception, match="compute shaders"):
         GpuReconstructor(OldContext())
+
+
+def test_viewport_shows_the_same_picture_on_both_paths(compute_gl: Any, edited: Material) -> None:
+    # The editor's viewport given the coordinates only (GPU) or the texture data (CPU).
+    from brdfedit.gui.display import DisplayTable
+    from brdfedit.gui.viewport import Viewport
+
+    fast = edited._fast()
+    lab, weight = edited.lab, edited.residual_weight
+    pictures = []
+    for rgba in (None, fast.table_rgba(lab, weight)):
+        viewport = Viewport(compute_gl, (96, 96))
+        viewport.set_material(DisplayTable(fast=fast, lab=lab, weight=weight, rgba=rgba), 1)
+        viewport.update(ab=False)
+        assert viewport.displayed_version == 1
+        pictures.append(viewport.read_display().astype(np.int16))
+    gpu_picture, cpu_picture = pictures
+    assert gpu_picture.std() > 1.0  # a lit object, not a blank frame
+    assert np.abs(gpu_picture - cpu_picture).max() <= 1  # same table, same samples
