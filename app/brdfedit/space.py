@@ -623,7 +623,8 @@ class Space:
     ) -> FastReconstructor:
         """A float32 reconstructor for interactive display (see :class:`FastReconstructor`).
 
-        ``table`` (the source file) supplies the values outside the space's mask.
+        ``table`` is accepted for compatibility and not needed: the projection refers
+        to its source's values, which fill the grid outside the space's mask.
         """
         return FastReconstructor(self, source, table)
 
