@@ -3,7 +3,7 @@
 // the mean of R, G, B over θd < 10 bins and all φd. One work group per θh bin.
 layout(local_size_x = 256) in;
 
-layout(rgba32f, binding = 0) readonly uniform image3D u_table;
+layout(std430, binding = 5) readonly buffer Table { vec4 table[]; };  // as the 3-D texture
 layout(std430, binding = 4) writeonly buffer Profile { float profile[]; };
 
 const int N_PHI = 180;
@@ -15,7 +15,7 @@ void main() {
     int t = int(gl_LocalInvocationID.x);
     float sum = 0.0;
     for (int j = t; j < N_PHI * N_THETA_D; j += 256) {
-        vec4 v = imageLoad(u_table, ivec3(j % N_PHI, j / N_PHI, theta_h));
+        vec4 v = table[theta_h * (90 * N_PHI) + j];  // θd = j / 180 < 10, φd = j % 180
         sum += v.r + v.g + v.b;
     }
     partial[t] = sum;

@@ -1,7 +1,9 @@
 #version 430
 // Reconstruction of the display table on the GPU (see brdfedit/render/gpu_reconstruct.py).
-// One invocation per MERL grid entry i = (θh·90 + θd)·180 + φd writes texel (φd, θd, θh)
-// of the RGBA32F 3-D texture. The arrays are planar float32 on the whole grid, as in
+// One invocation per MERL grid entry i = (θh·90 + θd)·180 + φd writes texel i of an
+// RGBA float buffer laid out as the 3-D texture (φd fastest), which is then copied into
+// the texture on the GPU (a storage-buffer write plus that copy is faster than
+// imageStore on Mesa's llvmpipe). The arrays are planar float32 on the whole grid, as in
 // brdfedit.space.FastReconstructor, uploaded once per material; an edit only changes
 // the 15 coefficients and the residual share.
 //   relative (PLAIN 0): ρ = max(ρ_src + expm1(Δ)·(ρ_src + ε/w), 0),
@@ -16,7 +18,7 @@ layout(std430, binding = 0) readonly buffer Basis { float basis[]; };     // K �
 layout(std430, binding = 1) readonly buffer Scale { float scale[]; };     // 3 × N: ρ_src + ε/w | A
 layout(std430, binding = 2) readonly buffer Base { float base[]; };       // 3 × N: ρ_src | B
 layout(std430, binding = 3) readonly buffer Residual { float resid[]; };  // 3 × N: r | μ
-layout(rgba32f, binding = 0) writeonly uniform image3D u_table;
+layout(std430, binding = 5) writeonly buffer Table { vec4 table[]; };  // N texels
 
 uniform float u_coef[3 * K];   // row-major (channel, component)
 uniform float u_drop;          // 1 − residual weight
@@ -54,8 +56,5 @@ void main() {
 #endif
         rgb[c] = clamp(v, 0.0, 1.0e30);
     }
-    int phi_d = i % 180;
-    int theta_d = (i / 180) % 90;
-    int theta_h = i / (180 * 90);
-    imageStore(u_table, ivec3(phi_d, theta_d, theta_h), vec4(rgb, 1.0));
+    table[i] = vec4(rgb, 1.0);
 }

@@ -4,8 +4,9 @@
 :class:`~brdfedit.space.FastReconstructor` (the basis and the source's values,
 offsets and residual, float32 on the whole MERL grid) in GPU storage buffers, uploaded
 once per material. An edit then uploads only the 15 coefficients and the residual
-share, and ``shaders/reconstruct.comp`` writes the RGBA32F 3-D texture the renderer
-samples: no CPU reconstruction and no texture upload per edit. A second small shader
+share, and ``shaders/reconstruct.comp`` writes the table into a GPU buffer laid out as
+the renderer's RGBA32F 3-D texture, which is then copied into the texture on the GPU:
+no CPU reconstruction and no upload from the CPU per edit. A second small shader
 (``lobe_profile.comp``) reduces the table to the 90-value profile the sampling lobe is
 fitted to, so only 360 bytes come back.
 
@@ -38,11 +39,10 @@ __all__ = [
     "compute_available",
 ]
 
-#: OpenGL version (× 100) with compute shaders and image load/store.
+#: OpenGL version (× 100) with compute shaders and shader storage buffers.
 COMPUTE_VERSION = 430
 _GROUP = 256
-_BIND_BASIS, _BIND_SCALE, _BIND_BASE, _BIND_RESIDUAL, _BIND_PROFILE = range(5)
-_IMAGE_UNIT = 0
+_BIND_BASIS, _BIND_SCALE, _BIND_BASE, _BIND_RESIDUAL, _BIND_PROFILE, _BIND_TABLE = range(6)
 _log = logging.getLogger(__name__)
 
 
@@ -78,6 +78,7 @@ class GpuReconstructor:
         }
         self._profile_prog = ctx.compute_shader(load_shader("lobe_profile.comp"))
         self._profile = ctx.buffer(reserve=4 * merl.N_THETA_H)
+        self._table = ctx.buffer(reserve=4 * 4 * merl.N_ENTRIES)
         self._basis: Any = None
         self._basis_key = -1
         self._arrays: list[Any] = []
@@ -131,14 +132,15 @@ class GpuReconstructor:
         bindings = (_BIND_SCALE, _BIND_BASE, _BIND_RESIDUAL)
         for binding, buf in zip(bindings, self._arrays, strict=True):
             buf.bind_to_storage_buffer(binding)
-        texture.texture.bind_to_image(_IMAGE_UNIT, read=False, write=True)
+        self._table.bind_to_storage_buffer(_BIND_TABLE)
         prog.run(group_x=(merl.N_ENTRIES + _GROUP - 1) // _GROUP)
         self.ctx.memory_barrier()
-        texture.lobe = self.lobe(texture)
+        texture.texture.write(self._table)  # buffer → texture, on the GPU
+        texture.lobe = self.lobe()
 
-    def lobe(self, texture: BrdfTexture) -> LobeFit:
-        """The sampling lobe of the table in ``texture`` (a 90-value reduction on the GPU)."""
-        texture.texture.bind_to_image(_IMAGE_UNIT, read=True, write=False)
+    def lobe(self) -> LobeFit:
+        """The sampling lobe of the last table written (a 90-value reduction on the GPU)."""
+        self._table.bind_to_storage_buffer(_BIND_TABLE)
         self._profile.bind_to_storage_buffer(_BIND_PROFILE)
         self._profile_prog.run(group_x=merl.N_THETA_H)
         self.ctx.memory_barrier()
@@ -147,7 +149,7 @@ class GpuReconstructor:
 
     def release(self) -> None:
         """Free the GPU buffers."""
-        for buf in [*self._arrays, self._basis, self._profile]:
+        for buf in [*self._arrays, self._basis, self._profile, self._table]:
             if buf is not None:
                 buf.release()
         self._arrays = []
