@@ -39,8 +39,10 @@ __all__ = [
 ]
 
 WINDOW_TITLE = "brdfedit"
-#: Longest a frame waits for the worker's answer to an edit, seconds.
-WAIT_FOR_EDIT_S = 0.06
+#: Longest a frame waits for the worker's answer to an edit, seconds. An answer that
+#: misses it shows a whole frame later (on llvmpipe a frame takes 100-200 ms), so the
+#: wait covers a solve plus a CPU reconstruction on a busy two-core machine.
+WAIT_FOR_EDIT_S = 0.1
 DEFAULT_WINDOW_SIZE = (1600, 1000)
 
 

@@ -13,17 +13,18 @@ from __future__ import annotations
 
 import logging
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["RECONSTRUCT_ENV", "DisplayMode", "DisplayTable", "choose", "display_table"]
+__all__ = ["RECONSTRUCT_ENV", "RING_SIZE", "DisplayMode", "DisplayTable", "choose", "display_table"]
 
 #: Environment variable forcing the display reconstruction path (``cpu``, ``gpu``, ``auto``).
 RECONSTRUCT_ENV = "BRDFEDIT_RECONSTRUCT"
 _log = logging.getLogger(__name__)
+_SHAPE = (90, 90, 180)  # the MERL grid (θh, θd, φd)
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,6 +54,13 @@ class DisplayTable:
         return np.ascontiguousarray(np.moveaxis(self.rgba[..., :3], -1, 0))
 
 
+#: Texture-data buffers reused in turn for the edits of a material (no 23 MB allocation
+#: per edit). The window uploads the newest published table in the frame that picks it
+#: up, milliseconds later, so a buffer is only rewritten after three newer tables were
+#: published; the first table of a material (the A/B original) is never reused.
+RING_SIZE = 4
+
+
 @dataclass
 class DisplayMode:
     """The path in use: ``gpu`` once :func:`choose` decided (``chosen``) that it is faster."""
@@ -60,6 +68,24 @@ class DisplayMode:
     gpu: bool = False
     chosen: bool = False
     reason: str = ""
+    _ring: list[NDArray[np.float32]] = field(default_factory=list, repr=False)
+    _next: int = 0
+    _fast: Any = field(default=None, repr=False)
+
+    def buffer(self, fast: Any) -> NDArray[np.float32] | None:
+        """A reusable output for the next table of ``fast``'s material, or ``None`` for
+        the first table of a material (a fresh array: it is kept as the original)."""
+        if fast is not self._fast:
+            self._fast = fast
+            return None
+        if len(self._ring) < RING_SIZE:
+            data = np.empty((*_SHAPE, 4), dtype=np.float32)
+            data[..., 3] = 1.0
+            self._ring.append(data)
+            return data
+        data = self._ring[self._next]
+        self._next = (self._next + 1) % RING_SIZE
+        return data
 
 
 def display_table(material: Any, mode: DisplayMode) -> DisplayTable:
@@ -67,7 +93,7 @@ def display_table(material: Any, mode: DisplayMode) -> DisplayTable:
     fast = material._fast()
     lab = np.array(material.lab, dtype=np.float64)
     weight = float(material.residual_weight)
-    rgba = None if mode.gpu else fast.table_rgba(lab, weight)
+    rgba = None if mode.gpu else fast.table_rgba(lab, weight, out=mode.buffer(fast))
     return DisplayTable(fast=fast, lab=lab, weight=weight, rgba=rgba)
 
 
