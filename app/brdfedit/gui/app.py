@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import actions, apps_panels, backend, fitted, panels
+from . import actions, apps_panels, backend, display, fitted, panels
 from .glstate import egl_released
 from .library import Thumbnails
 from .settings import Settings, layout_ini_path
@@ -39,8 +39,10 @@ __all__ = [
 ]
 
 WINDOW_TITLE = "brdfedit"
-#: Longest a frame waits for the worker's answer to an edit, seconds.
-WAIT_FOR_EDIT_S = 0.06
+#: Longest a frame waits for the worker's answer to an edit, seconds. An answer that
+#: misses it shows a whole frame later (on llvmpipe a frame takes 100-200 ms), so the
+#: wait covers a solve plus a CPU reconstruction on a busy two-core machine.
+WAIT_FOR_EDIT_S = 0.1
 DEFAULT_WINDOW_SIZE = (1600, 1000)
 
 
@@ -108,6 +110,8 @@ class LatencyProbe:
     armed: bool = False
     pending_frame: bool = False
     results_ms: list[float] = field(default_factory=list)
+    #: The frame parts (see ``AppState.frame_parts``) of each measured frame.
+    parts_ms: list[dict[str, float]] = field(default_factory=list)
 
 
 @dataclass
@@ -183,6 +187,12 @@ class AppState:
     latency: LatencyProbe = field(default_factory=LatencyProbe)
     panel_errors: list[str] = field(default_factory=list)
     gl_renderer: str = ""
+    display_mode: display.DisplayMode = field(default_factory=display.DisplayMode)
+    #: Milliseconds of the last frame spent per part (panels by title, "viewport
+    #: update", "late update"); the rest of :attr:`frame_ms` is ImGui and GL.
+    frame_parts: dict[str, float] = field(default_factory=dict)
+    render_start: float = 0.0
+    swap_end: float = 0.0
     awaiting_edit: bool = False
     picture_request: bool = False
     picture: NDArray[np.uint8] | None = None
@@ -244,6 +254,8 @@ def _upload_table(state: AppState) -> None:
     taken = worker.take_table(state.uploaded_table_seq)
     if taken is not None:
         seq, rgb = taken
+        if isinstance(rgb, display.DisplayTable) and not state.display_mode.chosen:
+            display.choose(state.ctx, rgb, state.display_mode)  # once, at start-up
         viewport.set_material(rgb, seq)
         state.uploaded_table_seq = seq
     original = state.apps.reference_table() or worker.original  # the A/B view's B
@@ -269,8 +281,10 @@ def _frame(state: AppState) -> None:
     _upload_table(state)
     fitted.update(state)
     if state.viewport is not None and state.ready:
+        start = time.perf_counter()
         if state.viewport.update(ab=state.ab_mode != 0):
             _pixels_changed(state)
+        state.frame_parts["viewport update"] = (time.perf_counter() - start) * 1000.0
     if state.picture_request and state.viewport is not None:
         # GL belongs to this thread: scripts and tests (whose code may run elsewhere)
         # ask for the picture here.
@@ -294,8 +308,18 @@ def _late_update(state: AppState) -> None:
     """
     worker, viewport = state.worker, state.viewport
     if not state.awaiting_edit or worker is None or viewport is None or not state.ready:
+        state.render_start = time.perf_counter()
         return
     state.awaiting_edit = False
+    start = time.perf_counter()
+    try:
+        _show_edit_now(state, worker, viewport)
+    finally:
+        state.render_start = time.perf_counter()
+        state.frame_parts["late update"] = (state.render_start - start) * 1000.0
+
+
+def _show_edit_now(state: AppState, worker: MaterialWorker, viewport: Viewport) -> None:
     worker.wait_table(state.uploaded_table_seq, WAIT_FOR_EDIT_S)
     _pick_up_snapshot(state)
     _upload_table(state)
@@ -330,11 +354,21 @@ def _automation(state: AppState) -> None:
 
 def _after_render(state: AppState) -> None:
     """Read back the finished frame for screenshots and latency (before the swap)."""
+    now = time.perf_counter()
+    if state.render_start:
+        state.frame_parts["imgui render"] = (now - state.render_start) * 1000.0
+    if state.swap_end:
+        # From the previous frame's swap to this frame's first callback: swap, events,
+        # ImGui's new frame and layout (hello_imgui's own work).
+        state.frame_parts["swap and new frame"] = (state.last_frame - state.swap_end) * 1000.0
     probe = state.latency
     if probe.pending_frame:
         probe.results_ms.append((time.perf_counter() - probe.start) * 1000.0)
+        probe.parts_ms.append(dict(state.frame_parts))
         probe.pending_frame = False
         probe.armed = False
+    state.frame_parts = {}
+    state.swap_end = time.perf_counter()
     if state.screenshot_requests and state.ctx is not None:
         requests, state.screenshot_requests = state.screenshot_requests, []
         for path, kind in requests:
@@ -366,6 +400,7 @@ def _before_exit(state: AppState) -> None:
 
 def _guarded(state: AppState, title: str, draw: Callable[[AppState], None]) -> None:
     """Draw a panel; a bug in one panel is reported, not fatal (ImGui recovers its stacks)."""
+    start = time.perf_counter()
     try:
         draw(state)
     except Exception as exc:
@@ -373,6 +408,8 @@ def _guarded(state: AppState, title: str, draw: Callable[[AppState], None]) -> N
             traceback.print_exc()
             state.panel_errors.append(f"{title}: {exc!r}")
         state.say(f"internal error in the {title} panel: {exc}")
+    finally:
+        state.frame_parts[title] = (time.perf_counter() - start) * 1000.0
 
 
 def _direction(name: str) -> Any:
