@@ -408,8 +408,8 @@ def test_write_failure_leaves_original_and_no_temporaries(
     if failure == "replace":
         monkeypatch.setattr(os, "replace", _fail_replace)
     elif failure == "disk_full":
-        real_fdopen = os.fdopen
-        monkeypatch.setattr(os, "fdopen", lambda *a, **k: _DiskFull(real_fdopen(*a, **k)))
+        real_open = Path.open
+        monkeypatch.setattr(Path, "open", lambda *a, **k: _DiskFull(real_open(*a, **k)))
     else:
 
         def interrupt(fd: int) -> None:

@@ -9,16 +9,22 @@ on stderr and exit with status 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import io
+import logging
 import os
+import signal
 import sys
+import threading
 from collections.abc import Sequence
-from typing import NoReturn
+from types import FrameType
+from typing import Any, NoReturn
 
 from . import __version__, config
 from .errors import BrdfEditError
 
-__all__ = ["COMMAND_MODULES", "build_parser", "main"]
+__all__ = ["COMMAND_MODULES", "Terminated", "build_parser", "main"]
 
 #: Subcommand modules, in the order ``--help`` lists them.
 COMMAND_MODULES: tuple[str, ...] = (
@@ -50,21 +56,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--cache", metavar="DIR", help="cache folder (default: user cache)")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    parser.add_argument(
+        "-v", "--verbose", action="store_true", help="log what the program decides on stderr"
+    )
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            # A command whose module is not written yet is simply absent.
-            if exc.name == name:
-                continue
-            raise
-        module.register(subparsers)
+        importlib.import_module(name).register(subparsers)
     return parser
 
 
 #: Options whose value may start with "-" (e.g. ``--ab -5,0``, ``--light -1,1,1``);
 #: argparse would read such a value as an option, so it is joined as ``--ab=-5,0``.
-_SIGNED_VALUE_OPTIONS = ("--ab", "--light")
+_SIGNED_VALUE_OPTIONS = ("--ab", "--light", "--size")
 
 
 def _join_signed_values(argv: Sequence[str]) -> list[str]:
@@ -84,11 +86,93 @@ def _join_signed_values(argv: Sequence[str]) -> list[str]:
     return out
 
 
+class Terminated(BaseException):
+    """Raised in the main thread on SIGTERM, so that cleanup (temporary files) runs."""
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    raise Terminated(signum)
+
+
+def _install_handlers() -> list[tuple[int, Any]]:
+    """SIGINT raises KeyboardInterrupt, SIGTERM raises :class:`Terminated`."""
+    if threading.current_thread() is not threading.main_thread():
+        return []
+    installed: list[tuple[int, Any]] = []
+    for signum, handler in (
+        (signal.SIGINT, signal.default_int_handler),
+        (signal.SIGTERM, _on_sigterm),
+    ):
+        installed.append((signum, signal.signal(signum, handler)))
+    return installed
+
+
+def _silence_stdout() -> None:
+    """Point stdout at the null device, so the flush at exit cannot fail again."""
+    with contextlib.suppress(OSError, ValueError, io.UnsupportedOperation):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+
+
+def _tolerant_output() -> None:
+    # A file name the terminal's encoding cannot show is escaped, not a traceback.
+    for stream in (sys.stdout, sys.stderr):
+        reconfigure = getattr(stream, "reconfigure", None)
+        if reconfigure is not None:
+            with contextlib.suppress(ValueError, io.UnsupportedOperation):
+                reconfigure(errors="backslashreplace")
+
+
+def _say(message: str) -> None:
+    with contextlib.suppress(OSError, ValueError):
+        print(f"brdfedit: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; returns the exit status."""
+    """Run the command line; returns the exit status.
+
+    Input errors print one line and give 2; Ctrl-C gives 130 and SIGTERM 143, after
+    any temporary file was removed; a failing standard output (full disk, closed
+    pipe) is reported in one line.
+    """
+    previous = _install_handlers()
+    try:
+        _tolerant_output()
+        status = _run(argv)
+        sys.stdout.flush()
+        return status
+    except BrdfEditError as exc:
+        _say(f"error: {exc}")
+        return 2
+    except KeyboardInterrupt:
+        _say("interrupted")
+        return 130
+    except Terminated:
+        _say("terminated")
+        return 128 + signal.SIGTERM
+    except BrokenPipeError:
+        # The reader went away (e.g. `| head`); silence the flush at exit too.
+        _silence_stdout()
+        return 0
+    except OSError as exc:
+        # Whatever the OS refused that no command anticipated: one line, not a traceback.
+        name = f"{exc.filename}: " if exc.filename else ""
+        stdout_failed = exc.filename is None
+        if stdout_failed:
+            _silence_stdout()
+        _say(f"error: {name}{exc.strerror or exc}")
+        return 2
+    finally:
+        for signum, handler in previous:
+            signal.signal(signum, handler)
+
+
+def _run(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     argv = _join_signed_values(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    if args.verbose:
+        logging.basicConfig(level=logging.INFO, format="brdfedit: %(name)s: %(message)s")
     if args.datasets:
         config.set_datasets_dir(args.datasets)
     if args.cache:
@@ -98,20 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command is None:
             parser.print_help()
             return 0
-    try:
-        result = args.func(args)
-    except BrdfEditError as exc:
-        print(f"brdfedit: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("brdfedit: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:
-        # The reader went away (e.g. `| head`); silence the flush at exit too.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return 0
-    return int(result or 0)
+    return int(args.func(args) or 0)
 
 
 def _commands(parser: argparse.ArgumentParser) -> set[str]:

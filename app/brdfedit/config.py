@@ -13,7 +13,7 @@ from pathlib import Path
 
 import platformdirs
 
-from .errors import DatasetError
+from .errors import CacheError, DatasetError
 
 __all__ = [
     "cache_dir",
@@ -92,12 +92,34 @@ def serrano_dir(datasets: str | os.PathLike[str] | None = None) -> Path:
 
 
 def cache_dir() -> Path:
-    """The cache folder for derived artefacts (created if missing)."""
+    """The cache folder for derived artefacts (created if missing).
+
+    Raises
+    ------
+    CacheError
+        If it is a file, lies under a file, cannot be made, or is not writable.
+    """
     if _cache_override is not None:
         path = _cache_override
     elif os.environ.get("BRDFEDIT_CACHE"):
         path = Path(os.environ["BRDFEDIT_CACHE"])
     else:
         path = Path(platformdirs.user_cache_dir("brdfedit", appauthor=False))
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise CacheError(
+            f"{path}: cache folder is a file (set BRDFEDIT_CACHE or --cache)"
+        ) from None
+    except NotADirectoryError:
+        raise CacheError(
+            f"{path}: cache folder is under a file (set BRDFEDIT_CACHE or --cache)"
+        ) from None
+    except OSError as exc:
+        raise CacheError(
+            f"{path}: cannot make the cache folder: {exc.strerror or exc} "
+            "(set BRDFEDIT_CACHE or --cache)"
+        ) from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise CacheError(f"{path}: cache folder is not writable (set BRDFEDIT_CACHE or --cache)")
     return path

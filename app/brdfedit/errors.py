@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["BrdfEditError", "DatasetError", "InputError", "MerlFormatError"]
+__all__ = ["BrdfEditError", "CacheError", "DatasetError", "InputError", "MerlFormatError"]
 
 
 class BrdfEditError(Exception):
@@ -21,6 +21,10 @@ class InputError(BrdfEditError, ValueError):
 
 class DatasetError(BrdfEditError):
     """The datasets folder (``../shared/datasets``) is missing or incomplete."""
+
+
+class CacheError(BrdfEditError):
+    """The cache folder (``BRDFEDIT_CACHE``) cannot be used."""
 
 
 class MerlFormatError(BrdfEditError):

@@ -17,7 +17,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -30,7 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 from scipy.spatial import ConvexHull
 
-from . import config
+from . import config, fileio
 from .errors import DatasetError, InputError
 
 __all__ = [
@@ -719,19 +718,8 @@ def normalisation_ranges(
             "argmax": result.argmax.tolist(),
             "stats": stats,
         }
-        _atomic_write_text(path, json.dumps(payload, indent=1))
+        fileio.write_text(path, json.dumps(payload, indent=1))
     return result
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 @lru_cache(maxsize=1)

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from . import merl, nbrdf
+from . import fileio, merl, nbrdf
 from .errors import InputError, MerlFormatError
 from .space import FastReconstructor, Projection, Space, load_space, rgb_to_lab
 
@@ -71,7 +71,13 @@ def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
         For a malformed file, or a name that is neither a file nor a preset.
     """
     path = Path(spec)
-    if path.exists():
+    longest = max((len(os.fsencode(part)) for part in path.parts), default=0)
+    if longest > fileio.MAX_NAME_BYTES:
+        raise MerlFormatError(
+            path, "file name", f"at most {fileio.MAX_NAME_BYTES} bytes", f"{longest} bytes"
+        )
+    # os.path.exists, not Path.exists: an over-long name is "not there", not a traceback.
+    if os.path.exists(path):
         return merl.read(path), path.stem
     text = os.fspath(spec)
     looks_like_name = os.sep not in text and "/" not in text and not text.endswith(".binary")
@@ -501,20 +507,19 @@ class Material:
         Raises
         ------
         InputError
-            If ``path`` exists and ``overwrite`` is False, or it cannot be written.
+            If ``path`` exists and ``overwrite`` is False, is not a regular file, is the
+            source file, or cannot be written (see :func:`brdfedit.fileio.check_target`).
         """
-        target = Path(path)
-        if not overwrite and target.exists():
-            raise InputError(f"{target}: file exists (refusing to overwrite)")
+        target = fileio.check_target(path, overwrite, inputs=[self.source.path])
         table = self.to_merl()
         if progress is not None:
             progress(0.5)
-        merl.write(target, table, overwrite=overwrite)
+        written = merl.write(target, table, overwrite=overwrite, inputs=[self.source.path])
         if progress is not None:
             progress(1.0)
         self._saved_index = self._index
-        self.path = target
-        return target
+        self.path = Path(path)
+        return written
 
     def info(self) -> dict[str, Any]:
         """Summary of the current state, as printed by ``brdfedit info --json``."""

@@ -13,9 +13,8 @@ by reciprocity. Bin reference angles: θh = (i/90)²·π/2, θd = i·π/180, φd
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from . import fileio
 from .errors import InputError, MerlFormatError
 
 __all__ = [
@@ -196,11 +196,17 @@ def read(path: str | os.PathLike[str]) -> MerlBRDF:
     return MerlBRDF(stored=stored, path=p)
 
 
-def write(path: str | os.PathLike[str], brdf: MerlBRDF, *, overwrite: bool = True) -> None:
+def write(
+    path: str | os.PathLike[str],
+    brdf: MerlBRDF,
+    *,
+    overwrite: bool = True,
+    inputs: Iterable[str | os.PathLike[str] | None] = (),
+) -> Path:
     """Write a MERL binary atomically.
 
-    The data go to a temporary file in the same folder, which is then renamed over
-    ``path``; a failure leaves any existing file untouched.
+    Through :func:`brdfedit.fileio.write_file`: a temporary file in the same folder is
+    renamed over ``path``; a failure leaves any existing file untouched.
 
     Parameters
     ----------
@@ -210,6 +216,13 @@ def write(path: str | os.PathLike[str], brdf: MerlBRDF, *, overwrite: bool = Tru
         Table to write (its ``stored`` values are written bit for bit).
     overwrite
         If False and ``path`` exists, raise :class:`InputError`.
+    inputs
+        Files the caller read; ``path`` may not be one of them.
+
+    Returns
+    -------
+    Path
+        The file written (a symlink's target when ``path`` is a symlink).
 
     Raises
     ------
@@ -223,37 +236,15 @@ def write(path: str | os.PathLike[str], brdf: MerlBRDF, *, overwrite: bool = Tru
         raise InputError(f"{p}: cannot write table of shape {stored.shape}, expected {(3, *SHAPE)}")
     if not np.all(np.isfinite(stored)):
         raise InputError(f"{p}: refusing to write a table with NaN or Inf values")
-    if not overwrite and p.exists():
-        raise InputError(f"{p}: file exists (refusing to overwrite)")
-    folder = p.parent if str(p.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"{p}: folder {folder} does not exist")
     header = np.array(SHAPE, dtype=_HEADER_DTYPE)
     data = np.ascontiguousarray(stored, dtype=_DATA_DTYPE)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=folder)
-    try:
-        # mkstemp makes the file private; give it the mode a plain open() would.
-        if p.exists():
-            mode = p.stat().st_mode & 0o7777
-        else:
-            umask = os.umask(0)
-            os.umask(umask)
-            mode = 0o666 & ~umask
-        os.fchmod(fd, mode)
-        with os.fdopen(fd, "wb") as fh:
+
+    def writer(tmp: Path) -> None:
+        with tmp.open("wb") as fh:
             fh.write(header.tobytes())
             fh.write(memoryview(data).cast("B"))  # type: ignore[arg-type]
-            fh.flush()
-            os.fsync(fh.fileno())
-        if not overwrite and p.exists():
-            raise InputError(f"{p}: file exists (refusing to overwrite)")
-        os.replace(tmp_name, p)
-    except BaseException as exc:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp_name)
-        if isinstance(exc, OSError):
-            raise InputError(f"{p}: cannot write: {exc.strerror or exc}") from None
-        raise
+
+    return fileio.write_file(p, writer, overwrite, inputs=inputs)
 
 
 def bin_reference_angles() -> tuple[

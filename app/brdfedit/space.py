@@ -26,8 +26,6 @@ import contextlib
 import hashlib
 import inspect
 import json
-import os
-import tempfile
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
@@ -38,7 +36,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from . import config, merl, nbrdf
+from . import config, fileio, merl, nbrdf
 from . import hull as hull_module
 from ._blas import single_threaded_blas, with_single_threaded_blas
 from .errors import DatasetError, InputError
@@ -478,15 +476,12 @@ class Space:
                 dtype=np.uint8,
             ),
         }
-        fd, tmp = tempfile.mkstemp(prefix=".space.", suffix=".npz", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
+
+        def writer(tmp: Path) -> None:
+            with tmp.open("wb") as fh:
                 np.savez(fh, **arrays)  # type: ignore[arg-type]
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+
+        fileio.write_file(path, writer, overwrite=True)
 
     @classmethod
     def load(cls, path: Path) -> Space:

@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from .. import fileio
 from ..errors import InputError
 from ..material import Material, open_source
 from ..space import load_space
@@ -102,10 +103,7 @@ def _targets(args: argparse.Namespace, current: dict[str, float]) -> dict[str, f
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit edit``."""
     out = Path(args.output)
-    if out.exists() and not args.force:
-        raise InputError(f"{out}: file exists (use --force to overwrite)")
-    if not out.parent.is_dir() and str(out.parent):
-        raise InputError(f"{out}: folder {out.parent} does not exist")
+    fileio.check_target(args.output, args.force, inputs=[args.input], option="-o")
     ab = parse_ab(args.ab) if args.ab else None
     if args.chroma is not None and (not math.isfinite(args.chroma) or args.chroma < 0):
         raise InputError(f"--chroma {args.chroma}: must be a finite number >= 0")

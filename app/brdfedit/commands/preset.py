@@ -14,7 +14,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from .. import merl, nbrdf
+from .. import fileio, merl, nbrdf
 from ..errors import InputError
 
 __all__ = ["register", "run"]
@@ -68,12 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if args.name is None:
         raise InputError("preset: give a material NAME (or --list to see them)")
     out = Path(args.output) if args.output is not None else Path(f"{args.name}.binary")
-    if out.is_dir():
-        raise InputError(f"{out}: is a folder; give a file name with -o")
-    if not out.parent.is_dir():
-        raise InputError(f"{out}: folder {out.parent} does not exist")
-    if out.exists() and not args.force:
-        raise InputError(f"{out}: file exists (use --force to overwrite)")
+    fileio.check_target(args.output or out, args.force, option="-o")
     # Loading first makes an unknown name fail before any work or output.
     nbrdf.load(args.name)
 

@@ -12,11 +12,9 @@ written atomically, so an error never leaves a partial file.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import re
 import sys
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -24,9 +22,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from .. import fileio
 from ..errors import InputError
 
-__all__ = ["parse_light", "parse_size", "register", "run", "write_atomic"]
+__all__ = ["parse_light", "parse_size", "register", "run"]
 
 
 _IMAGE_SUFFIXES = {".png": "PNG", ".tif": "TIFF", ".tiff": "TIFF", ".webp": "WEBP"}
@@ -113,46 +112,20 @@ def register(subparsers: Any) -> None:
     p.add_argument("--tonemap", choices=("linear", "filmic"), default="filmic")
     p.add_argument("--no-background", action="store_true", help="transparent background")
     p.add_argument("--linear-out", metavar="OUT.npy|OUT.exr", help="also write linear radiance")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true", help="overwrite OUT (and --linear-out)")
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress bar (drawn only on a terminal)"
+    )
     p.set_defaults(func=run)
 
 
-def write_atomic(items: list[tuple[Path, Callable[[Path], None]]]) -> None:
-    """Write files through temporary files in their folders, renamed into place last.
-
-    Every writer runs first (each on its own temporary path); only when all have
-    succeeded are the files renamed over their destinations, so a failure leaves
-    neither a partial file nor a half-written set.
-    """
-    temps: list[Path] = []
-    try:
-        for path, writer in items:
-            fd, name = tempfile.mkstemp(
-                prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent
-            )
-            os.close(fd)
-            temps.append(Path(name))
-            writer(temps[-1])
-        for (path, _), tmp in zip(items, temps, strict=True):
-            os.replace(tmp, path)
-    except OSError as exc:
-        raise InputError(f"cannot write output: {exc.strerror or exc}") from None
-    finally:
-        for tmp in temps:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
-
-
-def _check_output(path_text: str, option: str, suffixes: set[str]) -> Path:
+def _check_output(
+    path_text: str, option: str, suffixes: set[str], force: bool, inputs: list[str]
+) -> Path:
     path = Path(path_text)
-    if path.suffix.lower() not in suffixes:
+    if path.suffix.lower() not in suffixes and not path_text.endswith(("/", os.sep)):
         raise InputError(f"{option} {path}: expected one of {', '.join(sorted(suffixes))}")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"{option} {path}: folder {folder} does not exist")
-    if path.is_dir():
-        raise InputError(f"{option} {path}: is a folder")
-    return path
+    return fileio.check_target(path_text, force, inputs=inputs, option=option)
 
 
 def _load_input(text: str) -> Any:
@@ -160,7 +133,7 @@ def _load_input(text: str) -> Any:
 
     path = Path(text)
     looks_like_path = path.suffix != "" or os.sep in text or (os.altsep or "/") in text
-    if path.exists() or looks_like_path:
+    if os.path.exists(path) or looks_like_path:
         return merl.read(path)
     return nbrdf.preset(text)
 
@@ -180,7 +153,10 @@ def _png_writer(
 
 
 def _linear_writer(path: Path, linear: npt.NDArray[np.float32]) -> Callable[[Path], None]:
-    data = np.ascontiguousarray(linear, dtype=np.float32)
+    from ..render.environments import finite_float32, write_exr_to
+
+    # Radiance beyond float32 (e.g. --light 0,0,1:1e308) is clamped: never Inf in a file.
+    data = finite_float32(linear, "the rendered linear image")
     if path.suffix.lower() == ".npy":
 
         def writer(tmp: Path) -> None:
@@ -188,9 +164,7 @@ def _linear_writer(path: Path, linear: npt.NDArray[np.float32]) -> Callable[[Pat
                 np.save(fh, data)
 
         return writer
-    from ..render.environments import write_exr
-
-    return lambda tmp: write_exr(tmp, data)
+    return lambda tmp: write_exr_to(tmp, data)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -199,13 +173,14 @@ def run(args: argparse.Namespace) -> int:
     from ..render.context import create_headless_context
     from ..render.renderer import MAX_LIGHTS, Renderer
 
-    out = _check_output(args.output, "-o", set(_IMAGE_SUFFIXES))
+    inputs = [args.input, args.mesh, args.env]
+    out = _check_output(args.output, "-o", set(_IMAGE_SUFFIXES), args.force, inputs)
     linear_out = (
-        _check_output(args.linear_out, "--linear-out", {".npy", ".exr"})
+        _check_output(args.linear_out, "--linear-out", {".npy", ".exr"}, args.force, inputs)
         if args.linear_out
         else None
     )
-    if linear_out is not None and linear_out.resolve() == out.resolve():
+    if linear_out is not None and os.path.abspath(linear_out) == os.path.abspath(out):
         raise InputError("--linear-out must differ from -o")
     size = parse_size(args.size)
     if not 1 <= args.spp <= 1 << 20:
@@ -256,14 +231,15 @@ def run(args: argparse.Namespace) -> int:
     items = [(out, _png_writer(out, display, keep_alpha=args.no_background))]
     if linear_out is not None and linear is not None:
         items.append((linear_out, _linear_writer(linear_out, linear)))
-    write_atomic(items)
+    fileio.write_files(items, overwrite=args.force, inputs=inputs)
     return 0
 
 
 def _accumulate(renderer: Any, spp: int, quiet: bool) -> None:
     from tqdm import tqdm
 
-    with tqdm(total=spp, unit="spp", file=sys.stderr, disable=quiet, leave=False) as bar:
+    show = not quiet and sys.stderr.isatty()
+    with tqdm(total=spp, unit="spp", file=sys.stderr, disable=not show, leave=False) as bar:
         done = 0
         # Chunks keep the bar moving without a GPU sync after every pass.
         chunk = max(1, min(16, spp // 32 or 1))

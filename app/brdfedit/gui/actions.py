@@ -19,6 +19,7 @@ import numpy as np
 import platformdirs
 from numpy.typing import NDArray
 
+from .. import fileio
 from ..errors import BrdfEditError, InputError
 from . import backend, settings
 from .worker import Job, MaterialWorker
@@ -335,10 +336,20 @@ def choose_save_path(state: AppState, path: str) -> None:
         return
     if not path.endswith(".binary"):
         path += ".binary"
-    if os.path.exists(path):
+    try:
+        fileio.check_target(path, force=False, inputs=[_source_file(state)])
+    except fileio.TargetExistsError:
         state.confirm_overwrite = path  # never replace a file without asking
         return
+    except BrdfEditError as exc:
+        state.say(f"cannot save: {exc}")  # a folder, a device, the open file's source…
+        return
     save_to(state, path, overwrite=False)
+
+
+def _source_file(state: AppState) -> str | None:
+    source = getattr(state.snap, "source", None) if state.snap is not None else None
+    return source if isinstance(source, str) else None
 
 
 def save_to(state: AppState, path: str, overwrite: bool) -> int:
@@ -537,10 +548,13 @@ def write_screenshot(state: AppState, path: str, kind: str) -> None:
 
     try:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fmt = _screenshot_format(path)
         if kind == "window":
-            Image.fromarray(_window_pixels(state)).save(path)
+            pixels = _window_pixels(state)
+            fileio.write_file(path, lambda tmp: Image.fromarray(pixels).save(tmp, fmt), True)
         elif kind == "viewport" and state.viewport is not None:
-            Image.fromarray(state.viewport.read_display()).save(path)
+            shown = state.viewport.read_display()
+            fileio.write_file(path, lambda tmp: Image.fromarray(shown).save(tmp, fmt), True)
         elif kind == "exr" and state.viewport is not None:
             linear = state.viewport.read_linear()
             if linear is None:
@@ -550,6 +564,13 @@ def write_screenshot(state: AppState, path: str, kind: str) -> None:
     except (OSError, BrdfEditError) as exc:
         state.say(f"screenshot failed: {exc}")
         state.exit_code = state.exit_code or 1
+
+
+def _screenshot_format(path: str) -> str:
+    from PIL import Image
+
+    Image.init()
+    return Image.EXTENSION.get(Path(path).suffix.lower(), "PNG")
 
 
 def write_exr(path: str | os.PathLike[str], image: NDArray[np.float32]) -> None:

@@ -10,6 +10,7 @@ re-rendered only when either changes.
 from __future__ import annotations
 
 import hashlib
+import logging
 import queue
 import threading
 import time
@@ -19,8 +20,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import config, nbrdf
+from .. import config, fileio, nbrdf
+from ..errors import BrdfEditError
 from . import backend
+
+log = logging.getLogger(__name__)
 
 __all__ = ["THUMBNAIL_SIZE", "THUMBNAIL_VERSION", "Thumbnails", "filter_names"]
 
@@ -153,12 +157,16 @@ class Thumbnails:
             try:
                 done = self._advance()
             except Exception:
+                log.warning("thumbnail of %s failed", name, exc_info=True)
                 self._failed.add(name)
                 self._current = None
                 continue
             if done:
                 image = self._finish()
-                _write_png(self.path(name), image)
+                try:
+                    _write_png(self.path(name), image)
+                except BrdfEditError as exc:
+                    log.warning("thumbnail not cached: %s", exc)  # still shown
                 self._upload(name, image)
                 self._current = None
                 made += 1
@@ -190,6 +198,7 @@ class Thumbnails:
             try:
                 rgb = np.asarray(nbrdf.preset(name).rgb, dtype=np.float32)
             except Exception:
+                log.warning("thumbnail of %s failed", name, exc_info=True)
                 self._failed.add(name)
                 continue
             while not self._stop.is_set():
@@ -255,6 +264,4 @@ def _read_png(path: Path) -> NDArray[np.uint8]:
 def _write_png(path: Path, image: NDArray[np.uint8]) -> None:
     from PIL import Image
 
-    tmp = path.with_suffix(".tmp.png")
-    Image.fromarray(image).save(tmp)
-    tmp.replace(path)
+    fileio.write_file(path, lambda tmp: Image.fromarray(image).save(tmp, format="PNG"), True)

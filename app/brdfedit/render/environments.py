@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
+from .. import fileio
 from ..errors import InputError
 
 __all__ = [
@@ -39,6 +40,7 @@ __all__ = [
     "SamplingTables",
     "direction_to_uv",
     "environment_from_spec",
+    "finite_float32",
     "furnace",
     "importance_tables",
     "load_environment",
@@ -49,6 +51,7 @@ __all__ = [
     "studio",
     "uv_to_direction",
     "write_exr",
+    "write_exr_to",
     "write_hdr",
 ]
 
@@ -461,7 +464,7 @@ def write_hdr(path: str | os.PathLike[str], image: npt.ArrayLike, *, rle: bool =
             chunks.extend(_encode_channel(row[:, c]) for c in range(4))
         else:
             chunks.append(row.tobytes())
-    Path(path).write_bytes(b"".join(chunks))
+    fileio.write_bytes(path, b"".join(chunks))
 
 
 def read_exr(path: str | os.PathLike[str]) -> npt.NDArray[np.float32]:
@@ -484,16 +487,48 @@ def read_exr(path: str | os.PathLike[str]) -> npt.NDArray[np.float32]:
     return np.ascontiguousarray(img, dtype=np.float32)
 
 
-def write_exr(path: str | os.PathLike[str], image: npt.ArrayLike) -> None:
-    """Write a float32 RGB image (H, W, 3) as an OpenEXR file (ZIP-compressed)."""
+def finite_float32(image: npt.ArrayLike, what: str = "image") -> npt.NDArray[np.float32]:
+    """``image`` as float32 with every value finite.
+
+    Values beyond the float32 range (±3.4e38, e.g. from an extremely bright light) are
+    clamped to it; NaN cannot be given a meaningful value and is refused.
+
+    Raises
+    ------
+    InputError
+        If the image holds NaN.
+    """
+    data = np.asarray(image)
+    if np.isnan(data).any():
+        raise InputError(f"{what} holds NaN values (inputs too extreme to render)")
+    limit = float(np.finfo(np.float32).max)
+    with np.errstate(over="ignore", invalid="ignore"):
+        clipped = np.clip(data, -limit, limit)
+    return np.ascontiguousarray(clipped, dtype=np.float32)
+
+
+def write_exr_to(path: str | os.PathLike[str], image: npt.ArrayLike) -> None:
+    """Write an RGB image (H, W, 3) as an OpenEXR file at ``path`` directly (no rename).
+
+    Values are clamped to the float32 range (:func:`finite_float32`); used on the
+    temporary file of :func:`brdfedit.fileio.write_file`.
+    """
     import OpenEXR
 
-    img = np.ascontiguousarray(np.asarray(image, dtype=np.float32))
+    img = finite_float32(image, f"{path}: image")
     if img.ndim != 3 or img.shape[2] != 3:
         raise InputError(f"image must have shape (H, W, 3), found {img.shape}")
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     with OpenEXR.File(header, {"RGB": img}) as f:
         f.write(str(path))
+
+
+def write_exr(path: str | os.PathLike[str], image: npt.ArrayLike, overwrite: bool = True) -> None:
+    """Write a float32 RGB image (H, W, 3) as an OpenEXR file (ZIP-compressed), atomically.
+
+    Values beyond the float32 range are clamped to it, so the file holds no Inf.
+    """
+    fileio.write_file(path, lambda tmp: write_exr_to(tmp, image), overwrite)
 
 
 def _read_ldr(path: Path) -> npt.NDArray[np.float32]:

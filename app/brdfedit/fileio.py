@@ -1,0 +1,365 @@
+"""One safe way to write files: the overwrite rule and atomic replacement.
+
+Every file brdfedit writes (MERL tables, pictures, linear images, caches, the editor's
+preferences and autosave) goes through :func:`write_file` / :func:`write_files`:
+
+- the target is checked first (:func:`check_target`): a folder, a device, a FIFO, a
+  socket, a dangling symlink or a symlink loop is refused even with ``force``; an
+  existing regular file is replaced only with ``force``; a file that is also an input
+  of the same command is never replaced; a symlink to a regular file writes the file
+  it points to (the link stays);
+- the data go to a temporary file in the target's folder, named
+  ``.brdfedit-tmp-PID-RANDOM`` (short, so a legal 255-byte target name still works),
+  which is flushed, fsynced, renamed over the target, and the folder is fsynced;
+- the new file's mode follows the umask (like a plain ``open()``), for every output;
+- any failure or interruption (exception, ``KeyboardInterrupt``, the ``SystemExit`` the
+  CLI raises on SIGTERM) removes the temporary file; temporary files of killed runs
+  are recognised by their prefix and removed when their process is gone.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import logging
+import os
+import re
+import secrets
+import stat
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+
+from .errors import InputError
+
+__all__ = [
+    "MAX_NAME_BYTES",
+    "TEMP_PREFIX",
+    "TargetExistsError",
+    "check_target",
+    "remove_stale_temps",
+    "write_bytes",
+    "write_file",
+    "write_files",
+    "write_text",
+]
+
+log = logging.getLogger(__name__)
+
+#: Prefix of every temporary file; with the writer's pid it marks a file as ours.
+TEMP_PREFIX = ".brdfedit-tmp-"
+_TEMP_RE = re.compile(re.escape(TEMP_PREFIX) + r"(\d+)-[0-9a-f]{8}$")
+#: Longest file name (one path component) most file systems take, in bytes.
+MAX_NAME_BYTES = 255
+
+Writer = Callable[[Path], None]
+PathLike = str | os.PathLike[str]
+
+
+class TargetExistsError(InputError):
+    """The output exists and overwriting was not allowed (the GUI asks instead)."""
+
+
+def _kind(mode: int) -> str:
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "not a regular file"
+
+
+def _os_reason(exc: OSError) -> str:
+    if exc.errno == errno.ENAMETOOLONG:
+        return f"file name too long (at most {MAX_NAME_BYTES} bytes per name)"
+    return exc.strerror or str(exc)
+
+
+def _same_file(a: os.stat_result, b: os.stat_result) -> bool:
+    return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
+
+
+def check_target(
+    path: PathLike,
+    force: bool,
+    inputs: Iterable[PathLike | None] = (),
+    option: str = "",
+) -> Path:
+    """Check that ``path`` may be written; return the path to write.
+
+    Parameters
+    ----------
+    path
+        The output the user named.
+    force
+        Whether an existing regular file may be replaced (``--force``).
+    inputs
+        Files the same command reads (preset names and ``None`` are ignored); none of
+        them may be the output.
+    option
+        The option that named the output (e.g. ``"-o"``), for the message.
+
+    Returns
+    -------
+    Path
+        ``path``, or the regular file a symlink at ``path`` points to.
+
+    Raises
+    ------
+    TargetExistsError
+        ``path`` is an existing regular file and ``force`` is False.
+    InputError
+        Any other reason it cannot be written (one line naming the path).
+    """
+    text = os.fspath(path)
+    label = f"{option} {text}" if option else text
+    if not text:
+        raise InputError(f"{option or 'output'}: empty file name")
+    p = Path(text)
+    # The text, not the Path: Path("new/") and Path("sub/.") drop what marks a folder.
+    if os.path.basename(text) in ("", ".", "..") or p.name in ("", ".", ".."):
+        raise InputError(f"{label}: is a folder name; give a file name (e.g. {p / 'out'})")
+    if len(os.fsencode(p.name)) > MAX_NAME_BYTES:
+        size = len(os.fsencode(p.name))
+        raise InputError(f"{label}: file name too long ({size} bytes; at most {MAX_NAME_BYTES})")
+    folder = p.parent
+    try:
+        folder_st = folder.stat()
+    except FileNotFoundError:
+        raise InputError(f"{label}: folder {folder} does not exist") from None
+    except OSError as exc:
+        if exc.errno == errno.ENOTDIR:
+            raise InputError(f"{label}: {folder} is not a folder") from None
+        raise InputError(f"{label}: folder {folder}: {_os_reason(exc)}") from None
+    if not stat.S_ISDIR(folder_st.st_mode):
+        raise InputError(f"{label}: {folder} is not a folder")
+    try:
+        lst = p.lstat()
+    except FileNotFoundError:
+        target, st = p, None
+    except OSError as exc:
+        raise InputError(f"{label}: {_os_reason(exc)}") from None
+    else:
+        target = p
+        st = lst
+        if stat.S_ISLNK(lst.st_mode):
+            try:
+                st = p.stat()
+            except OSError as exc:
+                why = "a symlink loop" if exc.errno == errno.ELOOP else "a dangling symlink"
+                raise InputError(f"{label}: is {why}; refusing to write through it") from None
+            if not stat.S_ISREG(st.st_mode):
+                raise InputError(
+                    f"{label}: is a symlink to {_kind(st.st_mode)}; refusing to write it"
+                )
+            target = p.resolve()
+        elif not stat.S_ISREG(lst.st_mode):
+            raise InputError(f"{label}: is {_kind(lst.st_mode)}; refusing to write it")
+    if st is not None:
+        for item in inputs:
+            if item is None:
+                continue
+            try:
+                other = os.stat(item)
+            except (OSError, ValueError):
+                continue  # a preset name, or an input that is not a file
+            if _same_file(st, other):
+                raise InputError(
+                    f"{label}: is also an input ({os.fspath(item)}); refusing to overwrite it"
+                )
+        if not force:
+            raise TargetExistsError(f"{label}: file exists (use --force to overwrite)")
+    return target
+
+
+def _make_temp(folder: Path) -> Path:
+    for _ in range(16):
+        name = f"{TEMP_PREFIX}{os.getpid()}-{secrets.token_hex(4)}"
+        tmp = folder / name
+        try:
+            # O_EXCL reserves the name; the mode follows the umask as for open().
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return tmp
+    raise InputError(f"{folder}: cannot make a temporary file")
+
+
+def _fsync_path(path: Path, directory: bool = False) -> None:
+    flags = os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0)
+    try:
+        fd = os.open(path, flags)
+    except OSError:
+        if directory:
+            return  # some systems cannot open folders; the rename is still atomic
+        raise
+    try:
+        os.fsync(fd)
+    except OSError:
+        if not directory:
+            raise
+        log.debug("folder fsync not supported for %s", path)
+    finally:
+        os.close(fd)
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # someone else's live process
+    except OSError:
+        return True
+    return True
+
+
+def remove_stale_temps(folder: PathLike) -> list[Path]:
+    """Remove temporary files of brdfedit runs that were killed (their pid is gone).
+
+    Only regular files owned by this user whose name matches :data:`TEMP_PREFIX` and
+    ``PID-XXXXXXXX`` are touched; files of live processes are left alone.
+
+    Returns
+    -------
+    list of Path
+        The files removed.
+    """
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    uid = os.getuid() if hasattr(os, "getuid") else None
+    for entry in entries:
+        m = _TEMP_RE.match(entry.name)
+        if m is None:
+            continue
+        try:
+            st = entry.stat(follow_symlinks=False)
+        except OSError:
+            continue
+        if not stat.S_ISREG(st.st_mode) or (uid is not None and st.st_uid != uid):
+            continue
+        if _pid_alive(int(m.group(1))):
+            continue
+        with contextlib.suppress(OSError):
+            os.unlink(entry.path)
+            removed.append(Path(entry.path))
+            log.info("removed stale temporary file %s", entry.path)
+    return removed
+
+
+def write_files(
+    items: Sequence[tuple[PathLike, Writer]],
+    overwrite: bool,
+    inputs: Iterable[PathLike | None] = (),
+    option: str = "",
+) -> list[Path]:
+    """Write several files atomically: all temporaries first, then all renames.
+
+    Parameters
+    ----------
+    items
+        (target, writer) pairs; ``writer(tmp)`` writes the whole content to the path
+        ``tmp`` it is given (which exists, empty).
+    overwrite
+        Whether existing regular files may be replaced.
+    inputs
+        Files the command reads, never replaced.
+    option
+        Option name for messages.
+
+    Returns
+    -------
+    list of Path
+        The paths written (a symlink's target where the output was a symlink).
+
+    Raises
+    ------
+    InputError
+        Target refused (see :func:`check_target`) or an OS error while writing (one
+        line naming the file); nothing is left behind.
+    """
+    input_list = list(inputs)
+    targets = [check_target(p, overwrite, input_list, option) for p, _ in items]
+    if len({os.path.abspath(t) for t in targets}) != len(targets):
+        raise InputError("the same file is named for two outputs")
+    temps: list[Path] = []
+    current = targets[0] if targets else Path(".")
+    try:
+        for target, (_, writer) in zip(targets, items, strict=True):
+            current = target
+            folder = target.parent
+            remove_stale_temps(folder)
+            temps.append(_make_temp(folder))
+            writer(temps[-1])
+            _fsync_path(temps[-1])
+        for target, tmp in zip(targets, temps, strict=True):
+            current = target
+            if not overwrite:
+                _link_new(tmp, target)
+            else:
+                # Checked again: something may have appeared there while we wrote.
+                check_target(target, True, (), option)
+                os.replace(tmp, target)
+        for folder in {t.parent for t in targets}:
+            _fsync_path(folder, directory=True)
+    except OSError as exc:
+        raise InputError(f"{current}: cannot write: {_os_reason(exc)}") from None
+    finally:
+        for tmp in temps:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+    return targets
+
+
+def _link_new(tmp: Path, target: Path) -> None:
+    """Put ``tmp`` at ``target`` only if nothing is there (no race with another writer)."""
+    try:
+        os.link(tmp, target)
+    except FileExistsError:
+        raise TargetExistsError(f"{target}: file exists (use --force to overwrite)") from None
+    except OSError as exc:
+        if exc.errno not in (errno.EPERM, errno.EOPNOTSUPP, errno.EXDEV, errno.EMLINK):
+            raise
+        # No hard links on this file system: check, then rename.
+        if os.path.lexists(target):
+            raise TargetExistsError(
+                f"{target}: file exists (use --force to overwrite)"
+            ) from None
+        os.replace(tmp, target)
+        return
+    os.unlink(tmp)
+
+
+def write_file(
+    path: PathLike,
+    writer: Writer,
+    overwrite: bool,
+    inputs: Iterable[PathLike | None] = (),
+    option: str = "",
+) -> Path:
+    """Write one file atomically (see :func:`write_files`)."""
+    return write_files([(path, writer)], overwrite, inputs, option)[0]
+
+
+def write_bytes(path: PathLike, data: bytes, overwrite: bool = True) -> Path:
+    """Write ``data`` to ``path`` atomically."""
+
+    def writer(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+
+    return write_file(path, writer, overwrite)
+
+
+def write_text(path: PathLike, text: str, overwrite: bool = True) -> Path:
+    """Write UTF-8 ``text`` to ``path`` atomically."""
+    return write_bytes(path, text.encode("utf-8"), overwrite)
