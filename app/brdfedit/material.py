@@ -31,6 +31,9 @@ from .errors import InputError, MerlFormatError
 from .space import FastReconstructor, Projection, Space, load_space, rgb_to_lab
 
 __all__ = [
+    "MAX_AB_SHIFT",
+    "READBACK_ATTRIBUTE_TOL",
+    "READBACK_L_TOL",
     "RESIDUAL_DISTANCE",
     "EditResult",
     "HistoryEntry",
@@ -49,6 +52,15 @@ RESIDUAL_DISTANCE = 0.15
 #: Weight of the size of the a/b shifts against the colour error (in a*, b* units)
 #: when :meth:`Material.shift_ab` fits them.
 _COLOUR_PENALTY = 1e-5
+
+#: Largest colour shift |Δa*|, |Δb*| a colour edit accepts (CIELab units; the colours of
+#: real surfaces span about ±128).
+MAX_AB_SHIFT = 500.0
+#: A colour edit is refused when the file it would write reads back with any attribute
+#: off by more than this (normalised units, the solver's tolerance) …
+READBACK_ATTRIBUTE_TOL = 0.01
+#: … or with a component's L off by more than this (L units, x = L/100).
+READBACK_L_TOL = 0.5
 
 
 def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
@@ -345,9 +357,19 @@ class Material:
         (float, float)
             The change of (a*, b*) achieved (equal to the request within ``tolerance``
             unless the material cannot take that much colour).
+
+        Raises
+        ------
+        InputError
+            If a shift is not finite or beyond :data:`MAX_AB_SHIFT`, or the table cannot
+            take it (see :meth:`check_readback`); the material is then unchanged.
         """
         if not (np.isfinite(da) and np.isfinite(db)):
             raise InputError(f"colour shift must be finite, found ({da}, {db})")
+        if max(abs(da), abs(db)) > MAX_AB_SHIFT:
+            raise InputError(
+                f"colour shift ({da:g}, {db:g}) is beyond ±{MAX_AB_SHIFT:g} in a* and b*"
+            )
         from scipy.optimize import least_squares
 
         base = self._history[self._index].lab
@@ -369,12 +391,17 @@ class Material:
 
         u = np.zeros(10)
         if float(np.max(np.abs(start - goal))) > tolerance:
-            fit = least_squares(
-                residual, u, diff_step=1e-4, x_scale=10.0, xtol=1e-12, ftol=1e-12, max_nfev=50
-            )
+            # Far shifts overflow the exponential mapping on the way; the fit copes.
+            with np.errstate(over="ignore", invalid="ignore"):
+                fit = least_squares(
+                    residual, u, diff_step=1e-4, x_scale=10.0, xtol=1e-12, ftol=1e-12,
+                    max_nfev=50,
+                )
             u = fit.x
-        current = self.colour(shifted(u))[1:]
-        self._push(f"colour a*{da:+.1f} b*{db:+.1f}", shifted(u))
+        lab_new = shifted(u)
+        self.check_readback(lab_new, f"colour shift ({da:g}, {db:g})")
+        current = self.colour(lab_new)[1:]
+        self._push(f"colour a*{da:+.1f} b*{db:+.1f}", lab_new)
         achieved = current - start
         return float(achieved[0]), float(achieved[1])
 
@@ -382,12 +409,71 @@ class Material:
         """Scale the colourfulness: multiply a and b of every component by ``scale``.
 
         0 makes the material grey (equal channels), 1 leaves it, > 1 saturates it.
+
+        Raises
+        ------
+        InputError
+            If the scale is negative or not finite, or the table cannot take it (see
+            :meth:`check_readback`).
         """
         if not np.isfinite(scale) or scale < 0:
             raise InputError(f"chroma scale must be a finite number >= 0, found {scale}")
         lab = self.lab
         lab[:, 1:] *= scale
+        self.check_readback(lab, f"chroma scale {scale:g}")
         self._push(f"chroma x{scale:.2f}", lab)
+
+    def readback_lab(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
+        """The (L, a, b) that reading the saved table at ``lab`` would give (5, 3).
+
+        The table :meth:`to_merl` writes is what :meth:`Space.project` reads back; this
+        does the same on the space's entries only (no full table): reconstruct, then
+        project with the source's valid entries. NaN where the table would not be finite.
+        """
+        coords = self._history[self._index].lab if lab is None else np.asarray(lab, float)
+        weight = self._residual_weight_at(coords[:, 0] / 100.0)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            rho = self.space.reconstruct_entries(coords, self.projection, weight)
+            stored = rho / merl.SCALE[:, None]
+            if not np.all(np.isfinite(stored)):
+                return np.full_like(coords, np.nan)
+            alpha, _ = self.space.project_alpha(rho, self.projection.valid)
+            return np.asarray(self.space.alpha_to_lab(alpha), dtype=np.float64)
+
+    def check_readback(self, lab: npt.ArrayLike, what: str) -> None:
+        """Refuse coordinates whose saved table would not read back as them.
+
+        Colour coordinates far from the source push table values past 0 (clamped) or
+        past the float range; the file would then describe another material.
+
+        Raises
+        ------
+        InputError
+            If the read-back L of a component differs by more than
+            :data:`READBACK_L_TOL` or an attribute by more than
+            :data:`READBACK_ATTRIBUTE_TOL`, or the table would overflow.
+        """
+        coords = np.asarray(lab, dtype=np.float64)
+        back = self.readback_lab(coords)
+        if not np.all(np.isfinite(back)):
+            raise InputError(f"{what}: too much for this material (its table would overflow)")
+        d_l = float(np.max(np.abs(back[:, 0] - coords[:, 0])))
+        try:
+            want = self.attributes(coords[:, 0] / 100.0)
+            got = self.attributes(back[:, 0] / 100.0)
+        except (ImportError, AttributeError):
+            want = got = {}
+        worst = max(want, key=lambda k: abs(got[k] - want[k]), default=None)
+        if worst is not None and abs(got[worst] - want[worst]) > READBACK_ATTRIBUTE_TOL:
+            raise InputError(
+                f"{what}: too much for this material: the saved file would read {worst} "
+                f"{got[worst]:.3f} instead of {want[worst]:.3f}; try a smaller change"
+            )
+        if d_l > READBACK_L_TOL:
+            raise InputError(
+                f"{what}: too much for this material: the saved file's lightness would "
+                f"move by {d_l:.2f}; try a smaller change"
+            )
 
     def reset(self) -> None:
         """Go back to the source's coordinates (as a new history entry)."""
@@ -504,6 +590,9 @@ class Material:
     ) -> Path:
         """Write the current material as a MERL binary (atomically).
 
+        An edited state is first checked to read back as itself (:meth:`check_readback`),
+        so that what :meth:`info` reports is what ``brdfedit info`` reads from the file.
+
         Raises
         ------
         InputError
@@ -511,6 +600,8 @@ class Material:
             source file, or cannot be written (see :func:`brdfedit.fileio.check_target`).
         """
         target = fileio.check_target(path, overwrite, inputs=[self.source.path])
+        if self.edited:
+            self.check_readback(self._history[self._index].lab, "this state")
         table = self.to_merl()
         if progress is not None:
             progress(0.5)

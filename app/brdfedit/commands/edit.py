@@ -116,9 +116,16 @@ def run(args: argparse.Namespace) -> int:
     targets = _targets(args, before["attributes"])
     result = material.edit(targets, hold=args.hold) if targets else None
     if ab is not None:
-        material.shift_ab(*ab)
+        try:
+            material.shift_ab(*ab)
+        except InputError as exc:
+            raise InputError(f"--ab {args.ab}: {exc}") from None
     if args.chroma is not None:
-        material.set_chroma(args.chroma)
+        try:
+            material.set_chroma(args.chroma)
+        except InputError as exc:
+            raise InputError(f"--chroma {args.chroma:g}: {exc}") from None
+    # save() checks that the file reads back as the state reported below.
     material.save(out, overwrite=args.force)
     after = material.info()
     report: dict[str, Any] = {
