@@ -229,7 +229,13 @@ def test_load_environment_formats_and_errors(tmp_path: Path) -> None:
     assert np.allclose(e.radiance, ((188 / 255 + 0.055) / 1.055) ** 2.4, rtol=1e-6)
     bad = np.ones((4, 8, 3), np.float32)
     bad[1, 1, 1] = np.nan
-    envs.write_exr(tmp_path / "nan.exr", bad)
+    with pytest.raises(InputError, match="NaN"):
+        envs.write_exr(tmp_path / "nan.exr", bad)  # brdfedit never writes NaN …
+    import OpenEXR
+
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    with OpenEXR.File(header, {"RGB": bad}) as f:  # … but others may
+        f.write(str(tmp_path / "nan.exr"))
     with pytest.raises(InputError, match="NaN"):
         envs.load_environment(tmp_path / "nan.exr")
     with pytest.raises(InputError, match="not found"):

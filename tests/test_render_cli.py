@@ -125,7 +125,8 @@ def test_bad_arguments_exit_2_without_output(
 ) -> None:
     out = tmp_path / "o.png"
     out.write_bytes(b"previous")
-    assert _run(str(lambert_file), "-o", str(out), *args, "--quiet") == 2
+    # --force: the output may be replaced, so only the bad argument stops the run.
+    assert _run(str(lambert_file), "-o", str(out), *args, "--quiet", "--force") == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and message in err
     assert out.read_bytes() == b"previous"  # untouched

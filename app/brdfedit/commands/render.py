@@ -59,6 +59,10 @@ def parse_light(text: str) -> tuple[tuple[float, float, float], float]:
         raise InputError(f"--light: direction must be a finite non-zero vector, got {text!r}")
     if not np.isfinite(intensity) or intensity < 0:
         raise InputError(f"--light: intensity must be finite and >= 0, got {text!r}")
+    from ..render.texture import MAX_RENDER_VALUE
+
+    if intensity > MAX_RENDER_VALUE:
+        raise InputError(f"--light: intensity must be <= {MAX_RENDER_VALUE:g}, got {text!r}")
     return direction, intensity
 
 
@@ -138,6 +142,17 @@ def _load_input(text: str) -> Any:
     return nbrdf.preset(text)
 
 
+def _check_table_range(brdf: Any, name: str) -> None:
+    from ..render.texture import MAX_RENDER_VALUE
+
+    peak = float(np.max(brdf.rgb))
+    if peak > MAX_RENDER_VALUE:
+        raise InputError(
+            f"{name}: BRDF values up to {peak:.3g} sr^-1 are beyond what the renderer takes "
+            f"({MAX_RENDER_VALUE:g})"
+        )
+
+
 def _png_writer(
     path: Path, image: npt.NDArray[np.uint8], keep_alpha: bool
 ) -> Callable[[Path], None]:
@@ -209,6 +224,7 @@ def run(args: argparse.Namespace) -> int:
     mesh = mesh_from_spec(args.mesh)
     env = environment_from_spec(args.env)
     brdf = _load_input(args.input)
+    _check_table_range(brdf, args.input)
 
     ctx = create_headless_context()
     try:

@@ -574,6 +574,14 @@ def load_environment(path: str | os.PathLike[str]) -> Environment:
         raise InputError(f"{p}: environment image too small ({img.shape[1]}x{img.shape[0]})")
     if not np.all(np.isfinite(img)):
         raise InputError(f"{p}: environment image holds NaN or Inf values")
+    from .texture import MAX_RENDER_VALUE
+
+    peak = float(np.max(img))
+    if peak > MAX_RENDER_VALUE:
+        raise InputError(
+            f"{p}: environment radiance up to {peak:.3g} is beyond what the renderer takes "
+            f"({MAX_RENDER_VALUE:g}); scale the image down"
+        )
     img = _downsample(np.maximum(img, 0.0), _MAX_WIDTH)
     return Environment(radiance=np.ascontiguousarray(img, dtype=np.float32), name=p.name)
 

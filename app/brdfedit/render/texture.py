@@ -16,6 +16,7 @@ under the renderer's multiple importance sampling; a good one only lowers noise.
 from __future__ import annotations
 
 import hashlib
+import logging
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,6 +27,7 @@ from .. import merl
 from ..errors import InputError
 
 __all__ = [
+    "MAX_RENDER_VALUE",
     "BrdfTexture",
     "LobeFit",
     "fill_invalid",
@@ -35,6 +37,14 @@ __all__ = [
 ]
 
 _TABLE_SHAPE = (3, *merl.SHAPE)
+
+#: Largest BRDF value (sr⁻¹), light intensity or environment radiance the renderer
+#: takes: products of two such values, divided by sampling densities, stay far inside
+#: float32 (3.4e38), so a picture never overflows to Inf (or black). Larger BRDF values
+#: are clamped for display; lights and environments beyond it are refused.
+MAX_RENDER_VALUE = 1e12
+
+log = logging.getLogger(__name__)
 
 
 def validity_mask(
@@ -156,9 +166,13 @@ def prepare_table(
     mask = validity_mask(table, valid)
     if mask is not None:
         table = fill_invalid(table, mask)
+    peak = float(np.max(table))
+    if peak > MAX_RENDER_VALUE:
+        # A float32 texture would hold Inf (and the picture turn black): clamp, say so.
+        log.warning("BRDF values up to %.3g clamped to %.3g for display", peak, MAX_RENDER_VALUE)
     out = np.empty((*merl.SHAPE, 4), dtype=np.float32)
     for c in range(3):
-        out[..., c] = table[c]
+        out[..., c] = np.minimum(table[c], MAX_RENDER_VALUE)
     out[..., 3] = 1.0
     return out
 
