@@ -7,17 +7,16 @@ moderngl and only ``brdfedit.gui`` imports imgui.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
-
 __all__ = ["Material", "__version__"]
 
 __version__ = "0.1.0"
 
+TYPE_CHECKING = False  # no `typing` import: the CLI starts (and takes Ctrl-C) sooner
 if TYPE_CHECKING:
     from .material import Material
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     # Lazy, so that `import brdfedit` (and the CLI's --help) stays fast.
     if name == "Material":
         from .material import Material

@@ -8,21 +8,20 @@ on stderr and exit with status 2.
 
 from __future__ import annotations
 
-import argparse
-import contextlib
-import importlib
-import io
-import logging
+# Only light modules at import time: the console script imports this module before
+# main() can catch Ctrl-C, so everything heavy is imported inside main().
 import os
-import signal
 import sys
-import threading
-from collections.abc import Sequence
-from types import FrameType
-from typing import Any, NoReturn
 
-from . import __version__, config
+from . import __version__
 from .errors import BrdfEditError
+
+TYPE_CHECKING = False  # not `typing.TYPE_CHECKING`: importing typing costs startup time
+if TYPE_CHECKING:
+    import argparse
+    from collections.abc import Sequence
+    from types import FrameType
+    from typing import Any
 
 __all__ = ["COMMAND_MODULES", "Terminated", "build_parser", "main"]
 
@@ -38,15 +37,24 @@ COMMAND_MODULES: tuple[str, ...] = (
 )
 
 
-class _Parser(argparse.ArgumentParser):
-    """An argument parser whose errors are a single line."""
+def _parser_class() -> type[argparse.ArgumentParser]:
+    import argparse
+    from typing import NoReturn
 
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
+    class _Parser(argparse.ArgumentParser):
+        """An argument parser whose errors are a single line."""
+
+        def error(self, message: str) -> NoReturn:
+            self.exit(2, f"{self.prog}: error: {message}\n")
+
+    return _Parser
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Build the parser with every available subcommand."""
+    import importlib
+
+    _Parser = _parser_class()
     parser = _Parser(prog="brdfedit", description=__doc__.splitlines()[0] if __doc__ else None)
     parser.add_argument("--version", action="version", version=f"brdfedit {__version__}")
     parser.add_argument(
@@ -86,6 +94,10 @@ def _join_signed_values(argv: Sequence[str]) -> list[str]:
     return out
 
 
+#: Exit status after SIGTERM (128 + 15, as a shell reports a process killed by it).
+_SIGTERM_STATUS = 143
+
+
 class Terminated(BaseException):
     """Raised in the main thread on SIGTERM, so that cleanup (temporary files) runs."""
 
@@ -96,19 +108,32 @@ def _on_sigterm(signum: int, frame: FrameType | None) -> None:
 
 def _install_handlers() -> list[tuple[int, Any]]:
     """SIGINT raises KeyboardInterrupt, SIGTERM raises :class:`Terminated`."""
-    if threading.current_thread() is not threading.main_thread():
-        return []
+    import signal
+
     installed: list[tuple[int, Any]] = []
     for signum, handler in (
         (signal.SIGINT, signal.default_int_handler),
         (signal.SIGTERM, _on_sigterm),
     ):
-        installed.append((signum, signal.signal(signum, handler)))
+        try:
+            installed.append((signum, signal.signal(signum, handler)))
+        except ValueError:
+            break  # not the main thread (e.g. main() called from a worker): leave them
     return installed
+
+
+def _restore_handlers(previous: list[tuple[int, Any]]) -> None:
+    import signal
+
+    for signum, handler in previous:
+        signal.signal(signum, handler)
 
 
 def _silence_stdout() -> None:
     """Point stdout at the null device, so the flush at exit cannot fail again."""
+    import contextlib
+    import io
+
     with contextlib.suppress(OSError, ValueError, io.UnsupportedOperation):
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
@@ -116,6 +141,9 @@ def _silence_stdout() -> None:
 
 def _tolerant_output() -> None:
     # A file name the terminal's encoding cannot show is escaped, not a traceback.
+    import contextlib
+    import io
+
     for stream in (sys.stdout, sys.stderr):
         reconfigure = getattr(stream, "reconfigure", None)
         if reconfigure is not None:
@@ -124,8 +152,10 @@ def _tolerant_output() -> None:
 
 
 def _say(message: str) -> None:
-    with contextlib.suppress(OSError, ValueError):
+    try:
         print(f"brdfedit: {message}", file=sys.stderr)
+    except (OSError, ValueError):
+        pass  # stderr itself is gone: nothing left to tell
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -135,25 +165,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     any temporary file was removed; a failing standard output (full disk, closed
     pipe) is reported in one line.
     """
-    previous = _install_handlers()
+    previous: list[tuple[int, Any]] = []
     try:
+        previous = _install_handlers()
         _tolerant_output()
         status = _run(argv)
         sys.stdout.flush()
         return status
-    except BrdfEditError as exc:
-        _say(f"error: {exc}")
-        return 2
     except KeyboardInterrupt:
         _say("interrupted")
         return 130
     except Terminated:
         _say("terminated")
-        return 128 + signal.SIGTERM
+        return _SIGTERM_STATUS
     except BrokenPipeError:
         # The reader went away (e.g. `| head`); silence the flush at exit too.
         _silence_stdout()
         return 0
+    except BrdfEditError as exc:
+        _say(f"error: {exc}")
+        return 2
     except OSError as exc:
         # Whatever the OS refused that no command anticipated: one line, not a traceback.
         name = f"{exc.filename}: " if exc.filename else ""
@@ -163,11 +194,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         _say(f"error: {name}{exc.strerror or exc}")
         return 2
     finally:
-        for signum, handler in previous:
-            signal.signal(signum, handler)
+        _restore_handlers(previous)
 
 
 def _run(argv: Sequence[str] | None) -> int:
+    import logging
+
+    from . import config
+
     parser = build_parser()
     argv = _join_signed_values(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
@@ -186,6 +220,8 @@ def _run(argv: Sequence[str] | None) -> int:
 
 
 def _commands(parser: argparse.ArgumentParser) -> set[str]:
+    import argparse
+
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
             return set(action.choices)

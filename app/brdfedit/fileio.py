@@ -28,14 +28,16 @@ import secrets
 import stat
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
-from .errors import InputError
+from .errors import DatasetError, InputError
 
 __all__ = [
     "MAX_NAME_BYTES",
     "TEMP_PREFIX",
     "TargetExistsError",
     "check_target",
+    "read_mat",
     "remove_stale_temps",
     "write_bytes",
     "write_file",
@@ -363,3 +365,21 @@ def write_bytes(path: PathLike, data: bytes, overwrite: bool = True) -> Path:
 def write_text(path: PathLike, text: str, overwrite: bool = True) -> Path:
     """Write UTF-8 ``text`` to ``path`` atomically."""
     return write_bytes(path, text.encode("utf-8"), overwrite)
+
+
+def read_mat(path: PathLike) -> dict[str, Any]:
+    """Read a MATLAB ``.mat`` file of the datasets (scipy.io.loadmat).
+
+    Raises
+    ------
+    DatasetError
+        One line naming the file, whatever is wrong with it (missing, truncated,
+        corrupt compression, not a .mat file).
+    """
+    import scipy.io
+
+    try:
+        return dict(scipy.io.loadmat(path))
+    except Exception as exc:  # MatReadError, zlib.error, OSError, ValueError, TypeError…
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise DatasetError(f"{os.fspath(path)}: not a readable .mat file ({reason})") from None

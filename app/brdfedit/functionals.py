@@ -25,10 +25,9 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import scipy.io
 from numpy.typing import ArrayLike, NDArray
 
-from . import config
+from . import config, fileio
 from .errors import DatasetError, InputError
 
 __all__ = [
@@ -346,11 +345,7 @@ def check_attributes_file(serrano: Path) -> None:
 
 
 def _load_mat(path: Path) -> dict[str, NDArray[np.float64]]:
-    try:
-        data = scipy.io.loadmat(path)
-    except (OSError, ValueError, TypeError) as exc:
-        raise DatasetError(f"{path}: not a readable .mat file ({exc})") from None
-    return data
+    return fileio.read_mat(path)
 
 
 def _read_network(path: Path) -> tuple[NDArray[np.float64], ...]:

@@ -24,7 +24,6 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-import scipy.io
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 from scipy.spatial import ConvexHull
@@ -101,10 +100,7 @@ def published_merl_coordinates(
     names: list[str] = []
     rows: list[NDArray[np.float64]] = []
     for path in files:
-        try:
-            content = scipy.io.loadmat(path)
-        except (OSError, ValueError) as exc:
-            raise DatasetError(f"{path}: cannot read ({exc})") from exc
+        content = fileio.read_mat(path)
         value = np.asarray(content.get("L"), dtype=np.float64)
         if value.shape != (1, 5):
             raise DatasetError(f"{path}: expected variable L of shape (1, 5), found {value.shape}")
@@ -718,8 +714,12 @@ def normalisation_ranges(
             "argmax": result.argmax.tolist(),
             "stats": stats,
         }
-        fileio.write_text(path, json.dumps(payload, indent=1))
+        _atomic_write_text(path, json.dumps(payload, indent=1))
     return result
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    fileio.write_text(path, text)  # the one atomic writer
 
 
 @lru_cache(maxsize=1)

@@ -119,9 +119,13 @@ def _load_cached(path: Path, mtime_ns: int) -> NeuralBRDF:
                         f"{path}: bad layer {layer}: expected kernel {kshape} and bias {bshape}, "
                         f"found {kernel.shape} and {bias.shape}"
                     )
+                if not (np.all(np.isfinite(kernel)) and np.all(np.isfinite(bias))):
+                    raise DatasetError(f"{path}: layer {layer} holds NaN or Inf weights")
                 weights.append((kernel, bias))
-    except (OSError, KeyError) as exc:
-        raise DatasetError(f"{path}: not a readable neural BRDF file ({exc})") from None
+    except (OSError, KeyError, TypeError, ValueError, AttributeError) as exc:
+        # h5py raises all of these for damaged files or unexpected structure.
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise DatasetError(f"{path}: not a readable neural BRDF file ({reason})") from None
     return NeuralBRDF(name=path.stem, weights=tuple(weights))
 
 

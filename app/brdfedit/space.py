@@ -26,7 +26,9 @@ import contextlib
 import hashlib
 import inspect
 import json
+import logging
 import time
+import zipfile
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -693,6 +695,10 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
     mask = merl.geometric_mask()
     weights = merl.cosine_weights()[mask]
     names = nbrdf.list_materials()
+    # Read every input file first: a damaged one fails at once, naming itself.
+    for name in names:
+        nbrdf.load(name)
+    published_merl_coordinates()
     n = int(weights.shape[0])
     # Observations ρ·w, float32 to halve the 1.3 GB working set.
     obs = np.empty((3 * len(names), n), dtype=np.float32)
@@ -796,6 +802,7 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
 
 
 _LOADED: dict[str, Space] = {}
+log = logging.getLogger(__name__)
 
 
 def load_space(
@@ -838,8 +845,9 @@ def _load_cached_file(path: Path) -> Space | None:
         return None
     try:
         return Space.load(path)
-    except (OSError, ValueError, KeyError, EOFError):
-        return None  # a damaged cache file is rebuilt
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        log.info("damaged space cache %s is rebuilt (%s)", path, exc)
+        return None
 
 
 @contextlib.contextmanager

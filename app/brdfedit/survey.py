@@ -23,10 +23,9 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-import scipy.io
 from numpy.typing import NDArray
 
-from . import config
+from . import config, fileio
 from .errors import DatasetError, InputError
 from .functionals import ATTRIBUTES, N_INPUTS, RBFNetworks, check_attributes_file, fit_all
 
@@ -327,10 +326,7 @@ def compute_mos(
 
 
 def _loadmat(path: Path) -> dict[str, object]:
-    try:
-        return dict(scipy.io.loadmat(path))
-    except (OSError, ValueError, TypeError) as exc:
-        raise DatasetError(f"{path}: not a readable .mat file ({exc})") from None
+    return fileio.read_mat(path)
 
 
 def load_reference_mos(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -10,7 +11,29 @@ from typing import Any
 
 from tqdm import tqdm
 
-__all__ = ["print_json", "stage_progress"]
+__all__ = ["NUMBER", "parse_number", "print_json", "stage_progress"]
+
+#: A plain decimal number (no underscores, hex or words): what options accept.
+NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_NUMBER_RE = re.compile(NUMBER)
+_SPECIAL = ("nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity")
+
+
+def parse_number(text: str) -> float:
+    """``text`` as a float, accepting only plain decimal notation (and nan/inf, which the
+    callers reject with their own message).
+
+    ``float()`` alone reads ``0_5`` as 5.0 (digit grouping); here it is an error.
+
+    Raises
+    ------
+    ValueError
+        If ``text`` is not such a number.
+    """
+    stripped = text.strip()
+    if _NUMBER_RE.fullmatch(stripped) is None and stripped.lower() not in _SPECIAL:
+        raise ValueError(f"not a number: {text!r}")
+    return float(stripped)
 
 
 def print_json(data: Any) -> None:

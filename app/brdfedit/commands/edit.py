@@ -11,7 +11,7 @@ from .. import fileio
 from ..errors import InputError
 from ..material import Material, open_source
 from ..space import load_space
-from ._common import print_json, stage_progress
+from ._common import parse_number, print_json, stage_progress
 
 __all__ = ["parse_ab", "parse_set", "register", "run"]
 
@@ -42,11 +42,18 @@ def register(subparsers: Any) -> None:
         "--ab", metavar="DA,DB", help="move the colour (CIELab a*, b* of the albedo) by DA, DB"
     )
     parser.add_argument(
-        "--chroma", metavar="SCALE", type=float, help="multiply a* and b* (0 = grey, 1 = same)"
+        "--chroma", metavar="SCALE", type=_chroma, help="multiply a* and b* (0 = grey, 1 = same)"
     )
     parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
     parser.add_argument("--json", action="store_true", help="print a JSON report")
     parser.set_defaults(func=run)
+
+
+def _chroma(text: str) -> float:
+    try:
+        return parse_number(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
 
 
 def parse_set(text: str) -> tuple[str, float, bool]:
@@ -57,7 +64,7 @@ def parse_set(text: str) -> tuple[str, float, bool]:
         raise InputError(f"--set {text!r}: expected ATTR=VALUE, ATTR=+DELTA or ATTR=-DELTA")
     relative = value[0] in "+-"
     try:
-        number = float(value)
+        number = parse_number(value)
     except ValueError:
         raise InputError(f"--set {text!r}: {value!r} is not a number") from None
     if not math.isfinite(number):
@@ -69,7 +76,7 @@ def parse_ab(text: str) -> tuple[float, float]:
     """Parse ``DA,DB``."""
     parts = text.split(",")
     try:
-        da, db = (float(p) for p in parts)
+        da, db = (parse_number(p) for p in parts)
     except ValueError:
         raise InputError(f"--ab {text!r}: expected two numbers DA,DB") from None
     if not (math.isfinite(da) and math.isfinite(db)):

@@ -24,12 +24,13 @@ import numpy.typing as npt
 
 from .. import fileio
 from ..errors import InputError
+from ._common import NUMBER
 
 __all__ = ["parse_light", "parse_size", "register", "run"]
 
 
 _IMAGE_SUFFIXES = {".png": "PNG", ".tif": "TIFF", ".tiff": "TIFF", ".webp": "WEBP"}
-_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_NUMBER = NUMBER
 
 
 def parse_size(text: str) -> tuple[int, int]:
