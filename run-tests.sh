@@ -4,6 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 bash scripts/bootstrap.sh
+# Without a GL context the rendering tests fail instead of skipping quietly.
+export BRDFEDIT_REQUIRE_GL=1
 .venv/bin/ruff check app tests benchmarks
 .venv/bin/mypy
 if [ -z "${DISPLAY:-}" ] && command -v xvfb-run >/dev/null; then

@@ -81,7 +81,8 @@ def compare_golden(
     """Compare an RGBA uint8 image with ``tests/golden/<name>.png``.
 
     Only on llvmpipe (other rasterisers differ in the last bits and in sampling);
-    elsewhere the test is skipped. With ``regen`` the golden file is rewritten. On a
+    elsewhere the test is skipped. With ``regen`` the golden file is rewritten and the
+    test reported as skipped (nothing was compared). On a
     mismatch the image, the golden one and an amplified difference are written to
     ``tests/_artifacts/``.
 
@@ -98,7 +99,8 @@ def compare_golden(
     if regen:
         GOLDEN.mkdir(exist_ok=True)
         Image.fromarray(image).save(path)
-        return
+        # Not a pass: nothing was compared. Reported as skipped, naming the file.
+        pytest.skip(f"golden image {path.name} regenerated (--regen-golden), not compared")
     if not path.exists():
         pytest.fail(f"golden image {path} missing (run pytest with --regen-golden)")
     with Image.open(path) as im:

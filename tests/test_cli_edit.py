@@ -186,11 +186,9 @@ def test_metallic_target(metallic_edit: tuple[Path, dict[str, Any]]) -> None:
     out, report = metallic_edit
     value = report["after"]["attributes"]["metallic"]
     assert report["before"]["attributes"]["metallic"] > 0.3 + TOL  # it has to move
-    assert report["reached"]["metallic"] == (abs(value - 0.3) <= TOL)
-    if report["reached"]["metallic"]:
-        assert abs(value - 0.3) <= TOL
-    else:
-        assert "metallic" in report["message"] and "unreachable" in report["message"]
+    # metallic = 0.3 is reachable from this preset (the solver tests): it must be reached.
+    assert report["reached"]["metallic"] is True, report["message"]
+    assert abs(value - 0.3) <= TOL
     assert report["inside_hull"] is True
     assert inside_published_hull(np.asarray(report["after"]["L"]) / 100.0)
     assert report["targets"] == {"metallic": 0.3}
@@ -347,7 +345,49 @@ def test_ab_negative_shift(preset_file: Path, folder: Path) -> None:
     out = folder / "greener.binary"
     proc = run_cli("edit", str(preset_file), "-o", str(out), "--ab", "-5,0")
     assert proc.returncode == 0, proc.stderr
-    assert out.is_file()
+    # a* of the albedo (integrated here, CIELab by colour-science) moved by about -5.
+    lab_in = albedo_lab(stored_of(preset_file))
+    lab_out = albedo_lab(stored_of(out))
+    assert lab_out[1] - lab_in[1] == pytest.approx(-5.0, abs=1.0)
+    assert abs(lab_out[2] - lab_in[2]) <= 1.0
+
+
+def test_several_attributes_held_at_once(
+    preset_file: Path, folder: Path, before: dict[str, Any]
+) -> None:
+    out = folder / "held-three.binary"
+    held = ["bright", "rough", "plastic"]
+    start = before["attributes"]
+    report = main_json(
+        "edit", str(preset_file), "-o", str(out), "--set", f"glossy={start['glossy'] - 0.1}",
+        *[item for name in held for item in ("--hold", name)],
+    )  # fmt: skip
+    saved = info(out)
+    for name in held:  # no drift on any of them, in the report or in the file
+        assert abs(report["after"]["attributes"][name] - start[name]) <= TOL, name
+        assert abs(saved["attributes"][name] - start[name]) <= TOL, name
+    if report["reached"]["glossy"]:
+        assert abs(saved["attributes"]["glossy"] - (start["glossy"] - 0.1)) <= TOL
+    else:
+        assert "glossy" in report["message"]
+
+
+def test_edited_file_with_unmeasured_entries(masked_file: Path, folder: Path) -> None:
+    out = folder / "masked-edited.binary"
+    start = info(masked_file)["attributes"]["glossy"]
+    report = main_json(
+        "edit", str(masked_file), "-o", str(out), "--set", f"glossy={start - 0.1}"
+    )
+    src, dst = stored_of(masked_file), stored_of(out)
+    measured = np.all(src >= 0, axis=0)
+    # Unmeasured entries stay unmeasured; measured ones are edited, never made negative.
+    assert np.array_equal(np.all(dst >= 0, axis=0), measured)
+    assert np.all(dst[:, ~measured] == -1.0)
+    assert not np.array_equal(dst[:, measured], src[:, measured])
+    saved = info(out)
+    assert saved["valid_entries"] == int(np.count_nonzero(measured))
+    for key, value in report["after"]["attributes"].items():
+        assert abs(saved["attributes"][key] - value) <= TOL, key
 
 
 # ------------------------------------------------------------------------- errors

@@ -150,12 +150,15 @@ def test_info_attributes_are_normalised_raw(preset_info: dict[str, Any]) -> None
     assert np.all(normalised > -0.05) and np.all(normalised < 1.05), normalised
 
 
+#: Fixed bounds on |L − published L| per component (L units): about a tenth of the
+#: published spread (≈ 40 per component), looser for the weaker later components.
+L_BOUNDS = np.array([4.0, 2.0, 4.0, 5.0, 10.0])
+
+
 def test_info_l_close_to_published(preset_info: dict[str, Any], ready: space.Space) -> None:
-    rmse = np.asarray(ready.report_dict()["loo_L_rmse"], dtype=float)
-    assert rmse.shape == (5,) and np.all(rmse > 0)
     ours = np.asarray(preset_info["L"])
     published = published_l(NAME)
-    assert np.all(np.abs(ours - published) <= 3.0 * rmse), (ours, published, rmse)
+    assert np.all(np.abs(ours - published) <= L_BOUNDS), (ours, published)
 
 
 def test_info_l_close_to_published_second_material(
@@ -166,8 +169,7 @@ def test_info_l_close_to_published_second_material(
     merl.write(path, nbrdf.preset(name))
     assert cli.main(["info", str(path), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
-    rmse = np.asarray(ready.report_dict()["loo_L_rmse"], dtype=float)
-    assert np.all(np.abs(np.asarray(info["L"]) - published_l(name)) <= 3.0 * rmse)
+    assert np.all(np.abs(np.asarray(info["L"]) - published_l(name)) <= L_BOUNDS)
 
 
 def test_info_text_output(preset_file: Path, preset_info: dict[str, Any], capsys: Any) -> None:

@@ -57,10 +57,9 @@ def test_edit_reaches_target_inside_hull_and_survives_save(
 ) -> None:
     result = material.edit({"metallic": 0.3})
     assert result.inside_hull
-    if result.reached["metallic"]:
-        assert abs(material.attributes()["metallic"] - 0.3) <= 0.01
-    else:
-        assert "unreachable" in result.message or result.message
+    # The solver tests show metallic = 0.3 is reachable from here: it must be reached.
+    assert result.reached["metallic"], result.message
+    assert abs(material.attributes()["metallic"] - 0.3) <= 0.01
     assert bool(load_hull().contains(material.x))
     out = material.save(tmp_path / "edited.binary")
     again = Material.open(out)

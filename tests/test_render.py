@@ -47,10 +47,7 @@ LIGHT = np.array([0.4, 0.5, 1.0]) / np.linalg.norm([0.4, 0.5, 1.0])
 def _preset(name: str) -> npt.NDArray[np.float64]:
     from brdfedit import nbrdf
 
-    try:
-        return nbrdf.preset(name).rgb
-    except Exception as exc:  # no datasets folder: the analytic tables still run
-        pytest.skip(f"preset {name} unavailable: {exc}")
+    return nbrdf.preset(name).rgb  # the datasets are required: an error is a failure
 
 
 TABLES: dict[str, Any] = {

@@ -90,12 +90,6 @@ def test_teapot_studio_with_background_and_exr(
 
 @pytest.mark.gl
 def test_preset_name_as_input(gl_ctx: Any, tmp_path: Path) -> None:
-    from brdfedit import nbrdf
-
-    try:
-        nbrdf.list_materials()
-    except Exception as exc:
-        pytest.skip(f"presets unavailable: {exc}")
     out = tmp_path / "p.png"
     assert _run("white-diffuse-bball", "-o", str(out), "--size", "24", "--spp", "1", "--quiet") == 0
     assert Image.open(out).size == (24, 24)

@@ -87,7 +87,13 @@ def test_median_reference_recomputed_at_sample_entries(built: Space) -> None:
 
 
 def test_alignment_meets_the_issue_bars(built: Space) -> None:
-    r2 = built.report["alignment_r2"]
+    # R² recomputed here from the published coordinates, not the build's own figure.
+    names, published = space.published_merl_coordinates()
+    index = {n: i for i, n in enumerate(built.training_names)}
+    ours = built.alpha_to_lab(built.training_alpha[[index[n] for n in names]])[:, :, 0]
+    ss_res = ((ours - published) ** 2).sum(axis=0)
+    ss_tot = ((published - published.mean(axis=0)) ** 2).sum(axis=0)
+    r2 = 1.0 - ss_res / ss_tot
     for value, bar in zip(r2, (0.998, 0.999, 0.995, 0.99, 0.96), strict=True):
         assert value >= bar
 
@@ -255,7 +261,24 @@ def test_space_report_command(built: Space, capsys: pytest.CaptureFixture[str]) 
     assert agreement["pairs"] == 94 * 14 and agreement["p95"] <= 0.02
     assert agreement["mean"] <= agreement["p95"] <= agreement["max"]
     err = report["five_component_error"]
-    # Five components miss detail (a prototype: about 10 % median), and not none.
-    assert 0.0 < err["median_relative"] < 0.3
+    # Recomputed here with the plain formula ρ = (e^z·(m + ε) − ε)/w, z = Q·α + mean, on
+    # a coarser subsample of entries of all 100 materials.
+    built = space.load_space()
+    pick = np.arange(0, built.n_entries, 997)
+    entries = np.zeros(merl.N_ENTRIES, dtype=bool)
+    entries[np.flatnonzero(built.mask.reshape(-1))[pick]] = True
+    alpha = built.training_alpha.reshape(len(built.training_names), 3, -1)
+    q, mean = built.basis[pick], built.mean[pick]
+    m, w = built.median[pick], built.weights[pick]
+    rel = []
+    for i, name in enumerate(built.training_names):
+        rho = np.maximum(nbrdf.tabulate(name, entries.reshape(merl.SHAPE)), 0.0)
+        z = alpha[i] @ q.T + mean
+        rho_hat = np.maximum((np.exp(z) * (m + space.EPSILON) - space.EPSILON) / w, 0.0)
+        ok = rho > 0
+        rel.append(np.abs(rho_hat - rho)[ok] / rho[ok])
+    ours = float(np.median(np.concatenate(rel)))
+    assert abs(err["median_relative"] - ours) <= 0.02, (err, ours)
+    assert 0.02 <= ours <= 0.25  # five components miss detail (about 10 %), not all of it
     assert err["median_relative"] < err["p95_relative"]
     assert report["build_seconds"] > 0
