@@ -303,14 +303,7 @@ def write_files(
             temps.append(_make_temp(folder))
             writer(temps[-1])
             _fsync_path(temps[-1])
-        for target, tmp in zip(targets, temps, strict=True):
-            current = target
-            if not overwrite:
-                _link_new(tmp, target)
-            else:
-                # Checked again: something may have appeared there while we wrote.
-                check_target(target, True, (), option)
-                os.replace(tmp, target)
+        _commit_all(targets, temps, overwrite, option)
         for folder in {t.parent for t in targets}:
             _fsync_path(folder, directory=True)
     except OSError as exc:
@@ -320,6 +313,58 @@ def write_files(
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
     return targets
+
+
+def _backup(target: Path) -> Path | None:
+    """A hard link to the file at ``target`` (to put back if a later rename fails)."""
+    if not os.path.isfile(target):
+        return None
+    for _ in range(16):
+        backup = target.parent / f"{TEMP_PREFIX}{os.getpid()}-{secrets.token_hex(4)}"
+        try:
+            os.link(target, backup)
+        except FileExistsError:
+            continue
+        except OSError:
+            return None  # no hard links here: that file cannot be put back
+        return backup
+    return None
+
+
+def _commit_all(targets: list[Path], temps: list[Path], overwrite: bool, option: str) -> None:
+    """Rename every temporary file into place; if one fails, undo the earlier ones."""
+    placed: list[tuple[Path, Path | None]] = []
+    try:
+        for target, tmp in zip(targets, temps, strict=True):
+            backup = _backup(target) if len(targets) > 1 else None
+            try:
+                if not overwrite:
+                    _link_new(tmp, target)
+                else:
+                    # Checked again: something may have appeared there while we wrote.
+                    check_target(target, True, (), option)
+                    os.replace(tmp, target)
+            except BaseException:
+                if backup is not None:
+                    os.unlink(backup)
+                raise
+            placed.append((target, backup))
+    except BaseException as exc:
+        for target, backup in reversed(placed):
+            with contextlib.suppress(OSError):
+                if backup is not None:
+                    os.replace(backup, target)
+                else:
+                    os.unlink(target)
+        if isinstance(exc, OSError):
+            failed = targets[len(placed)]
+            raise InputError(f"{failed}: cannot write: {_os_reason(exc)}") from None
+        raise
+    finally:
+        for _, backup in placed:
+            if backup is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(backup)
 
 
 def _link_new(tmp: Path, target: Path) -> None:

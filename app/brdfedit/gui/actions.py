@@ -7,6 +7,7 @@ thread unless their name says otherwise.
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import sys
@@ -23,6 +24,8 @@ from .. import fileio
 from ..errors import BrdfEditError, InputError
 from . import backend, settings
 from .worker import Job, MaterialWorker
+
+log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
     from .app import AppState
@@ -116,8 +119,8 @@ def shutdown(state: AppState) -> None:
     if state.remember:
         try:
             state.settings.save()
-        except OSError:
-            pass
+        except (OSError, BrdfEditError) as exc:
+            log.warning("preferences not saved: %s", exc)
     if state.autosave_enabled and (state.snap is None or not state.snap.dirty):
         settings.clear_autosave()
 
@@ -131,8 +134,8 @@ def _autosave(state: AppState, material: Any) -> None:
             backend.source_of(material), backend.history_record(material), state.saved_path
         )
         settings.write_autosave(record)
-    except (OSError, TypeError, ValueError):
-        pass
+    except (OSError, TypeError, ValueError) as exc:  # InputError is a ValueError
+        log.warning("autosave not written: %s", exc)
 
 
 def recover(state: AppState, record: settings.Autosave) -> None:
