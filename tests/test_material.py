@@ -129,7 +129,16 @@ def test_colour_is_cielab_of_albedo(material: Material) -> None:
     assert albedo.shape == (3,) and np.all(albedo > 0) and np.all(albedo < 1)
     # blue-metallic-paint2 is blue: b* < 0 and B the largest channel.
     lab = material.colour()
-    assert np.allclose(lab, rgb_to_lab(albedo))
+    # CIE 1976 L*a*b* written out here: sRGB primaries, D65 white (x, y) = (0.3127, 0.329).
+    m = np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722], [0.0193, 0.1192, 0.9505]])
+    white = np.array([0.3127 / 0.329, 1.0, (1 - 0.3127 - 0.329) / 0.329])
+    t = (m @ albedo) / white
+    d = 6 / 29
+    f = np.where(t > d**3, np.cbrt(t), t / (3 * d * d) + 4 / 29)
+    expected = [116 * f[1] - 16, 500 * (f[0] - f[1]), 200 * (f[1] - f[2])]
+    np.testing.assert_allclose(lab, expected, atol=0.05)
+    # The authors' Lab-like transform of the space agrees closely (its constants differ).
+    np.testing.assert_allclose(lab, rgb_to_lab(albedo), atol=0.1)
     assert lab[2] < -5 and albedo[2] == albedo.max()
 
 

@@ -193,15 +193,6 @@ class RBFNetworks:
         sel = [index] if isinstance(index, int | np.integer) else index
         return RBFNetworks(self.centers[sel], self.betas[sel], self.theta[sel])
 
-    @staticmethod
-    def stack(networks: Sequence[RBFNetworks]) -> RBFNetworks:
-        """Concatenate stacks of networks with the same number of centres."""
-        return RBFNetworks(
-            np.concatenate([n.centers for n in networks]),
-            np.concatenate([n.betas for n in networks]),
-            np.concatenate([n.theta for n in networks]),
-        )
-
     # -- vectorised evaluation ------------------------------------------------------------
 
     def _weights(self, x2: NDArray[np.float64]) -> NDArray[np.float64]:

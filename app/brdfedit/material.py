@@ -17,7 +17,10 @@ is a history entry that :meth:`Material.undo` and :meth:`Material.redo` walk.
 
 from __future__ import annotations
 
+import functools
+import logging
 import os
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +31,7 @@ import numpy.typing as npt
 
 from . import fileio, merl, nbrdf
 from .errors import InputError, MerlFormatError
-from .space import FastReconstructor, Projection, Space, load_space, rgb_to_lab
+from .space import N_COMPONENTS, FastReconstructor, Projection, Space, load_space
 
 __all__ = [
     "MAX_AB_SHIFT",
@@ -40,6 +43,7 @@ __all__ = [
     "Material",
     "open_source",
     "residual_weight_for",
+    "srgb_to_cielab",
 ]
 
 #: Distance in x = L/100 over which an edit lets go of the source's residual: the
@@ -52,6 +56,8 @@ RESIDUAL_DISTANCE = 0.15
 #: Weight of the size of the a/b shifts against the colour error (in a*, b* units)
 #: when :meth:`Material.shift_ab` fits them.
 _COLOUR_PENALTY = 1e-5
+
+log = logging.getLogger(__name__)
 
 #: Largest colour shift |Δa*|, |Δb*| a colour edit accepts (CIELab units; the colours of
 #: real surfaces span about ±128).
@@ -67,6 +73,28 @@ def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
     """Share of the source's residual an edited material keeps, in (0, 1]."""
     distance = float(np.linalg.norm(np.asarray(x, float) - np.asarray(x_source, float)))
     return float(np.exp(-distance / RESIDUAL_DISTANCE))
+
+
+@functools.lru_cache(maxsize=1)
+def _colour_science() -> Any:
+    # Imported on first use (about a second); it warns that matplotlib is absent.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import colour
+    return colour
+
+
+def srgb_to_cielab(rgb: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """CIE L*a*b* (D65 white) of linear sRGB colours (..., 3), by colour-science.
+
+    L* is in [0, 100] for colours in [0, 1]; a*, b* are unbounded.
+    """
+    colour = _colour_science()
+    space = colour.RGB_COLOURSPACES["sRGB"]
+    xyz = np.asarray(rgb, dtype=np.float64) @ np.asarray(space.matrix_RGB_to_XYZ).T
+    with np.errstate(invalid="ignore", over="ignore"):
+        lab = colour.XYZ_to_Lab(xyz, space.whitepoint)
+    return np.asarray(lab, dtype=np.float64)
 
 
 def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
@@ -333,13 +361,18 @@ class Material:
         return self.space.albedo(coords, self.projection, weight)
 
     def colour(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
-        """CIE L*a*b* (D65) of the albedo: the material's colour as the a/b controls see it."""
-        return rgb_to_lab(self.albedo(lab))
+        """CIE L*a*b* (D65) of the albedo: the material's colour as the a/b controls see it.
+
+        The albedo is linear sRGB; XYZ and L*a*b* come from colour-science.
+        """
+        return srgb_to_cielab(self.albedo(lab))
 
     def swatch_srgb(self) -> tuple[float, float, float]:
-        """The albedo as a display sRGB colour in [0, 1] (for a swatch)."""
+        """The albedo as a display sRGB colour in [0, 1] (for a swatch; colour-science's
+        sRGB encoding)."""
+        colour = _colour_science()
         rgb = np.clip(self.albedo(), 0.0, 1.0)
-        encoded = np.where(rgb <= 0.0031308, 12.92 * rgb, 1.055 * rgb ** (1 / 2.4) - 0.055)
+        encoded = np.asarray(colour.cctf_encoding(rgb, function="sRGB"), dtype=np.float64)
         return float(encoded[0]), float(encoded[1]), float(encoded[2])
 
     def shift_ab(self, da: float, db: float, tolerance: float = 0.05) -> tuple[float, float]:
@@ -378,7 +411,7 @@ class Material:
 
         def shifted(v: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
             lab = base.copy()
-            lab[:, 1:] += v.reshape(5, 2)
+            lab[:, 1:] += v.reshape(N_COMPONENTS, 2)
             return lab
 
         # Each component's a and b move the colour with their own sign and strength
@@ -389,7 +422,7 @@ class Material:
         def residual(v: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
             return np.concatenate([self.colour(shifted(v))[1:] - goal, penalty * v])
 
-        u = np.zeros(10)
+        u = np.zeros(2 * N_COMPONENTS)
         if float(np.max(np.abs(start - goal))) > tolerance:
             # Far shifts overflow the exponential mapping on the way; the fit copes.
             with np.errstate(over="ignore", invalid="ignore"):
@@ -455,13 +488,15 @@ class Material:
         """
         coords = np.asarray(lab, dtype=np.float64)
         back = self.readback_lab(coords)
+        log.info("%s: the saved table would read back with L %s", what, np.round(back[:, 0], 3))
         if not np.all(np.isfinite(back)):
             raise InputError(f"{what}: too much for this material (its table would overflow)")
         d_l = float(np.max(np.abs(back[:, 0] - coords[:, 0])))
         try:
             want = self.attributes(coords[:, 0] / 100.0)
             got = self.attributes(back[:, 0] / 100.0)
-        except (ImportError, AttributeError):
+        except (ImportError, AttributeError) as exc:
+            log.info("read-back check of %s on L only: %s", what, exc)
             want = got = {}
         worst = max(want, key=lambda k: abs(got[k] - want[k]), default=None)
         if worst is not None and abs(got[worst] - want[worst]) > READBACK_ATTRIBUTE_TOL:
@@ -626,6 +661,6 @@ class Material:
         try:
             out["attributes"] = self.attributes()
             out["attributes_raw"] = self.attributes_raw()
-        except (ImportError, AttributeError):
-            pass  # the attribute models are not available in this build
+        except (ImportError, AttributeError) as exc:
+            log.info("attributes left out of the info: %s", exc)  # models not available
         return out

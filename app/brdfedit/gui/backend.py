@@ -30,7 +30,6 @@ __all__ = [
     "describe_context",
     "edit",
     "history_record",
-    "is_preset",
     "load_core",
     "material_table",
     "open_material",
@@ -51,14 +50,6 @@ ProgressFn = Callable[[str, float], None]
 def presets() -> tuple[str, ...]:
     """The names of the 100 MERL presets, sorted."""
     return tuple(sorted(nbrdf.list_materials()))
-
-
-def is_preset(source: str) -> bool:
-    """Whether ``source`` names a preset rather than a file."""
-    try:
-        return source in presets() and not os.path.exists(source)
-    except Exception:
-        return False
 
 
 def default_material() -> str:
