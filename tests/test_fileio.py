@@ -220,9 +220,14 @@ def test_stale_temps_of_dead_processes_removed(tmp_path: Path) -> None:
     live.write_bytes(b"a write in progress")
     lookalike = tmp_path / f"{fileio.TEMP_PREFIX}{dead_pid}-notours"
     lookalike.write_bytes(b"not our pattern")
+    recent = tmp_path / f"{fileio.TEMP_PREFIX}{dead_pid}-fedcba98"
+    recent.write_bytes(b"maybe a writer in another pid namespace")
+    old = time.time() - 2 * fileio.STALE_AGE_S
+    for path in (stale, live, lookalike):
+        os.utime(path, (old, old))
     fileio.write_file(tmp_path / "out.bin", _payload, overwrite=False)
     assert not stale.exists()
-    assert live.exists() and lookalike.exists()
+    assert live.exists() and lookalike.exists() and recent.exists()
 
 
 def _merl_writer_script(target: Path) -> str:
@@ -273,6 +278,8 @@ def test_sigkill_leftover_cleaned_by_next_write(tmp_path: Path) -> None:
     proc.wait(timeout=30)
     left = [p for p in tmp_path.iterdir() if p.name.startswith(fileio.TEMP_PREFIX)]
     assert len(left) == 1  # a SIGKILL cannot be caught
+    old = time.time() - 2 * fileio.STALE_AGE_S
+    os.utime(left[0], (old, old))  # as if the next run came a while later
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline and fileio._pid_alive(proc.pid):
         time.sleep(0.05)

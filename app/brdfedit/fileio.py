@@ -26,6 +26,7 @@ import os
 import re
 import secrets
 import stat
+import time
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,7 @@ from .errors import DatasetError, InputError
 
 __all__ = [
     "MAX_NAME_BYTES",
+    "STALE_AGE_S",
     "TEMP_PREFIX",
     "TargetExistsError",
     "check_target",
@@ -50,6 +52,9 @@ log = logging.getLogger(__name__)
 #: Prefix of every temporary file; with the writer's pid it marks a file as ours.
 TEMP_PREFIX = ".brdfedit-tmp-"
 _TEMP_RE = re.compile(re.escape(TEMP_PREFIX) + r"(\d+)-[0-9a-f]{8}$")
+#: A temporary file of a process that is gone is removed only once it is this old
+#: (seconds): a writer in another PID namespace sharing the folder keeps its file.
+STALE_AGE_S = 60.0
 #: Longest file name (one path component) most file systems take, in bytes.
 MAX_NAME_BYTES = 255
 
@@ -226,7 +231,8 @@ def remove_stale_temps(folder: PathLike) -> list[Path]:
     """Remove temporary files of brdfedit runs that were killed (their pid is gone).
 
     Only regular files owned by this user whose name matches :data:`TEMP_PREFIX` and
-    ``PID-XXXXXXXX`` are touched; files of live processes are left alone.
+    ``PID-XXXXXXXX``, older than :data:`STALE_AGE_S`, are touched; files of live
+    processes are left alone.
 
     Returns
     -------
@@ -248,6 +254,8 @@ def remove_stale_temps(folder: PathLike) -> list[Path]:
         except OSError:
             continue
         if not stat.S_ISREG(st.st_mode) or (uid is not None and st.st_uid != uid):
+            continue
+        if time.time() - st.st_mtime < STALE_AGE_S:
             continue
         if _pid_alive(int(m.group(1))):
             continue

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -30,6 +31,8 @@ from scipy.spatial import ConvexHull
 
 from . import config, fileio
 from .errors import DatasetError, InputError
+
+_log = logging.getLogger(__name__)
 
 __all__ = [
     "RANGES_VERSION",
@@ -702,8 +705,8 @@ def normalisation_ranges(
                 np.asarray(data["argmin"], dtype=np.float64),
                 np.asarray(data["argmax"], dtype=np.float64),
             )
-        except (OSError, ValueError, KeyError):
-            pass  # a damaged cache entry is recomputed
+        except (OSError, ValueError, KeyError) as exc:
+            _log.info("damaged ranges cache %s is recomputed (%s)", path, exc)
     result, stats = _compute_ranges(hull, functionals, keys, n_random, n_best_starts, seed)
     if use_cache:
         payload = {
