@@ -99,3 +99,29 @@ def test_saving_onto_bad_targets_is_refused(state: AppState, tmp_path: Path) -> 
     actions.choose_save_path(state, str(other))
     assert state.confirm_overwrite == str(other)
     assert other.read_bytes() == b"x"
+
+
+def test_jobs_leave_ui_state_to_the_ui_thread(state: AppState, tmp_path: Path) -> None:
+    # Worker jobs do not write UI state; the UI thread applies what they return when it
+    # takes their snapshot (issue 11, the worker-thread boundary).
+    worker = state.worker
+    assert worker is not None
+    actions.apply_ui_calls(state)  # what the opening of the fixture left
+    recent = list(state.settings.recent)
+    out = tmp_path / "saved.binary"
+    actions.save_to(state, str(out), overwrite=False)
+    assert worker.wait_idle(120.0)
+    assert out.is_file()
+    assert state.saved_path is None and state.settings.recent == recent  # not yet
+    actions.apply_ui_calls(state)
+    assert state.saved_path == str(out)
+    assert state.settings.recent[0] == str(out)
+    other = tmp_path / "other.binary"
+    other.write_bytes((tmp_path / "good.binary").read_bytes())
+    state.locks.add("bright")
+    actions.open_source(state, str(other))
+    assert worker.wait_idle(120.0)
+    assert state.saved_path == str(out) and "bright" in state.locks  # still the UI's
+    actions.apply_ui_calls(state)
+    assert state.saved_path is None and not state.locks
+    assert state.settings.recent[0] == str(other)

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import logging
 import os
+import queue
 import shutil
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -32,6 +33,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "after_snapshot",
+    "apply_ui_calls",
     "apply_view_settings",
     "begin_edit",
     "confirm_exit",
@@ -42,6 +44,7 @@ __all__ = [
     "install_drop_callback",
     "jump_to",
     "native_dialogs_available",
+    "on_ui_thread",
     "open_source",
     "poll_dialogs",
     "recover",
@@ -159,8 +162,27 @@ def _submit(state: AppState, job: Job) -> int:
     return state.worker.submit(job)
 
 
+def on_ui_thread(state: AppState, call: Callable[[], None]) -> None:
+    """Leave ``call`` for the UI thread (a worker job never writes UI state itself).
+
+    The UI thread runs it when it takes the snapshot the job publishes.
+    """
+    state.ui_calls.put(call)
+
+
+def apply_ui_calls(state: AppState) -> None:
+    """Run what finished jobs left for the UI thread, in order (UI thread)."""
+    while True:
+        try:
+            call = state.ui_calls.get_nowait()
+        except queue.Empty:
+            return
+        call()
+
+
 def after_snapshot(state: AppState) -> None:
     """Bring the UI values in line with a new snapshot."""
+    apply_ui_calls(state)
     snap = state.snap
     if snap is None:
         return
@@ -361,16 +383,21 @@ def save_to(state: AppState, path: str, overwrite: bool) -> int:
 
     def job(material: Any, w: MaterialWorker) -> str:
         material.save(target, overwrite=overwrite)
-        state.saved_path = target
-        state.settings.add_recent(target)
-        follow, state.after_save = state.after_save, None
-        if follow == QUIT:
-            _exit_now()
-        elif follow is not None:
-            w.submit(_open_job(state, follow))
+        on_ui_thread(state, lambda: _saved(state, target))
         return f"saved {target}"
 
     return _submit(state, Job("save", job))
+
+
+def _saved(state: AppState, target: str) -> None:
+    """After a save (UI thread): remember the file, then quit or open what was asked."""
+    state.saved_path = target
+    state.settings.add_recent(target)
+    follow, state.after_save = state.after_save, None
+    if follow == QUIT:
+        _exit_now()
+    elif follow is not None:
+        open_source(state, follow)
 
 
 def _exit_now() -> None:
@@ -395,15 +422,18 @@ def open_source(state: AppState, source: str) -> int:
 def _open_job(state: AppState, source: str) -> Job:
     def job(material: Any, w: MaterialWorker) -> str:
         message = _open_into(w, source)
-        state.saved_path = None
-        state.locks.clear()
-        if os.path.isfile(source):
-            state.settings.add_recent(os.path.abspath(source))
-        else:
-            state.settings.add_recent(source)
+        recent = os.path.abspath(source) if os.path.isfile(source) else source
+        on_ui_thread(state, lambda: _opened(state, recent))
         return message
 
     return Job("open", job)
+
+
+def _opened(state: AppState, recent: str) -> None:
+    """After an open (UI thread): a new document, no locks, first in the recent list."""
+    state.saved_path = None
+    state.locks.clear()
+    state.settings.add_recent(recent)
 
 
 def poll_dialogs(state: AppState) -> None:

@@ -10,6 +10,7 @@ the GL context is hello_imgui's, which moderngl attaches to after start-up.
 from __future__ import annotations
 
 import os
+import queue
 import time
 import traceback
 from collections.abc import Callable
@@ -154,6 +155,8 @@ class AppState:
     pending_open: str | None = None
     recover: Any = None
     dropped: list[str] = field(default_factory=list)
+    #: What worker jobs leave for the UI thread to apply (see ``actions.apply_ui_calls``).
+    ui_calls: queue.SimpleQueue[Callable[[], None]] = field(default_factory=queue.SimpleQueue)
     keep_alive: list[Any] = field(default_factory=list)
     # frame, status and automation
     frame_ms: float = 0.0
