@@ -252,9 +252,9 @@ def lookup_preview(rgb: NDArray[np.float32], size: int = 96) -> NDArray[np.uint8
     wo = np.stack([(view * t).sum(-1), (view * bt).sum(-1), (view * n).sum(-1)], -1)
     value = merl.lookup(np.asarray(rgb, dtype=np.float64), wi, wo)
     radiance = np.clip(value, 0.0, None) * np.clip(wi[..., 2:3], 0.0, None) * 3.0
-    srgb = np.where(
-        radiance <= 0.0031308, 12.92 * radiance, 1.055 * np.power(radiance, 1 / 2.4) - 0.055
-    )
+    from ..render.tonemap import encode_srgb  # the one sRGB curve of the renderer
+
+    srgb = encode_srgb(radiance)
     image = np.zeros((size, size, 4), dtype=np.uint8)
     image[..., :3] = np.clip(srgb * 255.0 + 0.5, 0, 255).astype(np.uint8)
     image[..., 3] = 255
