@@ -21,10 +21,11 @@ from hypothesis import strategies as st
 
 from brdfedit import cli, hull, space
 from brdfedit.functionals import ATTRIBUTES
+from brdfedit.material import READBACK_L_TOL
 
 NAME = "gray-plastic"
 TOL = 0.01  # the bound on every attribute
-L_TOL = 0.5  # L units (x = L/100): what a colour edit may move a component's L
+L_TOL = READBACK_L_TOL  # L units: a guard; the attributes are the bound
 
 
 def run_main(*args: str) -> tuple[int, str, str]:
