@@ -165,7 +165,13 @@ def test_truncated_space_cache_is_rebuilt_not_fatal(tmp_path: Path) -> None:
     assert space._load_cached_file(damaged) is None
 
 
-def test_cache_is_a_file(tmp_path: Path, lambert_file: Path) -> None:
+@pytest.fixture()
+def cold(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No space in memory: the command has to look in the cache folder."""
+    monkeypatch.setattr(space, "_LOADED", {})
+
+
+def test_cache_is_a_file(tmp_path: Path, lambert_file: Path, cold: None) -> None:
     cache = tmp_path / "cachefile"
     cache.write_text("not a folder")
     status, _, err = run_main("--cache", str(cache), "info", str(lambert_file))
@@ -184,7 +190,7 @@ def test_cache_env_variable_problems(tmp_path: Path, lambert_file: Path) -> None
 
 
 def test_read_only_cache_folder(
-    tmp_path: Path, lambert_file: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, lambert_file: Path, monkeypatch: pytest.MonkeyPatch, cold: None
 ) -> None:
     cache = tmp_path / "ro"
     cache.mkdir()
