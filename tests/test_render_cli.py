@@ -14,6 +14,7 @@ from brdfedit.commands.render import parse_light, parse_size
 from brdfedit.errors import InputError
 from brdfedit.render import lambertian_table
 from brdfedit.render.environments import read_exr
+from brdfedit.render.tonemap import to_display_uint8
 from render_reference import ortho_sphere
 
 ALBEDO = (0.6, 0.4, 0.2)
@@ -86,13 +87,35 @@ def test_teapot_studio_with_background_and_exr(
     linear = read_exr(lin)
     assert linear.shape == (30, 40, 3) and linear.max() > 0
     assert linear[0, 0].sum() == 0  # background is 0 in the linear output
+    # On the teapot, the picture is the linear output through the documented display
+    # transform (the numpy reference of the shader): exposure, linear curve, sRGB.
+    from scipy import ndimage
+
+    teapot = linear.sum(axis=-1) > 0
+    assert 0.05 < teapot.mean() < 0.9  # the teapot is in the frame, not all of it
+    # Inside only: edge pixels mix the teapot with the background in the picture.
+    interior = ndimage.binary_erosion(teapot, np.ones((3, 3)))
+    assert interior.sum() > 50
+    expected = to_display_uint8(linear, 0.5, "linear")
+    diff = np.abs(png.astype(int) - expected.astype(int))[interior]
+    assert diff.max() <= 2, diff.max()
 
 
 @pytest.mark.gl
 def test_preset_name_as_input(gl_ctx: Any, tmp_path: Path) -> None:
-    out = tmp_path / "p.png"
-    assert _run("white-diffuse-bball", "-o", str(out), "--size", "24", "--spp", "1", "--quiet") == 0
-    assert Image.open(out).size == (24, 24)
+    from brdfedit import nbrdf
+
+    out, ref = tmp_path / "p.png", tmp_path / "ref.png"
+    table = tmp_path / "white.binary"
+    merl.write(table, nbrdf.preset("white-diffuse-bball"))
+    args = ("--size", "24", "--spp", "2", "--quiet")
+    assert _run("white-diffuse-bball", "-o", str(out), *args) == 0
+    assert _run(str(table), "-o", str(ref), *args) == 0
+    # The name means that material: the same picture as its table written to a file.
+    with Image.open(out) as by_name, Image.open(ref) as by_file:
+        assert by_name.size == (24, 24)
+        assert np.array_equal(np.asarray(by_name), np.asarray(by_file))
+        assert np.asarray(by_name).std() > 1.0  # a picture, not a flat colour
 
 
 @pytest.mark.parametrize(
