@@ -25,10 +25,9 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-import scipy.io
 from numpy.typing import ArrayLike, NDArray
 
-from . import config
+from . import config, fileio
 from .errors import DatasetError, InputError
 
 __all__ = [
@@ -194,15 +193,6 @@ class RBFNetworks:
         sel = [index] if isinstance(index, int | np.integer) else index
         return RBFNetworks(self.centers[sel], self.betas[sel], self.theta[sel])
 
-    @staticmethod
-    def stack(networks: Sequence[RBFNetworks]) -> RBFNetworks:
-        """Concatenate stacks of networks with the same number of centres."""
-        return RBFNetworks(
-            np.concatenate([n.centers for n in networks]),
-            np.concatenate([n.betas for n in networks]),
-            np.concatenate([n.theta for n in networks]),
-        )
-
     # -- vectorised evaluation ------------------------------------------------------------
 
     def _weights(self, x2: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -346,11 +336,7 @@ def check_attributes_file(serrano: Path) -> None:
 
 
 def _load_mat(path: Path) -> dict[str, NDArray[np.float64]]:
-    try:
-        data = scipy.io.loadmat(path)
-    except (OSError, ValueError, TypeError) as exc:
-        raise DatasetError(f"{path}: not a readable .mat file ({exc})") from None
-    return data
+    return fileio.read_mat(path)
 
 
 def _read_network(path: Path) -> tuple[NDArray[np.float64], ...]:

@@ -21,7 +21,6 @@ import hashlib
 import json
 import logging
 import os
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -29,13 +28,14 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-import scipy.io
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import minimize
 from scipy.spatial import ConvexHull
 
-from . import config
+from . import config, fileio
 from .errors import DatasetError, InputError
+
+_log = logging.getLogger(__name__)
 
 __all__ = [
     "MERL_POINTS_VERSION",
@@ -117,10 +117,7 @@ def published_merl_coordinates(
     names: list[str] = []
     rows: list[NDArray[np.float64]] = []
     for path in files:
-        try:
-            content = scipy.io.loadmat(path)
-        except (OSError, ValueError) as exc:
-            raise DatasetError(f"{path}: cannot read ({exc})") from exc
+        content = fileio.read_mat(path)
         value = np.asarray(content.get("L"), dtype=np.float64)
         if value.shape != (1, 5):
             raise DatasetError(f"{path}: expected variable L of shape (1, 5), found {value.shape}")
@@ -840,8 +837,8 @@ def normalisation_ranges(
                 np.asarray(data["argmin"], dtype=np.float64),
                 np.asarray(data["argmax"], dtype=np.float64),
             )
-        except (OSError, ValueError, KeyError):
-            pass  # a damaged cache entry is recomputed
+        except (OSError, ValueError, KeyError) as exc:
+            _log.info("damaged ranges cache %s is recomputed (%s)", path, exc)
     result, stats = _compute_ranges(hull, functionals, keys, n_random, n_best_starts, seed)
     if use_cache:
         payload = {
@@ -857,14 +854,7 @@ def normalisation_ranges(
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
-    handle, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(handle, "w") as stream:
-            stream.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    fileio.write_text(path, text)  # the one atomic writer
 
 
 @lru_cache(maxsize=4)

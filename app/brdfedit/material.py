@@ -20,9 +20,11 @@ is a history entry that :meth:`Material.undo` and :meth:`Material.redo` walk.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import os
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from numbers import Real
@@ -32,12 +34,15 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from . import merl, nbrdf
+from . import fileio, merl, nbrdf
 from .errors import DatasetError, InputError, MerlFormatError
 from .gamut import DEFAULT_GAMUT, GAMUTS, GamutResult
-from .space import FastReconstructor, Projection, Space, load_space, rgb_to_lab
+from .space import N_COMPONENTS, FastReconstructor, Projection, Space, load_space
 
 __all__ = [
+    "MAX_AB_SHIFT",
+    "READBACK_ATTRIBUTE_TOL",
+    "READBACK_L_TOL",
     "RESIDUAL_ATTRIBUTE_RANGE",
     "RESIDUAL_DISTANCE",
     "EditResult",
@@ -47,6 +52,7 @@ __all__ = [
     "open_source",
     "residual_fade",
     "residual_weight_for",
+    "srgb_to_cielab",
 ]
 
 #: RMS change of the 14 normalised attributes (MERL scale) over which an edit lets go
@@ -63,7 +69,19 @@ RESIDUAL_DISTANCE = 0.43
 #: when :meth:`Material.shift_ab` fits them.
 _COLOUR_PENALTY = 1e-5
 
-_log = logging.getLogger(__name__)
+log = logging.getLogger(__name__)
+
+#: Largest colour shift |Δa*|, |Δb*| a colour edit accepts (CIELab units; the colours of
+#: real surfaces span about ±128).
+MAX_AB_SHIFT = 500.0
+#: A colour edit is refused when the file it would write reads back with any attribute
+#: off by more than this (normalised units, the solver's tolerance) …
+READBACK_ATTRIBUTE_TOL = 0.01
+#: … or with a component's L off by more than this (L units, x = L/100): a guard
+#: against gross failures only. The projection's damping (η) lets the L of a weak
+#: component of an attribute edit read back a unit or two off (e.g. 1.6 for
+#: blue-fabric, metallic = 0.7) while every attribute stays within 0.005.
+READBACK_L_TOL = 5.0
 
 
 def residual_fade(distance: float, scale: float) -> float:
@@ -115,10 +133,32 @@ def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
 
         values = default_solver().values(np.stack([point, source]))
     except (ImportError, OSError, DatasetError) as exc:
-        _log.warning("attribute models unavailable (%s); residual fades with distance in x", exc)
+        log.warning("attribute models unavailable (%s); residual fades with distance in x", exc)
         return residual_fade(float(np.linalg.norm(point - source)), RESIDUAL_DISTANCE)
     rms = float(np.sqrt(np.mean((values[0] - values[1]) ** 2)))
     return residual_fade(rms, RESIDUAL_ATTRIBUTE_RANGE)
+
+
+@functools.lru_cache(maxsize=1)
+def _colour_science() -> Any:
+    # Imported on first use (about a second); it warns that matplotlib is absent.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        import colour
+    return colour
+
+
+def srgb_to_cielab(rgb: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """CIE L*a*b* (D65 white) of linear sRGB colours (..., 3), by colour-science.
+
+    L* is in [0, 100] for colours in [0, 1]; a*, b* are unbounded.
+    """
+    colour = _colour_science()
+    space = colour.RGB_COLOURSPACES["sRGB"]
+    xyz = np.asarray(rgb, dtype=np.float64) @ np.asarray(space.matrix_RGB_to_XYZ).T
+    with np.errstate(invalid="ignore", over="ignore"):
+        lab = colour.XYZ_to_Lab(xyz, space.whitepoint)
+    return np.asarray(lab, dtype=np.float64)
 
 
 def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
@@ -135,7 +175,13 @@ def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
         For a malformed file, or a name that is neither a file nor a preset.
     """
     path = Path(spec)
-    if path.exists():
+    longest = max((len(os.fsencode(part)) for part in path.parts), default=0)
+    if longest > fileio.MAX_NAME_BYTES:
+        raise MerlFormatError(
+            path, "file name", f"at most {fileio.MAX_NAME_BYTES} bytes", f"{longest} bytes"
+        )
+    # os.path.exists, not Path.exists: an over-long name is "not there", not a traceback.
+    if os.path.exists(path):
         return merl.read(path), path.stem
     text = os.fspath(spec)
     looks_like_name = os.sep not in text and "/" not in text and not text.endswith(".binary")
@@ -450,7 +496,7 @@ class Material:
 
             self._edit_hull = gamut.edit_hull_for(self.x_source, hull.load_hull())
             if self._edit_hull is not hull.load_hull():
-                _log.info(
+                log.info(
                     "%s lies outside the MERL gamut (by %.4g in x): edit hull of %d facets",
                     self.name,
                     self.gamut_distance,
@@ -568,13 +614,18 @@ class Material:
         return self.space.albedo(coords, self.projection, weight)
 
     def colour(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
-        """CIE L*a*b* (D65) of the albedo: the material's colour as the a/b controls see it."""
-        return rgb_to_lab(self.albedo(lab))
+        """CIE L*a*b* (D65) of the albedo: the material's colour as the a/b controls see it.
+
+        The albedo is linear sRGB; XYZ and L*a*b* come from colour-science.
+        """
+        return srgb_to_cielab(self.albedo(lab))
 
     def swatch_srgb(self) -> tuple[float, float, float]:
-        """The albedo as a display sRGB colour in [0, 1] (for a swatch)."""
+        """The albedo as a display sRGB colour in [0, 1] (for a swatch; colour-science's
+        sRGB encoding)."""
+        colour = _colour_science()
         rgb = np.clip(self.albedo(), 0.0, 1.0)
-        encoded = np.where(rgb <= 0.0031308, 12.92 * rgb, 1.055 * rgb ** (1 / 2.4) - 0.055)
+        encoded = np.asarray(colour.cctf_encoding(rgb, function="sRGB"), dtype=np.float64)
         return float(encoded[0]), float(encoded[1]), float(encoded[2])
 
     def shift_ab(self, da: float, db: float, tolerance: float = 0.05) -> tuple[float, float]:
@@ -592,9 +643,19 @@ class Material:
         (float, float)
             The change of (a*, b*) achieved (equal to the request within ``tolerance``
             unless the material cannot take that much colour).
+
+        Raises
+        ------
+        InputError
+            If a shift is not finite or beyond :data:`MAX_AB_SHIFT`, or the table cannot
+            take it (see :meth:`check_readback`); the material is then unchanged.
         """
         if not (np.isfinite(da) and np.isfinite(db)):
             raise InputError(f"colour shift must be finite, found ({da}, {db})")
+        if max(abs(da), abs(db)) > MAX_AB_SHIFT:
+            raise InputError(
+                f"colour shift ({da:g}, {db:g}) is beyond ±{MAX_AB_SHIFT:g} in a* and b*"
+            )
         from scipy.optimize import least_squares
 
         base = self._history[self._index].lab
@@ -603,7 +664,7 @@ class Material:
 
         def shifted(v: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
             lab = base.copy()
-            lab[:, 1:] += v.reshape(5, 2)
+            lab[:, 1:] += v.reshape(N_COMPONENTS, 2)
             return lab
 
         # Each component's a and b move the colour with their own sign and strength
@@ -614,14 +675,19 @@ class Material:
         def residual(v: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
             return np.concatenate([self.colour(shifted(v))[1:] - goal, penalty * v])
 
-        u = np.zeros(10)
+        u = np.zeros(2 * N_COMPONENTS)
         if float(np.max(np.abs(start - goal))) > tolerance:
-            fit = least_squares(
-                residual, u, diff_step=1e-4, x_scale=10.0, xtol=1e-12, ftol=1e-12, max_nfev=50
-            )
+            # Far shifts overflow the exponential mapping on the way; the fit copes.
+            with np.errstate(over="ignore", invalid="ignore"):
+                fit = least_squares(
+                    residual, u, diff_step=1e-4, x_scale=10.0, xtol=1e-12, ftol=1e-12,
+                    max_nfev=50,
+                )
             u = fit.x
-        current = self.colour(shifted(u))[1:]
-        self._push(f"colour a*{da:+.1f} b*{db:+.1f}", shifted(u))
+        lab_new = shifted(u)
+        self.check_readback(lab_new, f"colour shift ({da:g}, {db:g})")
+        current = self.colour(lab_new)[1:]
+        self._push(f"colour a*{da:+.1f} b*{db:+.1f}", lab_new)
         achieved = current - start
         return float(achieved[0]), float(achieved[1])
 
@@ -629,12 +695,73 @@ class Material:
         """Scale the colourfulness: multiply a and b of every component by ``scale``.
 
         0 makes the material grey (equal channels), 1 leaves it, > 1 saturates it.
+
+        Raises
+        ------
+        InputError
+            If the scale is negative or not finite, or the table cannot take it (see
+            :meth:`check_readback`).
         """
         if not np.isfinite(scale) or scale < 0:
             raise InputError(f"chroma scale must be a finite number >= 0, found {scale}")
         lab = self.lab
         lab[:, 1:] *= scale
+        self.check_readback(lab, f"chroma scale {scale:g}")
         self._push(f"chroma x{scale:.2f}", lab)
+
+    def readback_lab(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
+        """The (L, a, b) that reading the saved table at ``lab`` would give (5, 3).
+
+        The table :meth:`to_merl` writes is what :meth:`Space.project` reads back; this
+        does the same on the space's entries only (no full table): reconstruct, then
+        project with the source's valid entries. NaN where the table would not be finite.
+        """
+        coords = self._history[self._index].lab if lab is None else np.asarray(lab, float)
+        weight = self._residual_weight_at(coords[:, 0] / 100.0)
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            rho = self.space.reconstruct_entries(coords, self.projection, weight)
+            stored = rho / merl.SCALE[:, None]
+            if not np.all(np.isfinite(stored)):
+                return np.full_like(coords, np.nan)
+            alpha, _ = self.space.project_alpha(rho, self.projection.valid)
+            return np.asarray(self.space.alpha_to_lab(alpha), dtype=np.float64)
+
+    def check_readback(self, lab: npt.ArrayLike, what: str) -> None:
+        """Refuse coordinates whose saved table would not read back as them.
+
+        Colour coordinates far from the source push table values past 0 (clamped) or
+        past the float range; the file would then describe another material.
+
+        Raises
+        ------
+        InputError
+            If the read-back L of a component differs by more than
+            :data:`READBACK_L_TOL` or an attribute by more than
+            :data:`READBACK_ATTRIBUTE_TOL`, or the table would overflow.
+        """
+        coords = np.asarray(lab, dtype=np.float64)
+        back = self.readback_lab(coords)
+        log.info("%s: the saved table would read back with L %s", what, np.round(back[:, 0], 3))
+        if not np.all(np.isfinite(back)):
+            raise InputError(f"{what}: too much for this material (its table would overflow)")
+        d_l = float(np.max(np.abs(back[:, 0] - coords[:, 0])))
+        try:
+            want = self.attributes(coords[:, 0] / 100.0)
+            got = self.attributes(back[:, 0] / 100.0)
+        except (ImportError, AttributeError) as exc:
+            log.info("read-back check of %s on L only: %s", what, exc)
+            want = got = {}
+        worst = max(want, key=lambda k: abs(got[k] - want[k]), default=None)
+        if worst is not None and abs(got[worst] - want[worst]) > READBACK_ATTRIBUTE_TOL:
+            raise InputError(
+                f"{what}: too much for this material: the saved file would read {worst} "
+                f"{got[worst]:.3f} instead of {want[worst]:.3f}; try a smaller change"
+            )
+        if d_l > READBACK_L_TOL:
+            raise InputError(
+                f"{what}: too much for this material: the saved file's lightness would "
+                f"move by {d_l:.2f}; try a smaller change"
+            )
 
     def reset(self) -> None:
         """Go back to the source's coordinates (as a new history entry)."""
@@ -751,23 +878,27 @@ class Material:
     ) -> Path:
         """Write the current material as a MERL binary (atomically).
 
+        An edited state is first checked to read back as itself (:meth:`check_readback`),
+        so that what :meth:`info` reports is what ``brdfedit info`` reads from the file.
+
         Raises
         ------
         InputError
-            If ``path`` exists and ``overwrite`` is False, or it cannot be written.
+            If ``path`` exists and ``overwrite`` is False, is not a regular file, is the
+            source file, or cannot be written (see :func:`brdfedit.fileio.check_target`).
         """
-        target = Path(path)
-        if not overwrite and target.exists():
-            raise InputError(f"{target}: file exists (refusing to overwrite)")
+        target = fileio.check_target(path, overwrite, inputs=[self.source.path])
+        if self.edited:
+            self.check_readback(self._history[self._index].lab, "this state")
         table = self.to_merl()
         if progress is not None:
             progress(0.5)
-        merl.write(target, table, overwrite=overwrite)
+        written = merl.write(target, table, overwrite=overwrite, inputs=[self.source.path])
         if progress is not None:
             progress(1.0)
         self._saved_index = self._index
-        self.path = target
-        return target
+        self.path = Path(path)
+        return written
 
     def info(self) -> dict[str, Any]:
         """Summary of the current state, as printed by ``brdfedit info --json``."""
@@ -783,8 +914,8 @@ class Material:
         try:
             out["attributes"] = self.attributes()
             out["attributes_raw"] = self.attributes_raw()
-        except (ImportError, AttributeError):
-            _log.info("attribute models unavailable: info without attributes")
+        except (ImportError, AttributeError) as exc:
+            log.info("attributes left out of the info: %s", exc)  # models not available
             return out
         # Of the current state (what a saved file would show); the source's own
         # distance is the property gamut_distance.

@@ -26,9 +26,9 @@ import contextlib
 import hashlib
 import inspect
 import json
-import os
-import tempfile
+import logging
 import time
+import zipfile
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from . import config, merl, nbrdf
+from . import config, fileio, merl, nbrdf
 from . import hull as hull_module
 from ._blas import single_threaded_blas, with_single_threaded_blas
 from .errors import DatasetError, InputError
@@ -659,15 +659,12 @@ class Space:
                 dtype=np.uint8,
             ),
         }
-        fd, tmp = tempfile.mkstemp(prefix=".space.", suffix=".npz", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
+
+        def writer(tmp: Path) -> None:
+            with tmp.open("wb") as fh:
                 np.savez(fh, **arrays)  # type: ignore[arg-type]
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+
+        fileio.write_file(path, writer, overwrite=True)
 
     @classmethod
     def load(cls, path: Path) -> Space:
@@ -933,6 +930,10 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
     mask = merl.geometric_mask()
     weights = merl.cosine_weights()[mask]
     names = nbrdf.list_materials()
+    # Read every input file first: a damaged one fails at once, naming itself.
+    for name in names:
+        nbrdf.load(name)
+    published_merl_coordinates()
     n = int(weights.shape[0])
     # Observations ρ·w, float32 to halve the 1.3 GB working set.
     obs = np.empty((3 * len(names), n), dtype=np.float32)
@@ -1036,6 +1037,7 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
 
 
 _LOADED: dict[str, Space] = {}
+log = logging.getLogger(__name__)
 
 
 def load_space(
@@ -1078,8 +1080,9 @@ def _load_cached_file(path: Path) -> Space | None:
         return None
     try:
         return Space.load(path)
-    except (OSError, ValueError, KeyError, EOFError):
-        return None  # a damaged cache file is rebuilt
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        log.info("damaged space cache %s is rebuilt (%s)", path, exc)
+        return None
 
 
 @contextlib.contextmanager

@@ -8,11 +8,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from .. import fileio
 from ..errors import InputError
 from ..gamut import DEFAULT_GAMUT, GAMUTS
 from ..material import Material, open_source
 from ..space import load_space
-from ._common import print_json, stage_progress
+from ._common import parse_number, print_json, stage_progress
 
 __all__ = ["parse_ab", "parse_set", "register", "run"]
 
@@ -44,7 +45,7 @@ def register(subparsers: Any) -> None:
         "--ab", metavar="DA,DB", help="move the colour (CIELab a*, b* of the albedo) by DA, DB"
     )
     parser.add_argument(
-        "--chroma", metavar="SCALE", type=float, help="multiply a* and b* (0 = grey, 1 = same)"
+        "--chroma", metavar="SCALE", type=_chroma, help="multiply a* and b* (0 = grey, 1 = same)"
     )
     parser.add_argument(
         "--gamut",
@@ -59,6 +60,13 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(func=run)
 
 
+def _chroma(text: str) -> float:
+    try:
+        return parse_number(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+
+
 def parse_set(text: str) -> tuple[str, float, bool]:
     """Parse ``ATTR=VALUE`` / ``ATTR=+DELTA`` / ``ATTR=-DELTA`` into (attr, value, relative)."""
     name, sep, value = text.partition("=")
@@ -67,7 +75,7 @@ def parse_set(text: str) -> tuple[str, float, bool]:
         raise InputError(f"--set {text!r}: expected ATTR=VALUE, ATTR=+DELTA or ATTR=-DELTA")
     relative = value[0] in "+-"
     try:
-        number = float(value)
+        number = parse_number(value)
     except ValueError:
         raise InputError(f"--set {text!r}: {value!r} is not a number") from None
     if not math.isfinite(number):
@@ -79,7 +87,7 @@ def parse_ab(text: str) -> tuple[float, float]:
     """Parse ``DA,DB``."""
     parts = text.split(",")
     try:
-        da, db = (float(p) for p in parts)
+        da, db = (parse_number(p) for p in parts)
     except ValueError:
         raise InputError(f"--ab {text!r}: expected two numbers DA,DB") from None
     if not (math.isfinite(da) and math.isfinite(db)):
@@ -126,10 +134,7 @@ def _targets(
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit edit``."""
     out = Path(args.output)
-    if out.exists() and not args.force:
-        raise InputError(f"{out}: file exists (use --force to overwrite)")
-    if not out.parent.is_dir() and str(out.parent):
-        raise InputError(f"{out}: folder {out.parent} does not exist")
+    fileio.check_target(args.output, args.force, inputs=[args.input], option="-o")
     ab = parse_ab(args.ab) if args.ab else None
     if args.chroma is not None and (not math.isfinite(args.chroma) or args.chroma < 0):
         raise InputError(f"--chroma {args.chroma}: must be a finite number >= 0")
@@ -143,9 +148,16 @@ def run(args: argparse.Namespace) -> int:
     targets = _targets(args, before["attributes"], material.reachable_ranges if own else None)
     result = material.edit(targets, hold=args.hold, gamut=args.gamut) if targets else None
     if ab is not None:
-        material.shift_ab(*ab)
+        try:
+            material.shift_ab(*ab)
+        except InputError as exc:
+            raise InputError(f"--ab {args.ab}: {exc}") from None
     if args.chroma is not None:
-        material.set_chroma(args.chroma)
+        try:
+            material.set_chroma(args.chroma)
+        except InputError as exc:
+            raise InputError(f"--chroma {args.chroma:g}: {exc}") from None
+    # save() checks that the file reads back as the state reported below.
     material.save(out, overwrite=args.force)
     after = material.info()
     report: dict[str, Any] = {

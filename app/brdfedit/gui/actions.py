@@ -7,11 +7,13 @@ thread unless their name says otherwise.
 
 from __future__ import annotations
 
+import logging
 import os
+import queue
 import shutil
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -19,15 +21,19 @@ import numpy as np
 import platformdirs
 from numpy.typing import NDArray
 
+from .. import fileio
 from ..errors import BrdfEditError, InputError
 from . import backend, display, fitted, settings
 from .worker import Job, MaterialWorker
+
+log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
     from .app import AppState
 
 __all__ = [
     "after_snapshot",
+    "apply_ui_calls",
     "apply_view_settings",
     "begin_edit",
     "confirm_exit",
@@ -38,6 +44,7 @@ __all__ = [
     "install_drop_callback",
     "jump_to",
     "native_dialogs_available",
+    "on_ui_thread",
     "open_source",
     "poll_dialogs",
     "recover",
@@ -116,8 +123,8 @@ def shutdown(state: AppState) -> None:
     if state.remember:
         try:
             state.settings.save()
-        except OSError:
-            pass
+        except (OSError, BrdfEditError) as exc:
+            log.warning("preferences not saved: %s", exc)
     if state.autosave_enabled and (state.snap is None or not state.snap.dirty):
         settings.clear_autosave()
 
@@ -131,8 +138,8 @@ def _autosave(state: AppState, material: Any) -> None:
             backend.source_of(material), backend.history_record(material), state.saved_path
         )
         settings.write_autosave(record)
-    except (OSError, TypeError, ValueError):
-        pass
+    except (OSError, TypeError, ValueError) as exc:  # InputError is a ValueError
+        log.warning("autosave not written: %s", exc)
 
 
 def recover(state: AppState, record: settings.Autosave) -> None:
@@ -156,8 +163,27 @@ def _submit(state: AppState, job: Job) -> int:
     return state.worker.submit(job)
 
 
+def on_ui_thread(state: AppState, call: Callable[[], None]) -> None:
+    """Leave ``call`` for the UI thread (a worker job never writes UI state itself).
+
+    The UI thread runs it when it takes the snapshot the job publishes.
+    """
+    state.ui_calls.put(call)
+
+
+def apply_ui_calls(state: AppState) -> None:
+    """Run what finished jobs left for the UI thread, in order (UI thread)."""
+    while True:
+        try:
+            call = state.ui_calls.get_nowait()
+        except queue.Empty:
+            return
+        call()
+
+
 def after_snapshot(state: AppState) -> None:
     """Bring the UI values in line with a new snapshot."""
+    apply_ui_calls(state)
     snap = state.snap
     if snap is None:
         return
@@ -359,10 +385,20 @@ def choose_save_path(state: AppState, path: str) -> None:
         return
     if not path.endswith(".binary"):
         path += ".binary"
-    if os.path.exists(path):
+    try:
+        fileio.check_target(path, force=False, inputs=[_source_file(state)])
+    except fileio.TargetExistsError:
         state.confirm_overwrite = path  # never replace a file without asking
         return
+    except BrdfEditError as exc:
+        state.say(f"cannot save: {exc}")  # a folder, a device, the open file's source…
+        return
     save_to(state, path, overwrite=False)
+
+
+def _source_file(state: AppState) -> str | None:
+    source = getattr(state.snap, "source", None) if state.snap is not None else None
+    return source if isinstance(source, str) else None
 
 
 def save_to(state: AppState, path: str, overwrite: bool) -> int:
@@ -371,16 +407,21 @@ def save_to(state: AppState, path: str, overwrite: bool) -> int:
 
     def job(material: Any, w: MaterialWorker) -> str:
         material.save(target, overwrite=overwrite)
-        state.saved_path = target
-        state.settings.add_recent(target)
-        follow, state.after_save = state.after_save, None
-        if follow == QUIT:
-            _exit_now()
-        elif follow is not None:
-            w.submit(_open_job(state, follow))
+        on_ui_thread(state, lambda: _saved(state, target))
         return f"saved {target}"
 
     return _submit(state, Job("save", job))
+
+
+def _saved(state: AppState, target: str) -> None:
+    """After a save (UI thread): remember the file, then quit or open what was asked."""
+    state.saved_path = target
+    state.settings.add_recent(target)
+    follow, state.after_save = state.after_save, None
+    if follow == QUIT:
+        _exit_now()
+    elif follow is not None:
+        open_source(state, follow)
 
 
 def _exit_now() -> None:
@@ -405,15 +446,18 @@ def open_source(state: AppState, source: str) -> int:
 def _open_job(state: AppState, source: str) -> Job:
     def job(material: Any, w: MaterialWorker) -> str:
         message = _open_into(w, source)
-        state.saved_path = None
-        state.locks.clear()
-        if os.path.isfile(source):
-            state.settings.add_recent(os.path.abspath(source))
-        else:
-            state.settings.add_recent(source)
+        recent = os.path.abspath(source) if os.path.isfile(source) else source
+        on_ui_thread(state, lambda: _opened(state, recent))
         return message
 
     return Job("open", job)
+
+
+def _opened(state: AppState, recent: str) -> None:
+    """After an open (UI thread): a new document, no locks, first in the recent list."""
+    state.saved_path = None
+    state.locks.clear()
+    state.settings.add_recent(recent)
 
 
 def poll_dialogs(state: AppState) -> None:
@@ -563,10 +607,13 @@ def write_screenshot(state: AppState, path: str, kind: str) -> None:
 
     try:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fmt = _screenshot_format(path)
         if kind == "window":
-            Image.fromarray(_window_pixels(state)).save(path)
+            pixels = _window_pixels(state)
+            fileio.write_file(path, lambda tmp: Image.fromarray(pixels).save(tmp, fmt), True)
         elif kind == "viewport" and state.viewport is not None:
-            Image.fromarray(state.viewport.read_display()).save(path)
+            shown = state.viewport.read_display()
+            fileio.write_file(path, lambda tmp: Image.fromarray(shown).save(tmp, fmt), True)
         elif kind == "exr" and state.viewport is not None:
             linear = state.viewport.read_linear()
             if linear is None:
@@ -576,6 +623,13 @@ def write_screenshot(state: AppState, path: str, kind: str) -> None:
     except (OSError, BrdfEditError) as exc:
         state.say(f"screenshot failed: {exc}")
         state.exit_code = state.exit_code or 1
+
+
+def _screenshot_format(path: str) -> str:
+    from PIL import Image
+
+    Image.init()
+    return Image.EXTENSION.get(Path(path).suffix.lower(), "PNG")
 
 
 def write_exr(path: str | os.PathLike[str], image: NDArray[np.float32]) -> None:
