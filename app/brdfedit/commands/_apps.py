@@ -81,12 +81,9 @@ def add_render_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def check_image_output(text: str, force: bool) -> Path:
+def check_image_output(text: str, force: bool, inputs: Sequence[str] = ()) -> Path:
     """The strip's path: a PNG/JPEG in an existing folder, not existing unless ``force``."""
-    path = _check_output(text, "-o", IMAGE_SUFFIXES)
-    if path.exists() and not force:
-        raise InputError(f"{path}: file exists (use --force to overwrite)")
-    return path
+    return _check_output(text, "-o", IMAGE_SUFFIXES, force, list(inputs))
 
 
 def scene_from_args(args: argparse.Namespace) -> dict[str, Any]:

@@ -17,9 +17,9 @@ import numpy as np
 
 from .. import analytic, survey
 from ..errors import InputError
+from ..fileio import write_files
 from ..functionals import ATTRIBUTES, DISPLAY_NAMES
 from ._common import print_json
-from .render import write_atomic
 
 __all__ = ["PLOT_ATTRIBUTES", "PLOT_MATERIAL", "build_report", "run", "write_plots"]
 
@@ -154,7 +154,7 @@ def write_plots(model: str, folder: Path, material: str = PLOT_MATERIAL) -> list
             fig.savefig(tmp, format="png")
 
         items.append((path, save))
-    write_atomic(items)
+    write_files(items, overwrite=True)
     plt.close("all")
     return [path for path, _ in items]
 

@@ -12,12 +12,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .. import export, export_files
+from .. import export, export_files, fileio
 from .. import fit as fit_module
 from ..errors import InputError
 from ..material import open_source
 from ._common import print_json
-from .render import write_atomic
 
 __all__ = ["SUFFIXES", "register", "run"]
 
@@ -64,10 +63,7 @@ def _check_output(path: Path, fmt: str, force: bool) -> None:
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise InputError(f"{path}: folder {folder} does not exist")
-    if path.is_dir():
-        raise InputError(f"{path}: is a folder")
-    if path.exists() and not force:
-        raise InputError(f"{path}: file exists (use --force to overwrite)")
+    fileio.check_target(path, force, option="-o")
 
 
 def _content(fmt: str, result: fit_module.FitResult, path: Path) -> bytes:
@@ -112,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         result = fit_module.fit(table, args.model, source=name)
         # Everything is made in memory first: a failure leaves no partial file.
         data = _content(args.to, result, out)
-        write_atomic([(out, _writer(data))])
+        fileio.write_files([(out, _writer(data))], overwrite=args.force, inputs=[args.input])
     report: dict[str, Any] = {
         "input": str(args.input),
         "output": str(out),

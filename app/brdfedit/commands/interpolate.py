@@ -54,6 +54,7 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit interpolate``."""
+    from ..fileio import write_files
     from ..sweep import MAX_STEPS, frame_differences, interpolate, plain_tables, uniformity
     from ._apps import (
         check_image_output,
@@ -63,9 +64,8 @@ def run(args: argparse.Namespace) -> int:
         scene_from_args,
         strip_writer,
     )
-    from .render import write_atomic
 
-    out = check_image_output(args.output, args.force)
+    out = check_image_output(args.output, args.force, [args.a, args.b])
     if not 1 <= args.steps <= MAX_STEPS:
         raise InputError(f"--steps {args.steps}: must be within 1..{MAX_STEPS}")
     if args.steps < 2:
@@ -83,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     labels = [[f"t={s.t:.2f}" for s in row] for row in named.values()]
     titles = [f"{_ROW_TITLES[k]}\nCV {cvs[k]:.3f}" for k in named]
     strip = compose_strip(list(rows.values()), labels, titles)
-    write_atomic([(out, strip_writer(out, strip))])
+    write_files([(out, strip_writer(out, strip))], overwrite=args.force, inputs=[args.a, args.b])
     report = result.to_dict()
     report.update(
         {

@@ -64,6 +64,7 @@ def _binary_writer(material: Any, lab: Any) -> Callable[[Path], None]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit sweep``."""
+    from ..fileio import write_files
     from ..functionals import ATTRIBUTES
     from ..sweep import MAX_STEPS, hull_stop, step_tables, sweep
     from ._apps import (
@@ -74,9 +75,8 @@ def run(args: argparse.Namespace) -> int:
         scene_from_args,
         strip_writer,
     )
-    from .render import write_atomic
 
-    out = check_image_output(args.output, args.force)
+    out = check_image_output(args.output, args.force, [args.input])
     if args.attr not in ATTRIBUTES:
         raise InputError(
             f"--attr {args.attr!r}: unknown attribute (known: {', '.join(ATTRIBUTES)})"
@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
     items = [(out, strip_writer(out, strip))]
     if targets:
         items += [(p, _binary_writer(material, s.lab)) for p, s in zip(targets, steps, strict=True)]
-    write_atomic(items)
+    write_files(items, overwrite=args.force, inputs=[args.input])
     stop = hull_stop(steps)
     report = {
         "input": str(args.input),
