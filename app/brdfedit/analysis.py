@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,6 +44,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from . import fileio
 from .errors import InputError
 from .functionals import ATTRIBUTES, DISPLAY_NAMES
 
@@ -480,20 +480,10 @@ def _pyplot() -> Any:
 def _save(fig: Any, path: Path) -> Path:
     # Atomic: a temporary file in the same folder, renamed into place.
     plt = _pyplot()
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    # mkstemp makes the file private; give it the mode a plain open() would.
-    umask = os.umask(0)
-    os.umask(umask)
-    os.fchmod(fd, 0o666 & ~umask)
-    os.close(fd)
     try:
-        fig.savefig(tmp, format="png", dpi=100)
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise InputError(f"{path}: cannot write ({exc.strerror or exc})") from None
+        fileio.write_file(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100), True)
     finally:
         plt.close(fig)
-        Path(tmp).unlink(missing_ok=True)
     return path
 
 

@@ -41,8 +41,6 @@ import inspect
 import json
 import logging
 import math
-import os
-import tempfile
 import time
 from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
@@ -53,7 +51,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from . import config, fit, merl, nbrdf, survey
+from . import config, fileio, fit, merl, nbrdf, survey
 from .errors import DatasetError, InputError
 from .functionals import ATTRIBUTES, RBFNetworks, fit_all
 
@@ -259,14 +257,7 @@ def _batch_key(model: str) -> str:
 
 
 def _atomic_json(path: Path, data: Any) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    fileio.write_text(path, json.dumps(data))
 
 
 def _compute_batch(

@@ -221,6 +221,9 @@ def _run(argv: Sequence[str] | None) -> int:
         config.set_datasets_dir(args.datasets)
     if args.cache:
         config.set_cache_dir(args.cache)
+        # Checked now, not when first needed: in a process that already holds the space
+        # (tests, scripts calling main twice) a bad cache folder would go unnoticed.
+        config.cache_dir()
     if args.command is None:
         args = parser.parse_args(["gui", *argv]) if "gui" in _commands(parser) else args
         if args.command is None:

@@ -16,12 +16,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from . import fileio
 from .resources import read_asset_text
 
 __all__ = [
@@ -125,14 +124,7 @@ def write_manifest(folder: Path, out: Path) -> int:
         f'  "files": [\n{lines}\n  ]\n'
         "}\n"
     )
-    fd, tmp = tempfile.mkstemp(prefix=".manifest.", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    fileio.write_text(out, text)
     return len(manifest["files"])
 
 

@@ -14,13 +14,12 @@ plugin's sampling lobe (:func:`brdfedit.merl_bsdf.lobe_from_fit`).
 
 from __future__ import annotations
 
-import contextlib
 import os
-import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import export, merl
+from . import export, fileio, merl
 from .errors import InputError
 from .fit import FitResult, fit
 from .merl_bsdf import lobe_from_fit, table_scene_xml
@@ -90,13 +89,7 @@ def content(
 
 
 def _check(path: Path, overwrite: bool) -> None:
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"{path}: folder {folder} does not exist")
-    if path.is_dir():
-        raise InputError(f"{path}: is a folder")
-    if path.exists() and not overwrite:
-        raise InputError(f"{path}: file exists (use --force to overwrite)")
+    fileio.check_target(path, overwrite, option="-o")
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -106,36 +99,19 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
-def _temp_in(folder: Path, name: str, suffix: str) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=suffix, dir=folder)
-    os.close(fd)
-    return Path(tmp)
+def _payload_writer(payload: bytes | merl.MerlBRDF) -> Callable[[Path], None]:
+    def write(tmp: Path) -> None:
+        if isinstance(payload, merl.MerlBRDF):
+            merl.write(tmp, payload, overwrite=True)
+        else:
+            tmp.write_bytes(payload)
+
+    return write
 
 
-def _write_all(data: list[tuple[Path, bytes | merl.MerlBRDF]]) -> None:
-    """Write every file to a temporary name, then rename all into place."""
-    temps: list[Path] = []
-    try:
-        for path, payload in data:
-            folder = path.parent if str(path.parent) else Path(".")
-            tmp = _temp_in(folder, path.name, path.suffix)
-            temps.append(tmp)
-            if isinstance(payload, merl.MerlBRDF):
-                merl.write(tmp, payload)  # itself atomic, with a plain file's mode
-            else:
-                tmp.write_bytes(payload)
-                # mkstemp makes the file private; give it the mode a plain open() would.
-                umask = os.umask(0)
-                os.umask(umask)
-                tmp.chmod(0o666 & ~umask)
-        for (path, _), tmp in zip(data, temps, strict=True):
-            os.replace(tmp, path)
-    except OSError as exc:
-        raise InputError(f"cannot write the export: {exc.strerror or exc}") from None
-    finally:
-        for tmp in temps:
-            with contextlib.suppress(OSError):
-                tmp.unlink()
+def _write_all(data: list[tuple[Path, bytes | merl.MerlBRDF]], overwrite: bool) -> None:
+    """Write every file atomically as a set (all temporaries first, then the renames)."""
+    fileio.write_files([(path, _payload_writer(p)) for path, p in data], overwrite=overwrite)
 
 
 def write_export(
@@ -206,5 +182,5 @@ def write_export(
     files.append((path, content(fmt, result, path, table_name)))
     if rewrite_table:
         files.append((table_path, table))
-    _write_all(files)
+    _write_all(files, overwrite)
     return ExportWritten(fit=result, paths=tuple(p for p, _ in files))

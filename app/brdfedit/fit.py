@@ -42,8 +42,6 @@ import inspect
 import json
 import logging
 import math
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,7 +51,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
 
-from . import config, merl
+from . import config, fileio, merl
 from ._blas import with_single_threaded_blas
 from .errors import InputError
 
@@ -596,13 +594,9 @@ def load_cached_fit(key: str) -> FitResult | None:
 
 def _write_cache(key: str, result: FitResult) -> None:
     path = _cache_path(key)
-    fd, tmp = tempfile.mkstemp(prefix=".fit.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(result.to_dict(), fh)
-        os.replace(tmp, path)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
+        fileio.write_text(path, json.dumps(result.to_dict()))
+    except InputError as exc:  # a cache that cannot be written only costs time
         _LOG.warning("could not cache fit %s: %s", path, exc)
 
 
