@@ -30,7 +30,8 @@ TOLERANCE = 1e-5
 @pytest.fixture(scope="module")
 def edited() -> Material:
     m = Material.open("blue-metallic-paint2")
-    m.edit({"glossy": 0.3})
+    # A small step, so that the residual rule keeps part (not all, not none) of it.
+    m.edit({"glossy": m.attributes()["glossy"] - 0.1})
     assert 0.0 < m.residual_weight < 1.0  # part of the residual is dropped
     return m
 
