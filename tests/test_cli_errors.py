@@ -313,9 +313,11 @@ def test_ctrl_c_early_exits_130_in_one_line(lambert_file: Path, delay: float) ->
     assert err.strip().splitlines() == ["brdfedit: interrupted"], err
 
 
-def test_ctrl_c_in_the_console_script(lambert_file: Path) -> None:
-    proc = subprocess.Popen([*brdfedit_command(), "info", str(lambert_file)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+def test_ctrl_c_in_the_console_script(tmp_path: Path) -> None:
+    # A space build into an empty cache takes many seconds, so the signal lands mid-work
+    # however fast the machine is.
+    command = [*brdfedit_command(), "--cache", str(tmp_path / "cache"), "space", "build"]
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(1.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)

@@ -15,9 +15,16 @@ from typing import Any
 import numpy as np
 import pytest
 
+from brdfedit.gui.display import DisplayTable
 from test_gui import _settled, _wait, gui, run_gui, user_dirs, x_display  # noqa: F401
 
 FIT_TIMEOUT_S = 300.0  # a fit plus its tabulation, on a busy 2-core machine
+
+
+
+def _planar(table: Any) -> Any:
+    """The (3, 90, 90, 180) table the window published (a DisplayTable or an array)."""
+    return table.planar() if isinstance(table, DisplayTable) else table
 
 
 @gui
@@ -46,7 +53,7 @@ def test_fitted_model_toggle_shows_the_fit_in_the_split(
             key=fv.key,
             generation=state.snap.generation,
             table_seq=taken[0],
-            fitted_rgb=np.array(taken[1]),
+            fitted_rgb=np.array(_planar(taken[1])),
             fit_table=np.array(fv.table),
             relative_error=fv.result.relative_error,
             b_is_fit=state.viewport._original_rgb is fv.table,

@@ -10,10 +10,9 @@ from __future__ import annotations
 import colour
 import numpy as np
 import pytest
-import scipy.io
 from scipy.spatial import ConvexHull
 
-from brdfedit import config
+from brdfedit import hull
 from brdfedit import sweep as S
 from brdfedit.errors import InputError
 from brdfedit.functionals import ATTRIBUTES
@@ -47,13 +46,8 @@ def metal(fabric: Material) -> Material:
 
 @pytest.fixture(scope="module")
 def qhull_inside() -> object:
-    folder = config.serrano_dir() / "projections_Lab"
-    points = np.stack(
-        [
-            np.asarray(scipy.io.loadmat(p)["L"], float).ravel() / 100.0
-            for p in sorted(folder.glob("* _5PCs.mat"))
-        ]
-    )
+    # The MERL hull edits use: of our projections of the 100 presets, rebuilt by scipy.
+    _, points = hull.merl_coordinates()
     eq = ConvexHull(points).equations
 
     def inside(x: np.ndarray) -> bool:

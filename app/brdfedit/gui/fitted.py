@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 
 from ..errors import BrdfEditError
 from ..export_files import table_path_for
+from . import display
 from .worker import Job, MaterialWorker
 
 if TYPE_CHECKING:
@@ -276,7 +277,10 @@ def update(state: AppState) -> None:
         and want != fv.failed  # a table whose fit failed is not retried
     ):
         fv.pending_key = want
-        fv.pending = _background("fit", _fit_table, rgb, fv.model)
+        # A display table's buffers are reused for later edits: copy it out here, on
+        # the UI thread, before the fit runs in the background.
+        planar = rgb.planar() if isinstance(rgb, display.DisplayTable) else rgb
+        fv.pending = _background("fit", _fit_table, planar, fv.model)
     _update_analytic(state, fv)
     if fv.table is not None and fv.key is not None and fv.key[0] == state.snap.generation:
         edits = fv.analytic
