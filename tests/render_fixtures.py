@@ -54,12 +54,18 @@ def gl_ctx() -> Iterator[Any]:
 
 @pytest.fixture()
 def gl(gl_ctx: Any) -> Iterator[Any]:
-    """The GL context, checked for pending GL errors before and after the test."""
-    before = gl_ctx.error
-    assert before == "GL_NO_ERROR", f"GL error left by an earlier test: {before}"
-    yield gl_ctx
-    after = gl_ctx.error
-    assert after == "GL_NO_ERROR", f"GL error raised during the test: {after}"
+    """The GL context, current and checked for pending GL errors before and after the test.
+
+    Code run by earlier tests may have made another context current on this thread and
+    released it (a still render in its own context, an editor window), so each test
+    makes the session's context current first, and hands the previous one back after.
+    """
+    with gl_ctx:
+        before = gl_ctx.error
+        assert before == "GL_NO_ERROR", f"GL error left by an earlier test: {before}"
+        yield gl_ctx
+        after = gl_ctx.error
+        assert after == "GL_NO_ERROR", f"GL error raised during the test: {after}"
 
 
 @pytest.fixture()

@@ -822,6 +822,9 @@ def render_still(
 
     own = ctx is None
     context = create_headless_context() if own else ctx
+    if own:
+        # Current only for this render: the caller's context is current again after.
+        context.__enter__()
     renderer = Renderer(context, size, samples_per_pass=samples_per_pass)
     try:
         renderer.set_material(rgb, valid)
@@ -843,4 +846,5 @@ def render_still(
     finally:
         renderer.release()
         if own:
+            context.__exit__(None, None, None)
             context.release()
