@@ -52,20 +52,48 @@ def gl_ctx() -> Iterator[Any]:
     ctx.release()
 
 
+@pytest.fixture(scope="module")
+def isolated_gl_ctx() -> Iterator[Any]:
+    """A headless context of the test module's own (for tests that leave compute-shader
+    state behind); the session's context is current again after the module."""
+    from brdfedit.render.context import (
+        GLUnavailableError,
+        create_headless_context,
+        current_context_kept,
+    )
+
+    with current_context_kept():
+        try:
+            ctx = create_headless_context()
+        except GLUnavailableError as exc:
+            if os.environ.get("BRDFEDIT_REQUIRE_GL") == "1":
+                raise
+            pytest.skip(f"no OpenGL context: {exc}")
+        try:
+            yield ctx
+        finally:
+            ctx.release()
+
+
+@pytest.fixture()
+def isolated_gl(isolated_gl_ctx: Any) -> Iterator[Any]:
+    """:func:`isolated_gl_ctx`, current and checked for GL errors like :func:`gl`."""
+    with isolated_gl_ctx:
+        before = isolated_gl_ctx.error
+        assert before == "GL_NO_ERROR", f"GL error left by an earlier test: {before}"
+        yield isolated_gl_ctx
+        after = isolated_gl_ctx.error
+        assert after == "GL_NO_ERROR", f"GL error raised during the test: {after}"
+
+
 @pytest.fixture()
 def gl(gl_ctx: Any) -> Iterator[Any]:
-    """The GL context, current and checked for pending GL errors before and after the test.
-
-    Code run by earlier tests may have made another context current on this thread and
-    released it (a still render in its own context, an editor window), so each test
-    makes the session's context current first, and hands the previous one back after.
-    """
-    with gl_ctx:
-        before = gl_ctx.error
-        assert before == "GL_NO_ERROR", f"GL error left by an earlier test: {before}"
-        yield gl_ctx
-        after = gl_ctx.error
-        assert after == "GL_NO_ERROR", f"GL error raised during the test: {after}"
+    """The GL context, checked for pending GL errors before and after the test."""
+    before = gl_ctx.error
+    assert before == "GL_NO_ERROR", f"GL error left by an earlier test: {before}"
+    yield gl_ctx
+    after = gl_ctx.error
+    assert after == "GL_NO_ERROR", f"GL error raised during the test: {after}"
 
 
 @pytest.fixture()

@@ -37,7 +37,8 @@ def edited() -> Material:
 
 
 @pytest.fixture()
-def compute_gl(gl: Any) -> Any:
+def compute_gl(isolated_gl: Any) -> Any:
+    gl = isolated_gl  # compute-shader state stays out of the session's context
     if not compute_available(gl):
         pytest.skip("the context has no compute shaders (OpenGL < 4.3)")
     return gl

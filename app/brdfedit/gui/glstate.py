@@ -10,12 +10,10 @@ again afterwards, so both keep working.
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
-import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Any
+
+from ..render.context import egl_library
 
 __all__ = ["egl_released"]
 
@@ -23,21 +21,7 @@ _EGL_DRAW = 0x3059
 _EGL_READ = 0x305A
 
 
-def _libegl() -> Any:
-    if not sys.platform.startswith("linux"):
-        return None
-    name = ctypes.util.find_library("EGL") or "libEGL.so.1"
-    try:
-        lib = ctypes.CDLL(name)
-    except OSError:
-        return None
-    lib.eglGetCurrentDisplay.restype = ctypes.c_void_p
-    lib.eglGetCurrentContext.restype = ctypes.c_void_p
-    lib.eglGetCurrentSurface.restype = ctypes.c_void_p
-    lib.eglGetCurrentSurface.argtypes = [ctypes.c_int]
-    lib.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
-    lib.eglMakeCurrent.restype = ctypes.c_uint
-    return lib
+_libegl = egl_library
 
 
 @contextmanager

@@ -11,6 +11,11 @@ Shaders target GLSL 3.30 core, so a 3.3 context suffices (macOS offers 4.1 core)
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from ..errors import BrdfEditError
@@ -20,7 +25,9 @@ __all__ = [
     "GLUnavailableError",
     "attach_current_context",
     "create_headless_context",
+    "current_context_kept",
     "describe",
+    "egl_library",
     "is_software_renderer",
 ]
 
@@ -79,3 +86,48 @@ def describe(ctx: Any) -> str:
 def is_software_renderer(ctx: Any) -> bool:
     """True for Mesa's llvmpipe (the CPU rasteriser our golden images come from)."""
     return "llvmpipe" in str(ctx.info.get("GL_RENDERER", "")).lower()
+
+
+_EGL_DRAW = 0x3059
+_EGL_READ = 0x305A
+
+
+def egl_library() -> Any:
+    """libEGL through ctypes (Linux), or ``None`` where it cannot be loaded."""
+    if not sys.platform.startswith("linux"):
+        return None
+    name = ctypes.util.find_library("EGL") or "libEGL.so.1"
+    try:
+        lib = ctypes.CDLL(name)
+    except OSError:
+        return None
+    lib.eglGetCurrentDisplay.restype = ctypes.c_void_p
+    lib.eglGetCurrentContext.restype = ctypes.c_void_p
+    lib.eglGetCurrentSurface.restype = ctypes.c_void_p
+    lib.eglGetCurrentSurface.argtypes = [ctypes.c_int]
+    lib.eglMakeCurrent.argtypes = [ctypes.c_void_p] * 4
+    lib.eglMakeCurrent.restype = ctypes.c_uint
+    return lib
+
+
+@contextmanager
+def current_context_kept() -> Iterator[None]:
+    """The EGL context current on this thread before the block is current again after it.
+
+    A context made (and released) inside the block, e.g. a still render's own headless
+    one, otherwise leaves the thread with no current context, and the caller's next GL
+    call fails.
+    """
+    lib = egl_library()
+    if lib is None:
+        yield
+        return
+    display = lib.eglGetCurrentDisplay()
+    context = lib.eglGetCurrentContext()
+    draw = lib.eglGetCurrentSurface(_EGL_DRAW)
+    read = lib.eglGetCurrentSurface(_EGL_READ)
+    try:
+        yield
+    finally:
+        if display and context:
+            lib.eglMakeCurrent(display, draw, read, context)

@@ -818,13 +818,22 @@ def render_still(
 
     Parameters are those of the :class:`Renderer` setters; ``spp`` samples per pixel.
     """
-    from .context import create_headless_context
+    from .context import create_headless_context, current_context_kept
 
-    own = ctx is None
-    context = create_headless_context() if own else ctx
-    if own:
-        # Current only for this render: the caller's context is current again after.
-        context.__enter__()
+    if ctx is None:
+        # A context of its own; the caller's current one (if any) is current again after.
+        with current_context_kept():
+            own = create_headless_context()
+            try:
+                return render_still(
+                    rgb, valid=valid, size=size, spp=spp, mesh=mesh, environment=environment,
+                    env_rotation=env_rotation, lights=lights, camera=camera,
+                    exposure=exposure, tonemap=tonemap, background=background, ctx=own,
+                    progress=progress, samples_per_pass=samples_per_pass,
+                )  # fmt: skip
+            finally:
+                own.release()
+    context = ctx
     renderer = Renderer(context, size, samples_per_pass=samples_per_pass)
     try:
         renderer.set_material(rgb, valid)
@@ -845,6 +854,3 @@ def render_still(
         )
     finally:
         renderer.release()
-        if own:
-            context.__exit__(None, None, None)
-            context.release()
