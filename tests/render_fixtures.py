@@ -21,7 +21,17 @@ import numpy as np
 import numpy.typing as npt
 import pytest
 
-__all__ = ["ARTIFACTS", "GOLDEN", "compare_golden", "gl", "gl_ctx", "regen_golden"]
+__all__ = [
+    "ARTIFACTS",
+    "GOLDEN",
+    "compare_golden",
+    "gl",
+    "gl_ctx",
+    "gl_session_ctx",
+    "isolated_gl",
+    "isolated_gl_ctx",
+    "regen_golden",
+]
 
 TESTS = Path(__file__).resolve().parent
 GOLDEN = TESTS / "golden"
@@ -37,63 +47,82 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     )
 
 
-@pytest.fixture(scope="session")
-def gl_ctx() -> Iterator[Any]:
-    """One headless moderngl context for the session (skips the test without GL)."""
+def _create_or_skip() -> Any:
+    """A headless context, or the test skipped (failed with ``BRDFEDIT_REQUIRE_GL=1``)."""
     from brdfedit.render.context import GLUnavailableError, create_headless_context
 
     try:
-        ctx = create_headless_context()
+        return create_headless_context()
     except GLUnavailableError as exc:
         if os.environ.get("BRDFEDIT_REQUIRE_GL") == "1":
             raise
         pytest.skip(f"no OpenGL context: {exc}")
+
+
+@pytest.fixture(scope="session")
+def gl_session_ctx() -> Iterator[Any]:
+    """One headless moderngl context for the session, not left current by itself.
+
+    moderngl draws in whatever context is current on the thread, and the code an
+    earlier test ran may have made another one current (a still render, an in-process
+    ``brdfedit render``, an editor window): :func:`gl_ctx` and :func:`gl` make this one
+    current where it is used.
+    """
+    from brdfedit.render.context import current_context_kept
+
+    with current_context_kept():
+        ctx = _create_or_skip()
     yield ctx
     ctx.release()
 
 
 @pytest.fixture(scope="module")
+def gl_ctx(gl_session_ctx: Any) -> Iterator[Any]:
+    """The session's context, current on this thread for the test module (its
+    module-scoped fixtures, e.g. a renderer, are made in it); the previous one after."""
+    from brdfedit.render.context import made_current
+
+    with made_current(gl_session_ctx):
+        yield gl_session_ctx
+
+
+@pytest.fixture(scope="module")
 def isolated_gl_ctx() -> Iterator[Any]:
     """A headless context of the test module's own (for tests that leave compute-shader
-    state behind); the session's context is current again after the module."""
-    from brdfedit.render.context import (
-        GLUnavailableError,
-        create_headless_context,
-        current_context_kept,
-    )
+    state behind); the thread's previous context is current again after the module."""
+    from brdfedit.render.context import current_context_kept
 
     with current_context_kept():
-        try:
-            ctx = create_headless_context()
-        except GLUnavailableError as exc:
-            if os.environ.get("BRDFEDIT_REQUIRE_GL") == "1":
-                raise
-            pytest.skip(f"no OpenGL context: {exc}")
-        try:
-            yield ctx
-        finally:
-            ctx.release()
+        ctx = _create_or_skip()
+    try:
+        yield ctx
+    finally:
+        ctx.release()
+
+
+def _checked(ctx: Any) -> Iterator[Any]:
+    """``ctx`` current for one test and checked for pending GL errors before and after."""
+    from brdfedit.render.context import made_current
+
+    with made_current(ctx):
+        before = ctx.error
+        assert before == "GL_NO_ERROR", f"GL error left by an earlier test: {before}"
+        yield ctx
+        after = ctx.error
+        assert after == "GL_NO_ERROR", f"GL error raised during the test: {after}"
 
 
 @pytest.fixture()
 def isolated_gl(isolated_gl_ctx: Any) -> Iterator[Any]:
     """:func:`isolated_gl_ctx`, current and checked for GL errors like :func:`gl`."""
-    with isolated_gl_ctx:
-        before = isolated_gl_ctx.error
-        assert before == "GL_NO_ERROR", f"GL error left by an earlier test: {before}"
-        yield isolated_gl_ctx
-        after = isolated_gl_ctx.error
-        assert after == "GL_NO_ERROR", f"GL error raised during the test: {after}"
+    yield from _checked(isolated_gl_ctx)
 
 
 @pytest.fixture()
 def gl(gl_ctx: Any) -> Iterator[Any]:
-    """The GL context, checked for pending GL errors before and after the test."""
-    before = gl_ctx.error
-    assert before == "GL_NO_ERROR", f"GL error left by an earlier test: {before}"
-    yield gl_ctx
-    after = gl_ctx.error
-    assert after == "GL_NO_ERROR", f"GL error raised during the test: {after}"
+    """The session's GL context, current for the test (whatever earlier tests left
+    current) and checked for pending GL errors before and after it."""
+    yield from _checked(gl_ctx)
 
 
 @pytest.fixture()

@@ -13,36 +13,29 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from ..render.context import egl_library
+from ..render.context import current_context_kept, egl_library
 
 __all__ = ["egl_released"]
-
-_EGL_DRAW = 0x3059
-_EGL_READ = 0x305A
-
 
 _libegl = egl_library
 
 
 @contextmanager
 def egl_released() -> Iterator[None]:
-    """Within the block no EGL context is current on this thread (restored after)."""
+    """Within the block no EGL context is current on this thread (restored after).
+
+    Restoring goes through :func:`~brdfedit.render.context.current_context_kept`, which
+    logs (instead of ignoring) an EGL context that cannot be bound again.
+    """
     lib = _libegl()
     if lib is None or "libEGL" not in _loaded_libraries():
         yield
         return
-    display = lib.eglGetCurrentDisplay()
-    context = lib.eglGetCurrentContext()
-    if not display or not context:
+    with current_context_kept():
+        display = lib.eglGetCurrentDisplay()
+        if display and lib.eglGetCurrentContext():
+            lib.eglMakeCurrent(display, None, None, None)
         yield
-        return
-    draw = lib.eglGetCurrentSurface(_EGL_DRAW)
-    read = lib.eglGetCurrentSurface(_EGL_READ)
-    lib.eglMakeCurrent(display, None, None, None)
-    try:
-        yield
-    finally:
-        lib.eglMakeCurrent(display, draw, read, context)
 
 
 def _loaded_libraries() -> str:
