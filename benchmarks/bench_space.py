@@ -22,9 +22,12 @@ work on the machine. Sections and their goals (issue 12, point 5):
     dropped; writes the table), goal ≤ 1.5× the stream; and the float64 save paths
     :meth:`Space.reconstruct` / :meth:`Material.to_merl` (reported, no goal).
 ``--load``
-    :func:`merl.read` + :meth:`Space.project` of a 35 MB file (reads the file and the
-    basis; writes z − μ on the grid), goal ≤ 2× the stream; also shown against a plain
-    ``np.fromfile`` of the file (warm page cache), the yardstick the issue's table used.
+    :func:`merl.read` + :meth:`Space.project` of a 35 MB file (reads the file, the
+    table it wrote and the grid constants; writes the table, z − μ on the grid and the
+    measured flags), and the same in one pass, :meth:`Space.read_project` (the table
+    is written, not read back: :meth:`Space.project_streamed_bytes`); goal ≤ 2× the
+    stream; also shown against a plain ``np.fromfile`` of the file (warm page cache),
+    the yardstick the issue's table used.
 ``--build``
     :func:`build_space` from the neural BRDFs into a temporary cache folder. Goal ≤ 60 s
     on 2 cores.
@@ -46,7 +49,7 @@ import numpy as np
 
 from brdfedit import config, merl, nbrdf
 from brdfedit.material import Material
-from brdfedit.space import Space, build_space, load_space
+from brdfedit.space import N_COMPONENTS, Space, build_space, load_space
 
 __all__ = ["bench_build", "bench_load", "bench_recon", "main"]
 
@@ -146,7 +149,7 @@ def bench_recon(space: Space, source: merl.MerlBRDF, repeat: int) -> None:
             1.5,
         ),
         (
-            "FastReconstructor.table, 5 components",
+            f"FastReconstructor.table, {N_COMPONENTS} components",
             lambda: fast_plain.table(lab, out=out32),
             fast_plain.streamed_bytes(),
             1.5,
@@ -172,18 +175,20 @@ def bench_load(space: Space, source: merl.MerlBRDF, folder: Path, repeat: int) -
     read_and_project()
     table = merl.read(path)
     print(f"  file: {size / 1e6:.1f} MB, {table.n_valid:,} valid entries")
-    grid = merl.N_ENTRIES
-    k = space.basis.shape[1]
-    # Reads: the file, the basis, weights and offsets on the grid; writes: the table in
-    # memory, z − μ and the measured flags on the grid.
-    project_bytes = 8 * grid * (k + 2) + 8 * 3 * grid + 8 * 3 * grid + grid
-    both_bytes = size + 8 * 3 * grid + project_bytes
+    # Space.project reads the table and the grid constants (weights, offsets, basis)
+    # and writes z − μ and the measured flags; merl.read reads the file and writes the
+    # table. Read in one pass, the table is written but not read back.
+    project_bytes = space.project_streamed_bytes()
+    both_bytes = 2 * size + project_bytes
+    fused_bytes = space.project_streamed_bytes(with_file=True)
     t, base = _interleaved(lambda: merl.read(path), _stream(2 * size), repeat)
     _report("merl.read", t, base, 2 * size, None)
     t, base = _interleaved(lambda: space.project(table), _stream(project_bytes), repeat)
     _report("Space.project", t, base, project_bytes, None)
     t, base = _interleaved(read_and_project, _stream(both_bytes), repeat)
     _report("merl.read + Space.project", t, base, both_bytes, 2.0)
+    t_fused, base = _interleaved(lambda: space.read_project(path), _stream(fused_bytes), repeat)
+    _report("Space.read_project (one pass)", t_fused, base, fused_bytes, 2.0)
     t, raw = _interleaved(
         read_and_project,
         lambda: np.fromfile(path, dtype="<f8", offset=merl.HEADER_BYTES),

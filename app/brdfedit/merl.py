@@ -13,16 +13,20 @@ by reciprocity. Bin reference angles: θh = (i/90)²·π/2, θd = i·π/180, φd
 
 from __future__ import annotations
 
+import io
+import math
 import os
-from collections.abc import Iterable
+import sys
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import numpy.typing as npt
 
 from . import fileio
+from ._blas import BLOCK_ENTRIES, for_blocks
 from .errors import InputError, MerlFormatError
 
 __all__ = [
@@ -41,7 +45,9 @@ __all__ = [
     "geometric_mask",
     "half_diff_to_directions",
     "lookup",
+    "open_checked",
     "read",
+    "read_blocks",
     "reference_grid",
     "write",
 ]
@@ -57,6 +63,7 @@ SCALE: npt.NDArray[np.float64] = np.array([1.0 / 1500.0, 1.15 / 1500.0, 1.66 / 1
 
 _HEADER_DTYPE = np.dtype("<i4")
 _DATA_DTYPE = np.dtype("<f8")
+_T = TypeVar("_T")
 # Largest file we accept before reading it: the 360-bin variant.
 _SIZE_360 = HEADER_BYTES + 3 * N_THETA_H * N_THETA_D * 2 * N_PHI_D * 8
 
@@ -135,11 +142,138 @@ def _fold_phi360(stored360: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     return np.ascontiguousarray(folded)
 
 
+def open_checked(p: Path) -> tuple[io.BufferedReader, tuple[int, int, int]]:
+    """Open a MERL binary and check its header and size before any allocation.
+
+    Returns
+    -------
+    fh, dims
+        The open file (the caller closes it) and its dimensions, (90, 90, 180) or
+        (90, 90, 360).
+
+    Raises
+    ------
+    MerlFormatError
+        If the file is missing, not a file, unreadable, or its header or size is wrong.
+    """
+    try:
+        size = p.stat().st_size
+    except FileNotFoundError:
+        raise MerlFormatError(p, "file", "an existing MERL .binary file", "no such file") from None
+    except OSError as exc:
+        raise MerlFormatError(p, "file", "a readable file", exc.strerror or str(exc)) from None
+    if p.is_dir():
+        raise MerlFormatError(p, "file", "a MERL .binary file", "a directory")
+    if size < HEADER_BYTES:
+        raise MerlFormatError(p, "file size", f">= {HEADER_BYTES} bytes (header)", f"{size} bytes")
+    try:
+        fh = p.open("rb")
+    except OSError as exc:
+        raise MerlFormatError(p, "file", "a readable file", exc.strerror or str(exc)) from None
+    try:
+        header = np.frombuffer(fh.read(HEADER_BYTES), dtype=_HEADER_DTYPE)
+        dims = (int(header[0]), int(header[1]), int(header[2]))
+        if dims not in ((N_THETA_H, N_THETA_D, N_PHI_D), (N_THETA_H, N_THETA_D, 2 * N_PHI_D)):
+            raise MerlFormatError(p, "header dimensions", "(90, 90, 180) or (90, 90, 360)", dims)
+        expected = HEADER_BYTES + 8 * 3 * dims[0] * dims[1] * dims[2]
+        if size != expected:
+            raise MerlFormatError(
+                p, "file size", f"{expected} bytes for dimensions {dims}", f"{size} bytes"
+            )
+    except OSError as exc:
+        fh.close()
+        raise MerlFormatError(p, "file", "a readable file", exc.strerror or str(exc)) from None
+    except BaseException:
+        fh.close()
+        raise
+    return fh, dims
+
+
+def read_blocks(
+    p: Path,
+    fh: io.BufferedReader,
+    out: npt.NDArray[np.float64],
+    visit: Callable[[int, int], _T] | None = None,
+    block: int = BLOCK_ENTRIES,
+) -> list[_T | None]:
+    """Read a checked file's values into ``out`` block by block, over threads.
+
+    Each block of entries is read straight into ``out`` (its three channels, with
+    positioned reads that need no shared file offset), put into native byte order in
+    place, checked for NaN/Inf while it is in cache, and handed to ``visit`` before the
+    next block is read, so that a kernel can consume the values while they are still
+    in cache. Where positioned reads are missing (Windows), the file is read whole
+    first and ``visit`` runs on the blocks afterwards.
+
+    Parameters
+    ----------
+    p, fh
+        The file and its open handle, as returned by :func:`open_checked`.
+    out
+        Shape (3, m), float64, C-contiguous: m entries per channel.
+    visit
+        Called with each block's first and one-past-last entry; its results are
+        returned in block order (None when ``visit`` is None).
+    block
+        Entries per block, ≥ 1.
+
+    Raises
+    ------
+    MerlFormatError
+        If reading fails, the file shrank meanwhile, or it holds NaN/Inf values
+        (``visit`` may have run on some blocks by then).
+    """
+    m = out.shape[1]
+    fd = fh.fileno()
+    positioned = hasattr(os, "preadv")
+    nonfinite = []
+    swap = sys.byteorder != "little"
+
+    def read_block(s: int, e: int) -> _T | None:
+        values = out[:, s:e]
+        if positioned:
+            for c in range(3):
+                want = 8 * (e - s)
+                got = os.preadv(fd, [values[c]], HEADER_BYTES + 8 * (c * m + s))
+                if got != want:
+                    raise MerlFormatError(
+                        p, "file size", "a file that does not change while read", "it shrank"
+                    )
+            if swap:
+                values.byteswap(inplace=True)
+        # A sum of finite values is finite unless it overflows: only then, or when a
+        # value is NaN/Inf, is the block checked value by value.
+        with np.errstate(over="ignore", invalid="ignore"):
+            total = float(values.sum())
+        if not math.isfinite(total) and not np.isfinite(values).all():
+            nonfinite.append(s)
+        return None if visit is None else visit(s, e)
+
+    try:
+        if not positioned:
+            fh.seek(HEADER_BYTES)
+            got = fh.readinto(memoryview(out).cast("B"))  # type: ignore[arg-type]
+            if got != out.nbytes:
+                raise MerlFormatError(
+                    p, "file size", "a file that does not change while read", "it shrank"
+                )
+            if swap:
+                out.byteswap(inplace=True)
+        results = for_blocks(read_block, m, block)
+    except OSError as exc:
+        raise MerlFormatError(p, "file", "a readable file", exc.strerror or str(exc)) from None
+    if nonfinite:
+        bad = int(np.count_nonzero(~np.isfinite(out)))
+        raise MerlFormatError(p, "values", "finite numbers", f"{bad} NaN/Inf entries")
+    return results
+
+
 def read(path: str | os.PathLike[str]) -> MerlBRDF:
     """Read a MERL binary.
 
     The header and the file size are checked before any allocation; 90×90×360 files
-    are folded to 180 φd bins.
+    are folded to 180 φd bins. The values are read block by block over two threads
+    straight into the table (see :func:`read_blocks`).
 
     Parameters
     ----------
@@ -158,42 +292,14 @@ def read(path: str | os.PathLike[str]) -> MerlBRDF:
         or holds NaN/Inf values.
     """
     p = Path(path)
-    try:
-        size = p.stat().st_size
-    except FileNotFoundError:
-        raise MerlFormatError(p, "file", "an existing MERL .binary file", "no such file") from None
-    except OSError as exc:
-        raise MerlFormatError(p, "file", "a readable file", exc.strerror or str(exc)) from None
-    if p.is_dir():
-        raise MerlFormatError(p, "file", "a MERL .binary file", "a directory")
-    if size < HEADER_BYTES:
-        raise MerlFormatError(p, "file size", f">= {HEADER_BYTES} bytes (header)", f"{size} bytes")
-    try:
-        with p.open("rb") as fh:
-            header = np.frombuffer(fh.read(HEADER_BYTES), dtype=_HEADER_DTYPE)
-            dims = tuple(int(v) for v in header)
-            if dims not in ((N_THETA_H, N_THETA_D, N_PHI_D), (N_THETA_H, N_THETA_D, 2 * N_PHI_D)):
-                raise MerlFormatError(
-                    p, "header dimensions", "(90, 90, 180) or (90, 90, 360)", dims
-                )
-            n = 3 * dims[0] * dims[1] * dims[2]
-            expected = HEADER_BYTES + 8 * n
-            if size != expected:
-                raise MerlFormatError(
-                    p, "file size", f"{expected} bytes for dimensions {dims}", f"{size} bytes"
-                )
-            data = np.fromfile(fh, dtype=_DATA_DTYPE, count=n)
-    except OSError as exc:
-        raise MerlFormatError(p, "file", "a readable file", exc.strerror or str(exc)) from None
-    if data.size != n:
-        raise MerlFormatError(p, "file size", f"{n} values", f"{data.size} values")
-    if not np.all(np.isfinite(data)):
-        bad = int(np.count_nonzero(~np.isfinite(data)))
-        raise MerlFormatError(p, "values", "finite numbers", f"{bad} NaN/Inf entries")
-    stored = data.reshape(3, *dims).astype(np.float64, copy=False)
+    fh, dims = open_checked(p)
+    with fh:
+        stored = np.empty((3, dims[0] * dims[1] * dims[2]))
+        read_blocks(p, fh, stored)
+    table = stored.reshape(3, *dims)
     if dims[2] == 2 * N_PHI_D:
-        stored = _fold_phi360(stored)
-    return MerlBRDF(stored=stored, path=p)
+        table = _fold_phi360(table)
+    return MerlBRDF(stored=table, path=p)
 
 
 def write(

@@ -27,6 +27,7 @@ import hashlib
 import inspect
 import json
 import logging
+import threading
 import time
 import zipfile
 from collections.abc import Callable, Iterator
@@ -40,7 +41,7 @@ import numpy.typing as npt
 
 from . import config, fileio, merl, nbrdf
 from . import hull as hull_module
-from ._blas import single_threaded_blas, with_single_threaded_blas
+from ._blas import BLOCK_ENTRIES, N_THREADS, for_blocks, with_single_threaded_blas
 from .errors import DatasetError, InputError
 from .hull import published_merl_coordinates
 
@@ -81,32 +82,29 @@ _BUILD_VERSION = "space-v1"
 #: Every ALBEDO_STRIDE-th entry is used to estimate a material's albedo colour.
 ALBEDO_STRIDE = 37
 ProgressFn = Callable[[str, float], None]
-_THREADS = 2
-#: Entries per block of the streaming kernels: a few blocks' working set fits in L2.
-_ENTRY_CHUNK = 1 << 14
+_THREADS = N_THREADS
+#: Entries per block of the streaming kernels (tests set odd values).
+_BLOCK = BLOCK_ENTRIES
+#: Fewest measured entries of the space that a projection accepts.
+_MIN_MEASURED = 1000
 #: Largest value a display table may hold: keeps an overflowed e^Δ finite.
 _DISPLAY_MAX = np.float32(1e30)
-_POOL: list[ThreadPoolExecutor] = []
+#: Stored → physical, as a column that scales the three channels of a block.
+_SCALE_COLUMN: npt.NDArray[np.float64] = merl.SCALE[:, None]
+_SCRATCH = threading.local()
 
 
-def _pool() -> ThreadPoolExecutor:
-    """The threads of the streaming kernels (numpy releases the GIL in its loops)."""
-    if not _POOL:
-        _POOL.append(ThreadPoolExecutor(max_workers=_THREADS, thread_name_prefix="brdfedit-space"))
-    return _POOL[0]
-
-
-def _for_blocks(fn: Callable[[int], Any], total: int) -> list[Any]:
-    """``fn(start)`` for every block of ``_ENTRY_CHUNK`` entries of ``range(total)``,
-    one task per thread (each takes every ``_THREADS``-th block), results in a fixed
-    order (so sums over them are deterministic)."""
-    starts = range(0, total, _ENTRY_CHUNK)
-
-    def run(k: int) -> list[Any]:
-        return [fn(start) for start in starts[k::_THREADS]]
-
-    with single_threaded_blas():
-        return [r for part in _pool().map(run, range(_THREADS)) for r in part]
+def _scratch(rows: int, length: int) -> npt.NDArray[np.float32]:
+    """A float32 (rows, length) work array of the calling thread, reused across calls
+    (a fresh one per block would cost an allocation and, when large, page faults)."""
+    key = (rows, length)
+    cache: dict[tuple[int, int], npt.NDArray[np.float32]] | None = getattr(_SCRATCH, "arrays", None)
+    if cache is None:
+        cache = _SCRATCH.arrays = {}
+    out = cache.get(key)
+    if out is None:
+        out = cache[key] = np.empty(key, dtype=np.float32)
+    return out
 
 
 # --------------------------------------------------------------------------- Lab
@@ -227,7 +225,8 @@ class Projection:
         mask the source's own (0 where unmeasured)."""
 
         def make() -> npt.NDArray[np.float64]:
-            out = np.maximum(self.stored, 0.0) * merl.SCALE[:, None]
+            # fmax: an in-memory NaN (unmeasured, as for project) shows as 0, not NaN.
+            out = np.fmax(self.stored, 0.0) * merl.SCALE[:, None]
             out[:, self.fill_index] = self.fill_rho
             return out
 
@@ -262,12 +261,11 @@ def _residual(
     out = np.empty_like(centred)
     n = centred.shape[1]
 
-    def block(s: int) -> None:
-        e = min(s + _ENTRY_CHUNK, n)
+    def block(s: int, e: int) -> None:
         np.matmul(alpha, basis[s:e].T, out=out[:, s:e])
         np.subtract(centred[:, s:e], out[:, s:e], out=out[:, s:e])
 
-    _for_blocks(block, n)
+    for_blocks(block, n, _BLOCK)
     out[:, ~valid] = 0.0
     return out
 
@@ -401,10 +399,12 @@ class Space:
     def _grid_constants(
         self,
     ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-        """Weights, z offsets and basis on the whole grid (made once per space).
+        """Weights, z offsets and transposed basis on the whole grid (made once per space).
 
         Outside the mask the weight is 0, the offset ln ε (so z − μ is exactly 0 there)
-        and the basis 0 (so those entries add nothing to a projection).
+        and the basis 0 (so those entries add nothing to a projection). The basis is
+        (k, 1458000): a block of it is k contiguous runs, which BLAS multiplies about
+        twice as fast as the (block, k) rows of the untransposed layout.
         """
         if "grid" not in self._fast:
             flat = self.mask.reshape(-1)
@@ -413,22 +413,71 @@ class Space:
             # z − μ = ln(ρ·w + ε) − (ln(m + ε) + μ): one subtraction per value.
             offset = np.full(merl.N_ENTRIES, np.log(EPSILON))
             offset[flat] = np.log(self.median + EPSILON) + self.mean
-            basis = np.zeros((merl.N_ENTRIES, self.basis.shape[1]))
-            basis[flat] = self.basis
-            self._fast["grid"] = (weights, offset, basis)
-        grid: tuple[
-            npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]
-        ] = self._fast["grid"]
+            basis_t = np.zeros((self.basis.shape[1], merl.N_ENTRIES))
+            basis_t[:, flat] = self.basis.T
+            self._fast["grid"] = (weights, offset, basis_t)
+        grid: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]] = (
+            self._fast["grid"]
+        )
         return grid
+
+    def project_streamed_bytes(self, with_file: bool = False) -> int:
+        """Bytes one :meth:`project` (or, ``with_file``, one :meth:`read_project`) must
+        read and write: the table (or the file, read, and the table, written), the grid
+        constants, and z − μ and the measured flags, written."""
+        weights, offset, basis_t = self._grid_constants()
+        table = 3 * merl.N_ENTRIES * 8
+        written = table + merl.N_ENTRIES  # z − μ (float64) and the flags (bool)
+        return (
+            (2 if with_file else 1) * table
+            + weights.nbytes
+            + offset.nbytes
+            + basis_t.nbytes
+            + written
+        )
+
+    def _project_block(
+        self,
+        stored: npt.NDArray[np.float64],
+        centred: npt.NDArray[np.float64],
+        measured: npt.NDArray[np.bool_],
+        s: int,
+        e: int,
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.intp] | None]:
+        """One block of :meth:`project`, in cache: flags, z − μ, and its share of Qᵀ(z − μ).
+
+        Returns the block's (3, k) right-hand side and the grid indices of the space's
+        entries in it that the source did not measure (None if there are none).
+        """
+        weights, offset, basis_t = self._grid_constants()
+        raw = stored[:, s:e]
+        ok = measured[s:e]
+        np.greater_equal(raw.min(axis=0), 0.0, out=ok)
+        c = centred[:, s:e]
+        np.maximum(raw, 0.0, out=c)
+        c *= _SCALE_COLUMN
+        c *= weights[s:e]
+        c += EPSILON
+        np.log(c, out=c)
+        c -= offset[s:e]
+        bad = None
+        if not ok.all():
+            holes = np.flatnonzero(~ok)
+            c[:, holes] = 0.0  # out of the fit; filled below
+            inside = holes[self.mask.reshape(-1)[s:e][holes]]
+            bad = inside + s if inside.size else None
+        return c @ basis_t[:, s:e].T, bad
 
     def project(self, brdf: merl.MerlBRDF) -> Projection:
         """Coordinates of a table, its invalid entries excluded.
 
         One streaming pass over the whole grid, in threads over blocks that stay in
-        cache: each block of the file's values is scaled, mapped (z − μ) and multiplied
+        cache: each block of the table's values is scaled, mapped (z − μ) and multiplied
         into the right-hand side of the damped least squares with the same block of
         the basis, so the table and the basis are each read once and z − μ is written
-        once; float64 throughout. Working on the grid, not on the space's entries,
+        once; float64 throughout (the coordinates agree with a plain float64 solve to
+        about 1e-12 relative; the sums run in a fixed block order, so a table always
+        gives the same coordinates). Working on the grid, not on the space's entries,
         avoids a gather (the weights and the basis are 0 outside the mask). Entries
         the source did not measure are left out of the fit, then given the
         5-component values.
@@ -438,34 +487,68 @@ class Space:
         InputError
             If the table has too few valid entries on the space's grid to project.
         """
-        weights, offset, basis = self._grid_constants()
-        flat_mask = self.mask.reshape(-1)
-        stored = brdf.stored.reshape(3, merl.N_ENTRIES)
+        stored = np.ascontiguousarray(brdf.stored.reshape(3, merl.N_ENTRIES))
         centred = np.empty((3, merl.N_ENTRIES))
         measured = np.empty(merl.N_ENTRIES, dtype=bool)
-        scale = merl.SCALE[:, None]
+        parts = for_blocks(
+            lambda s, e: self._project_block(stored, centred, measured, s, e),
+            merl.N_ENTRIES,
+            _BLOCK,
+        )
+        return self._solve_projection(brdf, stored, centred, measured, parts)
 
-        def block(s: int) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.intp] | None]:
-            e = min(s + _ENTRY_CHUNK, merl.N_ENTRIES)
-            raw = stored[:, s:e]
-            ok = measured[s:e]
-            np.greater_equal(raw.min(axis=0), 0.0, out=ok)
-            c = centred[:, s:e]
-            np.maximum(raw, 0.0, out=c)
-            c *= scale
-            c *= weights[s:e]
-            c += EPSILON
-            np.log(c, out=c)
-            c -= offset[s:e]
-            bad = None
-            if not ok.all():
-                holes = np.flatnonzero(~ok)
-                c[:, holes] = 0.0  # out of the fit; filled below
-                bad = holes[flat_mask[s:e][holes]] + s
-            return c @ basis[s:e], bad
+    def read_project(self, path: str | Path) -> tuple[merl.MerlBRDF, Projection]:
+        """:func:`merl.read` and :meth:`project` in one pass over the file.
 
-        parts = _for_blocks(block, merl.N_ENTRIES)
-        rhs = np.zeros((3, basis.shape[1]))
+        Each block of entries is read from the file straight into the table and
+        projected while it is still in cache (see :func:`merl.read_blocks`), so the
+        values go through memory once: the file is read, the table and z − μ written.
+        The result is the same, bit for bit, as ``project(merl.read(path))``; files of
+        360 φd bins, which are folded first, take that route.
+
+        Raises
+        ------
+        MerlFormatError
+            As :func:`merl.read` (nothing is returned for a bad file).
+        InputError
+            As :meth:`project`.
+        """
+        p = Path(path)
+        fh, dims = merl.open_checked(p)
+        with fh:
+            if dims != merl.SHAPE:
+                fh.close()
+                brdf = merl.read(p)
+                return brdf, self.project(brdf)
+            stored = np.empty((3, merl.N_ENTRIES))
+            centred = np.empty((3, merl.N_ENTRIES))
+            measured = np.empty(merl.N_ENTRIES, dtype=bool)
+
+            def visit(
+                s: int, e: int
+            ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.intp] | None]:
+                # A NaN/Inf value (reported by read_blocks) must not warn on its way.
+                with np.errstate(invalid="ignore", over="ignore"):
+                    return self._project_block(stored, centred, measured, s, e)
+
+            parts = merl.read_blocks(p, fh, stored, visit, block=_BLOCK)
+        brdf = merl.MerlBRDF(stored=stored.reshape(3, *merl.SHAPE), path=p)
+        done = [part for part in parts if part is not None]
+        return brdf, self._solve_projection(brdf, stored, centred, measured, done)
+
+    def _solve_projection(
+        self,
+        brdf: merl.MerlBRDF,
+        stored: npt.NDArray[np.float64],
+        centred: npt.NDArray[np.float64],
+        measured: npt.NDArray[np.bool_],
+        parts: list[tuple[npt.NDArray[np.float64], npt.NDArray[np.intp] | None]],
+    ) -> Projection:
+        """The damped least squares from the blocks' right-hand sides, and the fill of
+        the space's entries that the source did not measure."""
+        _, _, basis_t = self._grid_constants()
+        flat_mask = self.mask.reshape(-1)
+        rhs = np.zeros((3, basis_t.shape[0]))
         bad_parts = []
         for part, bad in parts:
             rhs += part
@@ -473,13 +556,14 @@ class Space:
                 bad_parts.append(bad)
         bad_all = np.concatenate(bad_parts) if bad_parts else np.zeros(0, dtype=np.intp)
         n_valid = self.n_entries - int(bad_all.size)
-        if n_valid < 1000:
+        if n_valid < _MIN_MEASURED:
             where = f"{brdf.path}: " if brdf.path else ""
             raise InputError(
-                f"{where}too few measured entries to project: expected >= 1000, found {n_valid}"
+                f"{where}too few measured entries to project: "
+                f"expected >= {_MIN_MEASURED}, found {n_valid}"
             )
         gram = self._gram_full()
-        q_bad = basis[bad_all]
+        q_bad = basis_t[:, bad_all].T
         if bad_all.size:
             gram = gram - q_bad.T @ q_bad
         damped = gram + TIKHONOV_ETA**2 * np.eye(gram.shape[0])
@@ -692,17 +776,25 @@ class FastReconstructor:
     """Float32 reconstruction of full tables for display.
 
     Without a source: ρ = e^(Q·α + μ)·A − B, with A = (m + ε)/w and B = ε/w. With a
-    source projection: ρ = ρ_src + (e^Δ − 1)·(ρ_src + B), the relative form of
-    :meth:`Space.reconstruct_entries`. About 1e-6 relative precision, enough for
-    display; saves use :meth:`Space.reconstruct` in float64.
+    source projection: ρ = ρ_src + (e^Δ − 1)·(ρ_src + B), Δ = Q·(α − α_src) −
+    (1 − weight)·r, the relative form of :meth:`Space.reconstruct_entries`.
 
-    The arrays are laid out on the whole MERL grid (zeros outside the space's mask,
-    where the relative form then leaves ρ_src and the plain one gives 0), so the
-    result is written straight into the table with no scatter; the work is split into
-    cache-sized chunks shared by two threads (numpy releases the GIL in its loops).
+    Accuracy: float32 throughout; against the float64 :meth:`Space.reconstruct` the
+    error stays below 4e-6 × (ρ + ε/w) on every entry of the space (the scale of the
+    log-domain mapping; where ρ ≫ ε/w that is 4e-6 relative, and about 1e-7 typical),
+    which the tests check; enough for display. An unedited source comes back exactly
+    (Δ = 0). Saves use :meth:`Space.reconstruct` in float64.
+
+    The kernel streams its inputs once: the arrays are laid out on the whole MERL grid
+    (zeros outside the space's mask, where the relative form then leaves ρ_src and the
+    plain one gives 0), so the result is written straight into the table with no
+    scatter; the work is split into cache-sized blocks shared by two threads (numpy
+    releases the GIL in its loops), and within a block one matrix product gives the
+    exponent: the rows of the basis carry μ (plain) or the residual r (relative) as
+    extra rows, with coefficient 1 or −(1 − weight), so no separate pass adds them.
     """
 
-    _CHUNK = _ENTRY_CHUNK
+    _CHUNK = BLOCK_ENTRIES
 
     def __init__(
         self,
@@ -713,36 +805,46 @@ class FastReconstructor:
         self.space = space
         self.source = source
         flat_mask = space.mask.reshape(-1)
+        k = space.basis.shape[1]
 
         def full(values: npt.ArrayLike, rows: int, fill: float = 0.0) -> npt.NDArray[np.float32]:
             out = np.full((rows, merl.N_ENTRIES), fill, dtype=np.float32)
             out[:, flat_mask] = values
             return out
 
-        # The basis on the whole grid is the same for every material: made once per space.
-        if "basis_t32" not in space._fast:
-            space._fast["basis_t32"] = full(space.basis.T, space.basis.shape[1])
+        # The basis on the whole grid, with μ as an extra row, is the same for every
+        # material: made once per space.
+        if "basis_mean32" not in space._fast:
+            basis_mean = full(np.vstack([space.basis.T, space.mean]), k + 1)
+            space._fast["basis_mean32"] = basis_mean
+            space._fast["basis_t32"] = basis_mean[:k]  # one object per space
+        basis_mean = space._fast["basis_mean32"]
+        #: Q on the grid, (k, 1458000), float32, shared by the space's reconstructors.
         self.basis_t: npt.NDArray[np.float32] = space._fast["basis_t32"]
         scale_b = EPSILON / space.weights
         if source is None:
-            self.mean = full(space.mean[None], 1)[0]
+            #: The rows that the coefficients multiply: Q and μ, (k + 1, 1458000).
+            self.rows: npt.NDArray[np.float32] = basis_mean
+            self.mean = basis_mean[k]
             self.scale_a = full(((space.median + EPSILON) / space.weights)[None], 1)[0]
             self.scale_b = full(scale_b[None], 1)[0]
         else:
             self.alpha_src = space.lab_to_alpha(source.lab)
+            # A copy of Q and the source's residual r per channel, (k + 3, 1458000).
+            self.rows = np.empty((k + 3, merl.N_ENTRIES), dtype=np.float32)
+            self.residual = self.rows[k:]
             # Outside the mask the display shows the source's own values (≥ 0).
             self.rho_src = np.empty((3, merl.N_ENTRIES), dtype=np.float32)
             self.scale_c = np.empty((3, merl.N_ENTRIES), dtype=np.float32)
-            self.residual = np.empty((3, merl.N_ENTRIES), dtype=np.float32)
             offset_b = full(scale_b[None], 1)[0]
-            _, _, basis = space._grid_constants()
+            _, _, basis_grid = space._grid_constants()
             rho = source.rho_grid
 
-            def prepare(s: int) -> None:
-                e = min(s + _ENTRY_CHUNK, merl.N_ENTRIES)
+            def prepare(s: int, e: int) -> None:
+                self.rows[:k, s:e] = basis_mean[:k, s:e]
                 self.rho_src[:, s:e] = rho[:, s:e]
                 np.add(rho[:, s:e], offset_b[s:e], out=self.scale_c[:, s:e], casting="same_kind")
-                fitted = source.alpha @ basis[s:e].T
+                fitted = source.alpha @ basis_grid[:, s:e]
                 np.subtract(
                     source.centred_grid[:, s:e],
                     fitted,
@@ -750,54 +852,67 @@ class FastReconstructor:
                     casting="same_kind",
                 )
 
-            _for_blocks(prepare, merl.N_ENTRIES)
+            for_blocks(prepare, merl.N_ENTRIES, _BLOCK)
 
     def _fill(
         self,
         out: npt.NDArray[np.float32],
         coef: npt.NDArray[np.float32],
-        weight: float,
         s: int,
+        e: int,
     ) -> None:
         """One block of entries, fused: every input is read once, the result written once.
 
-        ``out`` is (3, N) planar or a (3, N) view of an (N, 4) interleaved array.
+        ``coef`` multiplies the used rows of :attr:`rows`; ``out`` is (3, N) planar or a
+        (3, N) view of an (N, 4) interleaved array.
         """
-        e = min(s + self._CHUNK, merl.N_ENTRIES)
-        tmp = np.empty((3, e - s), dtype=np.float32)
-        np.matmul(coef, self.basis_t[:, s:e], out=tmp)
-        if self.source is None:
-            tmp += self.mean[s:e]
-            np.exp(tmp, out=tmp)
-            tmp *= self.scale_a[s:e]
-            tmp -= self.scale_b[s:e]
-        else:
-            if weight != 1.0:
-                scratch = np.multiply(self.residual[:, s:e], np.float32(1.0 - weight))
-                tmp -= scratch
-            np.expm1(tmp, out=tmp)
-            tmp *= self.scale_c[:, s:e]
-            tmp += self.rho_src[:, s:e]
+        tmp = _scratch(3, e - s)
+        np.matmul(coef, self.rows[: coef.shape[1], s:e], out=tmp)
+        with np.errstate(over="ignore"):  # an overflowed e^Δ is clipped below
+            if self.source is None:
+                np.exp(tmp, out=tmp)
+                tmp *= self.scale_a[s:e]
+                tmp -= self.scale_b[s:e]
+            else:
+                np.expm1(tmp, out=tmp)
+                tmp *= self.scale_c[:, s:e]
+                tmp += self.rho_src[:, s:e]
         # ≥ 0, and finite even where e^Δ overflowed (a texture must hold no inf).
         np.clip(tmp, 0.0, _DISPLAY_MAX, out=out[:, s:e])
 
     def streamed_bytes(self, residual_weight: float = 1.0, rgba: bool = False) -> int:
         """Bytes one :meth:`table` call must read and write (its memory-traffic floor)."""
-        arrays = [self.basis_t]
+        k = self.space.basis.shape[1]
+        per_row = merl.N_ENTRIES * 4
         if self.source is None:
-            arrays += [self.mean, self.scale_a, self.scale_b]
+            arrays = [self.scale_a, self.scale_b]
+            rows = k + 1
         else:
-            arrays += [self.scale_c, self.rho_src]
-            if residual_weight != 1.0:
-                arrays.append(self.residual)
+            arrays = [self.scale_c, self.rho_src]
+            rows = k + (3 if residual_weight != 1.0 else 0)
         written = merl.N_ENTRIES * (4 if rgba else 3) * 4
-        return int(sum(a.nbytes for a in arrays)) + written
+        return rows * per_row + int(sum(a.nbytes for a in arrays)) + written
 
     def _coefficients(self, lab: npt.ArrayLike) -> npt.NDArray[np.float32]:
+        """The (3, k) coefficients of :attr:`basis_t`: α, or α − α_src with a source."""
         alpha = self.space.lab_to_alpha(lab)
         if self.source is not None:
             alpha = alpha - self.alpha_src
         return np.ascontiguousarray(alpha, dtype=np.float32)
+
+    def _row_coefficients(self, lab: npt.ArrayLike, weight: float) -> npt.NDArray[np.float32]:
+        """The (3, r) coefficients of the first r rows of :attr:`rows`: α and 1 for μ
+        (plain), α − α_src (whole residual), or that and −(1 − weight) for r."""
+        alpha = self._coefficients(lab)
+        k = alpha.shape[1]
+        if self.source is None:
+            return np.hstack([alpha, np.ones((3, 1), dtype=np.float32)])
+        if weight == 1.0:
+            return alpha
+        coef = np.zeros((3, k + 3), dtype=np.float32)
+        coef[:, :k] = alpha
+        coef[np.arange(3), k + np.arange(3)] = np.float32(-(1.0 - weight))
+        return coef
 
     def table(
         self,
@@ -835,8 +950,8 @@ class FastReconstructor:
         return out
 
     def _run(self, flat: npt.NDArray[np.float32], lab: npt.ArrayLike, weight: float) -> None:
-        coef = self._coefficients(lab)
-        _for_blocks(lambda s: self._fill(flat, coef, weight, s), merl.N_ENTRIES)
+        coef = self._row_coefficients(lab, weight)
+        for_blocks(lambda s, e: self._fill(flat, coef, s, e), merl.N_ENTRIES, _BLOCK)
 
 
 # ------------------------------------------------------------------------ build
@@ -923,7 +1038,8 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
     progress
         Called with a stage name and a fraction in [0, 1].
     n_components
-        Principal components kept (≥ 5).
+        Principal components kept (≥ :data:`N_COMPONENTS`; the first
+        :data:`N_COMPONENTS` are aligned with the published coordinates).
     """
     report_progress = progress or (lambda stage, fraction: None)
     start = time.perf_counter()
@@ -1010,12 +1126,12 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
     if missing:
         raise DatasetError(f"published materials without a neural BRDF: {', '.join(missing)}")
     ours_alpha = training_alpha[[index[name] for name in pub_names]]
-    ours_y = ours_alpha[:, :, :5].transpose(0, 2, 1) @ RGB_TO_XYZ[1]
+    ours_y = ours_alpha[:, :, :N_COMPONENTS].transpose(0, 2, 1) @ RGB_TO_XYZ[1]
     figures = _alignment_figures(ours_y, pub_l)
     matrix = np.eye(n_components)
     offset = np.zeros(n_components)
-    matrix[:5, :5] = figures.pop("matrix")
-    offset[:5] = figures.pop("offset")
+    matrix[:N_COMPONENTS, :N_COMPONENTS] = figures.pop("matrix")
+    offset[:N_COMPONENTS] = figures.pop("offset")
     space = Space(
         mask=mask,
         weights=weights,
