@@ -7,8 +7,11 @@ Usage::
 Without ``--file`` a random 35 MB table (with some unmeasured entries) is written to a
 temporary folder. Reads are timed warm (the file is in the page cache after the first
 read), so the ratio measures the reader's own overhead: header and size checks, the
-finiteness check, the reshape. ``merl.write`` is atomic and fsyncs; it is compared
-with a plain ``tofile`` and with ``tofile`` + fsync.
+finiteness check, the reshape (:func:`brdfedit.merl.read` reads blocks over two
+threads, so it can beat one ``np.fromfile``). The two reads are timed alternately, so
+both see the same load from other work on the machine; the load average is printed.
+``merl.write`` is atomic and fsyncs; it is compared with a plain ``tofile`` and with
+``tofile`` + fsync.
 
 :func:`time_read` and :func:`time_fromfile` are meant for reuse by other benchmarks
 (e.g. load + project).
@@ -28,7 +31,14 @@ import numpy as np
 
 from brdfedit import merl
 
-__all__ = ["best_and_median", "time_fromfile", "time_read", "time_tofile", "time_write"]
+__all__ = [
+    "best_and_median",
+    "interleaved",
+    "time_fromfile",
+    "time_read",
+    "time_tofile",
+    "time_write",
+]
 
 
 def best_and_median(fn: Callable[[], object], repeat: int = 7) -> tuple[float, float]:
@@ -39,6 +49,19 @@ def best_and_median(fn: Callable[[], object], repeat: int = 7) -> tuple[float, f
         fn()
         times.append(time.perf_counter() - start)
     return min(times), statistics.median(times)
+
+
+def interleaved(fns: list[Callable[[], object]], repeat: int = 7) -> list[tuple[float, float]]:
+    """(best, median) seconds of each of ``fns``, called in turn ``repeat`` times."""
+    for fn in fns:
+        fn()
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeat):
+        for fn, sink in zip(fns, times, strict=True):
+            start = time.perf_counter()
+            fn()
+            sink.append(time.perf_counter() - start)
+    return [(min(t), statistics.median(t)) for t in times]
 
 
 def time_read(path: str | os.PathLike[str], repeat: int = 7) -> tuple[float, float]:
@@ -105,9 +128,15 @@ def main() -> None:
         size_mb = path.stat().st_size / 1e6
         print(f"file: {'random table' if args.file is None else path} ({size_mb:.1f} MB)")
 
-        read = time_read(path, args.repeat)
-        raw = time_fromfile(path, args.repeat)
-        print("read (warm page cache):")
+        read, raw = interleaved(
+            [
+                lambda: merl.read(path),
+                lambda: np.fromfile(path, dtype="<f8", offset=merl.HEADER_BYTES),
+            ],
+            args.repeat,
+        )
+        one, five, fifteen = os.getloadavg()
+        print(f"read (warm page cache; load average {one:.2f} {five:.2f} {fifteen:.2f}):")
         print(_line("merl.read", read))
         print(_line("np.fromfile", raw))
         print(

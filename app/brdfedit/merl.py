@@ -241,10 +241,11 @@ def read_blocks(
                     )
             if swap:
                 values.byteswap(inplace=True)
-        # A sum of finite values is finite unless it overflows: only then, or when a
-        # value is NaN/Inf, is the block checked value by value.
+        # Σx² of finite values is finite unless it overflows (|x| > 1e154): only then,
+        # or when a value is NaN/Inf, is the block checked value by value. A BLAS dot
+        # product reads the block once, several times faster than np.isfinite.
         with np.errstate(over="ignore", invalid="ignore"):
-            total = float(values.sum())
+            total = sum(float(np.dot(row, row)) for row in values)
         if not math.isfinite(total) and not np.isfinite(values).all():
             nonfinite.append(s)
         return None if visit is None else visit(s, e)
