@@ -85,6 +85,8 @@ ProgressFn = Callable[[str, float], None]
 _THREADS = N_THREADS
 #: Entries per block of the streaming kernels (tests set odd values).
 _BLOCK = BLOCK_ENTRIES
+#: Longest float32 sum of a projection's block products (see Space.project).
+_F32_RUN = BLOCK_ENTRIES
 #: Fewest measured entries of the space that a projection accepts.
 _MIN_MEASURED = 1000
 #: Largest value a display table may hold: keeps an overflowed e^Δ finite.
@@ -398,13 +400,15 @@ class Space:
 
     def _grid_constants(
         self,
-    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-        """Weights, z offsets and transposed basis on the whole grid (made once per space).
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float32]]:
+        """Weights, z offsets and transposed float32 basis on the whole grid (made once
+        per space).
 
         Outside the mask the weight is 0, the offset ln ε (so z − μ is exactly 0 there)
         and the basis 0 (so those entries add nothing to a projection). The basis is
-        (k, 1458000): a block of it is k contiguous runs, which BLAS multiplies about
-        twice as fast as the (block, k) rows of the untransposed layout.
+        (k, 1458000) (the first rows of :meth:`_basis_mean32`): a block of it is k
+        contiguous runs, which BLAS multiplies about twice as fast as the (block, k)
+        rows of the untransposed layout, and float32 halves what a projection reads.
         """
         if "grid" not in self._fast:
             flat = self.mask.reshape(-1)
@@ -413,13 +417,21 @@ class Space:
             # z − μ = ln(ρ·w + ε) − (ln(m + ε) + μ): one subtraction per value.
             offset = np.full(merl.N_ENTRIES, np.log(EPSILON))
             offset[flat] = np.log(self.median + EPSILON) + self.mean
-            basis_t = np.zeros((self.basis.shape[1], merl.N_ENTRIES))
-            basis_t[:, flat] = self.basis.T
-            self._fast["grid"] = (weights, offset, basis_t)
-        grid: tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]] = (
-            self._fast["grid"]
-        )
-        return grid
+            self._fast["grid"] = (weights, offset)
+        weights, offset = self._fast["grid"]
+        return weights, offset, self._basis_mean32()[: self.basis.shape[1]]
+
+    def _basis_mean32(self) -> npt.NDArray[np.float32]:
+        """Q and μ on the whole grid as (k + 1, 1458000) float32 rows (0 outside the mask),
+        made once per space; shared by projections and display reconstructors."""
+        if "basis_mean32" not in self._fast:
+            k = self.basis.shape[1]
+            rows = np.zeros((k + 1, merl.N_ENTRIES), dtype=np.float32)
+            rows[:, self.mask.reshape(-1)] = np.vstack([self.basis.T, self.mean])
+            self._fast["basis_mean32"] = rows
+            self._fast["basis_t32"] = rows[:k]  # one object per space (a GPU upload key)
+        rows32: npt.NDArray[np.float32] = self._fast["basis_mean32"]
+        return rows32
 
     def project_streamed_bytes(self, with_file: bool = False) -> int:
         """Bytes one :meth:`project` (or, ``with_file``, one :meth:`read_project`) must
@@ -449,7 +461,7 @@ class Space:
         Returns the block's (3, k) right-hand side and the grid indices of the space's
         entries in it that the source did not measure (None if there are none).
         """
-        weights, offset, basis_t = self._grid_constants()
+        weights, offset, basis_t32 = self._grid_constants()
         raw = stored[:, s:e]
         ok = measured[s:e]
         np.greater_equal(raw.min(axis=0), 0.0, out=ok)
@@ -466,7 +478,15 @@ class Space:
             c[:, holes] = 0.0  # out of the fit; filled below
             inside = holes[self.mask.reshape(-1)[s:e][holes]]
             bad = inside + s if inside.size else None
-        return c @ basis_t[:, s:e].T, bad
+        c32 = _scratch(3, e - s)
+        np.copyto(c32, c, casting="same_kind")
+        part = np.zeros((3, basis_t32.shape[0]))
+        # float32 sums over at most _F32_RUN entries each, added up in float64: the
+        # rounding stays that of a default block whatever the block length.
+        for j in range(s, e, _F32_RUN):
+            k = min(j + _F32_RUN, e)
+            part += np.matmul(c32[:, j - s : k - s], basis_t32[:, j:k].T)
+        return part, bad
 
     def project(self, brdf: merl.MerlBRDF) -> Projection:
         """Coordinates of a table, its invalid entries excluded.
@@ -475,12 +495,15 @@ class Space:
         cache: each block of the table's values is scaled, mapped (z − μ) and multiplied
         into the right-hand side of the damped least squares with the same block of
         the basis, so the table and the basis are each read once and z − μ is written
-        once; float64 throughout (the coordinates agree with a plain float64 solve to
-        about 1e-12 relative; the sums run in a fixed block order, so a table always
-        gives the same coordinates). Working on the grid, not on the space's entries,
-        avoids a gather (the weights and the basis are 0 outside the mask). Entries
-        the source did not measure are left out of the fit, then given the
-        5-component values.
+        once. z − μ is float64 (exact to rounding: the save path and the residual use
+        it); each block's share of Qᵀ(z − μ) is a float32 product (half the bytes of
+        the basis to read) over at most 16384 entries, summed in float64, so the
+        coefficients α agree with a plain float64 solve to 1e-5 of the largest of their
+        channel (about 1e-6 typical; L*a*b* within 1e-3), which the tests check; the
+        sums run in a fixed block order, so a table always gives the same coordinates.
+        Working on the grid, not on the space's entries, avoids a gather (the weights
+        and the basis are 0 outside the mask). Entries the source did not measure are
+        left out of the fit, then given the 5-component values.
 
         Raises
         ------
@@ -546,9 +569,8 @@ class Space:
     ) -> Projection:
         """The damped least squares from the blocks' right-hand sides, and the fill of
         the space's entries that the source did not measure."""
-        _, _, basis_t = self._grid_constants()
         flat_mask = self.mask.reshape(-1)
-        rhs = np.zeros((3, basis_t.shape[0]))
+        rhs = np.zeros((3, self.basis.shape[1]))
         bad_parts = []
         for part, bad in parts:
             rhs += part
@@ -563,7 +585,10 @@ class Space:
                 f"expected >= {_MIN_MEASURED}, found {n_valid}"
             )
         gram = self._gram_full()
-        q_bad = basis_t[:, bad_all].T
+        if "entry_of_grid" not in self._fast:  # grid index → the space's entry
+            self._fast["entry_of_grid"] = (np.cumsum(flat_mask) - 1).astype(np.intp)
+        entry = self._fast["entry_of_grid"][bad_all]
+        q_bad = self.basis[entry]
         if bad_all.size:
             gram = gram - q_bad.T @ q_bad
         damped = gram + TIKHONOV_ETA**2 * np.eye(gram.shape[0])
@@ -572,7 +597,6 @@ class Space:
         if bad_all.size:
             fitted = alpha @ q_bad.T
             centred[:, bad_all] = fitted
-            entry = np.cumsum(flat_mask)[bad_all] - 1  # grid index → the space's entry
             fill_rho = self.from_z(fitted + self.mean[entry], entry)
         return Projection(
             lab=self.alpha_to_lab(alpha),
@@ -814,11 +838,7 @@ class FastReconstructor:
 
         # The basis on the whole grid, with μ as an extra row, is the same for every
         # material: made once per space.
-        if "basis_mean32" not in space._fast:
-            basis_mean = full(np.vstack([space.basis.T, space.mean]), k + 1)
-            space._fast["basis_mean32"] = basis_mean
-            space._fast["basis_t32"] = basis_mean[:k]  # one object per space
-        basis_mean = space._fast["basis_mean32"]
+        basis_mean = space._basis_mean32()
         #: Q on the grid, (k, 1458000), float32, shared by the space's reconstructors.
         self.basis_t: npt.NDArray[np.float32] = space._fast["basis_t32"]
         scale_b = EPSILON / space.weights
@@ -837,14 +857,13 @@ class FastReconstructor:
             self.rho_src = np.empty((3, merl.N_ENTRIES), dtype=np.float32)
             self.scale_c = np.empty((3, merl.N_ENTRIES), dtype=np.float32)
             offset_b = full(scale_b[None], 1)[0]
-            _, _, basis_grid = space._grid_constants()
             rho = source.rho_grid
 
             def prepare(s: int, e: int) -> None:
                 self.rows[:k, s:e] = basis_mean[:k, s:e]
                 self.rho_src[:, s:e] = rho[:, s:e]
                 np.add(rho[:, s:e], offset_b[s:e], out=self.scale_c[:, s:e], casting="same_kind")
-                fitted = source.alpha @ basis_grid[:, s:e]
+                fitted = source.alpha @ basis_mean[:k, s:e]
                 np.subtract(
                     source.centred_grid[:, s:e],
                     fitted,
