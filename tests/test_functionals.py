@@ -12,7 +12,7 @@ import scipy.io
 
 from brdfedit import config, functionals
 from brdfedit.errors import DatasetError, InputError
-from brdfedit.functionals import ATTRIBUTES, RBFNetworks
+from brdfedit.functionals import ATTRIBUTES, RBFNetworks, RbfRecipe
 
 
 @pytest.fixture(scope="module")
@@ -171,8 +171,8 @@ def test_fit_rbf_recovers_network_and_is_deterministic() -> None:
     rng = np.random.default_rng(5)
     x = rng.uniform(-1.0, 0.5, size=(200, 5))
     y0 = np.sin(2 * x[:, 0]) + x[:, 1] * x[:, 2]
-    first = functionals.fit_rbf(x, y0, n_centers=10, sigma=0.5, seed=0)
-    again = functionals.fit_rbf(x, y0, n_centers=10, sigma=0.5, seed=0)
+    first = functionals.fit_rbf(x, y0, RbfRecipe(n_centers=10, sigma=0.5, seed=0))
+    again = functionals.fit_rbf(x, y0, RbfRecipe(n_centers=10, sigma=0.5, seed=0))
     np.testing.assert_array_equal(first.theta, again.theta)
     assert first.centers.shape == (1, 10, 5)
     np.testing.assert_allclose(first.betas, 1.0 / (2 * 0.5**2))
@@ -185,12 +185,12 @@ def test_fit_rbf_recovers_network_and_is_deterministic() -> None:
     # centres is reproduced exactly.
     truth = RBFNetworks(first.centers, first.betas, rng.normal(size=(1, 11)))
     y = truth.evaluate(x)[:, 0]
-    fitted = functionals.fit_rbf(x, y, n_centers=10, sigma=0.5, seed=0)
+    fitted = functionals.fit_rbf(x, y, RbfRecipe(n_centers=10, sigma=0.5, seed=0))
     np.testing.assert_allclose(fitted.centers, truth.centers)
     probe = rng.uniform(-1.0, 0.5, size=(50, 5))
     np.testing.assert_allclose(fitted.evaluate(probe), truth.evaluate(probe), atol=1e-8)
     # fit_all equals per-column fit_rbf.
-    both = functionals.fit_all(x, np.stack([y, 2 * y + 1], axis=1), sigma=0.5)
+    both = functionals.fit_all(x, np.stack([y, 2 * y + 1], axis=1), RbfRecipe(sigma=0.5))
     np.testing.assert_allclose(both.theta[:1], fitted.theta, rtol=1e-8, atol=1e-8)
     np.testing.assert_allclose(
         both.evaluate(x)[:, 1], 2 * fitted.evaluate(x)[:, 0] + 1, rtol=1e-8, atol=1e-8

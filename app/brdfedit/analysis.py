@@ -45,6 +45,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import fileio
+from .constants import N_COMPONENTS
 from .errors import InputError
 from .functionals import ATTRIBUTES, DISPLAY_NAMES
 
@@ -449,7 +450,7 @@ def slices(attributes: Sequence[str] | None = None, resolution: int = 41) -> Sli
         grid = np.concatenate(
             [g1[..., None], g2[..., None], np.broadcast_to(rest, (*g1.shape, 3))], axis=-1
         )
-        v = _normalised_values(grid.reshape(-1, 5)).reshape(*g1.shape, -1)
+        v = _normalised_values(grid.reshape(-1, N_COMPONENTS)).reshape(*g1.shape, -1)
         for key, col in zip(keys, columns, strict=True):
             values[key][level] = v[..., col]
     return Slices(

@@ -52,8 +52,9 @@ import numpy as np
 import numpy.typing as npt
 
 from . import config, fileio, fit, merl, nbrdf, survey
+from .constants import N_COMPONENTS
 from .errors import DatasetError, InputError
-from .functionals import ATTRIBUTES, RBFNetworks, fit_all
+from .functionals import ATTRIBUTES, PAPER_RECIPE, RBFNetworks, fit_all
 
 __all__ = [
     "BATCH_ENTRIES",
@@ -140,7 +141,7 @@ def from_vector(x: npt.ArrayLike, template: fit.FitResult) -> fit.FitResult:
     template stays grey), s the saturation x[4] and m set by the luminance. Values are
     clipped to the fit's bounds.
     """
-    v = np.asarray(x, dtype=np.float64).reshape(5)
+    v = np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
     y_d = max(float(v[0]), 0.0)
     base_d = np.asarray(template.diffuse)
     lum_d = float(LUMINANCE @ base_d)
@@ -298,7 +299,7 @@ def _compute_batch(
             rho = nbrdf.tabulate(name, grid_mask.reshape(merl.SHAPE)).astype(np.float64)
         else:
             lightness = survey.stimulus_inputs([f"{name}{_SYNTH_SUFFIX}"])[0] * 100.0
-            lab = np.zeros((5, 3))
+            lab = np.zeros((N_COMPONENTS, 3))
             lab[:, 0] = lightness
             rho = space.reconstruct_entries(lab, index=space_pos)
         rho = np.maximum(rho, 0.0)
@@ -419,7 +420,7 @@ def training_set(model: str = "ggx") -> survey.TrainingSet:
 def train(model: str = "ggx") -> RBFNetworks:
     """The 14 functionals of the analytic inputs, with the paper's recipe."""
     data = training_set(model)
-    return fit_all(data.x, data.y, n_centers=10, sigma=10.0, seed=0)
+    return fit_all(data.x, data.y, PAPER_RECIPE)
 
 
 def cross_validate(model: str = "ggx", folds: int = 10, seed: int = 0) -> dict[str, float]:
@@ -548,7 +549,7 @@ def hull_ranges(hull: Any, functionals: RBFNetworks, n_refine: int = 4) -> Any:
     values = functionals.evaluate(candidates)
     n_attr = values.shape[1]
     lo, hi = np.empty(n_attr), np.empty(n_attr)
-    arg_lo, arg_hi = np.empty((n_attr, 5)), np.empty((n_attr, 5))
+    arg_lo, arg_hi = np.empty((n_attr, N_COMPONENTS)), np.empty((n_attr, N_COMPONENTS))
     for j in range(n_attr):
         for sign, best_out, arg_out in ((1.0, lo, arg_lo), (-1.0, hi, arg_hi)):
             score = sign * values[:, j]
@@ -622,7 +623,9 @@ def slice_inputs(
     """Input vectors (n_alpha, n_ks, 5) of ``base`` with Y(ks) and α set on a grid."""
     k = np.asarray(ks, dtype=np.float64).reshape(-1)
     a = np.asarray(alpha, dtype=np.float64).reshape(-1)
-    x = np.broadcast_to(np.asarray(base, dtype=np.float64).reshape(5), (a.size, k.size, 5)).copy()
+    x = np.broadcast_to(
+        np.asarray(base, dtype=np.float64).reshape(N_COMPONENTS), (a.size, k.size, N_COMPONENTS)
+    ).copy()
     x[..., 1] = ((np.log10(k) - _KS_LOG_MIN) / _KS_LOG_SPAN)[None, :]
     x[..., 2] = ((np.log10(a) - _ALPHA_LOG_MIN) / _ALPHA_LOG_SPAN)[:, None]
     return x

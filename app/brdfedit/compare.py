@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import merl
+from .constants import N_COMPONENTS
 from .errors import BrdfEditError, InputError
 from .functionals import ATTRIBUTES
 from .material import Material
@@ -363,7 +364,7 @@ def similar(
     xs = []
     for name in names:
         c = np.asarray(pool[name], dtype=np.float64)
-        xs.append(c[:, 0] / 100.0 if c.shape == (5, 3) else c.reshape(5))
+        xs.append(c[:, 0] / 100.0 if c.shape == (N_COMPONENTS, 3) else c.reshape(N_COMPONENTS))
     values = attributes_at(np.stack(xs))[:, columns]
     # The same evaluation path as the candidates', so a candidate equal to ``a`` is at 0.
     mine = attributes_at(a.x)[columns]

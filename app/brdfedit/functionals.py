@@ -28,16 +28,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import config, fileio
+from .constants import N_COMPONENTS
 from .errors import DatasetError, InputError
 
 __all__ = [
     "ATTRIBUTES",
     "DISPLAY_NAMES",
-    "N_INPUTS",
+    "PAPER_RECIPE",
     "RIDGE_ALPHAS",
     "TOOLTIPS",
     "QuadraticRidge",
     "RBFNetworks",
+    "RbfRecipe",
     "attribute_index",
     "check_attributes_file",
     "fit_all",
@@ -46,8 +48,6 @@ __all__ = [
     "load_released",
 ]
 
-#: Number of inputs of a functional: the L coordinate of each of the 5 components, / 100.
-N_INPUTS: int = 5
 
 #: The 14 attribute keys, in the order of ``serrano2016/attributes.txt`` (and of the
 #: released networks ``RBFN_att_01`` … ``RBFN_att_14``).
@@ -163,8 +163,8 @@ class RBFNetworks:
         centers = np.array(self.centers, dtype=np.float64)
         betas = np.array(self.betas, dtype=np.float64)
         theta = np.array(self.theta, dtype=np.float64)
-        if centers.ndim != 3 or centers.shape[2] != N_INPUTS:
-            raise InputError(f"centers must have shape (m, k, {N_INPUTS}), got {centers.shape}")
+        if centers.ndim != 3 or centers.shape[2] != N_COMPONENTS:
+            raise InputError(f"centers must have shape (m, k, {N_COMPONENTS}), got {centers.shape}")
         m, k, _ = centers.shape
         if betas.shape != (m, k):
             raise InputError(f"betas must have shape {(m, k)}, got {betas.shape}")
@@ -200,7 +200,7 @@ class RBFNetworks:
         # ||x - c||^2 = ||x||^2 - 2 x.c + ||c||^2 by one matrix product: no (n, m, k, 5)
         # temporary. Rounding is ~eps * (||x||^2 + ||c||^2), negligible next to 1 / beta.
         m, k = self.betas.shape
-        cross = (x2 @ self.centers.reshape(m * k, N_INPUTS).T).reshape(-1, m, k)
+        cross = (x2 @ self.centers.reshape(m * k, N_COMPONENTS).T).reshape(-1, m, k)
         sq = np.einsum("nd,nd->n", x2, x2)[:, None, None] - 2.0 * cross
         exponent = -self.betas[None] * (sq + np.einsum("mkd,mkd->mk", self.centers, self.centers))
         # Subtracting the largest exponent keeps sum_j g_j >= 1: no 0/0 far from the centres.
@@ -213,9 +213,9 @@ class RBFNetworks:
     @staticmethod
     def _flatten(x: ArrayLike) -> tuple[NDArray[np.float64], tuple[int, ...]]:
         arr = np.asarray(x, dtype=np.float64)
-        if arr.ndim == 0 or arr.shape[-1] != N_INPUTS:
-            raise InputError(f"x must have shape (..., {N_INPUTS}), got {arr.shape}")
-        return arr.reshape(-1, N_INPUTS), arr.shape[:-1]
+        if arr.ndim == 0 or arr.shape[-1] != N_COMPONENTS:
+            raise InputError(f"x must have shape (..., {N_COMPONENTS}), got {arr.shape}")
+        return arr.reshape(-1, N_COMPONENTS), arr.shape[:-1]
 
     def evaluate(self, x: ArrayLike) -> NDArray[np.float64]:
         """Values of all networks.
@@ -250,7 +250,7 @@ class RBFNetworks:
         x2, lead = self._flatten(x)
         n, m = x2.shape[0], self.n_networks
         values = np.empty((n, m))
-        grads = np.empty((n, m, N_INPUTS))
+        grads = np.empty((n, m, N_COMPONENTS))
         th = self.theta[:, 1:]
         for start in range(0, n, _CHUNK):
             sl = slice(start, start + _CHUNK)
@@ -263,7 +263,7 @@ class RBFNetworks:
                 np.einsum("nmk,mkd->nmd", coeff, self.centers)
                 - coeff.sum(axis=2)[:, :, None] * x2[sl][:, None, :]
             )
-        return values.reshape(*lead, m), grads.reshape(*lead, m, N_INPUTS)
+        return values.reshape(*lead, m), grads.reshape(*lead, m, N_COMPONENTS)
 
     def gradient(self, x: ArrayLike) -> NDArray[np.float64]:
         """Analytic gradients ``(..., m, 5)`` of all networks at ``x`` ``(..., 5)``."""
@@ -278,26 +278,29 @@ class RBFNetworks:
         an array of shape ``(...)``.
         """
         arr = np.asarray(x, dtype=np.float64)
-        if arr.shape != (N_INPUTS,):
+        if arr.shape != (N_COMPONENTS,):
             return self.evaluate(arr)[..., index]
+        _, w = self._activations_one(arr, index)
+        theta = self.theta[index]
+        return float(theta[0] + w @ theta[1:])
+
+    def _activations_one(
+        self, arr: NDArray[np.float64], index: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``c_i − x`` (k, 5) and the normalised activations ``w`` (k,) of one network."""
         diff = self.centers[index] - arr
         exponent = -self.betas[index] * np.einsum("kd,kd->k", diff, diff)
         with np.errstate(invalid="ignore"):
             g = np.exp(exponent - exponent.max())
             w = g / g.sum()
-        theta = self.theta[index]
-        return float(theta[0] + w @ theta[1:])
+        return diff, w
 
     def value_and_gradient_one(self, x: ArrayLike, index: int) -> tuple[float, NDArray[np.float64]]:
         """Value (float) and gradient ``(5,)`` of network ``index`` at one point ``x`` ``(5,)``."""
         arr = np.asarray(x, dtype=np.float64)
-        if arr.shape != (N_INPUTS,):
-            raise InputError(f"x must have shape ({N_INPUTS},), got {arr.shape}")
-        diff = self.centers[index] - arr
-        exponent = -self.betas[index] * np.einsum("kd,kd->k", diff, diff)
-        with np.errstate(invalid="ignore"):
-            g = np.exp(exponent - exponent.max())
-            w = g / g.sum()
+        if arr.shape != (N_COMPONENTS,):
+            raise InputError(f"x must have shape ({N_COMPONENTS},), got {arr.shape}")
+        diff, w = self._activations_one(arr, index)
         theta = self.theta[index]
         tbar = float(w @ theta[1:])
         coeff = w * (theta[1:] - tbar) * (2.0 * self.betas[index])
@@ -306,7 +309,7 @@ class RBFNetworks:
     def gradient_one(self, x: ArrayLike, index: int) -> NDArray[np.float64]:
         """Gradient of network ``index``: ``(5,)`` for ``x`` ``(5,)``, else ``(..., 5)``."""
         arr = np.asarray(x, dtype=np.float64)
-        if arr.shape == (N_INPUTS,):
+        if arr.shape == (N_COMPONENTS,):
             return self.value_and_gradient_one(arr, index)[1]
         return self[index].gradient(arr)[..., 0, :]
 
@@ -341,7 +344,7 @@ def _load_mat(path: Path) -> dict[str, NDArray[np.float64]]:
 
 def _read_network(path: Path) -> tuple[NDArray[np.float64], ...]:
     data = _load_mat(path)
-    expected = {"Centers": (10, N_INPUTS), "betas": (10, 1), "Theta": (11, 1)}
+    expected = {"Centers": (10, N_COMPONENTS), "betas": (10, 1), "Theta": (11, 1)}
     out = []
     for name, shape in expected.items():
         if name not in data:
@@ -419,12 +422,13 @@ def _design_matrix(
 
 
 def _check_training(
-    x: ArrayLike, y: ArrayLike, n_centers: int, sigma: float
+    x: ArrayLike, y: ArrayLike, recipe: RbfRecipe
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    n_centers, sigma = recipe.n_centers, recipe.sigma
     xa = np.asarray(x, dtype=np.float64)
     ya = np.asarray(y, dtype=np.float64)
-    if xa.ndim != 2 or xa.shape[1] != N_INPUTS:
-        raise InputError(f"x must have shape (n, {N_INPUTS}), got {xa.shape}")
+    if xa.ndim != 2 or xa.shape[1] != N_COMPONENTS:
+        raise InputError(f"x must have shape (n, {N_COMPONENTS}), got {xa.shape}")
     if ya.ndim not in (1, 2) or ya.shape[0] != xa.shape[0]:
         raise InputError(f"targets must have {xa.shape[0]} rows, got shape {ya.shape}")
     if not 1 <= n_centers <= xa.shape[0]:
@@ -436,23 +440,45 @@ def _check_training(
     return xa, ya
 
 
-def _fit(
-    xa: NDArray[np.float64],
-    ya: NDArray[np.float64],
-    n_centers: int,
-    sigma: float,
-    seed: int,
-    n_init: int,
-    ridge: float,
-) -> RBFNetworks:
+@dataclass(frozen=True)
+class RbfRecipe:
+    """How to train networks (:func:`fit_rbf`, :func:`fit_all`); the defaults are the paper's.
+
+    Attributes
+    ----------
+    n_centers
+        Number of k-means centres (1 to the number of training points).
+    sigma
+        Width ``sigma`` of the Gaussians (input units, ``L / 100``), > 0.
+    seed, n_init
+        k-means seed and number of restarts.
+    ridge
+        Optional Tikhonov term ``ridge * I`` added to ``A^T A`` (0 = the paper's recipe).
+    """
+
+    n_centers: int = 10
+    sigma: float = 10.0
+    seed: int = 0
+    n_init: int = 10
+    ridge: float = 0.0
+
+
+#: The paper's recipe: 10 k-means centres, sigma = 10, seed 0, no ridge.
+PAPER_RECIPE = RbfRecipe()
+
+
+def _fit(xa: NDArray[np.float64], ya: NDArray[np.float64], recipe: RbfRecipe) -> RBFNetworks:
     """Fit the columns of ``ya`` (n, m), sharing the k-means centres (same inputs, same seed)."""
+    n_centers, sigma, ridge = recipe.n_centers, recipe.sigma, recipe.ridge
     from sklearn.cluster import KMeans  # only training needs scikit-learn
     from threadpoolctl import threadpool_limits
 
     # One thread: on a few hundred points OpenMP start-up costs ~100x the work when the
     # cores are busy, and the result does not depend on the machine's core count.
     with threadpool_limits(limits=1):
-        kmeans = KMeans(n_clusters=n_centers, n_init=n_init, random_state=seed).fit(xa)
+        kmeans = KMeans(n_clusters=n_centers, n_init=recipe.n_init, random_state=recipe.seed).fit(
+            xa
+        )
     centers = np.asarray(kmeans.cluster_centers_, dtype=np.float64)
     beta = 1.0 / (2.0 * sigma**2)
     a = _design_matrix(xa, centers, beta)
@@ -468,15 +494,7 @@ def _fit(
     )
 
 
-def fit_rbf(
-    x: ArrayLike,
-    y: ArrayLike,
-    n_centers: int = 10,
-    sigma: float = 10.0,
-    seed: int = 0,
-    n_init: int = 10,
-    ridge: float = 0.0,
-) -> RBFNetworks:
+def fit_rbf(x: ArrayLike, y: ArrayLike, recipe: RbfRecipe = PAPER_RECIPE) -> RBFNetworks:
     """Train one network with the paper's recipe.
 
     1. ``n_centers`` centres by k-means on the inputs (:class:`sklearn.cluster.KMeans`,
@@ -493,47 +511,35 @@ def fit_rbf(
         ``(n, 5)`` training inputs ``L / 100``.
     y
         ``(n,)`` targets (MOS in ``[0, 1]``).
-    n_centers, sigma
-        Number of centres and the width ``sigma`` (input units).
-    seed, n_init
-        k-means seed and number of restarts.
-    ridge
-        Optional Tikhonov term ``ridge * I`` added to ``A^T A`` (0 = the paper's recipe).
+    recipe
+        Centres, width, k-means seed and restarts, ridge (default the paper's).
 
     Returns
     -------
     RBFNetworks
         A stack of one network.
     """
-    xa, ya = _check_training(x, y, n_centers, sigma)
+    xa, ya = _check_training(x, y, recipe)
     if ya.ndim != 1:
         raise InputError(f"y must have shape ({xa.shape[0]},), got {ya.shape}")
-    return _fit(xa, ya[:, None], n_centers, sigma, seed, n_init, ridge)
+    return _fit(xa, ya[:, None], recipe)
 
 
-def fit_all(
-    x: ArrayLike,
-    scores: ArrayLike,
-    n_centers: int = 10,
-    sigma: float = 10.0,
-    seed: int = 0,
-    n_init: int = 10,
-    ridge: float = 0.0,
-) -> RBFNetworks:
+def fit_all(x: ArrayLike, scores: ArrayLike, recipe: RbfRecipe = PAPER_RECIPE) -> RBFNetworks:
     """Train one network per column of ``scores`` ``(n, m)``, as :func:`fit_rbf` would.
 
     The k-means step depends on the inputs and the seed only, so it runs once and the
     ``m`` networks share their centres (identical to ``m`` calls of :func:`fit_rbf`).
     """
-    xa, ya = _check_training(x, scores, n_centers, sigma)
+    xa, ya = _check_training(x, scores, recipe)
     if ya.ndim != 2:
         raise InputError(f"scores must have shape (n, m), got {ya.shape}")
-    return _fit(xa, ya, n_centers, sigma, seed, n_init, ridge)
+    return _fit(xa, ya, recipe)
 
 
 # -- an alternative model: quadratic ridge regression ---------------------------------------
 
-_PAIRS = np.array([(i, j) for i in range(N_INPUTS) for j in range(i, N_INPUTS)])
+_PAIRS = np.array([(i, j) for i in range(N_COMPONENTS) for j in range(i, N_COMPONENTS)])
 
 
 def _quadratic_features(x2: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -569,13 +575,13 @@ class QuadraticRidge:
         """Analytic gradients ``(..., m, 5)``."""
         x2, lead = RBFNetworks._flatten(x)
         n, m = x2.shape[0], len(self.intercept)
-        grad = np.broadcast_to(self.coef[None, :, :N_INPUTS], (n, m, N_INPUTS)).copy()
-        quad = self.coef[:, N_INPUTS:]  # (m, 15)
+        grad = np.broadcast_to(self.coef[None, :, :N_COMPONENTS], (n, m, N_COMPONENTS)).copy()
+        quad = self.coef[:, N_COMPONENTS:]  # (m, 15)
         # d(x_i x_j)/dx_i = x_j and d/dx_j = x_i (2 x_i when i == j, which this sums to).
         for col, (i, j) in enumerate(_PAIRS):
             grad[:, :, i] += quad[None, :, col] * x2[:, j, None]
             grad[:, :, j] += quad[None, :, col] * x2[:, i, None]
-        return grad.reshape(*lead, m, N_INPUTS)
+        return grad.reshape(*lead, m, N_COMPONENTS)
 
 
 #: Ridge penalties tried by :func:`fit_quadratic_ridge` (on standardised features).
@@ -601,7 +607,7 @@ def fit_quadratic_ridge(
     alphas
         Candidate penalties (> 0).
     """
-    xa, ya = _check_training(x, scores, 1, 1.0)
+    xa, ya = _check_training(x, scores, RbfRecipe(n_centers=1, sigma=1.0))
     if ya.ndim != 2:
         raise InputError(f"scores must have shape (n, m), got {ya.shape}")
     alpha_grid = np.asarray(alphas, dtype=np.float64).ravel()

@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import QhullError
 
+from .constants import HULL_TOL, N_COMPONENTS
 from .errors import InputError
 from .hull import Hull
 from .solver import Solver
@@ -54,7 +55,7 @@ GAMUTS = ("own", "merl")
 DEFAULT_GAMUT = "own"
 #: A source this far outside the MERL hull (largest facet violation, units of x) or
 #: less counts as inside: the solver's own tolerance on hull membership.
-INSIDE_TOL = 1e-9
+INSIDE_TOL = HULL_TOL
 #: A material whose source lies at most this far from the MERL hull (Euclidean, units
 #: of x) is reported inside the MERL gamut: saving a material re-projects it to within
 #: about 5e-6 of its coordinates, so one mapped onto the hull's boundary and saved must
@@ -101,7 +102,7 @@ class GamutResult:
     distance: float
     kept: dict[str, bool]
     message: str
-    x: NDArray[np.float64] = field(default_factory=lambda: np.zeros(5))
+    x: NDArray[np.float64] = field(default_factory=lambda: np.zeros(N_COMPONENTS))
     moved: bool = False
 
     def to_dict(self) -> dict[str, Any]:
@@ -119,7 +120,7 @@ class GamutResult:
 
 def distance_to_hull(hull: Hull, x: ArrayLike) -> float:
     """Euclidean distance (units of x) from ``x`` ``(5,)`` to ``hull``; 0 inside."""
-    point = np.asarray(x, dtype=np.float64).reshape(5)
+    point = np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
     if float(hull.violation(point)) <= INSIDE_TOL:
         return 0.0
     return float(np.linalg.norm(hull.project(point) - point))
@@ -133,7 +134,7 @@ def edit_hull_for(x_source: ArrayLike, merl_hull: Hull) -> Hull:
     then a vertex; if Qhull fails (degenerate input) the MERL hull is returned and the
     failure logged, so edits fall back to clamping.
     """
-    point = np.asarray(x_source, dtype=np.float64).reshape(5)
+    point = np.asarray(x_source, dtype=np.float64).reshape(N_COMPONENTS)
     if not np.all(np.isfinite(point)):
         raise InputError(f"source point must be finite, found {point}")
     if float(merl_hull.violation(point)) <= INSIDE_TOL:
@@ -291,7 +292,7 @@ def map_into_gamut(
     GamutResult
         A point inside the MERL hull; ``x`` itself when it is already inside.
     """
-    point = np.asarray(x, dtype=np.float64).reshape(5)
+    point = np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
     names = solver.attributes
     keys = parse_keep(keep, names)
     idx = [names.index(k) for k in keys]

@@ -33,6 +33,7 @@ from scipy.optimize import minimize
 from scipy.spatial import ConvexHull
 
 from . import config, fileio
+from .constants import HULL_TOL, N_COMPONENTS, VERTEX_NUDGE
 from .errors import DatasetError, InputError
 
 _log = logging.getLogger(__name__)
@@ -119,8 +120,10 @@ def published_merl_coordinates(
     for path in files:
         content = fileio.read_mat(path)
         value = np.asarray(content.get("L"), dtype=np.float64)
-        if value.shape != (1, 5):
-            raise DatasetError(f"{path}: expected variable L of shape (1, 5), found {value.shape}")
+        if value.shape != (1, N_COMPONENTS):
+            raise DatasetError(
+                f"{path}: expected variable L of shape (1, {N_COMPONENTS}), found {value.shape}"
+            )
         names.append(path.name[: -len(_SUFFIX)])
         rows.append(value[0])
     return names, np.stack(rows)
@@ -169,12 +172,19 @@ class Hull:
 
     def __post_init__(self) -> None:
         points = np.ascontiguousarray(self.points, dtype=np.float64)
-        if points.ndim != 2 or points.shape[1] != 5 or points.shape[0] < 6:
-            raise InputError(f"hull points must have shape (n >= 6, 5), got {points.shape}")
+        if (
+            points.ndim != 2
+            or points.shape[1] != N_COMPONENTS
+            or points.shape[0] < N_COMPONENTS + 1
+        ):
+            raise InputError(
+                f"hull points must have shape (n >= {N_COMPONENTS + 1}, {N_COMPONENTS}), "
+                f"got {points.shape}"
+            )
         qhull = ConvexHull(points)
         # Qhull's equations are n·x + d ≤ 0 with unit normals n.
-        A = np.ascontiguousarray(qhull.equations[:, :5])
-        b = np.ascontiguousarray(-qhull.equations[:, 5])
+        A = np.ascontiguousarray(qhull.equations[:, :N_COMPONENTS])
+        b = np.ascontiguousarray(-qhull.equations[:, N_COMPONENTS])
         vertex_indices = np.sort(qhull.vertices)
         for name, value in (
             ("points", points),
@@ -190,7 +200,11 @@ class Hull:
             object.__setattr__(self, name, value)
         object.__setattr__(self, "names", tuple(self.names))
         directions = np.concatenate(
-            [np.eye(5), -np.eye(5), np.random.default_rng(5).normal(size=(22, 5))]
+            [
+                np.eye(N_COMPONENTS),
+                -np.eye(N_COMPONENTS),
+                np.random.default_rng(5).normal(size=(22, N_COMPONENTS)),
+            ]
         )
         outer = np.unique(np.argmax(directions @ A.T, axis=1))
         outer.setflags(write=False)
@@ -209,7 +223,7 @@ class Hull:
         x = _as_points(x)
         return np.max(x @ self.A.T - self.b, axis=-1)
 
-    def contains(self, x: ArrayLike, tol: float = 1e-9) -> NDArray[np.bool_]:
+    def contains(self, x: ArrayLike, tol: float = HULL_TOL) -> NDArray[np.bool_]:
         """Whether ``A·x ≤ b + tol`` for ``x`` ``(..., 5)``; returns ``(...)`` bool."""
         return self.violation(x) <= tol
 
@@ -245,7 +259,7 @@ class Hull:
         projection; the result is guaranteed inside (``A·y ≤ b``).
         """
         x = _as_points(x)
-        flat = x.reshape(-1, 5)
+        flat = x.reshape(-1, N_COMPONENTS)
         out = flat.copy()
         outside = self.violation(flat) > 0.0
         for i in np.flatnonzero(outside):
@@ -362,10 +376,10 @@ class Hull:
                 working[:] = True
                 continue
             gap = self.A @ result.x - self.b
-            settled = bool(np.all(gap <= 1e-9))
+            settled = bool(np.all(gap <= HULL_TOL))
             if settled or working.all():
                 break
-            outside = ~working & (gap > 1e-9)
+            outside = ~working & (gap > HULL_TOL)
             if not outside.any():  # only working facets violated: SLSQP's own tolerance
                 settled = True
                 break
@@ -397,7 +411,7 @@ class Hull:
 
         ``x`` is returned unchanged when ``A·x ≤ b + tol``.
         """
-        point = np.asarray(x, dtype=np.float64).reshape(5)
+        point = np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
         if bool(self.contains(point, tol)):
             return point.copy(), False
         return self.project(point), True
@@ -448,8 +462,10 @@ class HullOptimum:
 
 def _as_points(x: ArrayLike) -> NDArray[np.float64]:
     array = np.asarray(x, dtype=np.float64)
-    if array.shape[-1:] != (5,):
-        raise InputError(f"points must have a last axis of length 5, got shape {array.shape}")
+    if array.shape[-1:] != (N_COMPONENTS,):
+        raise InputError(
+            f"points must have a last axis of length {N_COMPONENTS}, got shape {array.shape}"
+        )
     return array
 
 
@@ -501,7 +517,7 @@ def _merl_coordinates_cached(key: tuple[str, str]) -> tuple[tuple[str, ...], byt
             data = json.loads(path.read_text())
             names = [str(n) for n in data["names"]]
             lab = np.asarray(data["lab"], dtype=np.float64)
-            if lab.shape == (len(names), 5, 3) and np.all(np.isfinite(lab)):
+            if lab.shape == (len(names), N_COMPONENTS, 3) and np.all(np.isfinite(lab)):
                 return tuple(names), lab.tobytes()
             _log.warning("%s: malformed MERL points (shape %s); recomputing", path, lab.shape)
         except (OSError, ValueError, KeyError, TypeError) as exc:
@@ -534,7 +550,9 @@ def merl_lab_coordinates() -> tuple[list[str], NDArray[np.float64]]:
         ``(100, 5, 3)`` float64: per component, L (about −150..50), a and b.
     """
     names, raw = _merl_coordinates_cached(_data_key())
-    return list(names), np.frombuffer(raw, dtype=np.float64).reshape(len(names), 5, 3).copy()
+    return list(names), np.frombuffer(raw, dtype=np.float64).reshape(
+        len(names), N_COMPONENTS, 3
+    ).copy()
 
 
 def merl_coordinates() -> tuple[list[str], NDArray[np.float64]]:
@@ -719,8 +737,8 @@ def _compute_ranges(
     n_attr = len(attributes)
     lo = np.empty(n_attr)
     hi = np.empty(n_attr)
-    argmin = np.empty((n_attr, 5))
-    argmax = np.empty((n_attr, 5))
+    argmin = np.empty((n_attr, N_COMPONENTS))
+    argmax = np.empty((n_attr, N_COMPONENTS))
     stats: dict[str, Any] = {"starts_per_extreme": [], "starts_at_best": []}
     for j in range(n_attr):
         for sign, best_out, arg_out in ((1.0, lo, argmin), (-1.0, hi, argmax)):
@@ -733,7 +751,7 @@ def _compute_ranges(
             # where up to ~200 facets meet, and the vertex's own value is a candidate.
             starts = np.concatenate(
                 [
-                    candidates[hull.vertex_indices] + 0.05 * (hull.centre - hull.vertices),
+                    candidates[hull.vertex_indices] + VERTEX_NUDGE * (hull.centre - hull.vertices),
                     candidates[others],
                 ]
             )

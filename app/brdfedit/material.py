@@ -35,9 +35,10 @@ import numpy as np
 import numpy.typing as npt
 
 from . import fileio, merl, nbrdf
+from .constants import N_COMPONENTS
 from .errors import DatasetError, InputError, MerlFormatError
 from .gamut import DEFAULT_GAMUT, GAMUTS, GamutResult
-from .space import N_COMPONENTS, FastReconstructor, Projection, Space, load_space
+from .space import FastReconstructor, Projection, Space, load_space
 
 __all__ = [
     "MAX_AB_SHIFT",
@@ -124,8 +125,8 @@ def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
     float
         The kept share, 1.0 exactly when ``x == x_source``.
     """
-    point = np.asarray(x, dtype=np.float64).reshape(5)
-    source = np.asarray(x_source, dtype=np.float64).reshape(5)
+    point = np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
+    source = np.asarray(x_source, dtype=np.float64).reshape(N_COMPONENTS)
     if np.array_equal(point, source):
         return 1.0
     try:
@@ -525,7 +526,7 @@ class Material:
         """Distance in x from ``x`` (default: the current state) to the MERL hull."""
         from . import gamut, hull
 
-        point = self.x if x is None else np.asarray(x, dtype=np.float64).reshape(5)
+        point = self.x if x is None else np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
         key = point.tobytes()
         if self._distance_memo is not None and self._distance_memo[0] == key:
             return self._distance_memo[1]
@@ -588,7 +589,7 @@ class Material:
         bool
             Whether x was inside :attr:`edit_hull`.
         """
-        point = np.asarray(x, dtype=np.float64).reshape(5)
+        point = np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
         if not np.all(np.isfinite(point)):
             raise InputError(f"jump target must be finite, found {point}")
         h = self.edit_hull
@@ -603,8 +604,10 @@ class Material:
     def set_lab(self, lab: npt.ArrayLike, label: str = "set coordinates") -> None:
         """Set all coordinates directly (shape (5, 3)); no hull check."""
         arr = np.asarray(lab, dtype=np.float64)
-        if arr.shape != (5, 3) or not np.all(np.isfinite(arr)):
-            raise InputError(f"coordinates must be a finite (5, 3) array, found {arr.shape}")
+        if arr.shape != (N_COMPONENTS, 3) or not np.all(np.isfinite(arr)):
+            raise InputError(
+                f"coordinates must be a finite ({N_COMPONENTS}, 3) array, found {arr.shape}"
+            )
         self._push(label, arr)
 
     def albedo(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
@@ -680,7 +683,12 @@ class Material:
             # Far shifts overflow the exponential mapping on the way; the fit copes.
             with np.errstate(over="ignore", invalid="ignore"):
                 fit = least_squares(
-                    residual, u, diff_step=1e-4, x_scale=10.0, xtol=1e-12, ftol=1e-12,
+                    residual,
+                    u,
+                    diff_step=1e-4,
+                    x_scale=10.0,
+                    xtol=1e-12,
+                    ftol=1e-12,
                     max_nfev=50,
                 )
             u = fit.x
@@ -831,8 +839,10 @@ class Material:
             raise InputError(f"history data is malformed: {exc}") from None
         if not entries or not 0 <= index < len(entries):
             raise InputError(f"history index {index} out of range for {len(entries)} entries")
-        if any(e.lab.shape != (5, 3) or not np.all(np.isfinite(e.lab)) for e in entries):
-            raise InputError("history data is malformed: coordinates must be finite (5, 3)")
+        if any(e.lab.shape != (N_COMPONENTS, 3) or not np.all(np.isfinite(e.lab)) for e in entries):
+            raise InputError(
+                f"history data is malformed: coordinates must be finite ({N_COMPONENTS}, 3)"
+            )
         self._history = entries
         self._index = index
         self._saved_index = -1

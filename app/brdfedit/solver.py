@@ -50,6 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
+from .constants import HULL_TOL, N_COMPONENTS, VERTEX_NUDGE
 from .errors import InputError
 from .hull import Functionals, Hull, Normalisation, load_hull, load_normalisation
 from .hull import normalisation_ranges as _normalisation_ranges
@@ -138,7 +139,7 @@ class SolveResult:
     message: str
     held: dict[str, float] = field(default_factory=dict)
     held_drift: dict[str, float] = field(default_factory=dict)
-    start: NDArray[np.float64] = field(default_factory=lambda: np.zeros(5))
+    start: NDArray[np.float64] = field(default_factory=lambda: np.zeros(N_COMPONENTS))
     start_clamped: bool = False
     values: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     trust_radius: float | None = None
@@ -166,7 +167,7 @@ class _Model:
         self._scale = scale[list(self.indices)]
         self._key: bytes | None = None
         self._values = np.zeros(len(self.indices))
-        self._jac = np.zeros((len(self.indices), 5))
+        self._jac = np.zeros((len(self.indices), N_COMPONENTS))
         one = getattr(functionals, "value_and_gradient_one", None)
         if len(self.indices) == 1 and one is not None:
             index = self.indices[0]
@@ -205,6 +206,45 @@ class _Model:
     def jac(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         self._update(x)
         return self._jac
+
+
+@dataclass(frozen=True, eq=False)
+class _Request:
+    """One solve: targets ``y`` of attributes ``t_idx`` and holds ``h_idx`` at
+    ``held_target``, from ``start``; ``model`` evaluates the targets then the holds."""
+
+    start: NDArray[np.float64]
+    t_idx: list[int]
+    y: NDArray[np.float64]
+    h_idx: list[int]
+    held_target: NDArray[np.float64]
+    model: _Model
+
+    def residual(self, x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        """Stage 3's objective ``‖ŷ_t(x) − y‖² + μ‖x − start‖²`` and its gradient."""
+        nt = len(self.t_idx)
+        r = self.model.values(x)[:nt] - self.y
+        d = x - self.start
+        grad = 2.0 * (r @ self.model.jac(x)[:nt]) + 2.0 * _MU * d
+        return float(r @ r + _MU * (d @ d)), grad
+
+    def hold_constraints(self) -> list[dict[str, Any]]:
+        """SLSQP equality constraints keeping the held attributes (none without holds)."""
+        if not self.h_idx:
+            return []
+        nt = len(self.t_idx)
+        return [
+            {
+                "type": "eq",
+                "fun": lambda x: self.model.values(x)[nt:] - self.held_target,
+                "jac": lambda x: self.model.jac(x)[nt:],
+            }
+        ]
+
+    def rank(self, x: NDArray[np.float64]) -> tuple[float, float]:
+        """Sort key of a candidate: the target residual (to 1e-4), then closeness to the start."""
+        r = self.model.values(x)[: len(self.t_idx)] - self.y
+        return round(math.sqrt(float(r @ r)), 4), float(np.sum((x - self.start) ** 2))
 
 
 class Solver:
@@ -277,13 +317,13 @@ class Solver:
         if self._samples is None:
             hull = self.hull
             rng = np.random.default_rng(20160701)
-            weights = rng.dirichlet(np.ones(5), size=(4, hull.n_facets))
+            weights = rng.dirichlet(np.ones(N_COMPONENTS), size=(4, hull.n_facets))
             on_facets = np.einsum("rfk,fkd->rfd", weights, hull.points[hull.simplices])
             points = np.concatenate(
                 [
                     hull.points,
                     hull.facet_centroids(),
-                    on_facets.reshape(-1, 5),
+                    on_facets.reshape(-1, N_COMPONENTS),
                     hull.random_points(2000, rng),
                 ]
             )
@@ -380,14 +420,14 @@ class Solver:
         """
         t_begin = time.perf_counter()
         start = np.array(x0, dtype=np.float64)
-        if start.shape != (5,) or not np.all(np.isfinite(start)):
-            raise InputError(f"x0 must be 5 finite numbers, got shape {start.shape}")
+        if start.shape != (N_COMPONENTS,) or not np.all(np.isfinite(start)):
+            raise InputError(f"x0 must be {N_COMPONENTS} finite numbers, got shape {start.shape}")
         t_idx, y, h_idx = self._parse(targets, hold)
         hull = self.hull
         notes: list[str] = []
         clamped = False
         excess = float(hull.violation(start))
-        if excess > 1e-9:
+        if excess > HULL_TOL:
             start = hull.project(start)
             clamped = True
             notes.append(
@@ -399,10 +439,14 @@ class Solver:
         radius = self.trust_radius(start, t_idx, y)
         far: NDArray[np.float64] | None = None
         if t_idx:
-            x, iterations = self._solve(start, t_idx, y, h_idx, held_target)
+            # One model for targets and holds: one network evaluation per SLSQP point.
+            request = _Request(
+                start, t_idx, y, h_idx, held_target, self._model(tuple(t_idx + h_idx))
+            )
+            x, iterations = self._solve(request)
             if radius is not None and float(np.linalg.norm(x - start)) > radius:
                 far = x
-                x, more = self._within(start, t_idx, y, h_idx, held_target, radius, far)
+                x, more = self._within(request, radius, far)
                 iterations += more
         if not bool(hull.contains(x, 0.0)):
             x = hull.pull_inside(x)
@@ -455,7 +499,7 @@ class Solver:
             x=x,
             reached=reached,
             achieved=achieved,
-            inside_hull=bool(hull.contains(x, 1e-9)),
+            inside_hull=bool(hull.contains(x, HULL_TOL)),
             iterations=iterations,
             solve_ms=(time.perf_counter() - t_begin) * 1000.0,
             message="; ".join(notes),
@@ -481,43 +525,22 @@ class Solver:
         return max(TRUST_RADIUS_MIN, self.trust_per_unit * change)
 
     def _within(
-        self,
-        start: NDArray[np.float64],
-        t_idx: list[int],
-        y: NDArray[np.float64],
-        h_idx: list[int],
-        held_target: NDArray[np.float64],
-        radius: float,
-        far: NDArray[np.float64],
+        self, request: _Request, radius: float, far: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], int]:
         """Best attainable point within ``radius`` of ``start`` (stage 3's objective,
         the holds, the hull and ``‖x − start‖ ≤ radius``), from the start and from the
         point at that distance on the segment towards ``far`` (inside: convex hull)."""
         hull = self.hull
-        both = self._model(tuple(t_idx + h_idx))
-        nt = len(t_idx)
+        start, both, nt = request.start, request.model, len(request.t_idx)
         r2 = radius * radius
-
-        def residual(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
-            r = both.values(x)[:nt] - y
-            d = x - start
-            return float(r @ r + _MU * (d @ d)), 2.0 * (r @ both.jac(x)[:nt]) + 2.0 * _MU * d
-
         cons: list[dict[str, Any]] = [
             {
                 "type": "ineq",
                 "fun": lambda x: np.array([r2 - float((x - start) @ (x - start))]),
                 "jac": lambda x: (-2.0 * (x - start))[None, :],
-            }
+            },
+            *request.hold_constraints(),
         ]
-        if h_idx:
-            cons.append(
-                {
-                    "type": "eq",
-                    "fun": lambda x: both.values(x)[nt:] - held_target,
-                    "jac": lambda x: both.jac(x)[nt:],
-                }
-            )
         direction = far - start
         toward = start + direction * (_INSIDE_BALL * radius / float(np.linalg.norm(direction)))
         # The start is a vertex of the edit hull: begin a little inside it.
@@ -525,7 +548,7 @@ class Solver:
         iterations = 0
         best, best_key = start.copy(), (math.inf, math.inf)
         for x_init in inits:
-            opt = hull.minimize(residual, x_init, cons, ftol=1e-10, maxiter=100)
+            opt = hull.minimize(request.residual, x_init, cons, ftol=1e-10, maxiter=100)
             iterations += opt.nit
             cand = np.asarray(opt.x, dtype=np.float64)
             d = cand - start
@@ -533,26 +556,17 @@ class Solver:
             if dist > radius:  # SLSQP may end just outside the ball: back onto it
                 cand = start + d * (radius / dist)
             vals = both.values(cand)
-            if h_idx and float(np.max(np.abs(vals[nt:] - held_target))) > _ACCURACY:
+            if float(np.max(np.abs(vals[nt:] - request.held_target), initial=0.0)) > _ACCURACY:
                 continue
-            r = vals[:nt] - y
-            key = (round(math.sqrt(float(r @ r)), 4), float(np.sum((cand - start) ** 2)))
+            key = request.rank(cand)
             if key < best_key:
                 best, best_key = cand, key
         return best, iterations
 
-    def _solve(
-        self,
-        start: NDArray[np.float64],
-        t_idx: list[int],
-        y: NDArray[np.float64],
-        h_idx: list[int],
-        held_target: NDArray[np.float64],
-    ) -> tuple[NDArray[np.float64], int]:
+    def _solve(self, request: _Request) -> tuple[NDArray[np.float64], int]:
         hull = self.hull
-        # One model for targets and holds: one network evaluation per SLSQP point.
-        both = self._model(tuple(t_idx + h_idx))
-        nt = len(t_idx)
+        start, t_idx, y, h_idx = request.start, request.t_idx, request.y, request.h_idx
+        both, held_target, nt = request.model, request.held_target, len(t_idx)
         goal = np.concatenate([y, held_target])
         iterations = 0
 
@@ -564,15 +578,7 @@ class Solver:
             d = x - start
             return float(d @ d), 2.0 * d
 
-        hold_cons: list[dict[str, Any]] = []
-        if h_idx:
-            hold_cons.append(
-                {
-                    "type": "eq",
-                    "fun": lambda x: both.values(x)[nt:] - held_target,
-                    "jac": lambda x: both.jac(x)[nt:],
-                }
-            )
+        hold_cons = request.hold_constraints()
         nearest_cons = [{"type": "eq", "fun": lambda x: both.values(x) - goal, "jac": both.jac}]
 
         def nearest(
@@ -599,11 +605,6 @@ class Solver:
             return x, iterations
 
         # Stage 3: the best attainable point.
-        def residual(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
-            r = both.values(x)[:nt] - y
-            d = x - start
-            return float(r @ r + _MU * (d @ d)), 2.0 * (r @ both.jac(x)[:nt]) + 2.0 * _MU * d
-
         norm = self.normalisation
         current = both.values(start)[:nt]
         extremes = [
@@ -612,7 +613,7 @@ class Solver:
         ]
         # SLSQP is slow at a vertex where many facets meet (extremes often are such
         # vertices): start 5 % of the way towards the centre instead.
-        nudged = [e + 0.05 * (hull.centre - e) for e in extremes]
+        nudged = [e + VERTEX_NUDGE * (hull.centre - e) for e in extremes]
         candidates: list[NDArray[np.float64]] = []
         if nt == 1 and not h_idx:
             # The hull is convex, so the segment start → extreme is inside it, and the
@@ -629,10 +630,10 @@ class Solver:
             if h_idx:
                 score = score + 100.0 * np.sum((table[:, h_idx] - held_target) ** 2, axis=1)
             seeds = points[np.argsort(score)[:2]]
-            seeds = seeds + 0.05 * (hull.centre - seeds)
+            seeds = seeds + VERTEX_NUDGE * (hull.centre - seeds)
             inits = [start, *nudged, *seeds]
             for x_init in inits:
-                opt = hull.minimize(residual, x_init, hold_cons, ftol=1e-9, maxiter=100)
+                opt = hull.minimize(request.residual, x_init, hold_cons, ftol=1e-9, maxiter=100)
                 iterations += opt.nit
                 candidates.append(opt.x)
                 t_err, h_err = errors(opt.x)
@@ -643,9 +644,7 @@ class Solver:
         for cand in candidates:
             if errors(cand)[1] > _ACCURACY:
                 continue
-            # Rank by the residual (to 1e-4), then by closeness to the start.
-            r = both.values(cand)[:nt] - y
-            key = (round(math.sqrt(float(r @ r)), 4), float(np.sum((cand - start) ** 2)))
+            key = request.rank(cand)
             if key < best_key:
                 best, best_key = cand, key
         if best is None:

@@ -26,8 +26,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import config, fileio
+from .constants import N_COMPONENTS
 from .errors import DatasetError, InputError
-from .functionals import ATTRIBUTES, N_INPUTS, RBFNetworks, check_attributes_file, fit_all
+from .functionals import (
+    ATTRIBUTES,
+    PAPER_RECIPE,
+    RBFNetworks,
+    check_attributes_file,
+    fit_all,
+)
 
 __all__ = [
     "CONTROL_ATTRIBUTES",
@@ -358,7 +365,7 @@ def load_final_mtx(
     path = _serrano(datasets) / "_final_mtx.mat"
     data = _loadmat(path)
     mtx = np.asarray(data.get("MTX"), dtype=np.float64)
-    if mtx.ndim != 2 or mtx.shape[1] != len(ATTRIBUTES) + N_INPUTS:
+    if mtx.ndim != 2 or mtx.shape[1] != len(ATTRIBUTES) + N_COMPONENTS:
         raise DatasetError(f"{path}: MTX has shape {mtx.shape}, expected (n, 19)")
     return mtx[:, len(ATTRIBUTES) :].copy(), mtx[:, : len(ATTRIBUTES)].copy()
 
@@ -386,10 +393,12 @@ def stimulus_inputs(
         if not path.is_file():
             raise DatasetError(f"{path}: coordinates of stimulus {name} not found")
         lightness = np.asarray(_loadmat(path).get("L"), dtype=np.float64)
-        if lightness.size != N_INPUTS:
-            raise DatasetError(f"{path}: L has shape {lightness.shape}, expected (1, 5)")
-        rows.append(lightness.reshape(N_INPUTS) / 100.0)
-    return np.array(rows).reshape(-1, N_INPUTS)
+        if lightness.size != N_COMPONENTS:
+            raise DatasetError(
+                f"{path}: L has shape {lightness.shape}, expected (1, {N_COMPONENTS})"
+            )
+        rows.append(lightness.reshape(N_COMPONENTS) / 100.0)
+    return np.array(rows).reshape(-1, N_COMPONENTS)
 
 
 @lru_cache(maxsize=4)
@@ -421,7 +430,7 @@ class Model(Protocol):
 
 def paper_recipe(x: NDArray[np.float64], y: NDArray[np.float64]) -> RBFNetworks:
     """The paper's recipe (10 k-means centres, sigma = 10, seed 0), for :func:`cross_validate`."""
-    return fit_all(x, y, n_centers=10, sigma=10.0, seed=0)
+    return fit_all(x, y, PAPER_RECIPE)
 
 
 def kfold_splits(

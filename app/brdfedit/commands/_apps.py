@@ -26,6 +26,7 @@ __all__ = [
     "IMAGE_SUFFIXES",
     "add_render_options",
     "check_image_output",
+    "check_strip_args",
     "compose_strip",
     "open_materials",
     "render_frames",
@@ -84,6 +85,17 @@ def add_render_options(parser: argparse.ArgumentParser) -> None:
 def check_image_output(text: str, force: bool, inputs: Sequence[str] = ()) -> Path:
     """The strip's path: a PNG/JPEG in an existing folder, not existing unless ``force``."""
     return _check_output(text, "-o", IMAGE_SUFFIXES, force, list(inputs))
+
+
+def check_strip_args(args: argparse.Namespace, inputs: Sequence[str]) -> Path:
+    """The checks both strip commands make first: ``-o`` (see :func:`check_image_output`)
+    and ``--steps`` within 1..``MAX_STEPS``; returns the strip's path."""
+    from ..sweep import MAX_STEPS
+
+    out = check_image_output(args.output, args.force, inputs)
+    if not 1 <= args.steps <= MAX_STEPS:
+        raise InputError(f"--steps {args.steps}: must be within 1..{MAX_STEPS}")
+    return out
 
 
 def scene_from_args(args: argparse.Namespace) -> dict[str, Any]:

@@ -1,17 +1,32 @@
-"""Helpers shared by the subcommands: progress bars and JSON output."""
+"""Helpers shared by the subcommands: their common arguments, progress bars and JSON output."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import re
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from typing import Any
 
 from tqdm import tqdm
 
-__all__ = ["NUMBER", "parse_number", "print_json", "stage_progress"]
+__all__ = [
+    "MATERIAL_HELP",
+    "NUMBER",
+    "add_command",
+    "add_json",
+    "add_materials",
+    "add_output",
+    "parse_number",
+    "print_attribute_table",
+    "print_json",
+    "stage_progress",
+]
+
+#: What a material argument accepts, in every command that reads one.
+MATERIAL_HELP = "MERL .binary file or preset name"
 
 #: A plain decimal number (no underscores, hex or words): what options accept.
 NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -34,6 +49,81 @@ def parse_number(text: str) -> float:
     if _NUMBER_RE.fullmatch(stripped) is None and stripped.lower() not in _SPECIAL:
         raise ValueError(f"not a number: {text!r}")
     return float(stripped)
+
+
+def add_command(
+    subparsers: Any,
+    name: str,
+    run: Callable[[argparse.Namespace], int],
+    *,
+    help: str,
+    description: str | None,
+) -> argparse.ArgumentParser:
+    """Add subcommand ``name`` whose ``run(args)`` returns the exit status."""
+    parser: argparse.ArgumentParser = subparsers.add_parser(
+        name, help=help, description=description
+    )
+    parser.set_defaults(func=run)
+    return parser
+
+
+def add_materials(parser: argparse.ArgumentParser, *metavars: str, optional: bool = False) -> None:
+    """Positional material arguments (a file or a preset name each), in order.
+
+    ``IN`` is stored as ``args.input``, any other metavar (``A``, ``FILE``) in lower case;
+    ``optional`` makes a single one optional (``nargs="?"``).
+    """
+    for metavar in metavars:
+        dest = "input" if metavar == "IN" else metavar.lower()
+        extra: dict[str, Any] = {"nargs": "?"} if optional else {}
+        parser.add_argument(dest, metavar=metavar, help=MATERIAL_HELP, **extra)
+
+
+def add_output(
+    parser: argparse.ArgumentParser,
+    help: str = "output .binary",
+    metavar: str = "OUT",
+    force_help: str = "overwrite OUT if it exists",
+) -> None:
+    """The required ``-o/--output`` and its ``--force`` (the only way to overwrite)."""
+    parser.add_argument("-o", "--output", metavar=metavar, required=True, help=help)
+    parser.add_argument("--force", action="store_true", help=force_help)
+
+
+def add_json(parser: argparse.ArgumentParser, help: str = "print a JSON report") -> None:
+    """The ``--json`` flag: print the report as JSON on stdout instead of text."""
+    parser.add_argument("--json", action="store_true", help=help)
+
+
+#: One column of :func:`print_attribute_table`: title, width (characters), the value of
+#: each attribute key and the mean row's value (``None``: left blank).
+TableColumn = tuple[str, int, Mapping[str, float], float | None]
+#: Width of the table's first column (the attributes' display names).
+_NAME_WIDTH = 26
+
+
+def print_attribute_table(
+    columns: Sequence[TableColumn], units: Sequence[str] | None = None
+) -> None:
+    """Print one row per attribute (in ``ATTRIBUTES`` order) and a ``mean`` row.
+
+    ``units``, one per column, adds a second header line (e.g. ``MSE``). Values are
+    printed with 4 decimals.
+    """
+    from ..functionals import ATTRIBUTES, DISPLAY_NAMES
+
+    header = f"{'attribute':<{_NAME_WIDTH}}" + "".join(f"{t:>{w}}" for t, w, _, _ in columns)
+    print(header)
+    if units is not None:
+        cells = zip(units, columns, strict=True)
+        print(f"{'':<{_NAME_WIDTH}}" + "".join(f"{u:>{c[1]}}" for u, c in cells))
+    print("-" * len(header))
+    for key in ATTRIBUTES:
+        cells_row = "".join(f"{v[key]:>{w}.4f}" for _, w, v, _ in columns)
+        print(f"{DISPLAY_NAMES[key]:<{_NAME_WIDTH}}" + cells_row)
+    print("-" * len(header))
+    means = "".join(f"{m:>{w}.4f}" if m is not None else " " * w for _, w, _, m in columns)
+    print((f"{'mean':<{_NAME_WIDTH}}" + means).rstrip())
 
 
 def print_json(data: Any) -> None:

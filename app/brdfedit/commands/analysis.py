@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ._common import print_json
+from ._common import add_command, add_json, print_json
 
 __all__ = ["register", "run"]
 
@@ -25,8 +25,10 @@ PLOT_FILES = ("fig8-correlation-mos.png", "fig8-correlation-functionals.png", "f
 
 def register(subparsers: Any) -> None:
     """Add the ``analysis`` subcommand."""
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "analysis",
+        run,
         help="correlations, cluster agreement and slices of the attributes (Figs. 7-9)",
         description=__doc__.split("\n\n")[1] if __doc__ else None,
     )
@@ -47,8 +49,7 @@ def register(subparsers: Any) -> None:
     )
     parser.add_argument("--plots", metavar="DIR", help="write the figures as PNG files into DIR")
     parser.add_argument("--force", action="store_true", help="overwrite existing plots")
-    parser.add_argument("--json", action="store_true", help="print JSON")
-    parser.set_defaults(func=run)
+    add_json(parser, "print JSON")
 
 
 def _plot_paths(folder: Path, clusters: list[str], force: bool) -> dict[str, Path]:
@@ -64,6 +65,8 @@ def _plot_paths(folder: Path, clusters: list[str], force: bool) -> dict[str, Pat
 
 
 def _summary(corr: dict[str, Any]) -> list[str]:
+    from ..analysis import P_THRESHOLD
+
     attrs = corr["attributes"]
     pairs = []
     for i in range(len(attrs)):
@@ -72,9 +75,9 @@ def _summary(corr: dict[str, Any]) -> list[str]:
     pairs.sort(key=lambda p: -abs(p[0]))
     lines = [f"Fig. 8 ({corr['population']}, n = {corr['n']}): strongest pairs"]
     lines += [f"  {a:<9} {b:<9} r = {r:+.3f} (p = {p:.1e})" for r, a, b, p in pairs[:6]]
-    none = sum(1 for r, _, _, p in pairs if p > 0.05)
+    none = sum(1 for r, _, _, p in pairs if p > P_THRESHOLD)
     lines.append(
-        f"  {none} of {len(pairs)} pairs not significant (p > 0.05); Spearman agrees "
+        f"  {none} of {len(pairs)} pairs not significant (p > {P_THRESHOLD}); Spearman agrees "
         f"in sign and significance on {corr['spearman_same_trend']:.0%}"
     )
     return lines

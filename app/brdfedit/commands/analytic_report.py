@@ -19,7 +19,7 @@ from .. import analytic, survey
 from ..errors import InputError
 from ..fileio import write_files
 from ..functionals import ATTRIBUTES, DISPLAY_NAMES
-from ._common import print_json
+from ._common import print_attribute_table, print_json
 
 __all__ = ["PLOT_ATTRIBUTES", "PLOT_MATERIAL", "build_report", "run", "write_plots"]
 
@@ -73,21 +73,13 @@ def _print(report: dict[str, Any]) -> None:
         f"Functionals of the {report['model']} fit's parameters ({', '.join(report['inputs'])}),"
         f" paper recipe, {report['n_stimuli']} rated stimuli"
     )
-    header = (
-        f"{'attribute':<26}{'CV analytic':>13}{'CV PCA (L/100)':>16}{'CV mean score':>15}"
-        f"{'train analytic':>16}"
-    )
-    print(header)
-    print("-" * len(header))
-    for key in ATTRIBUTES:
-        print(
-            f"{DISPLAY_NAMES[key]:<26}{cv['analytic_mse'][key]:>13.4f}{cv['pca_mse'][key]:>16.4f}"
-            f"{cv['mean_score_mse'][key]:>15.4f}{report['analytic_train_mse'][key]:>16.4f}"
-        )
-    print("-" * len(header))
-    print(
-        f"{'mean':<26}{cv['analytic_mean']:>13.4f}{cv['pca_mean']:>16.4f}"
-        f"{cv['mean_score_mean']:>15.4f}"
+    print_attribute_table(
+        [
+            ("CV analytic", 13, cv["analytic_mse"], cv["analytic_mean"]),
+            ("CV PCA (L/100)", 16, cv["pca_mse"], cv["pca_mean"]),
+            ("CV mean score", 15, cv["mean_score_mse"], cv["mean_score_mean"]),
+            ("train analytic", 16, report["analytic_train_mse"], None),
+        ]
     )
     print(f"({cv['folds']}-fold MSE, shuffled KFold seed {cv['seed']}, the same folds for both)")
     for group, stats in report["fit_errors"].items():

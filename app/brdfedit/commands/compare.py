@@ -5,25 +5,25 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ._common import print_json
+from ._common import add_command, add_json, add_materials, print_json
 
 __all__ = ["format_comparison", "register", "run"]
 
 
 def register(subparsers: Any) -> None:
     """Add the ``compare`` subcommand."""
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "compare",
+        run,
         help="compare two materials attribute by attribute and with global metrics",
         description="Print the 14 per-attribute distances |Δŷ| and the attribute-space "
         "distance of two materials (files or presets), with the global metrics for contrast: "
         "RMSE, cosine-weighted RMSE and the cube-root metric (Fores et al. 2012) over the "
         "entries both measured, per channel then averaged, and ΔE2000 of the albedo colours.",
     )
-    parser.add_argument("a", metavar="A", help="MERL .binary file or preset name")
-    parser.add_argument("b", metavar="B", help="MERL .binary file or preset name")
-    parser.add_argument("--json", action="store_true", help="print JSON")
-    parser.set_defaults(func=run)
+    add_materials(parser, "A", "B")
+    add_json(parser, "print JSON")
 
 
 def format_comparison(data: dict[str, Any]) -> str:

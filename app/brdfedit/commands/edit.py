@@ -13,23 +13,33 @@ from ..errors import InputError
 from ..gamut import DEFAULT_GAMUT, GAMUTS
 from ..material import Material, open_source
 from ..space import load_space
-from ._common import parse_number, print_json, stage_progress
+from ._common import (
+    add_command,
+    add_json,
+    add_materials,
+    add_output,
+    parse_number,
+    print_json,
+    stage_progress,
+)
 
 __all__ = ["parse_ab", "parse_set", "register", "run"]
 
 
 def register(subparsers: Any) -> None:
     """Add the ``edit`` subcommand."""
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "edit",
+        run,
         help="edit a material's attributes or colour and save it",
         description="Set perceptual attributes (normalised to [0, 1] over what the MERL "
         "materials span) and shift the colour, staying inside the convex hull of the MERL "
         "materials plus the input's own point (see --gamut); write the result as a MERL "
         "binary. IN may be a preset name.",
     )
-    parser.add_argument("input", metavar="IN", help="MERL .binary file or preset name")
-    parser.add_argument("-o", "--output", metavar="OUT", required=True, help="output .binary")
+    add_materials(parser, "IN")
+    add_output(parser)
     parser.add_argument(
         "--set",
         dest="sets",
@@ -55,9 +65,7 @@ def register(subparsers: Any) -> None:
         "own point, so a material from outside the MERL gamut moves locally; 'merl' = the "
         "MERL hull only (a material outside is first moved to its nearest point)",
     )
-    parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
-    parser.add_argument("--json", action="store_true", help="print a JSON report")
-    parser.set_defaults(func=run)
+    add_json(parser)
 
 
 def _chroma(text: str) -> float:

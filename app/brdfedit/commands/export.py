@@ -16,7 +16,7 @@ from .. import export, export_files, fileio
 from .. import fit as fit_module
 from ..errors import InputError
 from ..material import open_source
-from ._common import print_json
+from ._common import add_command, add_json, add_materials, add_output, print_json
 
 __all__ = ["SUFFIXES", "register", "run"]
 
@@ -30,17 +30,19 @@ SUFFIXES: dict[str, tuple[str, ...]] = {
 
 def register(subparsers: Any) -> None:
     """Add the ``export`` subcommand."""
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "export",
+        run,
         help="export a material (its analytic fit) to Mitsuba 3, glTF 2.0 or MaterialX",
         description="Fit IN (a MERL file or a preset name) to Lambert + a microfacet lobe "
         "and write it as a Mitsuba 3 scene (.xml: the material on a sphere under a "
         "directional light), a glTF 2.0 sphere (.glb or .gltf) with a pbrMetallicRoughness "
         "material, or a MaterialX standard_surface (.mtlx).",
     )
-    parser.add_argument("input", metavar="IN", help="MERL .binary file or preset name")
+    add_materials(parser, "IN")
     parser.add_argument("--to", choices=export.FORMATS, required=True, help="target format")
-    parser.add_argument("-o", "--output", metavar="OUT", required=True, help="output file")
+    add_output(parser, "output file")
     parser.add_argument(
         "--model", choices=fit_module.MODELS, default="ggx", help="analytic model (ggx)"
     )
@@ -51,9 +53,7 @@ def register(subparsers: Any) -> None:
         "(import brdfedit.mitsuba before loading); the table is written beside OUT as "
         "OUT's name with .binary, the fit only steers the plugin's sampling",
     )
-    parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
-    parser.add_argument("--json", action="store_true", help="print a JSON report")
-    parser.set_defaults(func=run)
+    add_json(parser)
 
 
 def _check_output(path: Path, fmt: str, force: bool) -> None:

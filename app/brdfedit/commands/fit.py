@@ -9,15 +9,17 @@ from typing import Any
 from .. import fit as fit_module
 from ..errors import InputError
 from ..material import open_source
-from ._common import print_json
+from ._common import add_command, add_json, add_materials, print_json
 
 __all__ = ["register", "run"]
 
 
 def register(subparsers: Any) -> None:
     """Add the ``fit`` subcommand."""
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "fit",
+        run,
         help="fit a material to Lambert + a Beckmann or GGX microfacet lobe",
         description="Fit a MERL table (a file or a preset name) to Lambert + Cook-Torrance "
         "(Schlick Fresnel, separable Smith shadowing) with the cosine-weighted cube-root "
@@ -25,7 +27,7 @@ def register(subparsers: Any) -> None:
         "fit the 100 presets and the 400 study materials (the batch the analytic "
         "functionals are trained on) and print error statistics.",
     )
-    parser.add_argument("input", metavar="IN", nargs="?", help="MERL .binary file or preset name")
+    add_materials(parser, "IN", optional=True)
     parser.add_argument(
         "--model", choices=fit_module.MODELS, default="ggx", help="analytic model (ggx)"
     )
@@ -45,8 +47,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--hold", metavar="ATTR", action="append", default=[], help="with --set: keep ATTR"
     )
-    parser.add_argument("--json", action="store_true", help="print a JSON report")
-    parser.set_defaults(func=run)
+    add_json(parser)
 
 
 def _print_fit(result: fit_module.FitResult, name: str, fitted: bool = True) -> None:

@@ -17,6 +17,7 @@ import numpy as np
 from .. import functionals, survey
 from ..errors import DatasetError, InputError
 from ..functionals import ATTRIBUTES
+from ._common import print_attribute_table
 
 __all__ = ["build_report", "register", "run"]
 
@@ -74,20 +75,13 @@ def _print_table(report: dict[str, Any]) -> None:
     )
     print(f"training set vs _final_mtx.mat: max |diff| = {report['training_set_max_abs_diff']:.3g}")
     print()
-    header = f"{'attribute':<26}{'released train':>15}{'CV paper':>14}{'CV quad. ridge':>16}"
-    print(header)
-    folds_label = f"{cv['folds']}-fold MSE"
-    print(f"{'':<26}{'MSE':>15}{folds_label:>14}{'MSE':>16}")
-    print("-" * len(header))
-    for key in ATTRIBUTES:
-        print(
-            f"{functionals.DISPLAY_NAMES[key]:<26}{report['released_train_mse'][key]:>15.4f}"
-            f"{cv['paper_recipe_mse'][key]:>14.4f}{cv['quadratic_ridge_mse'][key]:>16.4f}"
-        )
-    print("-" * len(header))
-    print(
-        f"{'mean':<26}{report['released_train_mse_mean']:>15.4f}{cv['mean']:>14.4f}"
-        f"{cv['quadratic_ridge_mean']:>16.4f}"
+    print_attribute_table(
+        [
+            ("released train", 15, report["released_train_mse"], report["released_train_mse_mean"]),
+            ("CV paper", 14, cv["paper_recipe_mse"], cv["mean"]),
+            ("CV quad. ridge", 16, cv["quadratic_ridge_mse"], cv["quadratic_ridge_mean"]),
+        ],
+        units=["MSE", f"{cv['folds']}-fold MSE", "MSE"],
     )
     print(f"(CV: shuffled KFold, seed {cv['seed']}, same folds for both models)")
 

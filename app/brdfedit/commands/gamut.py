@@ -11,23 +11,25 @@ from ..functionals import ATTRIBUTES
 from ..gamut import KEEP_TOL, parse_keep
 from ..material import Material, open_source
 from ..space import load_space
-from ._common import print_json, stage_progress
+from ._common import add_command, add_json, add_materials, add_output, print_json, stage_progress
 
 __all__ = ["register", "run"]
 
 
 def register(subparsers: Any) -> None:
     """Add the ``gamut`` subcommand."""
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "gamut",
+        run,
         help="map a material into the MERL gamut, keeping chosen attributes",
         description="Move a material that lies outside the convex hull of the MERL "
         "materials to a point inside it, keeping the chosen attributes as close as "
         f"possible (within {KEEP_TOL:g} when that is possible; the report says when not), "
         "and save it as a MERL binary. IN may be a preset name (presets are inside).",
     )
-    parser.add_argument("input", metavar="IN", help="MERL .binary file or preset name")
-    parser.add_argument("-o", "--output", metavar="OUT", required=True, help="output .binary")
+    add_materials(parser, "IN")
+    add_output(parser)
     parser.add_argument(
         "--keep",
         metavar="ATTR[,ATTR...]",
@@ -37,9 +39,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--nearest", action="store_true", help="the geometrically nearest point (= --keep none)"
     )
-    parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
-    parser.add_argument("--json", action="store_true", help="print a JSON report")
-    parser.set_defaults(func=run)
+    add_json(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -7,22 +7,23 @@ from typing import Any
 
 from ..material import Material, open_source
 from ..space import load_space
-from ._common import print_json, stage_progress
+from ._common import add_command, add_json, add_materials, print_json, stage_progress
 
 __all__ = ["register", "run"]
 
 
 def register(subparsers: Any) -> None:
     """Add the ``info`` subcommand."""
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "info",
+        run,
         help="describe a MERL file or preset",
         description="Print a MERL file's dimensions, valid entries, its (L, a, b) coordinates "
         "per component and its perceptual attributes. FILE may be a preset name.",
     )
-    parser.add_argument("file", metavar="FILE", help="MERL .binary file or preset name")
-    parser.add_argument("--json", action="store_true", help="print JSON")
-    parser.set_defaults(func=run)
+    add_materials(parser, "FILE")
+    add_json(parser, "print JSON")
 
 
 def format_info(info: dict[str, Any]) -> str:

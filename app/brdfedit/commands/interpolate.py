@@ -16,7 +16,8 @@ import argparse
 from typing import Any
 
 from ..errors import InputError
-from ._common import print_json
+from . import _apps
+from ._common import add_command, add_json, add_materials, add_output, print_json
 
 __all__ = ["register", "run"]
 
@@ -30,60 +31,47 @@ _ROW_TITLES = {
 
 def register(subparsers: Any) -> None:
     """Add the ``interpolate`` subcommand."""
-    from ._apps import add_render_options
-
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "interpolate",
+        run,
         help="interpolate two materials linearly and perceptually; measure evenness",
         description=__doc__.split("\n\n")[1] if __doc__ else None,
     )
-    parser.add_argument("a", metavar="A", help="MERL .binary file or preset name")
-    parser.add_argument("b", metavar="B", help="MERL .binary file or preset name")
+    add_materials(parser, "A", "B")
     parser.add_argument("--steps", type=int, default=6, metavar="N", help="steps (default 6)")
-    parser.add_argument(
-        "-o", "--output", required=True, metavar="STRIP.png", help="strip (PNG/JPEG)"
-    )
+    add_output(parser, "strip (PNG/JPEG)", "STRIP.png", "overwrite an existing strip")
     parser.add_argument(
         "--pc-row", action="store_true", help="add a row straight in the PC coefficients α"
     )
-    add_render_options(parser)
-    parser.add_argument("--force", action="store_true", help="overwrite an existing strip")
-    parser.add_argument("--json", action="store_true", help="print a JSON report")
-    parser.set_defaults(func=run)
+    _apps.add_render_options(parser)
+    add_json(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit interpolate``."""
     from ..fileio import write_files
-    from ..sweep import MAX_STEPS, frame_differences, interpolate, plain_tables, uniformity
-    from ._apps import (
-        check_image_output,
-        compose_strip,
-        open_materials,
-        render_frames,
-        scene_from_args,
-        strip_writer,
-    )
+    from ..sweep import frame_differences, interpolate, plain_tables, uniformity
 
-    out = check_image_output(args.output, args.force, [args.a, args.b])
-    if not 1 <= args.steps <= MAX_STEPS:
-        raise InputError(f"--steps {args.steps}: must be within 1..{MAX_STEPS}")
+    out = _apps.check_strip_args(args, [args.a, args.b])
     if args.steps < 2:
         raise InputError("--steps must be >= 2 to measure uniformity (two differences at least)")
-    scene = scene_from_args(args)
-    a, b = open_materials([args.a, args.b])
+    scene = _apps.scene_from_args(args)
+    a, b = _apps.open_materials([args.a, args.b])
     result = interpolate(a, b, args.steps, pc_row=args.pc_row)
     named = result.rows()
     labs = [s.lab for row in named.values() for s in row]
-    frames = render_frames(plain_tables(a.space, labs), scene)
+    frames = _apps.render_frames(plain_tables(a.space, labs), scene)
     n = args.steps + 1
     rows = {k: frames[i * n : (i + 1) * n] for i, k in enumerate(named)}
     diffs = {k: frame_differences(v) for k, v in rows.items()}
     cvs = {k: uniformity(v) for k, v in rows.items()}
     labels = [[f"t={s.t:.2f}" for s in row] for row in named.values()]
     titles = [f"{_ROW_TITLES[k]}\nCV {cvs[k]:.3f}" for k in named]
-    strip = compose_strip(list(rows.values()), labels, titles)
-    write_files([(out, strip_writer(out, strip))], overwrite=args.force, inputs=[args.a, args.b])
+    strip = _apps.compose_strip(list(rows.values()), labels, titles)
+    write_files(
+        [(out, _apps.strip_writer(out, strip))], overwrite=args.force, inputs=[args.a, args.b]
+    )
     report = result.to_dict()
     report.update(
         {

@@ -7,28 +7,29 @@ from typing import Any
 
 from ..compare import DEFAULT_TOP
 from ..errors import InputError
-from ._common import print_json
+from ._common import add_command, add_json, add_materials, print_json
 
 __all__ = ["register", "run"]
 
 
 def register(subparsers: Any) -> None:
     """Add the ``similar`` subcommand."""
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "similar",
+        run,
         help="find the materials nearest to one in attribute space",
         description="Rank the 100 presets (or the .binary files of a folder, --in) by the "
         "Euclidean distance of their normalised attributes to A's, over all 14 attributes "
         "or only those given with --by. A itself, if among them, comes first at 0.",
     )
-    parser.add_argument("a", metavar="A", help="MERL .binary file or preset name")
+    add_materials(parser, "A")
     parser.add_argument("--by", metavar="ATTR,...", help="compare on these attributes only")
     parser.add_argument(
         "--top", type=int, default=DEFAULT_TOP, metavar="K", help=f"results (default {DEFAULT_TOP})"
     )
     parser.add_argument("--in", dest="folder", metavar="DIR", help="rank the .binary files of DIR")
-    parser.add_argument("--json", action="store_true", help="print JSON")
-    parser.set_defaults(func=run)
+    add_json(parser, "print JSON")
 
 
 def run(args: argparse.Namespace) -> int:

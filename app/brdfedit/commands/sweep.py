@@ -16,32 +16,29 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ._common import print_json
+from . import _apps
+from ._common import add_command, add_json, add_materials, add_output, print_json
 
 __all__ = ["register", "run"]
 
 
 def register(subparsers: Any) -> None:
     """Add the ``sweep`` subcommand."""
-    from ._apps import add_render_options
-
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "sweep",
+        run,
         help="step one attribute to a target and render the steps as a strip",
         description=__doc__.split("\n\n")[1] if __doc__ else None,
     )
-    parser.add_argument("input", metavar="IN", help="MERL .binary file or preset name")
+    add_materials(parser, "IN")
     parser.add_argument("--attr", required=True, metavar="ATTR", help="attribute to sweep")
     parser.add_argument("--to", required=True, type=float, metavar="V", help="target in [0, 1]")
     parser.add_argument("--steps", type=int, default=6, metavar="N", help="steps (default 6)")
-    parser.add_argument(
-        "-o", "--output", required=True, metavar="STRIP.png", help="strip (PNG/JPEG)"
-    )
+    add_output(parser, "strip (PNG/JPEG)", "STRIP.png", "overwrite existing outputs")
     parser.add_argument("--save-dir", metavar="DIR", help="also save each step as a .binary")
-    add_render_options(parser)
-    parser.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    parser.add_argument("--json", action="store_true", help="print a JSON report")
-    parser.set_defaults(func=run)
+    _apps.add_render_options(parser)
+    add_json(parser)
 
 
 def _binary_writer(material: Any, lab: Any) -> Callable[[Path], None]:
@@ -66,30 +63,20 @@ def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit sweep``."""
     from ..fileio import write_files
     from ..functionals import ATTRIBUTES
-    from ..sweep import MAX_STEPS, hull_stop, step_tables, sweep
-    from ._apps import (
-        check_image_output,
-        compose_strip,
-        open_materials,
-        render_frames,
-        scene_from_args,
-        strip_writer,
-    )
+    from ..sweep import hull_stop, step_tables, sweep
 
-    out = check_image_output(args.output, args.force, [args.input])
+    out = _apps.check_strip_args(args, [args.input])
     if args.attr not in ATTRIBUTES:
         raise InputError(
             f"--attr {args.attr!r}: unknown attribute (known: {', '.join(ATTRIBUTES)})"
         )
     if not (0.0 <= args.to <= 1.0):
         raise InputError(f"--to {args.to}: must be in [0, 1]")
-    if not 1 <= args.steps <= MAX_STEPS:
-        raise InputError(f"--steps {args.steps}: must be within 1..{MAX_STEPS}")
-    scene = scene_from_args(args)
+    scene = _apps.scene_from_args(args)
     save_dir = Path(args.save_dir) if args.save_dir else None
     if save_dir is not None and not save_dir.is_dir():
         raise InputError(f"--save-dir {save_dir}: folder does not exist")
-    (material,) = open_materials([args.input])
+    (material,) = _apps.open_materials([args.input])
     targets: list[Path] = []
     if save_dir is not None:
         targets = [
@@ -99,14 +86,14 @@ def run(args: argparse.Namespace) -> int:
         if existing and not args.force:
             raise InputError(f"{existing[0]}: file exists (use --force to overwrite)")
     steps = sweep(material, args.attr, args.to, args.steps)
-    frames = render_frames(step_tables(material, [s.lab for s in steps]), scene)
+    frames = _apps.render_frames(step_tables(material, [s.lab for s in steps]), scene)
     labels = [
         f"{s.index}: {s.achieved:.2f}" + ("" if s.reached else f"\n(target {s.target:.2f})")
         for s in steps
     ]
     title = f"{material.name}\n{args.attr} -> {args.to:g}"
-    strip = compose_strip([frames], [labels], [title], [[not s.reached for s in steps]])
-    items = [(out, strip_writer(out, strip))]
+    strip = _apps.compose_strip([frames], [labels], [title], [[not s.reached for s in steps]])
+    items = [(out, _apps.strip_writer(out, strip))]
     if targets:
         items += [(p, _binary_writer(material, s.lab)) for p, s in zip(targets, steps, strict=True)]
     write_files(items, overwrite=args.force, inputs=[args.input])

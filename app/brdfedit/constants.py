@@ -1,0 +1,21 @@
+"""Numbers shared by the core's modules, each defined once.
+
+This module imports nothing from the package, so every module (``space``, ``hull``,
+``functionals``, ``solver`` …) can import it without an import cycle.
+"""
+
+from __future__ import annotations
+
+__all__ = ["HULL_TOL", "N_COMPONENTS", "VERTEX_NUDGE"]
+
+#: Number of components of the control space (DESIGN §4): each material is the (L, a, b)
+#: of 5 principal components, and a functional's input is their L / 100 (so 5 inputs).
+N_COMPONENTS: int = 5
+
+#: Tolerance on hull membership (units of x = L/100): a point with ``A·x ≤ b + HULL_TOL``
+#: on every facet counts as inside (the solver's and the gamut's rule).
+HULL_TOL: float = 1e-9
+
+#: A search that starts at a hull vertex starts this fraction of the way towards the
+#: hull's centre instead: SLSQP is slow at a vertex, where many facets are active.
+VERTEX_NUDGE: float = 0.05
