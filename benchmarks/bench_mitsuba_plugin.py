@@ -20,7 +20,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -30,35 +29,6 @@ from brdfedit import merl, nbrdf
 from render_reference import ggx_table, probe_table, render_sphere_reference
 
 LIGHT = np.array([0.4, 0.5, 1.0]) / np.linalg.norm([0.4, 0.5, 1.0])
-
-
-def _scene(mi: Any, bsdf: dict[str, Any], size: int) -> Any:
-    return mi.load_dict(
-        {
-            "type": "scene",
-            "integrator": {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0},
-            "sensor": {
-                "type": "orthographic",
-                "to_world": mi.ScalarTransform4f().look_at(
-                    origin=[0, 0, 5], target=[0, 0, 0], up=[0, 1, 0]
-                ),
-                "film": {
-                    "type": "hdrfilm",
-                    "width": size,
-                    "height": size,
-                    "rfilter": {"type": "box"},
-                    "pixel_format": "rgb",
-                },
-                "sampler": {"type": "stratified", "sample_count": 1, "jitter": False},
-            },
-            "sphere": {"type": "sphere", "bsdf": bsdf},
-            "light": {
-                "type": "directional",
-                "direction": (-LIGHT).tolist(),
-                "irradiance": {"type": "rgb", "value": 1.5},
-            },
-        }
-    )
 
 
 def main() -> int:
@@ -81,7 +51,9 @@ def main() -> int:
         for name, table in tables.items():
             path = Path(tmp) / f"{len(times)}.binary"
             merl.write(path, table)
-            scene = _scene(mi, {"type": "merl", "filename": str(path)}, args.size)
+            scene = bm.sphere_scene(
+                {"type": "merl", "filename": str(path)}, args.size, light=LIGHT, irradiance=1.5
+            )
             start = time.perf_counter()
             img = np.array(mi.render(scene), dtype=np.float64)
             times[name] = time.perf_counter() - start
@@ -99,7 +71,7 @@ def main() -> int:
         for _ in range(n):
             evaluator(wi, wo)
         per_call_us = (time.perf_counter() - start) / n * 1e6
-        diffuse = _scene(mi, {"type": "diffuse"}, args.size)
+        diffuse = bm.sphere_scene({"type": "diffuse"}, args.size, light=LIGHT, irradiance=1.5)
         start = time.perf_counter()
         mi.render(diffuse)
         builtin = time.perf_counter() - start

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
+import stat
 import subprocess
 from pathlib import Path
 
@@ -188,6 +190,22 @@ def test_cli_export_writes_and_refuses_to_overwrite(
     forced = run_cli(*cache, "export", str(table_file), "--to", fmt, "-o", str(out), "--force")
     assert forced.returncode == 0, forced.stderr
     assert list(tmp_path.glob(".*")) == []  # no temporary left behind
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o027])
+def test_cli_export_file_mode_follows_the_umask(
+    tmp_path: Path, table_file: Path, umask: int
+) -> None:
+    # A plain open() would create the file with 0o666 & ~umask; so must the export.
+    out = tmp_path / "a.mtlx"
+    cache = ("--cache", str(tmp_path.parent / "export-cache"))
+    old = os.umask(umask)
+    try:
+        proc = run_cli(*cache, "export", str(table_file), "--to", "mtlx", "-o", str(out))
+    finally:
+        os.umask(old)
+    assert proc.returncode == 0, proc.stderr
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask
 
 
 @pytest.mark.parametrize(

@@ -37,25 +37,10 @@ def table_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def _render_small(scene_path: Path, size: int) -> Any:
     """The scene's own objects and light, seen by a small pixel-centre sensor."""
     mi = pytest.importorskip("mitsuba", reason="Mitsuba 3 is not installed (the 'export' extra)")
-    import brdfedit.mitsuba  # noqa: F401  (registers the merl plugin)
+    import brdfedit.mitsuba  # registers the merl plugin
 
     scene = mi.load_file(str(scene_path))
-    sensor = mi.load_dict(
-        {
-            "type": "orthographic",
-            "to_world": mi.ScalarTransform4f().look_at(
-                origin=[0, 0, 5], target=[0, 0, 0], up=[0, 1, 0]
-            ),
-            "film": {
-                "type": "hdrfilm",
-                "width": size,
-                "height": size,
-                "rfilter": {"type": "box"},
-                "pixel_format": "rgb",
-            },
-            "sampler": {"type": "stratified", "sample_count": 1, "jitter": False},
-        }
-    )
+    sensor = mi.load_dict(brdfedit.mitsuba.pixel_centre_sensor(size))
     return scene, np.array(mi.render(scene, sensor=sensor), dtype=np.float64)
 
 
@@ -116,7 +101,7 @@ def test_exporting_beside_the_input_references_it(table_file: Path) -> None:
 
 def test_write_export_checks_format_and_suffix(table_file: Path, tmp_path: Path) -> None:
     table = merl.read(table_file)
-    with pytest.raises(InputError, match=r"a gltf export is a \.glb or \.gltf file"):
+    with pytest.raises(InputError, match=r"a gltf export writes \.glb or \.gltf files"):
         export_files.write_export(table, tmp_path / "a.xml", "gltf")
     with pytest.raises(InputError, match="only Mitsuba scenes"):
         export_files.write_export(table, tmp_path / "a.mtlx", "mtlx", with_table=True)

@@ -60,39 +60,6 @@ def _preset_file(tmp_path: Path, name: str) -> Path:
     return path
 
 
-def _sphere_scene(
-    filename: Path, size: int, light: npt.NDArray[np.float64], irradiance: float
-) -> Any:
-    """Orthographic unit sphere (the reference's [−1, 1]² view along −z), one sample per
-    pixel at its centre (stratified, no jitter), emitter sampling only."""
-    return mi.load_dict(
-        {
-            "type": "scene",
-            "integrator": {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0},
-            "sensor": {
-                "type": "orthographic",
-                "to_world": mi.ScalarTransform4f().look_at(
-                    origin=[0, 0, 5], target=[0, 0, 0], up=[0, 1, 0]
-                ),
-                "film": {
-                    "type": "hdrfilm",
-                    "width": size,
-                    "height": size,
-                    "rfilter": {"type": "box"},
-                    "pixel_format": "rgb",
-                },
-                "sampler": {"type": "stratified", "sample_count": 1, "jitter": False},
-            },
-            "sphere": {"type": "sphere", "bsdf": {"type": "merl", "filename": str(filename)}},
-            "light": {
-                "type": "directional",
-                "direction": (-light).tolist(),
-                "irradiance": {"type": "rgb", "value": irradiance},
-            },
-        }
-    )
-
-
 def _random_directions(rng: np.random.Generator, n: int) -> npt.NDArray[np.float64]:
     v = rng.normal(size=(n, 3))
     v[:, 2] = np.abs(v[:, 2]) + 1e-3
@@ -112,7 +79,9 @@ def test_directional_light_sphere_matches_numpy_reference(tmp_path: Path, name: 
         path = _write(tmp_path, name, table)
     physical = merl.read(path).rgb
     size = 64
-    scene = _sphere_scene(path, size, LIGHT, 1.5)
+    scene = bm.sphere_scene(
+        {"type": "merl", "filename": str(path)}, size, light=LIGHT, irradiance=1.5
+    )
     img = np.array(mi.render(scene), dtype=np.float64)
     ref, inside, radius = render_sphere_reference(physical, size, LIGHT, 1.5)
     assert np.all(img[~inside] == 0)
@@ -126,27 +95,8 @@ def test_furnace_through_sampling_equals_directional_albedo(tmp_path: Path) -> N
     table = ggx_table(0.3, (0.9, 0.7, 0.4), (0.2, 0.2, 0.2))
     path = _write(tmp_path, "ggx-0.3", table)
     size = 24
-    scene = mi.load_dict(
-        {
-            "type": "scene",
-            "integrator": {"type": "path", "max_depth": 2},
-            "sensor": {
-                "type": "orthographic",
-                "to_world": mi.ScalarTransform4f().look_at(
-                    origin=[0, 0, 5], target=[0, 0, 0], up=[0, 1, 0]
-                ),
-                "film": {
-                    "type": "hdrfilm",
-                    "width": size,
-                    "height": size,
-                    "rfilter": {"type": "box"},
-                    "pixel_format": "rgb",
-                },
-                "sampler": {"type": "stratified", "sample_count": 64, "jitter": False},
-            },
-            "sphere": {"type": "sphere", "bsdf": {"type": "merl", "filename": str(path)}},
-            "env": {"type": "constant", "radiance": {"type": "rgb", "value": 1.0}},
-        }
+    scene = bm.sphere_scene(
+        {"type": "merl", "filename": str(path)}, size, environment=1.0, samples=64
     )
     img = np.array(mi.render(scene, seed=3), dtype=np.float64)
     normals, inside, radius = ortho_sphere(size)

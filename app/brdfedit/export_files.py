@@ -15,7 +15,7 @@ plugin's sampling lobe (:func:`brdfedit.merl_bsdf.lobe_from_fit`).
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +24,14 @@ from .errors import InputError
 from .fit import FitResult, fit
 from .merl_bsdf import lobe_from_fit, table_scene_xml
 
-__all__ = ["SUFFIXES", "ExportWritten", "content", "table_path_for", "write_export"]
+__all__ = [
+    "SUFFIXES",
+    "ExportWritten",
+    "check_output",
+    "content",
+    "table_path_for",
+    "write_export",
+]
 
 #: Output suffixes each format accepts.
 SUFFIXES: dict[str, tuple[str, ...]] = {
@@ -88,8 +95,38 @@ def content(
     raise InputError(f"export format must be one of {', '.join(SUFFIXES)}, found {fmt!r}")
 
 
-def _check(path: Path, overwrite: bool) -> None:
-    fileio.check_target(path, overwrite, option="-o")
+def _check(path: Path, overwrite: bool, inputs: Sequence[str | os.PathLike[str]] = ()) -> None:
+    fileio.check_target(path, overwrite, inputs, option="-o")
+
+
+def check_output(
+    out: str | os.PathLike[str],
+    fmt: str,
+    overwrite: bool = False,
+    *,
+    with_table: bool = False,
+    inputs: Sequence[str | os.PathLike[str]] = (),
+) -> Path:
+    """Check that an export of format ``fmt`` may be written to ``out``; return its path.
+
+    Cheap (no fit): callers check before the work, :func:`write_export` checks again.
+
+    Raises
+    ------
+    InputError
+        For an unknown format, a suffix that does not suit it, ``with_table`` on a
+        format other than Mitsuba, or a target :func:`brdfedit.fileio.check_target`
+        refuses (a missing folder, an existing file without ``overwrite``, an input).
+    """
+    path = Path(out)
+    if fmt not in SUFFIXES:
+        raise InputError(f"export format must be one of {', '.join(SUFFIXES)}, found {fmt!r}")
+    if path.suffix.lower() not in SUFFIXES[fmt]:
+        raise InputError(f"{path}: a {fmt} export writes {' or '.join(SUFFIXES[fmt])} files")
+    if with_table and fmt != "mitsuba":
+        raise InputError(f"{path}: only Mitsuba scenes can render the table itself")
+    _check(path, overwrite, inputs)
+    return path
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -109,9 +146,14 @@ def _payload_writer(payload: bytes | merl.MerlBRDF) -> Callable[[Path], None]:
     return write
 
 
-def _write_all(data: list[tuple[Path, bytes | merl.MerlBRDF]], overwrite: bool) -> None:
+def _write_all(
+    data: list[tuple[Path, bytes | merl.MerlBRDF]],
+    overwrite: bool,
+    inputs: Sequence[str | os.PathLike[str]] = (),
+) -> None:
     """Write every file atomically as a set (all temporaries first, then the renames)."""
-    fileio.write_files([(path, _payload_writer(p)) for path, p in data], overwrite=overwrite)
+    items = [(path, _payload_writer(p)) for path, p in data]
+    fileio.write_files(items, overwrite=overwrite, inputs=inputs)
 
 
 def write_export(
@@ -125,6 +167,7 @@ def write_export(
     source: str = "",
     table_file: str | os.PathLike[str] | None = None,
     result: FitResult | None = None,
+    inputs: Sequence[str | os.PathLike[str]] = (),
 ) -> ExportWritten:
     """Fit ``table`` and write its export to ``out`` (and the table beside it).
 
@@ -152,6 +195,8 @@ def write_export(
     table_file
         A MERL file that already holds ``table`` (the file it was read from); when it
         is the file beside ``out`` the scene names it and it is not rewritten.
+    inputs
+        Files the calling command reads (e.g. its input table): none may be overwritten.
 
     Raises
     ------
@@ -159,14 +204,7 @@ def write_export(
         For a wrong suffix or format, an existing file without ``overwrite``, a missing
         folder, or a write that fails (nothing is left behind then).
     """
-    path = Path(out)
-    if fmt not in SUFFIXES:
-        raise InputError(f"export format must be one of {', '.join(SUFFIXES)}, found {fmt!r}")
-    if path.suffix.lower() not in SUFFIXES[fmt]:
-        raise InputError(f"{path}: a {fmt} export is a {' or '.join(SUFFIXES[fmt])} file")
-    if with_table and fmt != "mitsuba":
-        raise InputError(f"{path}: only Mitsuba scenes can render the table itself")
-    _check(path, overwrite)
+    path = check_output(out, fmt, overwrite, with_table=with_table, inputs=inputs)
     files: list[tuple[Path, bytes | merl.MerlBRDF]] = []
     table_name = None
     rewrite_table = with_table
@@ -182,5 +220,5 @@ def write_export(
     files.append((path, content(fmt, result, path, table_name)))
     if rewrite_table:
         files.append((table_path, table))
-    _write_all(files, overwrite)
+    _write_all(files, overwrite, inputs)
     return ExportWritten(fit=result, paths=tuple(p for p, _ in files))

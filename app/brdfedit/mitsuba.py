@@ -26,7 +26,7 @@ from __future__ import annotations
 import importlib
 import logging
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +41,9 @@ __all__ = [
     "MerlBSDF",
     "MitsubaUnavailableError",
     "load_table",
+    "pixel_centre_sensor",
     "register",
+    "sphere_scene",
 ]
 
 log = logging.getLogger(__name__)
@@ -213,6 +215,83 @@ class MerlBSDF(mi.BSDF):
     def to_string(self) -> str:
         """Short description for Mitsuba's logs."""
         return f"MerlBSDF[filename={self.filename!r}, lobe={self.lobe}]"
+
+
+#: Distance of the sphere scenes' camera from the origin, on +z (as in the exported scenes).
+CAMERA_DISTANCE = 5.0
+
+
+def pixel_centre_sensor(size: int, samples: int = 1) -> dict[str, Any]:
+    """An orthographic ``size`` × ``size`` sensor on +z looking at the origin.
+
+    It sees the [−1, 1]² square, so a unit sphere at the origin fills it as in the
+    numpy reference renders; ``samples`` per pixel, stratified without jitter (one
+    sample: the pixel centre), a box filter and linear RGB.
+    """
+    return {
+        "type": "orthographic",
+        "to_world": mi.ScalarTransform4f().look_at(
+            origin=[0, 0, CAMERA_DISTANCE], target=[0, 0, 0], up=[0, 1, 0]
+        ),
+        "film": {
+            "type": "hdrfilm",
+            "width": size,
+            "height": size,
+            "rfilter": {"type": "box"},
+            "pixel_format": "rgb",
+        },
+        "sampler": {"type": "stratified", "sample_count": samples, "jitter": False},
+    }
+
+
+def sphere_scene(
+    bsdf: Mapping[str, Any],
+    size: int,
+    *,
+    light: Sequence[float] | None = None,
+    irradiance: float = 1.0,
+    environment: float | None = None,
+    samples: int = 1,
+) -> Any:
+    """A unit sphere of material ``bsdf`` seen by :func:`pixel_centre_sensor`, loaded.
+
+    Parameters
+    ----------
+    bsdf
+        A Mitsuba BSDF dictionary, e.g. ``{"type": "merl", "filename": ...}``.
+    size, samples
+        Image side (pixels) and samples per pixel.
+    light, irradiance
+        A directional light from the unit direction ``light`` (pointing towards the
+        light, as in the numpy reference; it shines along ``-light``) with this RGB
+        irradiance; rendered with emitter sampling only.
+    environment
+        Instead, a constant environment of this radiance (a furnace); rendered with a
+        path tracer of depth 2, i.e. through the BSDF's sampling.
+
+    Raises
+    ------
+    InputError
+        If neither or both of ``light`` and ``environment`` are given.
+    """
+    if (light is None) == (environment is None):
+        raise InputError("a sphere scene needs either a directional light or an environment")
+    scene: dict[str, Any] = {
+        "type": "scene",
+        "sensor": pixel_centre_sensor(size, samples),
+        "sphere": {"type": "sphere", "bsdf": dict(bsdf)},
+    }
+    if light is not None:
+        scene["integrator"] = {"type": "direct", "emitter_samples": 1, "bsdf_samples": 0}
+        scene["light"] = {
+            "type": "directional",
+            "direction": [-float(c) for c in light],
+            "irradiance": {"type": "rgb", "value": irradiance},
+        }
+    else:
+        scene["integrator"] = {"type": "path", "max_depth": 2}
+        scene["env"] = {"type": "constant", "radiance": {"type": "rgb", "value": environment}}
+    return mi.load_dict(scene)
 
 
 def register() -> None:

@@ -7,25 +7,16 @@ The export is made from the analytic fit of IN (``brdfedit fit``); see
 from __future__ import annotations
 
 import argparse
-import os
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .. import export, export_files, fileio
+from .. import export, export_files
 from .. import fit as fit_module
 from ..errors import InputError
 from ..material import open_source
 from ._common import add_command, add_json, add_materials, add_output, print_json
 
-__all__ = ["SUFFIXES", "register", "run"]
-
-#: Accepted output suffixes per format.
-SUFFIXES: dict[str, tuple[str, ...]] = {
-    "mitsuba": (".xml",),
-    "gltf": (".glb", ".gltf"),
-    "mtlx": (".mtlx",),
-}
+__all__ = ["register", "run"]
 
 
 def register(subparsers: Any) -> None:
@@ -56,59 +47,26 @@ def register(subparsers: Any) -> None:
     add_json(parser)
 
 
-def _check_output(path: Path, fmt: str, force: bool) -> None:
-    suffixes = SUFFIXES[fmt]
-    if path.suffix.lower() not in suffixes:
-        raise InputError(f"{path}: --to {fmt} writes {' or '.join(suffixes)} files")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise InputError(f"{path}: folder {folder} does not exist")
-    fileio.check_target(path, force, option="-o")
-
-
-def _content(fmt: str, result: fit_module.FitResult, path: Path) -> bytes:
-    if fmt == "mitsuba":
-        return export.mitsuba_scene_xml(result).encode("utf-8")
-    if fmt == "gltf":
-        return export.gltf_bytes(result, binary=path.suffix.lower() == ".glb")
-    return export.mtlx_document(result).encode("utf-8")
-
-
-def _writer(data: bytes) -> Callable[[Path], None]:
-    def write(tmp: Path) -> None:
-        tmp.write_bytes(data)
-        # The temporary file is private (mkstemp); give it the mode a plain open() would.
-        umask = os.umask(0)
-        os.umask(umask)
-        tmp.chmod(0o666 & ~umask)
-
-    return write
-
-
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit export``."""
-    out = Path(args.output)
-    _check_output(out, args.to, args.force)
-    if args.table and args.to != "mitsuba":
+    if args.table and args.to != "mitsuba":  # named by the option, before the path checks
         raise InputError(f"--table: only Mitsuba scenes can render the table (not --to {args.to})")
+    out = export_files.check_output(
+        args.output, args.to, args.force, with_table=args.table, inputs=[args.input]
+    )
     table, name = open_source(args.input)
-    if args.table:
-        written = export_files.write_export(
-            table,
-            out,
-            "mitsuba",
-            args.model,
-            with_table=True,
-            overwrite=args.force,
-            source=name,
-            table_file=args.input if Path(args.input).is_file() else None,
-        )
-        result = written.fit
-    else:
-        result = fit_module.fit(table, args.model, source=name)
-        # Everything is made in memory first: a failure leaves no partial file.
-        data = _content(args.to, result, out)
-        fileio.write_files([(out, _writer(data))], overwrite=args.force, inputs=[args.input])
+    written = export_files.write_export(
+        table,
+        out,
+        args.to,
+        args.model,
+        with_table=args.table,
+        overwrite=args.force,
+        source=name,
+        table_file=args.input if args.table and Path(args.input).is_file() else None,
+        inputs=[args.input],
+    )
+    result = written.fit
     report: dict[str, Any] = {
         "input": str(args.input),
         "output": str(out),
