@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import merl
+from .colours import delta_e2000
 from .constants import N_COMPONENTS
 from .errors import BrdfEditError, InputError
 from .functionals import ATTRIBUTES
@@ -219,8 +220,6 @@ def compare(a: Material, b: Material) -> Comparison:
     InputError
         If the materials use different spaces or share no measured entry.
     """
-    import colour
-
     if a.space is not b.space and a.space.key != b.space.key:
         raise InputError("the two materials were opened in different control spaces")
     attr_a, attr_b = a.attributes(), b.attributes()
@@ -231,7 +230,7 @@ def compare(a: Material, b: Material) -> Comparison:
     valid = valid_a & valid_b
     per_channel = global_metrics(rho_a, rho_b, a.space.weights, valid)
     lab_a, lab_b = a.colour(), b.colour()
-    delta_e = float(colour.delta_E(lab_a, lab_b, method="CIE 2000"))
+    delta_e = float(delta_e2000(lab_a, lab_b))
     return Comparison(
         name_a=a.name,
         name_b=b.name,

@@ -64,8 +64,6 @@ MERL_POINTS_VERSION = "2"
 #: Threads that tabulate and project the presets (numpy releases the GIL).
 _POINT_THREADS = 2
 
-_log = logging.getLogger(__name__)
-
 _SUFFIX = " _5PCs.mat"  # the released file names have a space before "_5PCs"
 
 
@@ -691,8 +689,9 @@ def _cache_key(hull: Hull, functionals: Functionals, attributes: Sequence[str]) 
         for path in files:
             digest.update(path.name.encode())
             digest.update(path.read_bytes())
-    except DatasetError:
-        pass
+    except DatasetError as exc:
+        # Without the released files the key rests on the probes below alone.
+        _log.info("ranges cache key without the released files: %s", exc)
     # The functionals themselves, whatever their origin: their values at fixed probes.
     probes = np.concatenate([hull.points, hull.random_points(64, 12345)])
     digest.update(np.ascontiguousarray(functionals.evaluate(probes), dtype=np.float64).tobytes())

@@ -20,11 +20,9 @@ is a history entry that :meth:`Material.undo` and :meth:`Material.redo` walk.
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 import os
-import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from numbers import Real
@@ -35,6 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import fileio, merl, nbrdf
+from .colours import encode_srgb, srgb_to_cielab
 from .constants import N_COMPONENTS
 from .errors import DatasetError, InputError, MerlFormatError
 from .gamut import DEFAULT_GAMUT, GAMUTS, GamutResult
@@ -140,28 +139,6 @@ def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
     return residual_fade(rms, RESIDUAL_ATTRIBUTE_RANGE)
 
 
-@functools.lru_cache(maxsize=1)
-def _colour_science() -> Any:
-    # Imported on first use (about a second); it warns that matplotlib is absent.
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        import colour
-    return colour
-
-
-def srgb_to_cielab(rgb: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    """CIE L*a*b* (D65 white) of linear sRGB colours (..., 3), by colour-science.
-
-    L* is in [0, 100] for colours in [0, 1]; a*, b* are unbounded.
-    """
-    colour = _colour_science()
-    space = colour.RGB_COLOURSPACES["sRGB"]
-    xyz = np.asarray(rgb, dtype=np.float64) @ np.asarray(space.matrix_RGB_to_XYZ).T
-    with np.errstate(invalid="ignore", over="ignore"):
-        lab = colour.XYZ_to_Lab(xyz, space.whitepoint)
-    return np.asarray(lab, dtype=np.float64)
-
-
 def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
     """Read a MERL file, or evaluate a preset when ``spec`` names one.
 
@@ -183,15 +160,18 @@ def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
         )
     # os.path.exists, not Path.exists: an over-long name is "not there", not a traceback.
     if os.path.exists(path):
+        log.debug("opening %s as a MERL file", path)
         return merl.read(path), path.stem
     text = os.fspath(spec)
     looks_like_name = os.sep not in text and "/" not in text and not text.endswith(".binary")
     if looks_like_name:
         try:
             names = nbrdf.list_materials()
-        except InputError:
+        except InputError as exc:
+            log.info("%s: no file, and the preset list is unavailable (%s)", text, exc)
             names = []
         if text in names:
+            log.debug("opening %s as a preset (no file of that name)", text)
             return nbrdf.preset(text), text
     raise MerlFormatError(path, "file", "an existing MERL .binary file or a preset name", "neither")
 
@@ -626,9 +606,7 @@ class Material:
     def swatch_srgb(self) -> tuple[float, float, float]:
         """The albedo as a display sRGB colour in [0, 1] (for a swatch; colour-science's
         sRGB encoding)."""
-        colour = _colour_science()
-        rgb = np.clip(self.albedo(), 0.0, 1.0)
-        encoded = np.asarray(colour.cctf_encoding(rgb, function="sRGB"), dtype=np.float64)
+        encoded = encode_srgb(self.albedo())
         return float(encoded[0]), float(encoded[1]), float(encoded[2])
 
     def shift_ab(self, da: float, db: float, tolerance: float = 0.05) -> tuple[float, float]:

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from .colours import delta_e2000, display_srgb_to_cielab
 from .errors import InputError
 from .functionals import ATTRIBUTES
 from .material import Material, residual_weight_for
@@ -437,16 +438,10 @@ def plain_tables(space: Space, labs: Sequence[npt.ArrayLike]) -> Iterator[npt.ND
 
 
 def _lab_image(image: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    import colour
-
     arr = np.asarray(image)
     if arr.ndim != 3 or arr.shape[2] not in (3, 4):
         raise InputError(f"an image must be (H, W, 3) or (H, W, 4), got {arr.shape}")
-    rgb = arr[..., :3].astype(np.float64)
-    if np.issubdtype(arr.dtype, np.integer):
-        rgb = rgb / 255.0
-    xyz = colour.sRGB_to_XYZ(rgb)
-    return np.asarray(colour.XYZ_to_Lab(xyz), dtype=np.float64)
+    return display_srgb_to_cielab(arr[..., :3])
 
 
 def frame_differences(images: Sequence[npt.ArrayLike]) -> list[float]:
@@ -457,16 +452,12 @@ def frame_differences(images: Sequence[npt.ArrayLike]) -> list[float]:
     InputError
         Fewer than two frames, or frames of different sizes.
     """
-    import colour
-
     if len(images) < 2:
         raise InputError(f"need at least two frames, got {len(images)}")
     labs = [_lab_image(im) for im in images]
     if any(lab.shape != labs[0].shape for lab in labs):
         raise InputError("all frames must have the same size")
-    return [
-        float(np.mean(colour.delta_E(p, q, method="CIE 2000"))) for p, q in itertools.pairwise(labs)
-    ]
+    return [float(np.mean(delta_e2000(p, q))) for p, q in itertools.pairwise(labs)]
 
 
 def uniformity(images: Sequence[npt.ArrayLike]) -> float:

@@ -19,10 +19,13 @@ __all__ = [
     "add_json",
     "add_materials",
     "add_output",
+    "add_targets",
     "parse_number",
+    "per_attribute",
     "print_attribute_table",
     "print_json",
     "stage_progress",
+    "with_mean",
 ]
 
 #: What a material argument accepts, in every command that reads one.
@@ -90,9 +93,32 @@ def add_output(
     parser.add_argument("--force", action="store_true", help=force_help)
 
 
+def add_targets(parser: argparse.ArgumentParser, set_help: str, hold_help: str) -> None:
+    """The repeatable attribute targets ``--set ATTR=VALUE`` (``args.sets``) and holds
+    ``--hold ATTR`` (``args.hold``)."""
+    parser.add_argument(
+        "--set", dest="sets", metavar="ATTR=VALUE", action="append", default=[], help=set_help
+    )
+    parser.add_argument("--hold", metavar="ATTR", action="append", default=[], help=hold_help)
+
+
 def add_json(parser: argparse.ArgumentParser, help: str = "print a JSON report") -> None:
     """The ``--json`` flag: print the report as JSON on stdout instead of text."""
     parser.add_argument("--json", action="store_true", help=help)
+
+
+def per_attribute(values: Sequence[float]) -> dict[str, float]:
+    """``values`` (one per attribute, in ``ATTRIBUTES`` order) keyed by attribute."""
+    from ..functionals import ATTRIBUTES
+
+    return {a: float(v) for a, v in zip(ATTRIBUTES, values, strict=True)}
+
+
+def with_mean(key: str, mean_key: str, values: Mapping[str, float]) -> dict[str, Any]:
+    """``{key: values, mean_key: their mean}`` for a report (e.g. per-attribute MSE)."""
+    import numpy as np
+
+    return {key: values, mean_key: float(np.mean(list(values.values())))}
 
 
 #: One column of :func:`print_attribute_table`: title, width (characters), the value of

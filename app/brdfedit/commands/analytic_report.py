@@ -18,8 +18,8 @@ import numpy as np
 from .. import analytic, survey
 from ..errors import InputError
 from ..fileio import write_files
-from ..functionals import ATTRIBUTES, DISPLAY_NAMES
-from ._common import print_attribute_table, print_json
+from ..functionals import DISPLAY_NAMES
+from ._common import per_attribute, print_attribute_table, print_json, with_mean
 
 __all__ = ["PLOT_ATTRIBUTES", "PLOT_MATERIAL", "build_report", "run", "write_plots"]
 
@@ -55,14 +55,11 @@ def build_report(model: str, folds: int = 10, seed: int = 0) -> dict[str, Any]:
         "cv": {
             "folds": folds,
             "seed": seed,
-            "analytic_mse": ours,
-            "analytic_mean": float(np.mean(list(ours.values()))),
-            "pca_mse": pca,
-            "pca_mean": float(np.mean(list(pca.values()))),
-            "mean_score_mse": mean,
-            "mean_score_mean": float(np.mean(list(mean.values()))),
+            **with_mean("analytic_mse", "analytic_mean", ours),
+            **with_mean("pca_mse", "pca_mean", pca),
+            **with_mean("mean_score_mse", "mean_score_mean", mean),
         },
-        "analytic_train_mse": {a: float(v) for a, v in zip(ATTRIBUTES, train_mse, strict=True)},
+        "analytic_train_mse": per_attribute(train_mse),
         "fit_errors": batch["summary"],
     }
 

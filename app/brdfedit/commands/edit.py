@@ -18,6 +18,7 @@ from ._common import (
     add_json,
     add_materials,
     add_output,
+    add_targets,
     parse_number,
     print_json,
     stage_progress,
@@ -40,16 +41,11 @@ def register(subparsers: Any) -> None:
     )
     add_materials(parser, "IN")
     add_output(parser)
-    parser.add_argument(
-        "--set",
-        dest="sets",
-        metavar="ATTR=VALUE",
-        action="append",
-        default=[],
-        help="target for an attribute: ATTR=0.3, or a change ATTR=+0.1 / ATTR=-0.1 (repeatable)",
-    )
-    parser.add_argument(
-        "--hold", metavar="ATTR", action="append", default=[], help="keep ATTR as it is"
+    add_targets(
+        parser,
+        set_help="target for an attribute: ATTR=0.3, or a change ATTR=+0.1 / ATTR=-0.1 "
+        "(repeatable)",
+        hold_help="keep ATTR as it is",
     )
     parser.add_argument(
         "--ab", metavar="DA,DB", help="move the colour (CIELab a*, b* of the albedo) by DA, DB"

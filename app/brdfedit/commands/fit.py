@@ -9,7 +9,7 @@ from typing import Any
 from .. import fit as fit_module
 from ..errors import InputError
 from ..material import open_source
-from ._common import add_command, add_json, add_materials, print_json
+from ._common import add_command, add_json, add_materials, add_targets, print_json
 
 __all__ = ["register", "run"]
 
@@ -35,17 +35,11 @@ def register(subparsers: Any) -> None:
         "--all", action="store_true", help="fit all presets and study materials (cached batch)"
     )
     parser.add_argument("--no-cache", action="store_true", help="fit again, ignoring the cache")
-    parser.add_argument(
-        "--set",
-        dest="sets",
-        metavar="ATTR=VALUE",
-        action="append",
-        default=[],
-        help="then edit the fit's parameters: a normalised attribute target ATTR=0.3 or a "
+    add_targets(
+        parser,
+        set_help="then edit the fit's parameters: a normalised attribute target ATTR=0.3 or a "
         "change ATTR=+0.1 (repeatable), inside the hull of the 400 study materials' fits",
-    )
-    parser.add_argument(
-        "--hold", metavar="ATTR", action="append", default=[], help="with --set: keep ATTR"
+        hold_help="with --set: keep ATTR",
     )
     add_json(parser)
 

@@ -16,8 +16,7 @@ import numpy as np
 
 from .. import functionals, survey
 from ..errors import DatasetError, InputError
-from ..functionals import ATTRIBUTES
-from ._common import print_attribute_table
+from ._common import per_attribute, print_attribute_table, with_mean
 
 __all__ = ["build_report", "register", "run"]
 
@@ -52,15 +51,13 @@ def build_report(folds: int = 10, seed: int = 0) -> dict[str, Any]:
         "training_set_max_abs_diff": float(
             max(np.max(np.abs(data.x - x)), np.max(np.abs(data.y - y)))
         ),
-        "released_train_mse": {a: float(v) for a, v in zip(ATTRIBUTES, train_mse, strict=True)},
+        "released_train_mse": per_attribute(train_mse),
         "released_train_mse_mean": float(np.mean(train_mse)),
         "cv": {
             "folds": folds,
             "seed": seed,
-            "paper_recipe_mse": paper,
-            "mean": float(np.mean(list(paper.values()))),
-            "quadratic_ridge_mse": ridge,
-            "quadratic_ridge_mean": float(np.mean(list(ridge.values()))),
+            **with_mean("paper_recipe_mse", "mean", paper),
+            **with_mean("quadratic_ridge_mse", "quadratic_ridge_mean", ridge),
         },
     }
 
