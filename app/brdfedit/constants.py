@@ -6,7 +6,7 @@ This module imports nothing from the package, so every module (``space``, ``hull
 
 from __future__ import annotations
 
-__all__ = ["HULL_TOL", "N_COMPONENTS", "VERTEX_NUDGE"]
+__all__ = ["HULL_TOL", "N_COMPONENTS", "RANGE_SEARCH_NEAR", "VERTEX_NUDGE"]
 
 #: Number of components of the control space (DESIGN §4): each material is the (L, a, b)
 #: of 5 principal components, and a functional's input is their L / 100 (so 5 inputs).
@@ -19,3 +19,7 @@ HULL_TOL: float = 1e-9
 #: A search that starts at a hull vertex starts this fraction of the way towards the
 #: hull's centre instead: SLSQP is slow at a vertex, where many facets are active.
 VERTEX_NUDGE: float = 0.05
+
+#: A search for an attribute's extreme over a hull (``Hull.minimize``'s ``near``) starts
+#: with the facets within this distance (units of x) of its start in the working set.
+RANGE_SEARCH_NEAR: float = 0.005
