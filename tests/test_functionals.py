@@ -253,3 +253,12 @@ def test_bad_released_files(tmp_path: Path) -> None:
         functionals.load_released(bad)
     with pytest.raises(DatasetError):
         functionals.load_released(tmp_path / "missing")
+
+
+def test_one_component_count_matches_the_released_networks() -> None:
+    from brdfedit import constants, space
+
+    # One name for the count: the space's and the functionals' are the same number,
+    # and it is the input width the authors' released networks were trained with.
+    assert space.N_COMPONENTS == constants.N_COMPONENTS
+    assert functionals.load_released().centers.shape[-1] == constants.N_COMPONENTS

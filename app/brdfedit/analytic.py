@@ -423,7 +423,9 @@ def train(model: str = "ggx") -> RBFNetworks:
     return fit_all(data.x, data.y, PAPER_RECIPE)
 
 
-def cross_validate(model: str = "ggx", folds: int = 10, seed: int = 0) -> dict[str, float]:
+def cross_validate(
+    model: str = "ggx", folds: int = survey.DEFAULT_FOLDS, seed: int = 0
+) -> dict[str, float]:
     """10-fold CV MSE per attribute of the paper's recipe on the analytic inputs.
 
     The folds depend on (n, folds, seed) only: the same as for the PCA functionals.

@@ -328,7 +328,7 @@ class Hull:
         warm_restart
             Restart rounds from the pulled optimum instead of ``x_start``.
         """
-        x0 = np.asarray(x_start, dtype=np.float64).reshape(5).copy()
+        x0 = np.asarray(x_start, dtype=np.float64).reshape(N_COMPONENTS).copy()
         working = (self.b - self.A @ x0) < near
         working[self.outer] = True
         start = x0

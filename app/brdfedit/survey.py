@@ -41,6 +41,7 @@ __all__ = [
     "CONTROL_ATTRIBUTES_INTENDED",
     "CONTROL_IMAGE",
     "CONTROL_THRESHOLD",
+    "DEFAULT_FOLDS",
     "IQR_LIMIT",
     "MAX_WIDE_ATTRIBUTES",
     "MIN_RATERS",
@@ -79,6 +80,8 @@ CONTROL_THRESHOLD: int = 4
 
 #: A stimulus rated by fewer questionnaires is dropped.
 MIN_RATERS: int = 5
+#: Folds of the cross-validation the reports use (the paper reports 10-fold CV).
+DEFAULT_FOLDS: int = 10
 
 #: A stimulus whose inter-quartile range is >= IQR_LIMIT on more than MAX_WIDE_ATTRIBUTES
 #: attributes is dropped (raters disagreed).
@@ -434,7 +437,7 @@ def paper_recipe(x: NDArray[np.float64], y: NDArray[np.float64]) -> RBFNetworks:
 
 
 def kfold_splits(
-    n: int, k: int = 10, seed: int = 0
+    n: int, k: int = DEFAULT_FOLDS, seed: int = 0
 ) -> list[tuple[NDArray[np.int64], NDArray[np.int64]]]:
     """(train, test) index pairs of shuffled k-fold CV (:class:`sklearn.model_selection.KFold`)."""
     from sklearn.model_selection import KFold
@@ -446,7 +449,7 @@ def kfold_splits(
 
 
 def cross_validate(
-    k: int = 10,
+    k: int = DEFAULT_FOLDS,
     seed: int = 0,
     fit: Callable[[NDArray[np.float64], NDArray[np.float64]], Model] = paper_recipe,
     data: TrainingSet | None = None,

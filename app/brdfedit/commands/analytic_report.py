@@ -38,7 +38,7 @@ class _MeanScore:
         return np.broadcast_to(self.value, (len(x), len(self.value))).copy()
 
 
-def build_report(model: str, folds: int = 10, seed: int = 0) -> dict[str, Any]:
+def build_report(model: str, folds: int = survey.DEFAULT_FOLDS, seed: int = 0) -> dict[str, Any]:
     """CV MSE of the analytic and PCA functionals on the same folds, and the fit errors."""
     pca = survey.cross_validate(folds, seed, fit=survey.paper_recipe)
     # A floor to read the two against: predicting the training folds' mean score.

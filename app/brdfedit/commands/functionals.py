@@ -21,7 +21,7 @@ from ._common import per_attribute, print_attribute_table, with_mean
 __all__ = ["build_report", "register", "run"]
 
 
-def build_report(folds: int = 10, seed: int = 0) -> dict[str, Any]:
+def build_report(folds: int = survey.DEFAULT_FOLDS, seed: int = 0) -> dict[str, Any]:
     """The numbers printed by ``brdfedit functionals report`` (see the ``--json`` output).
 
     Raises
@@ -116,7 +116,12 @@ def register(subparsers: Any) -> None:
         description="Recompute the study's scores and measure the functionals' errors.",
     )
     report.add_argument("--json", action="store_true", help="print the report as JSON")
-    report.add_argument("--folds", type=int, default=10, help="cross-validation folds (10)")
+    report.add_argument(
+        "--folds",
+        type=int,
+        default=survey.DEFAULT_FOLDS,
+        help=f"cross-validation folds ({survey.DEFAULT_FOLDS})",
+    )
     report.add_argument("--seed", type=int, default=0, help="fold shuffling seed (0)")
     report.add_argument(
         "--model",
