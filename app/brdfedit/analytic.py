@@ -52,7 +52,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import config, fileio, fit, merl, nbrdf, survey
-from .constants import N_COMPONENTS, RANGE_SEARCH_NEAR
+from .constants import N_COMPONENTS, RANGE_SEARCH_FTOL, RANGE_SEARCH_NEAR
 from .errors import DatasetError, InputError
 from .functionals import ATTRIBUTES, PAPER_RECIPE, RBFNetworks, fit_all
 
@@ -568,7 +568,7 @@ def hull_ranges(hull: Any, functionals: RBFNetworks, n_refine: int = 4) -> Any:
                 # Nudged towards the centre: SLSQP is slow at a vertex where many facets meet.
                 start = candidates[k] + 0.02 * (hull.centre - candidates[k])
                 x = hull.minimize(
-                    objective, start, ftol=1e-10, maxiter=200, near=RANGE_SEARCH_NEAR
+                    objective, start, ftol=RANGE_SEARCH_FTOL, maxiter=200, near=RANGE_SEARCH_NEAR
                 ).x
                 value = sign * float(functionals.evaluate(x)[j])
                 if value < best:

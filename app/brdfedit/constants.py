@@ -6,7 +6,13 @@ This module imports nothing from the package, so every module (``space``, ``hull
 
 from __future__ import annotations
 
-__all__ = ["HULL_TOL", "N_COMPONENTS", "RANGE_SEARCH_NEAR", "VERTEX_NUDGE"]
+__all__ = [
+    "HULL_TOL",
+    "N_COMPONENTS",
+    "RANGE_SEARCH_FTOL",
+    "RANGE_SEARCH_NEAR",
+    "VERTEX_NUDGE",
+]
 
 #: Number of components of the control space (DESIGN §4): each material is the (L, a, b)
 #: of 5 principal components, and a functional's input is their L / 100 (so 5 inputs).
@@ -23,3 +29,5 @@ VERTEX_NUDGE: float = 0.05
 #: A search for an attribute's extreme over a hull (``Hull.minimize``'s ``near``) starts
 #: with the facets within this distance (units of x) of its start in the working set.
 RANGE_SEARCH_NEAR: float = 0.005
+#: SLSQP's ``ftol`` in those searches: the extremes set the normalisation, so tight.
+RANGE_SEARCH_FTOL: float = 1e-10

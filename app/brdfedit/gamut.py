@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import QhullError
 
-from .constants import HULL_TOL, N_COMPONENTS, RANGE_SEARCH_NEAR
+from .constants import HULL_TOL, N_COMPONENTS, RANGE_SEARCH_FTOL, RANGE_SEARCH_NEAR
 from .errors import InputError
 from .hull import Hull
 from .solver import Solver
@@ -207,7 +207,7 @@ def reachable_ranges(
             starts = [_nudge(edit_hull, source), *candidates[order]]
             for start in starts:
                 opt = edit_hull.minimize(
-                    objective, start, ftol=1e-10, maxiter=150, near=RANGE_SEARCH_NEAR
+                    objective, start, ftol=RANGE_SEARCH_FTOL, maxiter=150, near=RANGE_SEARCH_NEAR
                 )
                 value = float(solver.values(opt.x)[j])
                 best = min(best, sign * value)

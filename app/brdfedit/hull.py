@@ -33,7 +33,7 @@ from scipy.optimize import minimize
 from scipy.spatial import ConvexHull
 
 from . import config, fileio
-from .constants import HULL_TOL, N_COMPONENTS, RANGE_SEARCH_NEAR, VERTEX_NUDGE
+from .constants import HULL_TOL, N_COMPONENTS, RANGE_SEARCH_FTOL, RANGE_SEARCH_NEAR, VERTEX_NUDGE
 from .errors import DatasetError, InputError
 
 _log = logging.getLogger(__name__)
@@ -717,7 +717,9 @@ def _local_extreme(
         return sign * float(value), sign * np.asarray(grad, dtype=np.float64)
 
     # The optimum is inside the hull (A·x ≤ b): the extreme is attained there.
-    x = hull.minimize(objective, start, ftol=1e-10, maxiter=300, near=RANGE_SEARCH_NEAR).x
+    x = hull.minimize(
+        objective, start, ftol=RANGE_SEARCH_FTOL, maxiter=300, near=RANGE_SEARCH_NEAR
+    ).x
     return float(functionals.evaluate(x)[attribute]), x
 
 
