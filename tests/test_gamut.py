@@ -651,6 +651,22 @@ def test_cli_gamut_refuses_to_overwrite(outside_file: Path, tmp_path: Path) -> N
     assert out.read_bytes() == b"keep me"
 
 
+def test_cli_gamut_refuses_its_input_and_a_folder_as_output(
+    outside_file: Path, tmp_path: Path
+) -> None:
+    # The one overwrite rule (fileio.check_target), before any work: even --force
+    # never replaces the input, and a folder is never a file name.
+    source = tmp_path / "source.binary"
+    source.write_bytes(outside_file.read_bytes())
+    before = source.read_bytes()
+    same = run_cli("gamut", str(source), "-o", str(source), "--nearest", "--force")
+    assert same.returncode == 2 and "is also an input" in same.stderr
+    assert same.stderr.count("\n") == 1 and same.stdout == ""
+    assert source.read_bytes() == before
+    folder = run_cli("gamut", str(source), "-o", str(tmp_path) + "/", "--nearest")
+    assert folder.returncode == 2 and "folder name" in folder.stderr
+
+
 def test_space_report_cross_checks_the_published_points() -> None:
     from brdfedit.commands.space import hull_report
 

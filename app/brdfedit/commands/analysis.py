@@ -14,6 +14,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from .. import fileio
 from ..errors import InputError
 from ._common import add_command, add_json, print_json
 
@@ -58,9 +59,8 @@ def _plot_paths(folder: Path, clusters: list[str], force: bool) -> dict[str, Pat
     names = {name: folder / name for name in PLOT_FILES}
     for cluster in clusters:
         names[f"fig7-{cluster}"] = folder / f"fig7-{cluster}.png"
-    existing = [p for p in names.values() if p.exists()]
-    if existing and not force:
-        raise InputError(f"{existing[0]}: file exists (use --force to overwrite)")
+    for path in names.values():  # the one overwrite rule, before any work
+        fileio.check_target(path, force, option="--plots")
     return names
 
 

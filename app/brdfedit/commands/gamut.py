@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from .. import fileio
 from ..errors import InputError
 from ..functionals import ATTRIBUTES
 from ..gamut import KEEP_TOL, parse_keep
@@ -45,10 +46,8 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit gamut``."""
     out = Path(args.output)
-    if out.exists() and not args.force:
-        raise InputError(f"{out}: file exists (use --force to overwrite)")
-    if not out.parent.is_dir() and str(out.parent):
-        raise InputError(f"{out}: folder {out.parent} does not exist")
+    # The one overwrite rule (fileio): checked before the work, applied again on save.
+    fileio.check_target(args.output, args.force, inputs=[args.input], option="-o")
     if args.nearest and args.keep is not None:
         raise InputError("--nearest and --keep exclude each other (--nearest = --keep none)")
     if not args.nearest and args.keep is None:

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from .. import fileio
 from ..errors import InputError
 from . import _apps
 from ._common import add_command, add_json, add_materials, add_output, print_json
@@ -82,9 +83,8 @@ def run(args: argparse.Namespace) -> int:
         targets = [
             save_dir / f"{material.name}-{args.attr}-{k:02d}.binary" for k in range(args.steps + 1)
         ]
-        existing = [p for p in targets if p.exists()]
-        if existing and not args.force:
-            raise InputError(f"{existing[0]}: file exists (use --force to overwrite)")
+        for path in targets:  # the one overwrite rule, before any work
+            fileio.check_target(path, args.force, inputs=[args.input], option="--save-dir")
     steps = sweep(material, args.attr, args.to, args.steps)
     frames = _apps.render_frames(step_tables(material, [s.lab for s in steps]), scene)
     labels = [
