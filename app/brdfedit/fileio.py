@@ -242,7 +242,8 @@ def remove_stale_temps(folder: PathLike) -> list[Path]:
     removed: list[Path] = []
     try:
         entries = list(os.scandir(folder))
-    except OSError:
+    except OSError as exc:
+        log.debug("no stale temporary files looked for in %s: %s", folder, exc)
         return removed
     uid = os.getuid() if hasattr(os, "getuid") else None
     for entry in entries:
@@ -251,7 +252,8 @@ def remove_stale_temps(folder: PathLike) -> list[Path]:
             continue
         try:
             st = entry.stat(follow_symlinks=False)
-        except OSError:
+        except OSError as exc:  # gone meanwhile (another run cleaned it), or unreadable
+            log.debug("stale temporary %s left alone: %s", entry.path, exc)
             continue
         if not stat.S_ISREG(st.st_mode) or (uid is not None and st.st_uid != uid):
             continue
@@ -333,8 +335,9 @@ def _backup(target: Path) -> Path | None:
             os.link(target, backup)
         except FileExistsError:
             continue
-        except OSError:
-            return None  # no hard links here: that file cannot be put back
+        except OSError as exc:
+            log.debug("no backup link of %s (%s): a failed rename cannot put it back", target, exc)
+            return None
         return backup
     return None
 
@@ -386,9 +389,7 @@ def _link_new(tmp: Path, target: Path) -> None:
             raise
         # No hard links on this file system: check, then rename.
         if os.path.lexists(target):
-            raise TargetExistsError(
-                f"{target}: file exists (use --force to overwrite)"
-            ) from None
+            raise TargetExistsError(f"{target}: file exists (use --force to overwrite)") from None
         os.replace(tmp, target)
         return
     os.unlink(tmp)
