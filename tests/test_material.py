@@ -142,6 +142,13 @@ def test_colour_is_cielab_of_albedo(material: Material) -> None:
     assert lab[2] < -5 and albedo[2] == albedo.max()
 
 
+def test_swatch_is_the_srgb_encoded_albedo(material: Material) -> None:
+    albedo = np.clip(material.albedo(), 0.0, 1.0)
+    # IEC 61966-2-1's encoding, written out here.
+    expected = np.where(albedo <= 0.0031308, 12.92 * albedo, 1.055 * albedo ** (1 / 2.4) - 0.055)
+    np.testing.assert_allclose(material.swatch_srgb(), expected, atol=1e-6)
+
+
 @pytest.mark.parametrize("da, db", [(10.0, 0.0), (-8.0, 0.0), (0.0, 10.0), (0.0, -10.0)])
 def test_shift_ab_moves_colour_as_named(material: Material, da: float, db: float) -> None:
     before_colour = material.colour()
