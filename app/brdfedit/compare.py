@@ -36,6 +36,8 @@ import numpy as np
 import numpy.typing as npt
 
 from . import merl
+from .colours import delta_e2000
+from .constants import N_COMPONENTS
 from .errors import BrdfEditError, InputError
 from .functionals import ATTRIBUTES
 from .material import Material
@@ -218,8 +220,6 @@ def compare(a: Material, b: Material) -> Comparison:
     InputError
         If the materials use different spaces or share no measured entry.
     """
-    import colour
-
     if a.space is not b.space and a.space.key != b.space.key:
         raise InputError("the two materials were opened in different control spaces")
     attr_a, attr_b = a.attributes(), b.attributes()
@@ -230,7 +230,7 @@ def compare(a: Material, b: Material) -> Comparison:
     valid = valid_a & valid_b
     per_channel = global_metrics(rho_a, rho_b, a.space.weights, valid)
     lab_a, lab_b = a.colour(), b.colour()
-    delta_e = float(colour.delta_E(lab_a, lab_b, method="CIE 2000"))
+    delta_e = float(delta_e2000(lab_a, lab_b))
     return Comparison(
         name_a=a.name,
         name_b=b.name,
@@ -363,7 +363,7 @@ def similar(
     xs = []
     for name in names:
         c = np.asarray(pool[name], dtype=np.float64)
-        xs.append(c[:, 0] / 100.0 if c.shape == (5, 3) else c.reshape(5))
+        xs.append(c[:, 0] / 100.0 if c.shape == (N_COMPONENTS, 3) else c.reshape(N_COMPONENTS))
     values = attributes_at(np.stack(xs))[:, columns]
     # The same evaluation path as the candidates', so a candidate equal to ``a`` is at 0.
     mine = attributes_at(a.x)[columns]

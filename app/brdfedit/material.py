@@ -20,11 +20,9 @@ is a history entry that :meth:`Material.undo` and :meth:`Material.redo` walk.
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 import os
-import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from numbers import Real
@@ -35,9 +33,11 @@ import numpy as np
 import numpy.typing as npt
 
 from . import fileio, merl, nbrdf
+from .colours import encode_srgb, srgb_to_cielab
+from .constants import N_COMPONENTS
 from .errors import DatasetError, InputError, MerlFormatError
 from .gamut import DEFAULT_GAMUT, GAMUTS, GamutResult
-from .space import N_COMPONENTS, FastReconstructor, Projection, Space, load_space
+from .space import FastReconstructor, Projection, Space, load_space
 
 __all__ = [
     "MAX_AB_SHIFT",
@@ -124,8 +124,8 @@ def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
     float
         The kept share, 1.0 exactly when ``x == x_source``.
     """
-    point = np.asarray(x, dtype=np.float64).reshape(5)
-    source = np.asarray(x_source, dtype=np.float64).reshape(5)
+    point = np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
+    source = np.asarray(x_source, dtype=np.float64).reshape(N_COMPONENTS)
     if np.array_equal(point, source):
         return 1.0
     try:
@@ -137,28 +137,6 @@ def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
         return residual_fade(float(np.linalg.norm(point - source)), RESIDUAL_DISTANCE)
     rms = float(np.sqrt(np.mean((values[0] - values[1]) ** 2)))
     return residual_fade(rms, RESIDUAL_ATTRIBUTE_RANGE)
-
-
-@functools.lru_cache(maxsize=1)
-def _colour_science() -> Any:
-    # Imported on first use (about a second); it warns that matplotlib is absent.
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        import colour
-    return colour
-
-
-def srgb_to_cielab(rgb: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    """CIE L*a*b* (D65 white) of linear sRGB colours (..., 3), by colour-science.
-
-    L* is in [0, 100] for colours in [0, 1]; a*, b* are unbounded.
-    """
-    colour = _colour_science()
-    space = colour.RGB_COLOURSPACES["sRGB"]
-    xyz = np.asarray(rgb, dtype=np.float64) @ np.asarray(space.matrix_RGB_to_XYZ).T
-    with np.errstate(invalid="ignore", over="ignore"):
-        lab = colour.XYZ_to_Lab(xyz, space.whitepoint)
-    return np.asarray(lab, dtype=np.float64)
 
 
 def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
@@ -182,15 +160,18 @@ def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
         )
     # os.path.exists, not Path.exists: an over-long name is "not there", not a traceback.
     if os.path.exists(path):
+        log.debug("opening %s as a MERL file", path)
         return merl.read(path), path.stem
     text = os.fspath(spec)
     looks_like_name = os.sep not in text and "/" not in text and not text.endswith(".binary")
     if looks_like_name:
         try:
             names = nbrdf.list_materials()
-        except InputError:
+        except InputError as exc:
+            log.info("%s: no file, and the preset list is unavailable (%s)", text, exc)
             names = []
         if text in names:
+            log.debug("opening %s as a preset (no file of that name)", text)
             return nbrdf.preset(text), text
     raise MerlFormatError(path, "file", "an existing MERL .binary file or a preset name", "neither")
 
@@ -525,7 +506,7 @@ class Material:
         """Distance in x from ``x`` (default: the current state) to the MERL hull."""
         from . import gamut, hull
 
-        point = self.x if x is None else np.asarray(x, dtype=np.float64).reshape(5)
+        point = self.x if x is None else np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
         key = point.tobytes()
         if self._distance_memo is not None and self._distance_memo[0] == key:
             return self._distance_memo[1]
@@ -588,7 +569,7 @@ class Material:
         bool
             Whether x was inside :attr:`edit_hull`.
         """
-        point = np.asarray(x, dtype=np.float64).reshape(5)
+        point = np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
         if not np.all(np.isfinite(point)):
             raise InputError(f"jump target must be finite, found {point}")
         h = self.edit_hull
@@ -603,8 +584,10 @@ class Material:
     def set_lab(self, lab: npt.ArrayLike, label: str = "set coordinates") -> None:
         """Set all coordinates directly (shape (5, 3)); no hull check."""
         arr = np.asarray(lab, dtype=np.float64)
-        if arr.shape != (5, 3) or not np.all(np.isfinite(arr)):
-            raise InputError(f"coordinates must be a finite (5, 3) array, found {arr.shape}")
+        if arr.shape != (N_COMPONENTS, 3) or not np.all(np.isfinite(arr)):
+            raise InputError(
+                f"coordinates must be a finite ({N_COMPONENTS}, 3) array, found {arr.shape}"
+            )
         self._push(label, arr)
 
     def albedo(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
@@ -623,9 +606,7 @@ class Material:
     def swatch_srgb(self) -> tuple[float, float, float]:
         """The albedo as a display sRGB colour in [0, 1] (for a swatch; colour-science's
         sRGB encoding)."""
-        colour = _colour_science()
-        rgb = np.clip(self.albedo(), 0.0, 1.0)
-        encoded = np.asarray(colour.cctf_encoding(rgb, function="sRGB"), dtype=np.float64)
+        encoded = encode_srgb(self.albedo())
         return float(encoded[0]), float(encoded[1]), float(encoded[2])
 
     def shift_ab(self, da: float, db: float, tolerance: float = 0.05) -> tuple[float, float]:
@@ -680,7 +661,12 @@ class Material:
             # Far shifts overflow the exponential mapping on the way; the fit copes.
             with np.errstate(over="ignore", invalid="ignore"):
                 fit = least_squares(
-                    residual, u, diff_step=1e-4, x_scale=10.0, xtol=1e-12, ftol=1e-12,
+                    residual,
+                    u,
+                    diff_step=1e-4,
+                    x_scale=10.0,
+                    xtol=1e-12,
+                    ftol=1e-12,
                     max_nfev=50,
                 )
             u = fit.x
@@ -831,8 +817,10 @@ class Material:
             raise InputError(f"history data is malformed: {exc}") from None
         if not entries or not 0 <= index < len(entries):
             raise InputError(f"history index {index} out of range for {len(entries)} entries")
-        if any(e.lab.shape != (5, 3) or not np.all(np.isfinite(e.lab)) for e in entries):
-            raise InputError("history data is malformed: coordinates must be finite (5, 3)")
+        if any(e.lab.shape != (N_COMPONENTS, 3) or not np.all(np.isfinite(e.lab)) for e in entries):
+            raise InputError(
+                f"history data is malformed: coordinates must be finite ({N_COMPONENTS}, 3)"
+            )
         self._history = entries
         self._index = index
         self._saved_index = -1

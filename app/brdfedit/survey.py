@@ -26,14 +26,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import config, fileio
+from .constants import N_COMPONENTS
 from .errors import DatasetError, InputError
-from .functionals import ATTRIBUTES, N_INPUTS, RBFNetworks, check_attributes_file, fit_all
+from .functionals import (
+    ATTRIBUTES,
+    PAPER_RECIPE,
+    RBFNetworks,
+    check_attributes_file,
+    fit_all,
+)
 
 __all__ = [
     "CONTROL_ATTRIBUTES",
     "CONTROL_ATTRIBUTES_INTENDED",
     "CONTROL_IMAGE",
     "CONTROL_THRESHOLD",
+    "DEFAULT_FOLDS",
     "IQR_LIMIT",
     "MAX_WIDE_ATTRIBUTES",
     "MIN_RATERS",
@@ -72,6 +80,8 @@ CONTROL_THRESHOLD: int = 4
 
 #: A stimulus rated by fewer questionnaires is dropped.
 MIN_RATERS: int = 5
+#: Folds of the cross-validation the reports use (the paper reports 10-fold CV).
+DEFAULT_FOLDS: int = 10
 
 #: A stimulus whose inter-quartile range is >= IQR_LIMIT on more than MAX_WIDE_ATTRIBUTES
 #: attributes is dropped (raters disagreed).
@@ -358,7 +368,7 @@ def load_final_mtx(
     path = _serrano(datasets) / "_final_mtx.mat"
     data = _loadmat(path)
     mtx = np.asarray(data.get("MTX"), dtype=np.float64)
-    if mtx.ndim != 2 or mtx.shape[1] != len(ATTRIBUTES) + N_INPUTS:
+    if mtx.ndim != 2 or mtx.shape[1] != len(ATTRIBUTES) + N_COMPONENTS:
         raise DatasetError(f"{path}: MTX has shape {mtx.shape}, expected (n, 19)")
     return mtx[:, len(ATTRIBUTES) :].copy(), mtx[:, : len(ATTRIBUTES)].copy()
 
@@ -386,10 +396,12 @@ def stimulus_inputs(
         if not path.is_file():
             raise DatasetError(f"{path}: coordinates of stimulus {name} not found")
         lightness = np.asarray(_loadmat(path).get("L"), dtype=np.float64)
-        if lightness.size != N_INPUTS:
-            raise DatasetError(f"{path}: L has shape {lightness.shape}, expected (1, 5)")
-        rows.append(lightness.reshape(N_INPUTS) / 100.0)
-    return np.array(rows).reshape(-1, N_INPUTS)
+        if lightness.size != N_COMPONENTS:
+            raise DatasetError(
+                f"{path}: L has shape {lightness.shape}, expected (1, {N_COMPONENTS})"
+            )
+        rows.append(lightness.reshape(N_COMPONENTS) / 100.0)
+    return np.array(rows).reshape(-1, N_COMPONENTS)
 
 
 @lru_cache(maxsize=4)
@@ -421,11 +433,11 @@ class Model(Protocol):
 
 def paper_recipe(x: NDArray[np.float64], y: NDArray[np.float64]) -> RBFNetworks:
     """The paper's recipe (10 k-means centres, sigma = 10, seed 0), for :func:`cross_validate`."""
-    return fit_all(x, y, n_centers=10, sigma=10.0, seed=0)
+    return fit_all(x, y, PAPER_RECIPE)
 
 
 def kfold_splits(
-    n: int, k: int = 10, seed: int = 0
+    n: int, k: int = DEFAULT_FOLDS, seed: int = 0
 ) -> list[tuple[NDArray[np.int64], NDArray[np.int64]]]:
     """(train, test) index pairs of shuffled k-fold CV (:class:`sklearn.model_selection.KFold`)."""
     from sklearn.model_selection import KFold
@@ -437,7 +449,7 @@ def kfold_splits(
 
 
 def cross_validate(
-    k: int = 10,
+    k: int = DEFAULT_FOLDS,
     seed: int = 0,
     fit: Callable[[NDArray[np.float64], NDArray[np.float64]], Model] = paper_recipe,
     data: TrainingSet | None = None,

@@ -18,8 +18,8 @@ import numpy as np
 from .. import analytic, survey
 from ..errors import InputError
 from ..fileio import write_files
-from ..functionals import ATTRIBUTES, DISPLAY_NAMES
-from ._common import print_json
+from ..functionals import DISPLAY_NAMES
+from ._common import per_attribute, print_attribute_table, print_json, with_mean
 
 __all__ = ["PLOT_ATTRIBUTES", "PLOT_MATERIAL", "build_report", "run", "write_plots"]
 
@@ -38,7 +38,7 @@ class _MeanScore:
         return np.broadcast_to(self.value, (len(x), len(self.value))).copy()
 
 
-def build_report(model: str, folds: int = 10, seed: int = 0) -> dict[str, Any]:
+def build_report(model: str, folds: int = survey.DEFAULT_FOLDS, seed: int = 0) -> dict[str, Any]:
     """CV MSE of the analytic and PCA functionals on the same folds, and the fit errors."""
     pca = survey.cross_validate(folds, seed, fit=survey.paper_recipe)
     # A floor to read the two against: predicting the training folds' mean score.
@@ -55,14 +55,11 @@ def build_report(model: str, folds: int = 10, seed: int = 0) -> dict[str, Any]:
         "cv": {
             "folds": folds,
             "seed": seed,
-            "analytic_mse": ours,
-            "analytic_mean": float(np.mean(list(ours.values()))),
-            "pca_mse": pca,
-            "pca_mean": float(np.mean(list(pca.values()))),
-            "mean_score_mse": mean,
-            "mean_score_mean": float(np.mean(list(mean.values()))),
+            **with_mean("analytic_mse", "analytic_mean", ours),
+            **with_mean("pca_mse", "pca_mean", pca),
+            **with_mean("mean_score_mse", "mean_score_mean", mean),
         },
-        "analytic_train_mse": {a: float(v) for a, v in zip(ATTRIBUTES, train_mse, strict=True)},
+        "analytic_train_mse": per_attribute(train_mse),
         "fit_errors": batch["summary"],
     }
 
@@ -73,21 +70,13 @@ def _print(report: dict[str, Any]) -> None:
         f"Functionals of the {report['model']} fit's parameters ({', '.join(report['inputs'])}),"
         f" paper recipe, {report['n_stimuli']} rated stimuli"
     )
-    header = (
-        f"{'attribute':<26}{'CV analytic':>13}{'CV PCA (L/100)':>16}{'CV mean score':>15}"
-        f"{'train analytic':>16}"
-    )
-    print(header)
-    print("-" * len(header))
-    for key in ATTRIBUTES:
-        print(
-            f"{DISPLAY_NAMES[key]:<26}{cv['analytic_mse'][key]:>13.4f}{cv['pca_mse'][key]:>16.4f}"
-            f"{cv['mean_score_mse'][key]:>15.4f}{report['analytic_train_mse'][key]:>16.4f}"
-        )
-    print("-" * len(header))
-    print(
-        f"{'mean':<26}{cv['analytic_mean']:>13.4f}{cv['pca_mean']:>16.4f}"
-        f"{cv['mean_score_mean']:>15.4f}"
+    print_attribute_table(
+        [
+            ("CV analytic", 13, cv["analytic_mse"], cv["analytic_mean"]),
+            ("CV PCA (L/100)", 16, cv["pca_mse"], cv["pca_mean"]),
+            ("CV mean score", 15, cv["mean_score_mse"], cv["mean_score_mean"]),
+            ("train analytic", 16, report["analytic_train_mse"], None),
+        ]
     )
     print(f"({cv['folds']}-fold MSE, shuffled KFold seed {cv['seed']}, the same folds for both)")
     for group, stats in report["fit_errors"].items():

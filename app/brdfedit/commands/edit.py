@@ -13,33 +13,39 @@ from ..errors import InputError
 from ..gamut import DEFAULT_GAMUT, GAMUTS
 from ..material import Material, open_source
 from ..space import load_space
-from ._common import parse_number, print_json, stage_progress
+from ._common import (
+    add_command,
+    add_json,
+    add_materials,
+    add_output,
+    add_targets,
+    parse_number,
+    print_json,
+    stage_progress,
+)
 
 __all__ = ["parse_ab", "parse_set", "register", "run"]
 
 
 def register(subparsers: Any) -> None:
     """Add the ``edit`` subcommand."""
-    parser = subparsers.add_parser(
+    parser = add_command(
+        subparsers,
         "edit",
+        run,
         help="edit a material's attributes or colour and save it",
         description="Set perceptual attributes (normalised to [0, 1] over what the MERL "
         "materials span) and shift the colour, staying inside the convex hull of the MERL "
         "materials plus the input's own point (see --gamut); write the result as a MERL "
         "binary. IN may be a preset name.",
     )
-    parser.add_argument("input", metavar="IN", help="MERL .binary file or preset name")
-    parser.add_argument("-o", "--output", metavar="OUT", required=True, help="output .binary")
-    parser.add_argument(
-        "--set",
-        dest="sets",
-        metavar="ATTR=VALUE",
-        action="append",
-        default=[],
-        help="target for an attribute: ATTR=0.3, or a change ATTR=+0.1 / ATTR=-0.1 (repeatable)",
-    )
-    parser.add_argument(
-        "--hold", metavar="ATTR", action="append", default=[], help="keep ATTR as it is"
+    add_materials(parser, "IN")
+    add_output(parser)
+    add_targets(
+        parser,
+        set_help="target for an attribute: ATTR=0.3, or a change ATTR=+0.1 / ATTR=-0.1 "
+        "(repeatable)",
+        hold_help="keep ATTR as it is",
     )
     parser.add_argument(
         "--ab", metavar="DA,DB", help="move the colour (CIELab a*, b* of the albedo) by DA, DB"
@@ -55,9 +61,7 @@ def register(subparsers: Any) -> None:
         "own point, so a material from outside the MERL gamut moves locally; 'merl' = the "
         "MERL hull only (a material outside is first moved to its nearest point)",
     )
-    parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
-    parser.add_argument("--json", action="store_true", help="print a JSON report")
-    parser.set_defaults(func=run)
+    add_json(parser)
 
 
 def _chroma(text: str) -> float:

@@ -16,12 +16,12 @@ import numpy as np
 
 from .. import functionals, survey
 from ..errors import DatasetError, InputError
-from ..functionals import ATTRIBUTES
+from ._common import per_attribute, print_attribute_table, with_mean
 
 __all__ = ["build_report", "register", "run"]
 
 
-def build_report(folds: int = 10, seed: int = 0) -> dict[str, Any]:
+def build_report(folds: int = survey.DEFAULT_FOLDS, seed: int = 0) -> dict[str, Any]:
     """The numbers printed by ``brdfedit functionals report`` (see the ``--json`` output).
 
     Raises
@@ -51,15 +51,13 @@ def build_report(folds: int = 10, seed: int = 0) -> dict[str, Any]:
         "training_set_max_abs_diff": float(
             max(np.max(np.abs(data.x - x)), np.max(np.abs(data.y - y)))
         ),
-        "released_train_mse": {a: float(v) for a, v in zip(ATTRIBUTES, train_mse, strict=True)},
+        "released_train_mse": per_attribute(train_mse),
         "released_train_mse_mean": float(np.mean(train_mse)),
         "cv": {
             "folds": folds,
             "seed": seed,
-            "paper_recipe_mse": paper,
-            "mean": float(np.mean(list(paper.values()))),
-            "quadratic_ridge_mse": ridge,
-            "quadratic_ridge_mean": float(np.mean(list(ridge.values()))),
+            **with_mean("paper_recipe_mse", "mean", paper),
+            **with_mean("quadratic_ridge_mse", "quadratic_ridge_mean", ridge),
         },
     }
 
@@ -74,20 +72,13 @@ def _print_table(report: dict[str, Any]) -> None:
     )
     print(f"training set vs _final_mtx.mat: max |diff| = {report['training_set_max_abs_diff']:.3g}")
     print()
-    header = f"{'attribute':<26}{'released train':>15}{'CV paper':>14}{'CV quad. ridge':>16}"
-    print(header)
-    folds_label = f"{cv['folds']}-fold MSE"
-    print(f"{'':<26}{'MSE':>15}{folds_label:>14}{'MSE':>16}")
-    print("-" * len(header))
-    for key in ATTRIBUTES:
-        print(
-            f"{functionals.DISPLAY_NAMES[key]:<26}{report['released_train_mse'][key]:>15.4f}"
-            f"{cv['paper_recipe_mse'][key]:>14.4f}{cv['quadratic_ridge_mse'][key]:>16.4f}"
-        )
-    print("-" * len(header))
-    print(
-        f"{'mean':<26}{report['released_train_mse_mean']:>15.4f}{cv['mean']:>14.4f}"
-        f"{cv['quadratic_ridge_mean']:>16.4f}"
+    print_attribute_table(
+        [
+            ("released train", 15, report["released_train_mse"], report["released_train_mse_mean"]),
+            ("CV paper", 14, cv["paper_recipe_mse"], cv["mean"]),
+            ("CV quad. ridge", 16, cv["quadratic_ridge_mse"], cv["quadratic_ridge_mean"]),
+        ],
+        units=["MSE", f"{cv['folds']}-fold MSE", "MSE"],
     )
     print(f"(CV: shuffled KFold, seed {cv['seed']}, same folds for both models)")
 
@@ -125,7 +116,12 @@ def register(subparsers: Any) -> None:
         description="Recompute the study's scores and measure the functionals' errors.",
     )
     report.add_argument("--json", action="store_true", help="print the report as JSON")
-    report.add_argument("--folds", type=int, default=10, help="cross-validation folds (10)")
+    report.add_argument(
+        "--folds",
+        type=int,
+        default=survey.DEFAULT_FOLDS,
+        help=f"cross-validation folds ({survey.DEFAULT_FOLDS})",
+    )
     report.add_argument("--seed", type=int, default=0, help="fold shuffling seed (0)")
     report.add_argument(
         "--model",
