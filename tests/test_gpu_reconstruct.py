@@ -158,6 +158,10 @@ def test_viewport_shows_the_same_picture_on_both_paths(compute_gl: Any, edited: 
         viewport.set_material(DisplayTable(fast=fast, lab=lab, weight=weight, rgba=rgba), 1)
         viewport.update(ab=False)
         assert viewport.displayed_version == 1
+        # The frame's time budget decides how many passes it made: compare equal ones.
+        renderer = viewport.renderer
+        renderer.reset()
+        renderer.render_samples(2)
         pictures.append(viewport.read_display().astype(np.int16))
     gpu_picture, cpu_picture = pictures
     assert gpu_picture.std() > 1.0  # a lit object, not a blank frame

@@ -817,11 +817,7 @@ def test_orbit_zoom_and_mesh_change_the_view(x_display: str, user_dirs: Path) ->
         full = state.viewport.full
 
         def teapot_shown() -> bool:
-            return (
-                getattr(full.renderer, "_gui_mesh", None) == "teapot"
-                and state.viewport.shown is full
-                and full.samples > 0
-            )
+            return full.mesh_spec == "teapot" and state.viewport.shown is full and full.samples > 0
 
         _wait(ctx, teapot_shown, 60.0, "the teapot")
         seen["mesh"] = state.settings.mesh
@@ -872,7 +868,7 @@ def test_preferences_and_layout_are_remembered(x_display: str, user_dirs: Path) 
     seen: dict[str, Any] = {}
 
     def second(ctx: Any, state: Any) -> None:
-        seen["mesh"] = getattr(state.viewport.shown.renderer, "_gui_mesh", None)
+        seen["mesh"] = state.viewport.shown.mesh_spec
         seen["exposure"] = state.settings.exposure
 
     run_gui(second, remember=True)

@@ -430,3 +430,90 @@ def test_perspective_background_directions(gl: Any, renderer: Any, rotation: flo
         assert np.allclose(shown[row, col], (u, v, 0.5), atol=2e-3)
         checked += 1
     assert checked >= 3
+
+
+def test_kept_geometry_gives_the_picture_of_a_fresh_renderer(gl: Any) -> None:
+    # The unjittered pass reuses its geometry while only the material changes; any
+    # change of camera, mesh or size must draw it again.
+    kept = Renderer(gl, (48, 40))
+    try:
+        kept.set_environment("studio")
+        kept.set_material(lambertian_table(0.3))
+        kept.render_samples(3)
+        steps: list[Any] = [
+            lambda r: r.set_material(ggx_table(0.2, (0.9, 0.6, 0.3), (0.05, 0.05, 0.05))),
+            lambda r: r.set_camera(azimuth=40.0, elevation=25.0),
+            lambda r: r.set_mesh("teapot"),
+            lambda r: r.resize((40, 48)),
+        ]
+        for i, step in enumerate(steps):
+            step(kept)
+            kept.render_samples(2)
+            fresh = Renderer(gl, (48, 40))
+            try:
+                fresh.set_environment("studio")
+                for s in steps[: i + 1]:
+                    s(fresh)
+                fresh.render_samples(2)
+                assert np.allclose(kept.read_linear(), fresh.read_linear(), rtol=1e-6, atol=1e-7)
+            finally:
+                fresh.release()
+    finally:
+        kept.release()
+
+
+def test_copy_picture_into_the_same_and_a_larger_size(gl: Any, renderer: Any) -> None:
+    _ortho(renderer, 32, "studio", [DirectionalLight(tuple(LIGHT), 1.5)])
+    renderer.set_material(ggx_table(0.2, (0.9, 0.6, 0.3), (0.05, 0.05, 0.05)))
+    renderer.render_samples(2)
+    picture = renderer.read_display().astype(np.int16)
+    for scale in (1, 2):
+        side = 32 * scale
+        tex = gl.texture((side, side), 4)
+        fbo = gl.framebuffer([tex])
+        try:
+            renderer.copy_picture(fbo)
+            data = np.frombuffer(fbo.read(components=4), dtype=np.uint8)
+            copy = data.reshape(side, side, 4)[::-1].astype(np.int16)
+        finally:
+            fbo.release()
+            tex.release()
+        if scale == 1:
+            assert np.array_equal(copy, picture)  # a copy, not a second resolve
+        else:
+            assert np.abs(copy - _bilinear_2x(picture)).max() <= 2
+
+
+def _bilinear_2x(a: npt.NDArray[Any]) -> npt.NDArray[np.float64]:
+    """Twice the size by bilinear filtering between texel centres, edges clamped."""
+    n = a.shape[0]
+    x = np.clip((np.arange(2 * n) + 0.5) / 2 - 0.5, 0.0, n - 1.0)
+    lo = np.floor(x).astype(int)
+    hi = np.minimum(lo + 1, n - 1)
+    f = (x - lo)[:, None, None]
+    rows = a[lo] * (1 - f) + a[hi] * f
+    f = f.reshape(1, -1, 1)
+    return np.rint(rows[:, lo] * (1 - f) + rows[:, hi] * f)
+
+
+def test_an_edit_reaches_the_recorded_screen_in_one_quick_pass(gl: Any) -> None:
+    # The editor records the viewport's texture before a late edit arrives; the edit
+    # must reach that very texture, through one pass of the quick tier.
+    from brdfedit.gui.viewport import Viewport
+
+    viewport = Viewport(gl, (96, 96))
+    viewport.set_options(mesh="sphere", environment="studio")
+    viewport.set_material(lambertian_table(0.1), 1)
+    viewport.update(ab=False)
+    name = viewport.texture_id()
+    before = viewport.read_display().astype(np.int16)
+    viewport.set_material(lambertian_table(0.8), 2)
+    assert viewport.refresh_shown()
+    quick = viewport.quick.renderer
+    assert viewport.displayed_version == 2 and quick.passes == 1
+    assert viewport.texture_id() == name
+    after = viewport.read_display().astype(np.int16)
+    assert after[..., :3].mean() > before[..., :3].mean() + 5.0  # the brighter table
+    if quick.size == viewport.full.size:
+        assert np.array_equal(after, quick.read_display().astype(np.int16))
+    assert not viewport.refresh_shown()  # nothing newer: no pass

@@ -4,11 +4,14 @@
 reduced resolution that shows every change at once while the user drags or orbits,
 and a *full* one that takes over when the user is idle and refines the picture
 progressively (Monte-Carlo samples accumulate). A third renders the original for the
-A/B view. Each renderer gets the newest table, camera and view options only when it
-is about to draw, and the resolutions adapt to the measured cost of a sample pass so a
-frame stays within its time budget — on a GPU that is the panel's size, on a software
-rasteriser (llvmpipe) a fraction of it. When no GL renderer can be made the editor
-falls back to a small CPU preview.
+A/B view. The panel always shows one *screen* texture at the full resolution, into
+which the tier shown is copied (filtered) whenever its picture changed: so an edit that
+arrives after the panel was laid out still reaches the frame, through one cheap pass of
+the quick tier (:meth:`Viewport.refresh_shown`). Each renderer gets the newest table,
+camera and view options only when it is about to draw, and the resolutions adapt to
+the measured cost of a sample pass so a frame stays within its time budget — on a GPU
+that is the panel's size, on a software rasteriser (llvmpipe) a fraction of it. When
+no GL renderer can be made the editor falls back to a small CPU preview.
 """
 
 from __future__ import annotations
@@ -128,6 +131,8 @@ class _Tier:
     def __init__(self, renderer: Any, name: str) -> None:
         self.renderer = renderer
         self.name = name
+        self.mesh_spec: Any = None
+        self.env_spec: Any = None
         self.material_version = -1
         self.view_key: tuple[Any, ...] = ()
         self.pass_ms = float("nan")
@@ -176,6 +181,8 @@ class Viewport:
         self._original_version = 0
         self._options: dict[str, Any] = {}
         self._gpu: Any = None  # the GpuReconstructor, made on the first GPU table
+        self._screen: Any = None  # (texture, framebuffer) the panel shows
+        self._screen_key: tuple[Any, ...] | None = None
 
     def _make(self, size: tuple[int, int]) -> Any:
         try:
@@ -232,23 +239,23 @@ class Viewport:
     def _view_key(self) -> tuple[Any, ...]:
         return (self.camera.key(), tuple(sorted(self._options.items(), key=lambda kv: kv[0])))
 
-    def _apply_view(self, renderer: Any) -> None:
-        o = self._options
-        if "mesh" in o and o["mesh"] != getattr(renderer, "_gui_mesh", None):
+    def _apply_view(self, tier: _Tier) -> None:
+        o, renderer = self._options, tier.renderer
+        if "mesh" in o and o["mesh"] != tier.mesh_spec:
             try:
                 renderer.set_mesh(o["mesh"])
             except BrdfEditError as exc:
                 self.error = str(exc)
-            renderer._gui_mesh = o["mesh"]
+            tier.mesh_spec = o["mesh"]
         mesh = getattr(renderer, "mesh", None)
         radius = float(getattr(mesh, "radius", 1.0)) if mesh is not None else 1.0
         renderer.set_camera(self.camera.render_camera(radius))
-        if "environment" in o and o["environment"] != getattr(renderer, "_gui_env", None):
+        if "environment" in o and o["environment"] != tier.env_spec:
             try:
                 renderer.set_environment(o["environment"])
             except BrdfEditError as exc:
                 self.error = str(exc)
-            renderer._gui_env = o["environment"]
+            tier.env_spec = o["environment"]
         if "env_rotation" in o:
             renderer.set_env_rotation(o["env_rotation"])
         if "exposure" in o:
@@ -281,7 +288,7 @@ class Viewport:
             tier.material_version = version
         key = self._view_key()
         if tier.view_key != key:
-            self._apply_view(tier.renderer)
+            self._apply_view(tier)
             tier.view_key = key
 
     def _side_for(self, budget_ms: float) -> int:
@@ -364,16 +371,21 @@ class Viewport:
         return changed
 
     def refresh_shown(self) -> bool:
-        """Bring the picture already placed in this frame up to date (one quick pass).
+        """Bring the picture already placed in this frame up to date: one pass of the
+        quick tier, copied into the screen texture the panel recorded.
 
         Returns whether its pixels changed.
         """
-        tier = self.shown
+        tier = self.quick
         if tier.material_version == self.material_version and tier.view_key == self._view_key():
             return False
+        if not self.is_preview and self._screen is None:
+            return False  # no screen recorded yet: the next frame shows it
         self._bring_up_to_date(tier, self._rgb, self.material_version)
-        changed = self._passes(tier, QUICK_BUDGET_MS, at_least_one=True)
+        changed = self._passes(tier, 0.0, at_least_one=True)  # exactly one pass
         if changed:
+            self.shown = tier
+            self._present()
             self.displayed_version = tier.material_version
             self.last_change = time.perf_counter()
         return changed
@@ -389,21 +401,58 @@ class Viewport:
                 self._original_rgb = None
                 return
         tier = self.original
-        if tier.size != self.shown.size:
-            tier.renderer.resize(self.shown.size)
+        if tier.size != self.full.size:
+            tier.renderer.resize(self.full.size)
             tier.view_key = ()
         self._bring_up_to_date(tier, self._original_rgb, self._original_version)
         if tier.samples < 2 or idle:
             self._passes(tier, budget_ms * 0.5, at_least_one=tier.samples == 0)
 
     def texture_id(self, original: bool = False) -> int:
-        """The GL name of the displayed texture."""
-        tier = self.original if original and self.original is not None else self.shown
-        return int(tier.renderer.texture.glo)
+        """The GL name of the displayed texture (the screen, or the original's picture)."""
+        if original and self.original is not None:
+            return int(self.original.renderer.texture.glo)
+        if self.is_preview:
+            return int(self.shown.renderer.texture.glo)
+        self._make_screen()
+        self._present()
+        return int(self._screen[0].glo)
+
+    def _make_screen(self) -> None:
+        """The screen texture at the full tier's size (made again when that changes)."""
+        size = self.full.size
+        if self._screen is not None and tuple(self._screen[0].size) == size:
+            return
+        if self._screen is not None:
+            for obj in reversed(self._screen):
+                obj.release()
+        import moderngl
+
+        texture = self.ctx.texture(size, 4)
+        texture.filter = (moderngl.LINEAR, moderngl.LINEAR)
+        self._screen = (texture, self.ctx.framebuffer([texture]))
+        self._screen_key = None
+
+    def _present(self) -> None:
+        """Copy the shown tier's picture into the screen texture if it changed."""
+        if self._screen is None or self.is_preview:
+            return
+        tier = self.shown
+        renderer = tier.renderer
+        key = (tier.name, tier.size, renderer.picture_version, self._screen[0].size)
+        if key == self._screen_key:
+            return
+        renderer.copy_picture(self._screen[1])
+        self._screen_key = key
 
     def read_display(self) -> NDArray[np.uint8]:
         """The displayed sRGB image ``(h, w, 4)`` uint8, first row at the top."""
-        return np.asarray(self.shown.renderer.read_display())
+        if self.is_preview or self._screen is None:
+            return np.asarray(self.shown.renderer.read_display())
+        self._present()
+        w, h = self._screen[0].size
+        data = self._screen[1].read(components=4)
+        return np.frombuffer(data, dtype=np.uint8).reshape(h, w, 4)[::-1].copy()
 
     def read_linear(self) -> NDArray[np.float32] | None:
         """The linear HDR image ``(h, w, 3)`` float32 of the full picture, if available."""

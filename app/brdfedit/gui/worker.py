@@ -224,12 +224,13 @@ class MaterialWorker:
     def take_table(self, after_seq: int) -> tuple[int, Any] | None:
         """The newest table if it is newer than ``after_seq``: ``(table_seq, rgb)``."""
         with self._cond:
-            snap = self._latest
-            if snap is None or self._last_rgb is None or snap.table_seq <= after_seq:
+            if self._last_rgb is None or self._last_table_seq <= after_seq:
                 return None
-            return snap.table_seq, self._last_rgb
+            return self._last_table_seq, self._last_rgb
 
     _last_rgb: Any = None
+    #: Job of :attr:`_last_rgb`, published before the job's snapshot (see ``_publish``).
+    _last_table_seq = 0
 
     def wait_table(self, after_seq: int, timeout: float) -> None:
         """Block up to ``timeout`` s while a job runs that may bring a table newer than
@@ -237,8 +238,7 @@ class MaterialWorker:
         deadline = time.perf_counter() + timeout
         with self._cond:
             while self._busy is not None or self._queue:
-                snap = self._latest
-                if snap is not None and snap.table_seq > after_seq and self._last_rgb is not None:
+                if self._last_rgb is not None and self._last_table_seq > after_seq:
                     return
                 remaining = deadline - time.perf_counter()
                 if remaining <= 0:
@@ -385,6 +385,11 @@ class MaterialWorker:
                 self._table_time = time.perf_counter()
                 if self.original is None or self.original[0] != self.generation:
                     self.original = (self.generation, rgb)
+                # The window may show the table now, before the snapshot's description
+                # (attributes, gamut) is computed: it is on the slider-to-pixels path.
+                with self._cond:
+                    self._last_rgb, self._last_table_seq = rgb, job.seq
+                    self._cond.notify_all()
         fields_ = self._describe(self.material)
         previous = self._latest
         fields_.update(extra)
@@ -403,8 +408,6 @@ class MaterialWorker:
             **fields_,
         )
         with self._cond:
-            if rgb is not None:
-                self._last_rgb = rgb
             self._latest = snap
             self._cond.notify_all()
 

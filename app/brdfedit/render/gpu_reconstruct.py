@@ -28,7 +28,7 @@ import numpy.typing as npt
 from .. import merl
 from ..errors import BrdfEditError
 from ..space import FastReconstructor
-from .renderer import load_shader
+from .gpu import load_shader
 from .texture import BrdfTexture, LobeFit, fit_lobe_profile
 
 __all__ = [
