@@ -241,21 +241,21 @@ class Viewport:
 
     def _apply_view(self, tier: _Tier) -> None:
         o, renderer = self._options, tier.renderer
-        if "mesh" in o and o["mesh"] != tier.mesh_spec:
-            try:
-                renderer.set_mesh(o["mesh"])
-            except BrdfEditError as exc:
-                self.error = str(exc)
-            tier.mesh_spec = o["mesh"]
+        # Meshes and environments are loaded only when their choice changed; a bad
+        # file is reported and the last good one stays.
+        for key, attr, setter in (
+            ("mesh", "mesh_spec", renderer.set_mesh),
+            ("environment", "env_spec", renderer.set_environment),
+        ):
+            if key in o and o[key] != getattr(tier, attr):
+                try:
+                    setter(o[key])
+                except BrdfEditError as exc:
+                    self.error = str(exc)
+                setattr(tier, attr, o[key])
         mesh = getattr(renderer, "mesh", None)
         radius = float(getattr(mesh, "radius", 1.0)) if mesh is not None else 1.0
         renderer.set_camera(self.camera.render_camera(radius))
-        if "environment" in o and o["environment"] != tier.env_spec:
-            try:
-                renderer.set_environment(o["environment"])
-            except BrdfEditError as exc:
-                self.error = str(exc)
-            tier.env_spec = o["environment"]
         if "env_rotation" in o:
             renderer.set_env_rotation(o["env_rotation"])
         if "exposure" in o:

@@ -158,22 +158,17 @@ class GpuReconstructor:
 
 @dataclass(frozen=True)
 class PathChoice:
-    """Which display reconstruction is faster here, as measured by :func:`choose_path`.
+    """Which display reconstruction is faster here, as measured by :func:`choose_path`."""
 
-    Attributes
-    ----------
-    gpu
-        True to reconstruct on the GPU.
-    cpu_ms, gpu_ms
-        Best time of an edit on each path: CPU reconstruction + texture upload, and
-        the compute shader (to completion); ``nan`` for a path that is unavailable.
-    reason
-        One line for the log.
-    """
-
+    #: True to reconstruct on the GPU.
     gpu: bool
+    #: Best time of an edit on the CPU path (reconstruction + texture upload), ms;
+    #: ``nan`` when unavailable.
     cpu_ms: float
+    #: Best time of an edit on the GPU path (the compute shader, to completion), ms;
+    #: ``nan`` when unavailable.
     gpu_ms: float
+    #: One line for the log.
     reason: str
 
 

@@ -15,8 +15,16 @@ then a full-screen shading pass evaluates, for every covered pixel,
 and adds (radiance, coverage) to an RGBA32F accumulation buffer. The picture is the
 mean over passes; any change to what is seen (material, mesh, environment or its
 rotation, lights, camera, size) resets it, while exposure, tone curve and
-background visibility only change the final resolve. There is no shadowing or
-interreflection (a material preview, like most BRDF viewers).
+background visibility only change the final resolve. The first pass after a reset
+is unjittered and reuses its geometry buffer while the geometry (mesh, camera, size)
+is unchanged, so a new material or light costs one shading pass. There is no
+shadowing or interreflection (a material preview, like most BRDF viewers).
+
+:class:`Renderer` is a facade over two parts: the scene state
+(:class:`~brdfedit.render.scene.Scene`, pure Python: camera, lights, environment and
+mesh choice, picture settings, sample count; it validates every setting) and the GPU
+resources (:class:`~brdfedit.render.gpu.GpuResources`: programs, textures,
+framebuffers, vertex arrays and the draws).
 
 The BRDF lookup (``shaders/brdf.glsl``) uses the MERL index math with trilinear
 filtering of a float32 3D texture: samples sit at bin starts (half-texel shift), only
@@ -43,6 +51,7 @@ API (used by the CLI, the tests and the editor)
     r.sample_count                               # samples per pixel so far (alias: samples)
     r.read_linear()                              # float32 (H, W, 3), top row first, background 0
     r.read_display()                             # uint8 (H, W, 4) sRGB, top row first
+    r.copy_picture(fbo)                          # the picture into another size, filtered
 
 In the editor: call ``render_samples(k)`` a few times per frame while
 ``sample_count`` is below a target, then show ``display_texture`` (alias ``texture``;
@@ -93,6 +102,48 @@ def lambertian_table(albedo: float | Sequence[float] = 0.5) -> npt.NDArray[np.fl
     return np.broadcast_to((a / np.pi)[:, None, None, None], (3, *merl.SHAPE)).copy()
 
 
+class _FromScene:
+    """A read-only renderer attribute that is its scene's attribute ``name`` (default:
+    the same name)."""
+
+    def __init__(self, doc: str, name: str | None = None) -> None:
+        self.__doc__ = doc
+        self._name = name or ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self._name = self._name or name
+
+    def __get__(self, obj: Any, owner: type | None = None) -> Any:
+        if obj is None:
+            return self
+        return getattr(obj.scene, self._name)
+
+
+class _ToScene:
+    """A renderer method that hands its arguments to the scene's method of the same
+    name (which validates them) and restarts the accumulation when that reports a
+    change of what is seen."""
+
+    def __init__(self, doc: str) -> None:
+        self.__doc__ = doc
+        self._name = ""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self._name = name
+
+    def __get__(self, obj: Any, owner: type | None = None) -> Any:
+        if obj is None:
+            return self
+        method = getattr(obj.scene, self._name)
+
+        def call(*args: Any, **kwargs: Any) -> None:
+            if method(*args, **kwargs):
+                obj.reset()
+
+        call.__doc__ = self.__doc__
+        return call
+
+
 class Renderer:
     """Progressive renderer of a tabulated BRDF on a mesh (see the module docstring).
 
@@ -133,15 +184,37 @@ class Renderer:
 
     # --- scene -------------------------------------------------------------------
 
-    @property
-    def size(self) -> tuple[int, int]:
-        """(width, height) in pixels."""
-        return self.scene.size
+    size = _FromScene("(width, height) in pixels.")
+    samples_per_pass = _FromScene("Environment sample pairs per pixel in one pass.")
+    lights = _FromScene("The directional lights.")
+    env_rotation = _FromScene("Environment rotation in degrees.")
+    camera = _FromScene("The camera as set.")
+    exposure = _FromScene("Exposure in EV stops.")
+    tonemap = _FromScene("The tone curve's name.")
+    background = _FromScene("Whether the environment is shown behind the object.")
+    sample_count = _FromScene("Samples per pixel accumulated since the last reset.")
+    samples = _FromScene("Same as :attr:`sample_count`.", "sample_count")
+    passes = _FromScene("Passes accumulated since the last reset.")
+    picture_version = _FromScene("A number that changes whenever the resolved picture would.")
 
-    @property
-    def samples_per_pass(self) -> int:
-        """Environment sample pairs per pixel in one pass."""
-        return self.scene.samples_per_pass
+    set_env_rotation = _ToScene(
+        """Turn the environment about +y by ``degrees``: what the map shows at +z
+        moves towards +x (a right-handed turn about +y)."""
+    )
+    set_lights = _ToScene("Replace the directional lights (at most :data:`MAX_LIGHTS`).")
+    set_camera = _ToScene(
+        """``set_camera(camera=None, *, eye=None, target=None, **fields)``: use a
+        :class:`~brdfedit.render.camera.Camera`, or change the current one.
+
+        ``eye`` (with ``target``, default the origin) places an orbit camera looking
+        at the target; other keywords are Camera fields (``fov``, ``projection``,
+        ``azimuth``, ``elevation``, ``distance``, ``extent``). Resets the accumulation
+        when the view changes."""
+    )
+    # Picture settings: the resolve only, no reset.
+    set_exposure = _ToScene("Exposure in EV stops (radiance × 2^ev before the tone curve).")
+    set_tonemap = _ToScene('Tone curve: ``"linear"`` or ``"filmic"``.')
+    set_background = _ToScene("Show the environment behind the object, or make it transparent.")
 
     @property
     def jitter(self) -> bool:
@@ -213,53 +286,9 @@ class Renderer:
             raise RuntimeError("renderer has no environment")
         return self.scene.environment
 
-    def set_env_rotation(self, degrees: float) -> None:
-        """Turn the environment about +y by ``degrees``: what the map shows at +z
-        moves towards +x (a right-handed turn about +y)."""
-        if self.scene.set_env_rotation(degrees):
-            self.reset()
-
-    @property
-    def env_rotation(self) -> float:
-        """Environment rotation in degrees."""
-        return self.scene.env_rotation
-
-    def set_lights(self, lights: Sequence[DirectionalLight]) -> None:
-        """Replace the directional lights (at most :data:`MAX_LIGHTS`)."""
-        if self.scene.set_lights(lights):
-            self.reset()
-
-    @property
-    def lights(self) -> tuple[DirectionalLight, ...]:
-        """The directional lights."""
-        return self.scene.lights
-
-    def set_camera(
-        self,
-        camera: Camera | None = None,
-        *,
-        eye: Sequence[float] | None = None,
-        target: Sequence[float] | None = None,
-        **fields: Any,
-    ) -> None:
-        """Use a :class:`~brdfedit.render.camera.Camera`, or change the current one.
-
-        ``eye`` (with ``target``, default the origin) places an orbit camera looking
-        at the target; other keywords are Camera fields (``fov``, ``projection``,
-        ``azimuth``, ``elevation``, ``distance``, ``extent``). Resets the accumulation
-        when the view changes.
-        """
-        if self.scene.set_camera(camera, eye=eye, target=target, **fields):
-            self.reset()
-
     def orbit(self, **changes: Any) -> Camera:
         """Change some camera fields (azimuth, elevation, distance, fov, projection, …)."""
         self.set_camera(self.scene.camera.with_(**changes))
-        return self.scene.camera
-
-    @property
-    def camera(self) -> Camera:
-        """The camera as set."""
         return self.scene.camera
 
     @property
@@ -274,56 +303,7 @@ class Renderer:
             self.gpu.make_targets(self.scene.size)
             self.reset()
 
-    # --- picture settings (no reset) --------------------------------------------
-
-    def set_exposure(self, ev: float) -> None:
-        """Exposure in EV stops (radiance × 2^ev before the tone curve)."""
-        self.scene.set_exposure(ev)
-
-    def set_tonemap(self, curve: str) -> None:
-        """Tone curve: ``"linear"`` or ``"filmic"``."""
-        self.scene.set_tonemap(curve)
-
-    def set_background(self, show: bool) -> None:
-        """Show the environment behind the object, or make it transparent."""
-        self.scene.set_background(show)
-
-    @property
-    def exposure(self) -> float:
-        """Exposure in EV stops."""
-        return self.scene.exposure
-
-    @property
-    def tonemap(self) -> str:
-        """The tone curve's name."""
-        return self.scene.tonemap
-
-    @property
-    def background(self) -> bool:
-        """Whether the environment is shown behind the object."""
-        return self.scene.background
-
     # --- accumulation ------------------------------------------------------------
-
-    @property
-    def sample_count(self) -> int:
-        """Samples per pixel accumulated since the last reset."""
-        return self.scene.sample_count
-
-    @property
-    def samples(self) -> int:
-        """Same as :attr:`sample_count`."""
-        return self.scene.sample_count
-
-    @property
-    def passes(self) -> int:
-        """Passes accumulated since the last reset."""
-        return self.scene.passes
-
-    @property
-    def picture_version(self) -> int:
-        """A number that changes whenever the resolved picture would change."""
-        return self.scene.picture_version
 
     def reset(self) -> None:
         """Start the accumulation again (called by every change to the scene)."""

@@ -138,18 +138,19 @@ class Scene:
         self.jitter = bool(value)
         return changed
 
-    def set_size(self, size: tuple[int, int] | Sequence[int]) -> bool:
-        new = parse_size(size)
-        if new == self.size:
+    def _move(self, name: str, value: Any) -> bool:
+        """Set a field that moves pixels on the mesh; whether it changed."""
+        if getattr(self, name) is value or getattr(self, name) == value:
             return False
-        self.size = new
+        setattr(self, name, value)
         self.geometry_version += 1
         return True
 
+    def set_size(self, size: tuple[int, int] | Sequence[int]) -> bool:
+        return self._move("size", parse_size(size))
+
     def set_mesh(self, mesh: Mesh) -> bool:
-        self.mesh = mesh
-        self.geometry_version += 1
-        return True
+        return self._move("mesh", mesh)
 
     def set_environment(self, env: Environment) -> bool:
         self.environment = env
@@ -193,13 +194,7 @@ class Scene:
             changes["azimuth"] = float(np.degrees(np.arctan2(offset[0], offset[2])))
             changes["elevation"] = float(np.degrees(np.arcsin(np.clip(offset[1] / dist, -1, 1))))
             changes["distance"] = dist
-        if changes:
-            cam = cam.with_(**changes)
-        if cam == self.camera:
-            return False
-        self.camera = cam
-        self.geometry_version += 1
-        return True
+        return self._move("camera", cam.with_(**changes) if changes else cam)
 
     # --- picture settings (no reset) ---------------------------------------------
 
