@@ -12,7 +12,10 @@ Prints, for the GL renderer at hand (Mesa llvmpipe on a CPU-only machine):
    than 1 level of 255 (RMS over the sphere's pixels, display space);
 3. material re-upload time (``Renderer.set_material``) for a float64 MERL table, a
    float32 table (what the editor sends), and a table with unmeasured entries (first
-   time: nearest-neighbour fill indices are computed; then: cached).
+   time: nearest-neighbour fill indices are computed; then: cached);
+4. the first pass after a material change (the editor's slider case: the unjittered
+   pass keeps its geometry buffer, so it only shades) against a jittered pass that
+   rasterises the mesh again, at the editor's quick sizes, with their ratio.
 
 Every number is wall-clock time in this one run; the machine's load average is
 printed alongside, since a shared machine slows a software rasteriser down.
@@ -118,6 +121,31 @@ def upload_times(ctx: object, repeats: int) -> dict[str, float]:
     return out
 
 
+def first_pass_after_edit(ctx: object, side: int, repeats: int) -> tuple[float, float]:
+    """Median ms of (a pass after a material change, a jittered pass) at ``side``²."""
+    r = Renderer(ctx, (side, side))
+    r.set_mesh("sphere")
+    r.set_environment("studio")
+    r.set_camera(Camera(azimuth=25, elevation=20))
+    tables = [_glossy().astype(np.float32), ggx_table(0.4, (0.2, 0.3, 0.8), (0.04,) * 3)]
+    r.render_samples(2)  # compile, and draw the kept geometry once
+    ctx.finish()  # type: ignore[attr-defined]
+    after_edit, jittered = [], []
+    for i in range(repeats):
+        r.set_material(tables[i % 2])
+        ctx.finish()  # type: ignore[attr-defined]
+        t0 = time.perf_counter()
+        r.render_samples(1)
+        ctx.finish()  # type: ignore[attr-defined]
+        t1 = time.perf_counter()
+        r.render_samples(1)
+        ctx.finish()  # type: ignore[attr-defined]
+        after_edit.append(t1 - t0)
+        jittered.append(time.perf_counter() - t1)
+    r.release()
+    return 1000 * float(np.median(after_edit)), 1000 * float(np.median(jittered))
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer passes, max 128 spp")
@@ -137,6 +165,13 @@ def main() -> int:
     print("3. material re-upload (set_material):")
     for label, ms in upload_times(ctx, 3 if args.quick else 10).items():
         print(f"   {label:32s} {ms:7.1f} ms")
+    print("4. first pass after a material change vs a jittered pass (sphere, studio):")
+    for side in (128, 224):
+        edit_ms, full_ms = first_pass_after_edit(ctx, side, 5 if args.quick else 15)
+        print(
+            f"   {side}x{side}: {edit_ms:6.1f} ms vs {full_ms:6.1f} ms"
+            f"  (ratio {edit_ms / full_ms:.2f})"
+        )
     print(f"load average at the end: {os.getloadavg()[0]:.1f}")
     ctx.release()
     return 0
