@@ -38,13 +38,14 @@ def main(argv: list[str] | None = None) -> int:
     from imgui_bundle.immapp import testing
 
     from brdfedit.gui import backend
-    from brdfedit.gui.app import AppState, build_runner
+    from brdfedit.gui.app import build_runner
     from brdfedit.gui.settings import Settings
+    from brdfedit.gui.state import AppState
 
     state = AppState(initial_source=args.preset)
-    state.settings = Settings()
-    state.remember = False
-    state.autosave_enabled = False
+    state.prefs.settings = Settings()
+    state.prefs.remember = False
+    state.prefs.autosave_enabled = False
     params, addons = build_runner(state, ini=False)
     out: dict[str, Any] = {}
 
@@ -62,8 +63,8 @@ def main(argv: list[str] | None = None) -> int:
             and not worker.busy
             and snap is not None
             and vp is not None
-            and state.uploaded_table_seq == snap.table_seq
-            and vp.displayed_version == state.uploaded_table_seq
+            and state.view.uploaded_table_seq == snap.table_seq
+            and vp.displayed_version == state.view.uploaded_table_seq
         )
 
     def picture(ctx: Any) -> np.ndarray:
@@ -71,9 +72,9 @@ def main(argv: list[str] | None = None) -> int:
         # render size adapts to the machine.
         from PIL import Image
 
-        state.picture_request = True
-        wait(ctx, lambda: not state.picture_request, 10.0)
-        image = Image.fromarray(state.picture).convert("RGB")
+        state.view.picture_request = True
+        wait(ctx, lambda: not state.view.picture_request, 10.0)
+        image = Image.fromarray(state.view.picture).convert("RGB")
         return np.asarray(image.resize((64, 64)), dtype=np.int16)
 
     def body(ctx: Any) -> None:
@@ -95,26 +96,26 @@ def main(argv: list[str] | None = None) -> int:
         width = rect.max.x - rect.min.x
         for step in range(args.steps):
             before = picture(ctx)
-            done = len(state.latency.results_ms)
+            done = len(state.frame.latency.results_ms)
             fraction = 0.2 + 0.6 * (step + 1) / args.steps
             ctx.mouse_move_to_pos(imgui.ImVec2(rect.min.x + fraction * width, y))
-            wait(ctx, lambda n=done: len(state.latency.results_ms) > n, 30.0)
-            latencies.append(state.latency.results_ms[-1])
+            wait(ctx, lambda n=done: len(state.frame.latency.results_ms) > n, 30.0)
+            latencies.append(state.frame.latency.results_ms[-1])
             after = picture(ctx)
             changed.append(bool(np.abs(after - before).max() > 0))
             snap = state.snap
             parts["solve"].append(snap.solve_ms)
             parts["reconstruct"].append(snap.reconstruct_ms)
             parts["upload"].append(state.viewport.upload_ms)
-            parts["frame"].append(state.frame_ms)
+            parts["frame"].append(state.frame.ms)
             wait(ctx, settled, 30.0)
         ctx.mouse_up(0)
         wait(ctx, settled, 60.0)
         lat = np.array(latencies)
         # Where the measured frames' time went (Python side; the rest is ImGui and GL).
-        names = sorted({k for d in state.latency.parts_ms for k in d})
+        names = sorted({k for d in state.frame.latency.parts_ms for k in d})
         frame_parts = {
-            k: round(float(np.median([d.get(k, 0.0) for d in state.latency.parts_ms])), 1)
+            k: round(float(np.median([d.get(k, 0.0) for d in state.frame.latency.parts_ms])), 1)
             for k in names
         }
         out.update(
@@ -132,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
             frame_parts_ms_median=frame_parts,
             render_size=list(state.viewport.size),
             gl_renderer=state.gl_renderer,
-            display_path=state.display_mode.reason,
+            display_path=state.view.display_mode.reason,
             load_average=[round(v, 2) for v in os.getloadavg()],
             ratio_median_to_goal_100ms=round(float(np.median(lat)) / GOAL_MS, 2),
         )

@@ -370,8 +370,8 @@ def _settled(state: Any) -> bool:
         return False
     return (
         state.viewport is not None
-        and state.uploaded_table_seq == state.snap.table_seq
-        and state.viewport.displayed_version == state.uploaded_table_seq
+        and state.view.uploaded_table_seq == state.snap.table_seq
+        and state.viewport.displayed_version == state.view.uploaded_table_seq
     )
 
 
@@ -389,12 +389,13 @@ def run_gui(
     """
     from imgui_bundle.immapp import testing
 
-    from brdfedit.gui.app import AppState, build_runner
+    from brdfedit.gui.app import build_runner
+    from brdfedit.gui.state import AppState
 
     state = AppState(initial_source=source)
-    state.settings = settings or (Settings.load() if remember else Settings())
-    state.remember = remember
-    state.autosave_enabled = autosave
+    state.prefs.settings = settings or (Settings.load() if remember else Settings())
+    state.prefs.remember = remember
+    state.prefs.autosave_enabled = autosave
     params, addons = build_runner(state, ini=remember)
 
     def register() -> None:
@@ -438,9 +439,9 @@ def _picture(ctx: Any, state: Any) -> np.ndarray:
     """
     from PIL import Image
 
-    state.picture_request = True
-    _wait(ctx, lambda: not state.picture_request, 10.0, "the picture")
-    image = Image.fromarray(state.picture).convert("RGB").resize((64, 64))
+    state.view.picture_request = True
+    _wait(ctx, lambda: not state.view.picture_request, 10.0, "the picture")
+    image = Image.fromarray(state.view.picture).convert("RGB").resize((64, 64))
     return np.asarray(image, dtype=np.float64)
 
 
@@ -471,7 +472,7 @@ def test_dragging_an_attribute_changes_the_material_and_the_picture(
             ctx.mouse_move_to_pos(imgui.ImVec2(rect.min.x + fraction * width, y))
             _wait(ctx, lambda: _settled(state), 60.0, "the edit while dragging")
             values.append(state.snap.attributes["metallic"])
-        seen["active_while_dragging"] = state.active_attr
+        seen["active_while_dragging"] = state.view.active_attr
         seen["pixels_while_dragging"] = float(np.abs(_picture(ctx, state) - before_pixels).mean())
         ctx.mouse_up(0)
         _wait(ctx, lambda: _settled(state), 60.0, "the end of the drag")
@@ -480,7 +481,7 @@ def test_dragging_an_attribute_changes_the_material_and_the_picture(
             before_value=before_value,
             moved=float(np.abs(state.snap.x - before_x).max()),
             history=len(state.snap.history),
-            active_after=state.active_attr,
+            active_after=state.view.active_attr,
         )
 
     run_gui(body)
@@ -523,7 +524,7 @@ def test_a_lock_holds_its_attribute(x_display: str, user_dirs: Path) -> None:
     def body(ctx: Any, state: Any) -> None:
         before = dict(state.snap.attributes)
         ctx.item_check("//Attributes/##lock-bright")
-        assert "bright" in state.locks
+        assert "bright" in state.doc.locks
         target = min(1.0, before["glossy"] + 0.25)
         ctx.item_input_value(_slider("glossy"), target)
         _wait(ctx, lambda: _settled(state) and state.snap.can_undo, 60.0, "the edit")
@@ -546,7 +547,7 @@ def test_save_writes_a_file_info_reads_back(x_display: str, user_dirs: Path) -> 
         ctx.item_input_value(_slider("metallic"), 0.7)
         _wait(ctx, lambda: _settled(state) and state.snap.dirty, 60.0, "the edit")
         ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.mod_shift | imgui.Key.s)
-        _wait(ctx, lambda: state.dialog is not None, 5.0, "the save dialog")
+        _wait(ctx, lambda: state.dialogs.dialog is not None, 5.0, "the save dialog")
         ctx.set_ref("//Save as")
         ctx.item_input_value("##path", str(out))  # typed, then Enter: the dialog's OK
         _wait(ctx, lambda: _settled(state) and not state.snap.dirty, 60.0, "the save")
@@ -557,10 +558,12 @@ def test_save_writes_a_file_info_reads_back(x_display: str, user_dirs: Path) -> 
         ctx.item_input_value(_slider("metallic"), 0.5)
         _wait(ctx, lambda: _settled(state) and state.snap.dirty, 60.0, "the second edit")
         ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.mod_shift | imgui.Key.s)
-        _wait(ctx, lambda: state.dialog is not None, 5.0, "the save dialog")
+        _wait(ctx, lambda: state.dialogs.dialog is not None, 5.0, "the save dialog")
         ctx.set_ref("//Save as")
         ctx.item_input_value("##path", str(out))  # typed, then Enter: the dialog's OK
-        _wait(ctx, lambda: state.confirm_overwrite is not None, 5.0, "the overwrite question")
+        _wait(
+            ctx, lambda: state.dialogs.confirm_overwrite is not None, 5.0, "the overwrite question"
+        )
         ctx.set_ref("//Replace file?")
         ctx.item_click("Cancel")
         _wait(ctx, lambda: _settled(state), 60.0, "the cancel")
@@ -620,8 +623,8 @@ def test_picking_in_the_space_view_moves_the_material(x_display: str, user_dirs:
 def _plot_to_screen(ctx: Any, state: Any, point: np.ndarray) -> Any:
     from imgui_bundle import imgui
 
-    rect = state.space_cache.get("plot_rect")
-    box = state.space_cache["space"]["box"]
+    rect = state.view.space_cache.get("plot_rect")
+    box = state.view.space_cache["space"]["box"]
     assert rect is not None, "the space view did not record its plot rectangle"
     (x0, y0), (x1, y1) = rect
     u = (point[0] - box[0, 0]) / (box[0, 1] - box[0, 0])
@@ -692,10 +695,10 @@ def test_dropping_a_binary_opens_it(x_display: str, user_dirs: Path) -> None:
 
     def body(ctx: Any, state: Any) -> None:
         seen["callback"] = bool(state.keep_alive)
-        state.dropped.append(str(user_dirs / "notes.txt"))  # ignored: not a .binary
+        state.dialogs.dropped.append(str(user_dirs / "notes.txt"))  # ignored: not a .binary
         ctx.yield_(2)
         seen["ignored"] = state.snap.source
-        state.dropped.append(str(path))
+        state.dialogs.dropped.append(str(path))
         _wait(ctx, lambda: _settled(state) and state.snap.source == str(path), 120.0, "the drop")
         seen["name"] = state.snap.name
         seen["recent"] = list(state.settings.recent)
@@ -718,11 +721,11 @@ def test_quitting_with_unsaved_edits_asks_first(x_display: str, user_dirs: Path)
         _wait(ctx, lambda: _settled(state) and state.snap.dirty, 60.0, "the edit")
         seen["allowed"] = actions.confirm_exit(state)  # what closing the window calls
         ctx.yield_(3)
-        seen["prompt"] = state.quit_prompt
+        seen["prompt"] = state.dialogs.quit_prompt
         ctx.set_ref("//Unsaved changes")
         ctx.item_click("Cancel")
         ctx.yield_(3)
-        seen["after_cancel"] = state.quit_prompt
+        seen["after_cancel"] = state.dialogs.quit_prompt
 
     run_gui(body)
     assert seen["allowed"] is False and seen["prompt"] is True
@@ -782,7 +785,7 @@ def test_edits_are_recovered_after_a_crash(x_display: str, user_dirs: Path) -> N
     second: dict[str, Any] = {}
 
     def restore(ctx: Any, state: Any) -> None:
-        _wait(ctx, lambda: state.recover is not None, 30.0, "the recovery question")
+        _wait(ctx, lambda: state.dialogs.recover is not None, 30.0, "the recovery question")
         ctx.yield_(3)
         ctx.set_ref("//Recover edits?")
         ctx.item_click("Recover")
@@ -895,7 +898,7 @@ def test_ctrl_o_opens_a_file(
         from imgui_bundle import imgui
 
         ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.o)
-        _wait(ctx, lambda: state.dialog is not None, 5.0, "the open dialog")
+        _wait(ctx, lambda: state.dialogs.dialog is not None, 5.0, "the open dialog")
         ctx.set_ref("//Open a MERL BRDF")
         ctx.item_input_value("##path", str(missing))  # Enter: OK
         _wait(ctx, lambda: state.error is not None, 30.0, "the error")
@@ -903,7 +906,7 @@ def test_ctrl_o_opens_a_file(
         seen["still"] = state.snap.source
         ctx.set_ref("")
         ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.o)
-        _wait(ctx, lambda: state.dialog is not None, 5.0, "the open dialog")
+        _wait(ctx, lambda: state.dialogs.dialog is not None, 5.0, "the open dialog")
         ctx.set_ref("//Open a MERL BRDF")
         ctx.item_input_value("##path", str(path))
         _wait(ctx, lambda: _settled(state) and state.snap.source == str(path), 120.0, "the file")

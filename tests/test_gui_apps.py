@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from brdfedit.gui.settings import Settings
+from brdfedit.gui.state import ABMode
 from test_gui import _picture, _settled, _wait, run_gui
 from test_gui import user_dirs as user_dirs  # fixtures, re-exported for this module
 from test_gui import x_display as x_display
@@ -28,7 +29,7 @@ def test_moving_along_the_contour_holds_the_attribute(
         seen["x0"] = state.snap.x.copy()
         seen["before"] = dict(state.snap.attributes)
         seen["segments"] = state.apps.contour_cache["segments"].copy()
-        seen["box"] = state.space_cache["space"]["box"].copy()
+        seen["box"] = state.view.space_cache["space"]["box"].copy()
         pixels = _picture(ctx, state)
         ctx.item_click("//Space/##contour-forward")
         _wait(ctx, lambda: _settled(state) and state.snap.can_undo, 60.0, "the contour move")
@@ -41,7 +42,7 @@ def test_moving_along_the_contour_holds_the_attribute(
         ctx.item_click("//Space/Show beside the start")
         _wait(ctx, lambda: state.apps.reference is not None, 120.0, "the start as B")
         seen["reference"] = dict(state.apps.reference.attributes)
-        seen["ab_mode"] = state.ab_mode
+        seen["ab_mode"] = state.view.ab_mode
 
     run_gui(body, source="red-fabric", settings=Settings(attribute="glossy", pair=(0, 1)))
     x0, x1 = seen["x0"], seen["x1"]
@@ -60,7 +61,7 @@ def test_moving_along_the_contour_holds_the_attribute(
     assert seen["history"][-1].startswith("along the contour of glossy")
     for key, value in before.items():
         assert seen["reference"][key] == pytest.approx(value, abs=1e-9), key
-    assert seen["ab_mode"] == 2
+    assert seen["ab_mode"] is ABMode.SPLIT
 
 
 def _show(ctx: Any, title: str) -> None:
@@ -108,13 +109,13 @@ def test_compare_against_a_preset(x_display: str, user_dirs: Path) -> None:
         )
         seen["bars"] = {k: v.copy() for k, v in state.apps.compare_bars.items()}
         seen["comparison"] = state.apps.comparison.to_dict()
-        seen["ab_mode"] = state.ab_mode
+        seen["ab_mode"] = state.view.ab_mode
         seen["b_table_is_reference"] = state.viewport._original_rgb is state.apps.reference.rgb
         # Let the split view refine, then photograph the window.
         ctx.yield_(40)
         seen["viewport"] = _window_rect("Viewport")
-        state.screenshot_requests.append((str(shot), "window"))
-        _wait(ctx, lambda: not state.screenshot_requests and shot.is_file(), 30.0, "the shot")
+        state.auto.screenshot_requests.append((str(shot), "window"))
+        _wait(ctx, lambda: not state.auto.screenshot_requests and shot.is_file(), 30.0, "the shot")
 
     run_gui(body)
     assert "missing.binary" in seen["error"] and "no such file" in seen["error"]
@@ -131,7 +132,7 @@ def test_compare_against_a_preset(x_display: str, user_dirs: Path) -> None:
         assert got[key] == pytest.approx(getattr(expected, key), rel=1e-6), key
     assert got["a"] == "blue-fabric" and got["b"] == "gold-metallic-paint"
     # The split view shows the chosen material on the left, the edited one on the right.
-    assert seen["ab_mode"] == 2 and seen["b_table_is_reference"]
+    assert seen["ab_mode"] is ABMode.SPLIT and seen["b_table_is_reference"]
     from PIL import Image
 
     with Image.open(shot) as image:
@@ -198,8 +199,8 @@ def test_the_analysis_window_shows_the_correlation_matrix(x_display: str, user_d
         ctx.yield_(2)
         drawn = state.apps.analysis_drawn
         seen["mos"] = (drawn["population"], drawn["pearson"].copy(), drawn["codes"].copy())
-        state.screenshot_requests.append((str(shot), "window"))
-        _wait(ctx, lambda: not state.screenshot_requests and shot.is_file(), 30.0, "the shot")
+        state.auto.screenshot_requests.append((str(shot), "window"))
+        _wait(ctx, lambda: not state.auto.screenshot_requests and shot.is_file(), 30.0, "the shot")
         ctx.item_click("//Analysis/**/400 materials##population-functionals")
         ctx.yield_(3)
         drawn = state.apps.analysis_drawn

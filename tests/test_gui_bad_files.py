@@ -18,8 +18,8 @@ import pytest
 
 from brdfedit import merl
 from brdfedit.gui import actions, backend
-from brdfedit.gui.app import AppState
 from brdfedit.gui.settings import Settings
+from brdfedit.gui.state import AppState, Preferences
 from brdfedit.gui.worker import MaterialWorker
 from brdfedit.render import lambertian_table
 
@@ -30,8 +30,8 @@ def state(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[AppState]
     monkeypatch.setenv("BRDFEDIT_DATA", str(tmp_path / "data"))
     good = tmp_path / "good.binary"
     merl.write(good, merl.MerlBRDF.from_rgb(lambertian_table((0.5, 0.4, 0.3))))
-    app = AppState(settings=Settings())
-    app.autosave_enabled = False
+    app = AppState(prefs=Preferences(settings=Settings()))
+    app.prefs.autosave_enabled = False
     app.worker = MaterialWorker(backend.describe, backend.material_table)
     try:
         actions.open_source(app, str(good))
@@ -90,14 +90,16 @@ def test_saving_onto_bad_targets_is_refused(state: AppState, tmp_path: Path) -> 
     for target in (fifo, tmp_path / "dir.binary", tmp_path / "good.binary"):
         messages.clear()
         actions.choose_save_path(state, str(target))
-        assert state.confirm_overwrite is None or state.confirm_overwrite != str(target)
+        assert state.dialogs.confirm_overwrite is None or state.dialogs.confirm_overwrite != str(
+            target
+        )
         assert len(messages) == 1 and "cannot save" in messages[0], messages
     assert os.path.isdir(tmp_path / "dir.binary")
     # An ordinary existing file asks first (never replaced without asking).
     other = tmp_path / "other.binary"
     other.write_bytes(b"x")
     actions.choose_save_path(state, str(other))
-    assert state.confirm_overwrite == str(other)
+    assert state.dialogs.confirm_overwrite == str(other)
     assert other.read_bytes() == b"x"
 
 
@@ -112,16 +114,16 @@ def test_jobs_leave_ui_state_to_the_ui_thread(state: AppState, tmp_path: Path) -
     actions.save_to(state, str(out), overwrite=False)
     assert worker.wait_idle(120.0)
     assert out.is_file()
-    assert state.saved_path is None and state.settings.recent == recent  # not yet
+    assert state.doc.saved_path is None and state.settings.recent == recent  # not yet
     actions.apply_ui_calls(state)
-    assert state.saved_path == str(out)
+    assert state.doc.saved_path == str(out)
     assert state.settings.recent[0] == str(out)
     other = tmp_path / "other.binary"
     other.write_bytes((tmp_path / "good.binary").read_bytes())
-    state.locks.add("bright")
+    state.doc.locks.add("bright")
     actions.open_source(state, str(other))
     assert worker.wait_idle(120.0)
-    assert state.saved_path == str(out) and "bright" in state.locks  # still the UI's
+    assert state.doc.saved_path == str(out) and "bright" in state.doc.locks  # still the UI's
     actions.apply_ui_calls(state)
-    assert state.saved_path is None and not state.locks
+    assert state.doc.saved_path is None and not state.doc.locks
     assert state.settings.recent[0] == str(other)

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from brdfedit.gui.display import DisplayTable
+from brdfedit.gui.state import ABMode
 from test_gui import _settled, _wait, gui, run_gui, user_dirs, x_display  # noqa: F401
 
 FIT_TIMEOUT_S = 300.0  # a fit plus its tabulation, on a busy 2-core machine
-
 
 
 def _planar(table: Any) -> Any:
@@ -49,7 +49,7 @@ def test_fitted_model_toggle_shows_the_fit_in_the_split(
         _wait(ctx, lambda: state.viewport.original is not None, 30.0, "the B picture")
         taken = state.worker.take_table(0)
         seen.update(
-            ab_mode=state.ab_mode,
+            ab_mode=state.view.ab_mode,
             key=fv.key,
             generation=state.snap.generation,
             table_seq=taken[0],
@@ -65,7 +65,7 @@ def test_fitted_model_toggle_shows_the_fit_in_the_split(
         seen["labels_off"] = fitted.labels(state)
 
     run_gui(body)
-    assert seen["ab_mode"] == 2  # the toggle shows the split
+    assert seen["ab_mode"] is ABMode.SPLIT  # the toggle shows the split
     assert seen["key"] == (seen["generation"], seen["table_seq"], "ggx")
     assert seen["b_is_fit"] and seen["b_is_original"]
     left, right = seen["labels"]
@@ -104,7 +104,7 @@ def test_export_menu_writes_gltf_and_a_table_scene(
     def export(ctx: Any, state: Any, label: str, path: Path) -> None:
         ctx.set_ref("")
         ctx.menu_click(f"//##MainMenuBar/File/Export/{label}")
-        _wait(ctx, lambda: state.dialog is not None, 5.0, "the export dialog")
+        _wait(ctx, lambda: state.dialogs.dialog is not None, 5.0, "the export dialog")
         ctx.set_ref("//Export")
         ctx.item_input_value("##path", str(path))  # typed, then Enter: the dialog's OK
         ctx.set_ref("")

@@ -13,6 +13,7 @@ import pytest
 
 from brdfedit import merl, synthetic
 from brdfedit.gui import gamut_ui, slicing
+from brdfedit.gui.state import GamutKeep
 from test_gui import _settled, _slider, _wait, gui, run_gui, user_dirs, x_display
 
 __all__ = ["user_dirs", "x_display"]  # fixtures used from test_gui
@@ -114,7 +115,7 @@ def test_bring_into_gamut_keeping_a_chosen_attribute(
         seen["before"] = dict(state.snap.attributes)
         ctx.item_click(f"//Attributes/{gamut_ui.BRING_BUTTON}")
         ctx.yield_(2)
-        ctx.item_click(f"//$FOCUSED/{gamut_ui.KEEP_MODES[2]}")
+        ctx.item_click(f"//$FOCUSED/{GamutKeep.CHOSEN.value}")
         ctx.yield_(2)
         ctx.item_check("//$FOCUSED/Glossy##keep-glossy")
         ctx.item_click("//$FOCUSED/Bring in")

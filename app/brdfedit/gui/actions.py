@@ -24,12 +24,13 @@ from numpy.typing import NDArray
 from .. import fileio
 from ..errors import BrdfEditError, InputError
 from . import backend, display, fitted, settings
+from .state import DialogKind, FileDialog
 from .worker import Job, MaterialWorker
 
 log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
-    from .app import AppState
+    from .state import AppState
 
 __all__ = [
     "after_snapshot",
@@ -72,35 +73,37 @@ QUIT = "\0quit"
 
 def start(state: AppState) -> None:
     """Start the worker: load (or build) the space, then open the first material."""
-    state.native_dialogs = native_dialogs_available()
-    mode = state.display_mode
+    state.prefs.native_dialogs = native_dialogs_available()
+    mode = state.view.display_mode
     worker = MaterialWorker(backend.describe, lambda m: display.display_table(m, mode))
     worker.after_job = lambda material: _autosave(state, material)
     state.worker = worker
     source = state.initial_source
-    recovered = settings.load_autosave() if (state.autosave_enabled and source is None) else None
+    recovered = (
+        settings.load_autosave() if (state.prefs.autosave_enabled and source is None) else None
+    )
     if source is None:
         source = next((r for r in state.settings.recent if _exists(r)), None)
     if source is None:
         source = backend.default_material()
 
     def progress(stage: str, fraction: float) -> None:
-        state.load_stage = stage
-        state.load_fraction = float(fraction)
+        state.startup.stage = stage
+        state.startup.fraction = float(fraction)
 
     def prepare(material: Any, w: MaterialWorker) -> str:
         try:
-            state.load_stage = "loading the control space"
+            state.startup.stage = "loading the control space"
             state.core = backend.load_core(progress)
-            state.load_stage = f"opening {source}"
+            state.startup.stage = f"opening {source}"
             message = _open_into(w, source)
         except Exception as exc:
-            state.load_error = str(exc)
+            state.startup.error = str(exc)
             raise
         finally:
-            state.loading = False
+            state.startup.loading = False
         if recovered is not None:
-            state.recover = recovered
+            state.dialogs.recover = recovered
         return message
 
     worker.submit(Job("start", prepare))
@@ -120,22 +123,26 @@ def shutdown(state: AppState) -> None:
     """Stop the worker, save preferences, remove the autosave after a clean exit."""
     if state.worker is not None:
         state.worker.stop()
-    if state.remember:
+    if state.prefs.remember:
         try:
             state.settings.save()
         except (OSError, BrdfEditError) as exc:
             log.warning("preferences not saved: %s", exc)
-    if state.autosave_enabled and (state.snap is None or not state.snap.dirty):
+    if state.prefs.autosave_enabled and (state.snap is None or not state.snap.dirty):
         settings.clear_autosave()
 
 
 def _autosave(state: AppState, material: Any) -> None:
     """Write the edit history for crash recovery (worker thread)."""
-    if not state.autosave_enabled or material is None or not getattr(material, "dirty", False):
+    if (
+        not state.prefs.autosave_enabled
+        or material is None
+        or not getattr(material, "dirty", False)
+    ):
         return
     try:
         record = settings.Autosave(
-            backend.source_of(material), backend.history_record(material), state.saved_path
+            backend.source_of(material), backend.history_record(material), state.doc.saved_path
         )
         settings.write_autosave(record)
     except (OSError, TypeError, ValueError) as exc:  # InputError is a ValueError
@@ -151,7 +158,7 @@ def recover(state: AppState, record: settings.Autosave) -> None:
         backend.restore_history(fresh, record.history)
         w.replace_material(fresh)
         w.original = (w.generation, original)
-        state.saved_path = record.saved_path
+        state.doc.saved_path = record.saved_path
         return f"recovered {record.n_states} history states of {record.source}"
 
     _submit(state, Job("recover", job))
@@ -187,8 +194,8 @@ def after_snapshot(state: AppState) -> None:
     snap = state.snap
     if snap is None:
         return
-    if state.active_attr is None:
-        state.slider_values = dict(snap.attributes)
+    if state.view.active_attr is None:
+        state.view.slider_values = dict(snap.attributes)
 
 
 # ---------------------------------------------------------------------- editing
@@ -201,16 +208,16 @@ def begin_edit(state: AppState, key: str, value: float, *, new_gesture: bool) ->
     pending, so the worker always solves for the newest.
     """
     if new_gesture:
-        state.gesture += 1
-    state.last_targets = {key: float(value)}
-    hold = tuple(sorted(k for k in state.locks if k != key))
+        state.doc.gesture += 1
+    state.doc.last_targets = {key: float(value)}
+    hold = tuple(sorted(k for k in state.doc.locks if k != key))
     # A material from outside the MERL gamut may reach values beyond [0, 1].
     low, high = 0.0, 1.0
     if state.snap is not None and key in state.snap.reachable:
         low = min(low, state.snap.reachable[key][0])
         high = max(high, state.snap.reachable[key][1])
     targets = {key: float(np.clip(value, low, high))}
-    gesture = f"edit-{state.gesture}"
+    gesture = f"edit-{state.doc.gesture}"
 
     def job(material: Any, w: MaterialWorker) -> dict[str, Any]:
         if material is None:
@@ -222,8 +229,8 @@ def begin_edit(state: AppState, key: str, value: float, *, new_gesture: bool) ->
         return fields
 
     seq = _submit(state, Job("edit", job, coalesce=gesture))
-    state.awaiting_edit = True
-    probe = state.latency
+    state.view.awaiting_edit = True
+    probe = state.frame.latency
     if not probe.armed:
         probe.start = time.perf_counter()
         probe.seq = seq
@@ -252,8 +259,8 @@ def bring_into_gamut(state: AppState, keep: Sequence[str] | str | None) -> int:
 def set_colour(state: AppState, channel: str, value: float, *, new_gesture: bool) -> int:
     """Ask the worker to set the colour's a*, b* (``"a"``, ``"b"``) or chroma C*."""
     if new_gesture:
-        state.gesture += 1
-    gesture = f"colour-{state.gesture}"
+        state.doc.gesture += 1
+    gesture = f"colour-{state.doc.gesture}"
 
     def job(material: Any, w: MaterialWorker) -> str:
         if material is None:
@@ -322,8 +329,8 @@ def goto(state: AppState, index: int) -> None:
 def jump_to(state: AppState, x: Sequence[float] | NDArray[np.float64]) -> int:
     """Move the material to the point ``x`` (5,) inside the hull."""
     target = np.asarray(x, dtype=np.float64).copy()
-    state.gesture += 1
-    gesture = f"jump-{state.gesture}"
+    state.doc.gesture += 1
+    gesture = f"jump-{state.doc.gesture}"
 
     def job(material: Any, w: MaterialWorker) -> str:
         material.jump_to(target)
@@ -348,35 +355,33 @@ def native_dialogs_available() -> bool:
 
 def request_open(state: AppState) -> None:
     """Show the open dialog (native if possible)."""
-    start_dir = str(Path(state.saved_path).parent) if state.saved_path else ""
-    if state.native_dialogs:
+    start_dir = str(Path(state.doc.saved_path).parent) if state.doc.saved_path else ""
+    if state.prefs.native_dialogs:
         from imgui_bundle import portable_file_dialogs as pfd
 
-        state.dialog = {
-            "kind": "open",
-            "native": pfd.open_file("Open a MERL BRDF", start_dir, MERL_FILTERS),
-        }
+        native = pfd.open_file("Open a MERL BRDF", start_dir, MERL_FILTERS)
+        state.dialogs.dialog = FileDialog(DialogKind.OPEN, native)
     else:
-        state.dialog = {"kind": "open", "native": None, "path": start_dir, "opened": False}
+        state.dialogs.dialog = FileDialog(DialogKind.OPEN, path=start_dir)
 
 
 def request_save(state: AppState, save_as: bool) -> None:
     """Save to the current file (Ctrl+S) or ask where (Ctrl+Shift+S / first save)."""
     if state.snap is None:
         return
-    if not save_as and state.saved_path:
-        save_to(state, state.saved_path, overwrite=True)
+    if not save_as and state.doc.saved_path:
+        save_to(state, state.doc.saved_path, overwrite=True)
         return
-    suggestion = state.saved_path or str(Path.cwd() / f"{state.snap.name}-edited.binary")
-    if state.native_dialogs:
+    suggestion = state.doc.saved_path or str(Path.cwd() / f"{state.snap.name}-edited.binary")
+    if state.prefs.native_dialogs:
         from imgui_bundle import portable_file_dialogs as pfd
 
         dialog = pfd.save_file(
             "Save the MERL BRDF", suggestion, MERL_FILTERS, pfd.opt.force_overwrite
         )
-        state.dialog = {"kind": "save", "native": dialog}
+        state.dialogs.dialog = FileDialog(DialogKind.SAVE, dialog)
     else:
-        state.dialog = {"kind": "save", "native": None, "path": suggestion, "opened": False}
+        state.dialogs.dialog = FileDialog(DialogKind.SAVE, path=suggestion)
 
 
 def choose_save_path(state: AppState, path: str) -> None:
@@ -388,7 +393,7 @@ def choose_save_path(state: AppState, path: str) -> None:
     try:
         fileio.check_target(path, force=False, inputs=[_source_file(state)])
     except fileio.TargetExistsError:
-        state.confirm_overwrite = path  # never replace a file without asking
+        state.dialogs.confirm_overwrite = path  # never replace a file without asking
         return
     except BrdfEditError as exc:
         state.say(f"cannot save: {exc}")  # a folder, a device, the open file's source…
@@ -415,9 +420,9 @@ def save_to(state: AppState, path: str, overwrite: bool) -> int:
 
 def _saved(state: AppState, target: str) -> None:
     """After a save (UI thread): remember the file, then quit or open what was asked."""
-    state.saved_path = target
+    state.doc.saved_path = target
     state.settings.add_recent(target)
-    follow, state.after_save = state.after_save, None
+    follow, state.dialogs.after_save = state.dialogs.after_save, None
     if follow == QUIT:
         _exit_now()
     elif follow is not None:
@@ -433,7 +438,7 @@ def _exit_now() -> None:
 def request_open_source(state: AppState, source: str) -> None:
     """Open ``source`` after asking about unsaved changes."""
     if state.snap is not None and state.snap.dirty:
-        state.pending_open = source
+        state.dialogs.pending_open = source
         return
     open_source(state, source)
 
@@ -455,50 +460,51 @@ def _open_job(state: AppState, source: str) -> Job:
 
 def _opened(state: AppState, recent: str) -> None:
     """After an open (UI thread): a new document, no locks, first in the recent list."""
-    state.saved_path = None
-    state.locks.clear()
+    state.doc.saved_path = None
+    state.doc.locks.clear()
     state.settings.add_recent(recent)
 
 
 def poll_dialogs(state: AppState) -> None:
     """Collect answers of native dialogs (non-blocking)."""
-    dialog = state.dialog
-    if dialog is None or dialog.get("native") is None:
+    dialog = state.dialogs.dialog
+    if dialog is None or dialog.native is None:
         return
-    native = dialog["native"]
+    native = dialog.native
     if not native.ready(0):
         return
-    state.dialog = None
+    state.dialogs.dialog = None
     result = native.result()
     if isinstance(result, list):
         result = result[0] if result else ""
-    if not result and dialog["kind"] == "save":
-        state.after_save = None
-    finish_path(state, dialog["kind"], result)
+    if not result and dialog.kind is DialogKind.SAVE:
+        state.dialogs.after_save = None
+    finish_path(state, dialog, result)
 
 
-def finish_path(state: AppState, kind: str, path: str) -> None:
-    """A dialog of ``kind`` (open, save, mesh, environment) answered ``path``."""
+def finish_path(state: AppState, dialog: FileDialog, path: str) -> None:
+    """``dialog`` (open, save, mesh, environment, export) answered ``path``."""
+    kind = dialog.kind
     if not path:
         return
-    if kind == "open":
+    if kind is DialogKind.OPEN:
         request_open_source(state, path)
-    elif kind == "save":
+    elif kind is DialogKind.SAVE:
         choose_save_path(state, path)
-    elif kind == "mesh":
+    elif kind is DialogKind.MESH:
         state.settings.mesh = path
         apply_view_settings(state)
-    elif kind == "environment":
+    elif kind is DialogKind.ENVIRONMENT:
         state.settings.environment = path
         apply_view_settings(state)
-    elif fitted.is_export_dialog(kind):
-        fitted.finish_export_path(state, kind, path)
+    elif kind is DialogKind.EXPORT:
+        fitted.finish_export_path(state, dialog.export, path)
 
 
 def confirm_exit(state: AppState) -> bool:
     """hello_imgui's quit hook: ask first when there are unsaved changes."""
-    if state.snap is not None and state.snap.dirty and state.auto_screenshot is None:
-        state.quit_prompt = True
+    if state.snap is not None and state.snap.dirty and state.auto.screenshot is None:
+        state.dialogs.quit_prompt = True
         return False
     return True
 
@@ -515,7 +521,7 @@ def install_drop_callback(state: AppState) -> None:
         window = glfw_utils.glfw_window_hello_imgui()
 
         def on_drop(_window: Any, paths: list[str]) -> None:
-            state.dropped.extend(paths)
+            state.dialogs.dropped.extend(paths)
 
         state.keep_alive.append(on_drop)  # glfw keeps only a weak hold on callbacks
         glfw.set_drop_callback(window, on_drop)  # type: ignore[arg-type]
@@ -525,9 +531,9 @@ def install_drop_callback(state: AppState) -> None:
 
 def handle_drops(state: AppState) -> None:
     """Open a dropped ``.binary`` (the first one)."""
-    if not state.dropped:
+    if not state.dialogs.dropped:
         return
-    paths, state.dropped = state.dropped, []
+    paths, state.dialogs.dropped = state.dialogs.dropped, []
     binaries = [p for p in paths if p.lower().endswith(".binary")]
     if not binaries:
         state.say("drop a MERL .binary file to open it")
@@ -543,7 +549,7 @@ def handle_shortcuts(state: AppState) -> None:
     from imgui_bundle import imgui
 
     io = imgui.get_io()
-    if io.want_text_input or state.loading:
+    if io.want_text_input or state.startup.loading:
         return
     ctrl, shift, key = imgui.Key.mod_ctrl, imgui.Key.mod_shift, imgui.Key
 
@@ -585,7 +591,7 @@ def take_screenshot(state: AppState, kind: str = "window") -> str:
     EXR of the linear render (``"exr"``); returns the path it will have."""
     suffix = ".exr" if kind == "exr" else ".png"
     path = str(screenshot_folder() / f"{_stamp(state)}-{kind}{suffix}")
-    state.screenshot_requests.append((path, kind))
+    state.auto.screenshot_requests.append((path, kind))
     return path
 
 

@@ -21,12 +21,9 @@ from __future__ import annotations
 
 import logging
 import os
-import queue
-import threading
-import time
 from collections.abc import Callable
 from concurrent.futures import Future
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -35,11 +32,24 @@ from numpy.typing import NDArray
 
 from ..errors import BrdfEditError, InputError
 from . import actions, backend, contours, slicing
+from .apps_state import (
+    CONTOUR_STEP_DEFAULT,
+    SWEEP_THUMBNAIL,
+    AppsState,
+    Captured,
+    Reference,
+    SweepStrip,
+    TableThumbnails,
+    Tasks,
+    capture,
+    on_worker,
+)
 from .library import filter_names
+from .state import ABMode
 from .worker import Job, MaterialWorker
 
 if TYPE_CHECKING:
-    from .app import AppState
+    from .state import AppState
 
 __all__ = [
     "CONTOUR_STEP_DEFAULT",
@@ -70,8 +80,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Default arc length of one "move along the contour" click, x = L/100 units.
-CONTOUR_STEP_DEFAULT = 0.05
 CONTOUR_STEP_RANGE = (0.005, 0.3)
 #: How much further outside the hull than where it starts a contour walk may go.
 HULL_SLACK = 1e-9
@@ -79,13 +87,8 @@ CONTOUR_COLOUR = imgui.ImVec4(0.25, 1.0, 0.95, 1.0)
 CONTOUR_OUTSIDE = imgui.ImVec4(0.25, 1.0, 0.95, 0.35)
 ORIGIN_COLOUR = imgui.ImVec4(1.0, 0.85, 0.2, 1.0)
 WARN = imgui.ImVec4(1.0, 0.72, 0.3, 1.0)
-#: Longest wait of the background thread for the worker's answer, seconds.
-CAPTURE_TIMEOUT_S = 60.0
-#: Sweep strip: default and largest number of steps, thumbnail side and samples.
-SWEEP_STEPS_DEFAULT = 6
+#: Largest number of steps of the sweep strip.
 SWEEP_STEPS_MAX = 10
-SWEEP_THUMBNAIL = 88
-SWEEP_SAMPLES = 24
 #: Time per frame the sweep thumbnails may render, milliseconds.
 SWEEP_BUDGET_MS = 12.0
 #: Rows of the Similar list.
@@ -93,323 +96,6 @@ SIMILAR_TOP = 8
 #: The bar colours of A and B (the first two of implot's "deep" colour map).
 COLOUR_A = imgui.ImVec4(0.298, 0.447, 0.690, 1.0)
 COLOUR_B = imgui.ImVec4(0.867, 0.518, 0.322, 1.0)
-
-
-class Tasks:
-    """One background thread for the panels' slow work; results come back as futures.
-
-    It also keeps a private *mirror* of the edited material (same source, same space)
-    that follows the current coordinates, so comparisons, sweeps and rankings never
-    touch the worker's material and never hold up an edit. The thread is a daemon:
-    closing the window never waits for a long task (e.g. the first ranking of the
-    presets).
-    """
-
-    def __init__(self) -> None:
-        self._queue: queue.Queue[tuple[Future[Any], Callable[[], Any]] | None] = queue.Queue()
-        self._stopped = threading.Event()
-        self._mirror: tuple[int, Any] | None = None  # (generation, Material); this thread only
-        self._thread = threading.Thread(target=self._loop, name="brdfedit-apps", daemon=True)
-        self._thread.start()
-
-    def submit(self, fn: Callable[[], Any]) -> Future[Any]:
-        """Run ``fn()`` in the background (after the tasks submitted before it)."""
-        future: Future[Any] = Future()
-        if self._stopped.is_set():
-            future.cancel()
-            return future
-        self._queue.put((future, fn))
-        return future
-
-    def stop(self) -> None:
-        """Drop queued work and end the thread (a running task is abandoned)."""
-        self._stopped.set()
-        while True:
-            try:
-                item = self._queue.get_nowait()
-            except queue.Empty:
-                break
-            if item is not None:
-                item[0].cancel()
-        self._queue.put(None)
-
-    def _loop(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
-            future, fn = item
-            if not future.set_running_or_notify_cancel():
-                continue
-            try:
-                future.set_result(fn())
-            except BaseException as exc:  # handed to the UI thread, which reports it
-                future.set_exception(exc)
-
-    def wait(self, future: Future[Any], timeout: float = CAPTURE_TIMEOUT_S) -> Any:
-        """The result of a worker job's future (background thread); gives up on stop."""
-        deadline = time.perf_counter() + timeout
-        while not future.done():
-            if self._stopped.is_set():
-                raise BrdfEditError("the editor is closing")
-            if time.perf_counter() > deadline:
-                raise BrdfEditError("the material is busy: try again")
-            time.sleep(0.05)
-        return future.result()
-
-    def mirror(self, worker: MaterialWorker, generation: int, lab: NDArray[np.float64]) -> Any:
-        """The mirror of the worker's material at coordinates ``lab`` (background thread).
-
-        Raises
-        ------
-        BrdfEditError
-            When the material changed meanwhile (the result would be stale) or none is open.
-        """
-        from ..material import Material
-
-        if self._mirror is None or self._mirror[0] != generation:
-            captured = self.wait(capture(worker))
-            if captured.generation != generation:
-                raise BrdfEditError("the material changed meanwhile")
-            material = Material(source=captured.source, name=captured.name, space=captured.space)
-            material.residual_override = captured.residual_override
-            self._mirror = (generation, material)
-        material = self._mirror[1]
-        if not np.array_equal(material.lab, lab):
-            material.set_lab(np.asarray(lab, dtype=np.float64), "mirror")
-        return material
-
-
-@dataclass(frozen=True)
-class Captured:
-    """What a reference or the mirror needs of the worker's material (read on its thread)."""
-
-    generation: int
-    source: Any
-    name: str
-    space: Any
-    residual_override: float | None
-    history: tuple[NDArray[np.float64], ...]
-    labels: tuple[str, ...]
-
-
-def capture(worker: MaterialWorker) -> Future[Captured]:
-    """Ask the worker for the material's source, space and history coordinates."""
-
-    def read(material: Any, generation: int) -> Captured:
-        return Captured(
-            generation,
-            material.source,
-            str(material.name),
-            material.space,
-            material.residual_override,
-            tuple(np.array(e.lab, dtype=np.float64) for e in material.history),
-            tuple(str(e.label) for e in material.history),
-        )
-
-    return on_worker(worker, read, "capture")
-
-
-@dataclass(frozen=True)
-class Reference:
-    """The second material of the Compare panel and of the A/B view.
-
-    Attributes
-    ----------
-    token
-        Negative and unique: the A/B view's key for its table.
-    name
-        What the A/B view and the panel call it.
-    material
-        A private :class:`~brdfedit.material.Material` (read on the background thread).
-    rgb
-        Its display table ``(3, 90, 90, 180)`` float32.
-    attributes
-        Its normalised attribute values.
-    """
-
-    token: int
-    name: str
-    material: Any
-    rgb: NDArray[np.float32]
-    attributes: dict[str, float]
-
-
-@dataclass(frozen=True)
-class SweepStrip:
-    """A sweep of the current material along one attribute, with its thumbnails' keys."""
-
-    key: tuple[Any, ...]
-    attribute: str
-    steps: tuple[Any, ...]  # brdfedit.sweep.SweepStep
-    stop: int | None
-
-
-@dataclass
-class AppsState:
-    """What the application panels remember (part of :class:`~brdfedit.gui.app.AppState`).
-
-    Attributes
-    ----------
-    contour_step
-        Arc length of one contour move, x units.
-    contour_origin
-        ``(x, attribute, generation, history index)`` where the current walk along a
-        contour began.
-    contour_cache
-        Segments of the drawn contour, keyed by the space view's key.
-    reference
-        The chosen second material (``None``: the A/B view shows the original).
-    comparison
-        The newest :class:`brdfedit.compare.Comparison` of the material with it, and
-        ``comparison_key`` what it was computed for.
-    compare_bars
-        The values the bar chart draws (``"a"``, ``"b"``: 14 each, ATTRIBUTES order).
-    sweep
-        The newest sweep strip; ``sweep_pending`` the one being made.
-    similar
-        The newest ranking ``[(preset, distance)]`` and ``similar_key`` its query.
-    """
-
-    contour_step: float = CONTOUR_STEP_DEFAULT
-    contour_origin: tuple[NDArray[np.float64], str, int, int] | None = None
-    contour_cache: dict[str, Any] = field(default_factory=dict)
-    tasks: Tasks | None = None
-    # compare
-    reference: Reference | None = None
-    reference_pending: Future[Reference] | None = None
-    reference_filter: str = ""
-    reference_path: str = ""
-    next_token: int = -2
-    comparison: Any = None
-    comparison_key: tuple[Any, ...] = ()
-    comparison_pending: Future[Any] | None = None
-    comparison_pending_key: tuple[Any, ...] = ()
-    compare_bars: dict[str, NDArray[np.float64]] = field(default_factory=dict)
-    # sweep
-    sweep_steps: int = SWEEP_STEPS_DEFAULT
-    sweep_to: float | None = None
-    sweep: SweepStrip | None = None
-    sweep_pending: Future[tuple[SweepStrip, list[NDArray[np.float32]]]] | None = None
-    thumbs: TableThumbnails | None = None
-    # similar
-    similar_by_selected: bool = False
-    similar: list[tuple[str, float]] = field(default_factory=list)
-    similar_key: tuple[Any, ...] = ()
-    similar_pending: Future[list[tuple[str, float]]] | None = None
-    similar_pending_key: tuple[Any, ...] = ()
-    # analysis
-    analysis: Any = None
-    analysis_pending: Future[Any] | None = None
-    analysis_cluster: int = 0
-    analysis_attribute: str = "metallic"
-    analysis_drawn: dict[str, Any] = field(default_factory=dict)
-    errors: dict[str, str] = field(default_factory=dict)
-
-    def background(self) -> Tasks:
-        """The background thread (started on first use)."""
-        if self.tasks is None:
-            self.tasks = Tasks()
-        return self.tasks
-
-    def reference_table(self) -> tuple[int, NDArray[np.float32]] | None:
-        """``(token, table)`` of the reference for the A/B view, if one is chosen."""
-        ref = self.reference
-        return None if ref is None else (ref.token, ref.rgb)
-
-    def ab_label(self) -> str:
-        """What the A/B view calls its second picture."""
-        return "original" if self.reference is None else self.reference.name
-
-
-class TableThumbnails:
-    """Small renders of arbitrary tables (the sweep strip), made on the UI thread.
-
-    Parameters
-    ----------
-    ctx
-        The window's moderngl context (``None``: CPU previews).
-    samples
-        Samples per pixel of each thumbnail.
-    """
-
-    def __init__(self, ctx: Any, samples: int = SWEEP_SAMPLES) -> None:
-        self.ctx = ctx
-        self.samples = samples
-        self._queue: list[tuple[Any, NDArray[np.float32]]] = []
-        self._textures: dict[Any, Any] = {}
-        self._renderer: Any = None
-        self._current: Any = None
-
-    def add(self, key: Any, rgb: NDArray[np.float32]) -> None:
-        """Queue a table (the thumbnail appears once rendered)."""
-        self._queue.append((key, rgb))
-
-    def clear(self) -> None:
-        """Forget every thumbnail and queued table."""
-        for texture in self._textures.values():
-            release = getattr(texture, "release", None)
-            if release is not None:
-                release()
-        self._textures.clear()
-        self._queue.clear()
-        self._current = None
-
-    def texture_id(self, key: Any) -> int | None:
-        """The GL texture of a thumbnail, ``None`` while it is being made."""
-        texture = self._textures.get(key)
-        return None if texture is None else int(texture.glo)
-
-    @property
-    def pending(self) -> int:
-        """Thumbnails still to be made."""
-        return len(self._queue) + (self._current is not None)
-
-    def step(self, budget_ms: float) -> None:
-        """Render for up to ``budget_ms`` (a few sample passes at a time)."""
-        start = time.perf_counter()
-        while (time.perf_counter() - start) * 1000.0 < budget_ms:
-            if self._current is None:
-                if not self._queue:
-                    return
-                key, rgb = self._queue.pop(0)
-                if self.ctx is None or self._renderer is False:
-                    self._upload(key, backend.lookup_preview(rgb, SWEEP_THUMBNAIL))
-                    continue
-                if self._renderer is None:
-                    try:
-                        renderer = backend.create_renderer(
-                            self.ctx, (SWEEP_THUMBNAIL, SWEEP_THUMBNAIL)
-                        )
-                        renderer.set_mesh("sphere")
-                        renderer.set_environment("studio")
-                        self._renderer = renderer
-                    except Exception as exc:
-                        log.warning("sweep thumbnails: no GL renderer (%s), CPU previews", exc)
-                        self._renderer = False
-                        self._queue.insert(0, (key, rgb))
-                        continue
-                self._renderer.set_material(rgb)
-                self._current = key
-            self._renderer.render_samples(1)
-            if int(self._renderer.sample_count) >= self.samples:
-                image = np.asarray(self._renderer.read_display(), dtype=np.uint8)
-                if image.shape[-1] == 3:
-                    alpha = np.full((*image.shape[:2], 1), 255, np.uint8)
-                    image = np.concatenate([image, alpha], -1)
-                self._upload(self._current, image)
-                self._current = None
-
-    def _upload(self, key: Any, image: NDArray[np.uint8]) -> None:
-        if self.ctx is None:
-            self._textures[key] = _NoTexture()
-            return
-        h, w = image.shape[:2]
-        self._textures[key] = self.ctx.texture((w, h), 4, np.ascontiguousarray(image).tobytes())
-
-
-class _NoTexture:
-    glo = 0
 
 
 # ------------------------------------------------------------------ iso-contours
@@ -552,8 +238,8 @@ def move_along_contour(state: AppState, direction: float) -> bool:
     target = step.x.copy()
     label = f"along the contour of {attribute}={step.level:.3f}"
     note = "" if not step.stopped else " (stopped at the edge of the space)"
-    state.gesture += 1
-    gesture = f"contour-{state.gesture}"
+    state.doc.gesture += 1
+    gesture = f"contour-{state.doc.gesture}"
 
     def job(material: Any, w: MaterialWorker) -> str:
         # set_lab, not jump_to: the walk stays in the region it was allowed (a material
@@ -581,8 +267,8 @@ def _idle(state: AppState) -> bool:
         state.ready
         and worker is not None
         and not worker.busy
-        and state.active_attr is None
-        and state.colour_active is None
+        and state.view.active_attr is None
+        and state.view.colour_active is None
     )
 
 
@@ -621,7 +307,7 @@ def frame(state: AppState) -> None:
             apps.comparison_key = ()
             apps.compare_bars = {}
             apps.errors.pop("compare", None)
-            state.ab_mode = 2  # show it: the split view against the chosen material
+            state.view.ab_mode = ABMode.SPLIT  # show it: the split view against the chosen material
             state.say(f"comparing with {ref.name}")
     if apps.comparison_pending is not None and apps.comparison_pending.done():
         ok, result = _take(state, apps.comparison_pending, "compare")
@@ -668,8 +354,8 @@ def _thumbs(state: AppState) -> TableThumbnails:
 def _set_lab_job(state: AppState, lab: NDArray[np.float64], label: str, message: str) -> int:
     """Ask the worker to put the material at coordinates ``lab`` (one history entry)."""
     target = np.array(lab, dtype=np.float64)
-    state.gesture += 1
-    gesture = f"apply-{state.gesture}"
+    state.doc.gesture += 1
+    gesture = f"apply-{state.doc.gesture}"
 
     def job(material: Any, w: MaterialWorker) -> str:
         if material is None:
@@ -904,27 +590,6 @@ def _compare_bars(state: AppState, ref: Reference, size: Any) -> None:
 
 
 # -------------------------------------------------------------------------- sweep
-
-
-def on_worker(worker: MaterialWorker, fn: Callable[[Any, int], Any], kind: str) -> Future[Any]:
-    """Run ``fn(material, generation)`` as a worker job; its result comes back as a future.
-
-    The solver keeps per-call caches, so every solve happens on the worker thread.
-    """
-    future: Future[Any] = Future()
-
-    def job(material: Any, w: MaterialWorker) -> str:
-        if material is None:
-            future.set_exception(InputError("no material is open"))
-            return ""
-        try:
-            future.set_result(fn(material, w.generation))
-        except BaseException as exc:  # handed back through the future
-            future.set_exception(exc)
-        return ""
-
-    worker.submit(Job(kind, job))
-    return future
 
 
 def make_sweep(state: AppState) -> None:

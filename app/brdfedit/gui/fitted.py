@@ -35,10 +35,11 @@ from numpy.typing import NDArray
 from ..errors import BrdfEditError
 from ..export_files import table_path_for
 from . import display
+from .state import ABMode, DialogKind, FileDialog
 from .worker import Job, MaterialWorker
 
 if TYPE_CHECKING:
-    from .app import AppState
+    from .state import AppState
 
 __all__ = [
     "EXPORT_KINDS",
@@ -64,9 +65,6 @@ log = logging.getLogger(__name__)
 FIT_MODELS: tuple[str, ...] = ("ggx", "beckmann")
 #: Seconds the table must stay unchanged before a new fit starts (dragging refits less).
 REFIT_AFTER_S = 0.5
-#: The A/B mode that shows two pictures side by side (see ``panels.AB_MODES``).
-_AB_SPLIT = 2
-_DIALOG_PREFIX = "export:"
 
 
 @dataclass(frozen=True)
@@ -210,10 +208,10 @@ def _background(
 
 def view(state: AppState) -> FitView:
     """The window's :class:`FitView` (made on first use)."""
-    if state.fit_view is None:
-        state.fit_view = FitView()
-    assert isinstance(state.fit_view, FitView)
-    return state.fit_view
+    if state.view.fit_view is None:
+        state.view.fit_view = FitView()
+    assert isinstance(state.view.fit_view, FitView)
+    return state.view.fit_view
 
 
 # ---------------------------------------------------------------------- fitting
@@ -256,12 +254,12 @@ def update(state: AppState) -> None:
             # original (the next table upload re-checks it).
             original = state.apps.reference_table() or worker.original
             viewport.set_original(original[1] if original is not None else None)
-            state.original_generation = original[0] if original is not None else -1
+            state.view.original_generation = original[0] if original is not None else -1
             fv.restored = True
             fv.uploaded = None
         return
-    if state.ab_mode != _AB_SPLIT:
-        state.ab_mode = _AB_SPLIT
+    if state.view.ab_mode is not ABMode.SPLIT:
+        state.view.ab_mode = ABMode.SPLIT
     taken = worker.take_table(0)
     if taken is None:
         return
@@ -285,7 +283,7 @@ def update(state: AppState) -> None:
     if fv.table is not None and fv.key is not None and fv.key[0] == state.snap.generation:
         edits = fv.analytic
         edited = edits.table is not None and edits.base_key == fv.key
-        shown = (state.original_generation, fv.key, edits.version if edited else -1)
+        shown = (state.view.original_generation, fv.key, edits.version if edited else -1)
         if fv.uploaded != shown:
             viewport.set_original(edits.table if edited else fv.table)
             fv.uploaded = shown
@@ -488,26 +486,19 @@ def request_export(state: AppState, key: str) -> None:
     kind = _KINDS[key]
     name = state.snap.name if state.snap is not None else "material"
     suggestion = str(Path.cwd() / f"{name}{kind.suffix}")
-    dialog_kind = _DIALOG_PREFIX + key
-    if state.native_dialogs:
+    if state.prefs.native_dialogs:
         from imgui_bundle import portable_file_dialogs as pfd
 
         filters = [kind.label.rstrip("…"), f"*{kind.suffix}", "All files", "*"]
         # pfd asks before replacing; the answer still goes through our own check.
         native = pfd.save_file("Export", suggestion, filters)
-        state.dialog = {"kind": dialog_kind, "native": native}
+        state.dialogs.dialog = FileDialog(DialogKind.EXPORT, native, export=key)
     else:
-        state.dialog = {"kind": dialog_kind, "native": None, "path": suggestion, "opened": False}
+        state.dialogs.dialog = FileDialog(DialogKind.EXPORT, path=suggestion, export=key)
 
 
-def is_export_dialog(kind: str) -> bool:
-    """Whether a dialog kind belongs to an export."""
-    return kind.startswith(_DIALOG_PREFIX)
-
-
-def finish_export_path(state: AppState, kind: str, path: str) -> None:
-    """A path came back from an export dialog: ask before replacing, then export."""
-    key = kind[len(_DIALOG_PREFIX) :]
+def finish_export_path(state: AppState, key: str, path: str) -> None:
+    """A path came back from the dialog of export ``key``: ask before replacing, then export."""
     if not path or key not in _KINDS:
         return
     if not Path(path).suffix:

@@ -18,15 +18,16 @@ from imgui_bundle import imgui
 
 from ..gamut import OUTSIDE_TOL
 from . import actions, backend
+from .state import GamutKeep
 
 if TYPE_CHECKING:
-    from .app import AppState
+    from .state import AppState
 
 __all__ = [
     "BAND",
     "BRING_BUTTON",
     "BRING_POPUP",
-    "KEEP_MODES",
+    "KEEP_ARGUMENT",
     "draw_reach_band",
     "gamut_notice",
     "outside_scale",
@@ -45,8 +46,9 @@ BAND_HEIGHT = 3.0
 SHOW_DISTANCE = OUTSIDE_TOL
 BRING_BUTTON = "Bring into the MERL gamut…"
 BRING_POPUP = "Bring into the MERL gamut"
-#: Choices of the popup: label → what :meth:`Material.bring_into_gamut` gets.
-KEEP_MODES = ("nearest point", "all attributes", "chosen attributes")
+#: What :meth:`Material.bring_into_gamut` gets for each choice of the popup ("chosen":
+#: the ticked attributes).
+KEEP_ARGUMENT: dict[GamutKeep, str | None] = {GamutKeep.NEAREST: None, GamutKeep.ALL: "all"}
 
 
 def outside_scale(value: float) -> bool:
@@ -122,7 +124,7 @@ def gamut_notice(state: AppState) -> None:
         )
         imgui.pop_text_wrap_pos()
         if imgui.button(BRING_BUTTON):
-            state.gamut_keep_mode = state.gamut_keep_mode or KEEP_MODES[0]
+            state.doc.gamut_keep_mode = state.doc.gamut_keep_mode or GamutKeep.NEAREST
             imgui.open_popup(BRING_POPUP)
         imgui.set_item_tooltip(
             "Move the material into the hull of the MERL materials, keeping the attributes "
@@ -139,29 +141,26 @@ def _bring_popup(state: AppState) -> None:
     if not imgui.begin_popup(BRING_POPUP):
         return
     imgui.text("Keep:")
-    for mode in KEEP_MODES:
-        if imgui.radio_button(mode, state.gamut_keep_mode == mode):
-            state.gamut_keep_mode = mode
-    if state.gamut_keep_mode == KEEP_MODES[2]:
+    for mode in GamutKeep:
+        if imgui.radio_button(mode.value, state.doc.gamut_keep_mode is mode):
+            state.doc.gamut_keep_mode = mode
+    if state.doc.gamut_keep_mode is GamutKeep.CHOSEN:
         for key in backend.ATTRIBUTES:
-            ticked = key in state.gamut_keep
+            ticked = key in state.doc.gamut_keep
             changed, ticked = imgui.checkbox(f"{backend.DISPLAY_NAMES[key]}##keep-{key}", ticked)
             if changed:
                 if ticked:
-                    state.gamut_keep.add(key)
+                    state.doc.gamut_keep.add(key)
                 else:
-                    state.gamut_keep.discard(key)
-    chosen = state.gamut_keep_mode != KEEP_MODES[2] or bool(state.gamut_keep)
+                    state.doc.gamut_keep.discard(key)
+    chosen = state.doc.gamut_keep_mode is not GamutKeep.CHOSEN or bool(state.doc.gamut_keep)
     if not chosen:
         imgui.begin_disabled()
     if imgui.button("Bring in"):
-        keep: list[str] | str | None
-        if state.gamut_keep_mode == KEEP_MODES[0]:
-            keep = None
-        elif state.gamut_keep_mode == KEEP_MODES[1]:
-            keep = "all"
-        else:
-            keep = sorted(state.gamut_keep)
+        mode = state.doc.gamut_keep_mode or GamutKeep.NEAREST
+        keep: list[str] | str | None = (
+            sorted(state.doc.gamut_keep) if mode is GamutKeep.CHOSEN else KEEP_ARGUMENT[mode]
+        )
         actions.bring_into_gamut(state, keep)
         imgui.close_current_popup()
     if not chosen:

@@ -17,9 +17,10 @@ from numpy.typing import NDArray
 
 from . import actions, apps_panels, backend, fitted, gamut_ui, slicing
 from .library import THUMBNAIL_SIZE, filter_names
+from .state import ABMode, DialogKind, FileDialog
 
 if TYPE_CHECKING:
-    from .app import AppState
+    from .state import AppState
 
 __all__ = [
     "attributes_panel",
@@ -38,7 +39,8 @@ COMPONENT_NAMES = ("PC1", "PC2", "PC3", "PC4", "PC5")
 MESHES = ("sphere", "teapot")
 ENVIRONMENTS = ("studio", "sky", "furnace", "none")
 TONEMAPS = ("filmic", "linear")
-AB_MODES = ("A/B off", "A/B toggle", "A/B split")
+#: The viewport's A/B combo, in the order of its entries.
+AB_MODES = {ABMode.OFF: "A/B off", ABMode.TOGGLE: "A/B toggle", ABMode.SPLIT: "A/B split"}
 WARN = imgui.ImVec4(1.0, 0.72, 0.3, 1.0)
 DIM = imgui.ImVec4(0.62, 0.62, 0.66, 1.0)
 SHIFT_RANGE = 40.0
@@ -78,14 +80,14 @@ def attributes_panel(state: AppState) -> None:
 
 
 def _attribute_row(state: AppState, key: str) -> None:
-    locked = key in state.locks
+    locked = key in state.doc.locks
     changed, locked = imgui.checkbox(f"##lock-{key}", locked)
     imgui.set_item_tooltip("Lock: hold this attribute while others change")
     if changed:
         if locked:
-            state.locks.add(key)
+            state.doc.locks.add(key)
         else:
-            state.locks.discard(key)
+            state.doc.locks.discard(key)
     imgui.same_line()
     imgui.set_next_item_width(-imgui.calc_text_size("Sharpness of reflections").x - 8.0)
     if locked:
@@ -110,17 +112,17 @@ def _attribute_row(state: AppState, key: str) -> None:
     if locked:
         imgui.end_disabled()
     if activated:
-        state.active_attr = key
-        state.slider_values[key] = value
-        state.new_gesture = True
+        state.view.active_attr = key
+        state.view.slider_values[key] = value
+        state.doc.new_gesture = True
     if moved and not locked:
-        state.active_attr = key
-        state.slider_values[key] = float(new)
-        actions.begin_edit(state, key, float(new), new_gesture=state.new_gesture)
-        state.new_gesture = False
-    if deactivated and state.active_attr == key:
-        state.active_attr = None
-        state.new_gesture = True
+        state.view.active_attr = key
+        state.view.slider_values[key] = float(new)
+        actions.begin_edit(state, key, float(new), new_gesture=state.doc.new_gesture)
+        state.doc.new_gesture = False
+    if deactivated and state.view.active_attr == key:
+        state.view.active_attr = None
+        state.doc.new_gesture = True
         actions.after_snapshot(state)
 
 
@@ -136,20 +138,22 @@ def _unreachable_note(state: AppState) -> None:
     snap = state.snap
     if snap is None:
         return
-    missing = [k for k in snap.unreachable if k in state.last_targets]
-    drifted = [k for k in snap.unreachable if k not in state.last_targets and k in state.locks]
+    missing = [k for k in snap.unreachable if k in state.doc.last_targets]
+    drifted = [
+        k for k in snap.unreachable if k not in state.doc.last_targets and k in state.doc.locks
+    ]
     if not missing and not drifted and snap.inside_hull:
         return
     imgui.spacing()
     for key in missing:
-        target = state.last_targets[key]
+        target = state.doc.last_targets[key]
         got = snap.attributes.get(key, float("nan"))
         imgui.push_text_wrap_pos(0.0)
         imgui.text_colored(
             WARN,
             f"{backend.DISPLAY_NAMES[key]}: {target:.2f} is out of reach from here; "
             f"the nearest reachable value is {got:.2f}"
-            + (" with the locked attributes held." if state.locks else "."),
+            + (" with the locked attributes held." if state.doc.locks else "."),
         )
         imgui.pop_text_wrap_pos()
     if drifted:
@@ -193,23 +197,23 @@ def colour_panel(state: AppState) -> None:
     imgui.end_group()
     current = {"a": a_star, "b": b_star, "chroma": chroma}
     for channel, label, low, high, tip in COLOUR_CONTROLS:
-        shown = state.colour_value if state.colour_active == channel else current[channel]
+        shown = state.view.colour_value if state.view.colour_active == channel else current[channel]
         imgui.set_next_item_width(-70.0)
         moved, value = imgui.slider_float(label, shown, low, high, "%.1f")
         activated, deactivated = imgui.is_item_activated(), imgui.is_item_deactivated()
         imgui.set_item_tooltip(tip)
         if activated:
-            state.colour_active = channel
-            state.colour_value = shown
-            state.new_gesture = True
+            state.view.colour_active = channel
+            state.view.colour_value = shown
+            state.doc.new_gesture = True
         if moved:
-            state.colour_active = channel
-            state.colour_value = float(value)
-            actions.set_colour(state, channel, float(value), new_gesture=state.new_gesture)
-            state.new_gesture = False
-        if deactivated and state.colour_active == channel:
-            state.colour_active = None
-            state.new_gesture = True
+            state.view.colour_active = channel
+            state.view.colour_value = float(value)
+            actions.set_colour(state, channel, float(value), new_gesture=state.doc.new_gesture)
+            state.doc.new_gesture = False
+        if deactivated and state.view.colour_active == channel:
+            state.view.colour_active = None
+            state.doc.new_gesture = True
 
 
 # --------------------------------------------------------------------- viewport
@@ -261,23 +265,25 @@ def viewport_panel(state: AppState) -> None:
         actions.apply_view_settings(state)
 
     imgui.set_next_item_width(110.0)
-    _, state.ab_mode = imgui.combo("##abmode", state.ab_mode, list(AB_MODES))
-    if state.ab_mode == 1:
+    modes = list(AB_MODES)
+    _, chosen = imgui.combo("##abmode", modes.index(state.view.ab_mode), list(AB_MODES.values()))
+    state.view.ab_mode = modes[chosen]
+    if state.view.ab_mode is ABMode.TOGGLE:
         imgui.same_line()
-        _, state.show_original = imgui.checkbox("Show original (B)", state.show_original)
+        _, state.view.show_original = imgui.checkbox("Show original (B)", state.view.show_original)
         if imgui.is_window_focused() and imgui.is_key_pressed(imgui.Key.b, False):
-            state.show_original = not state.show_original
-    elif state.ab_mode == 2:
+            state.view.show_original = not state.view.show_original
+    elif state.view.ab_mode is ABMode.SPLIT:
         imgui.same_line()
         imgui.set_next_item_width(90.0)
-        _, state.split = imgui.slider_float("Split", state.split, 0.0, 1.0, "%.2f")
+        _, state.view.split = imgui.slider_float("Split", state.view.split, 0.0, 1.0, "%.2f")
     fitted.draw_controls(state)
     imgui.same_line()
     if imgui.button("Mesh file…"):
-        _ask_path(state, "mesh")
+        _ask_path(state, DialogKind.MESH)
     imgui.same_line()
     if imgui.button("Environment file…"):
-        _ask_path(state, "environment")
+        _ask_path(state, DialogKind.ENVIRONMENT)
     imgui.same_line()
     if imgui.button("Screenshot"):
         actions.take_screenshot(state, "viewport")
@@ -316,20 +322,20 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
     # GL textures hold the bottom row first; the CPU preview's is uploaded top first.
     v0, v1 = (0.0, 1.0) if viewport.is_preview else (1.0, 0.0)
     end = imgui.ImVec2(top_left.x + side, top_left.y + side)
-    if state.ab_mode == 2:
-        cut = top_left.x + side * state.split
+    if state.view.ab_mode is ABMode.SPLIT:
+        cut = top_left.x + side * state.view.split
         draw.add_image(
             imgui.ImTextureRef(viewport.texture_id(original=True)),
             top_left,
             imgui.ImVec2(cut, end.y),
             imgui.ImVec2(0.0, v0),
-            imgui.ImVec2(state.split, v1),
+            imgui.ImVec2(state.view.split, v1),
         )
         draw.add_image(
             imgui.ImTextureRef(viewport.texture_id()),
             imgui.ImVec2(cut, top_left.y),
             end,
-            imgui.ImVec2(state.split, v0),
+            imgui.ImVec2(state.view.split, v0),
             imgui.ImVec2(1.0, v1),
         )
         draw.add_line(
@@ -345,7 +351,7 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
         right_x = end.x - imgui.calc_text_size(right).x - 6
         draw.add_text(imgui.ImVec2(right_x, top_left.y + 4), 0xFFFFFFFF, right)
     else:
-        original = state.ab_mode == 1 and state.show_original
+        original = state.view.ab_mode is ABMode.TOGGLE and state.view.show_original
         draw.add_image(
             imgui.ImTextureRef(viewport.texture_id(original=original)),
             top_left,
@@ -353,7 +359,7 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
             imgui.ImVec2(0.0, v0),
             imgui.ImVec2(1.0, v1),
         )
-        if state.ab_mode == 1:
+        if state.view.ab_mode is ABMode.TOGGLE:
             label = state.apps.ab_label() if original else "edited"
             draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, label)
     w, h = viewport.size
@@ -366,18 +372,19 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
     )
 
 
-def _ask_path(state: AppState, kind: str) -> None:
-    if state.native_dialogs:
+def _ask_path(state: AppState, kind: DialogKind) -> None:
+    if state.prefs.native_dialogs:
         from imgui_bundle import portable_file_dialogs as pfd
 
         filters = (
             ["Meshes", "*.obj *.ply *.glb *.gltf *.stl", "All files", "*"]
-            if kind == "mesh"
+            if kind is DialogKind.MESH
             else ["Environment images", "*.hdr *.exr", "All files", "*"]
         )
-        state.dialog = {"kind": kind, "native": pfd.open_file(f"Choose a {kind}", "", filters)}
+        native = pfd.open_file(f"Choose a {kind.value}", "", filters)
+        state.dialogs.dialog = FileDialog(kind, native)
     else:
-        state.dialog = {"kind": kind, "native": None, "path": "", "opened": False}
+        state.dialogs.dialog = FileDialog(kind)
 
 
 # ------------------------------------------------------------------- space view
@@ -390,26 +397,26 @@ def _space_data(state: AppState) -> dict[str, Any] | None:
     s = state.settings
     i, j = s.pair
     key = (s.attribute, i, j, tuple(np.round(snap.x, 6)))
-    cached = state.space_cache.get("space")
+    cached = state.view.space_cache.get("space")
     if cached is not None and cached["key"] == key:
         return cached
     # While the user drags (or an edit is being worked on) the heat map and profiles
     # stay as they were; the marker and path move at once and the plots catch up when
     # the gesture settles, so the view costs nothing on the frames that show an edit.
     interacting = (
-        state.active_attr is not None
-        or state.colour_active is not None
+        state.view.active_attr is not None
+        or state.view.colour_active is not None
         or (state.worker is not None and state.worker.busy)
     )
     if cached is not None and interacting and cached["key"][:3] == key[:3]:
         return cached
-    ranges = state.space_cache.get("ranges")
-    if ranges is None or state.space_cache.get("ranges_generation") != snap.generation:
+    ranges = state.view.space_cache.get("ranges")
+    if ranges is None or state.view.space_cache.get("ranges_generation") != snap.generation:
         # Wide enough for the material's own point when it lies outside the MERL hull.
         vertices = core.vertices if snap.edit_hull is None else snap.edit_hull.vertices
         ranges = slicing.axis_ranges(vertices)
-        state.space_cache["ranges"] = ranges
-        state.space_cache["ranges_generation"] = snap.generation
+        state.view.space_cache["ranges"] = ranges
+        state.view.space_cache["ranges_generation"] = snap.generation
     box = np.stack([ranges[i], ranges[j]])
 
     def attribute(points: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -443,7 +450,7 @@ def _space_data(state: AppState) -> dict[str, Any] | None:
         "intervals": intervals,
         "ranges": ranges,
     }
-    state.space_cache["space"] = data
+    state.view.space_cache["space"] = data
     return data
 
 
@@ -537,7 +544,7 @@ def space_panel(state: AppState) -> None:
         apps_panels.space_overlay(state, data)
         implot.plot_scatter("current", np.array([snap.x[i]]), np.array([snap.x[j]]), spec)
         plot_pos, plot_size = implot.get_plot_pos(), implot.get_plot_size()
-        state.space_cache["plot_rect"] = (
+        state.view.space_cache["plot_rect"] = (
             (plot_pos.x, plot_pos.y),
             (plot_pos.x + plot_size.x, plot_pos.y + plot_size.y),
         )
@@ -661,18 +668,20 @@ def history_panel(state: AppState) -> None:
 def library_panel(state: AppState) -> None:
     """The presets as a searchable grid of thumbnails; a click opens one."""
     imgui.set_next_item_width(240.0)
-    _, state.library_filter = imgui.input_text_with_hint(
-        "##search", "search presets", state.library_filter
+    _, state.view.library_filter = imgui.input_text_with_hint(
+        "##search", "search presets", state.view.library_filter
     )
     thumbs = state.thumbnails
-    names = filter_names(backend.presets(), state.library_filter)
+    names = filter_names(backend.presets(), state.view.library_filter)
     imgui.same_line()
     pending = thumbs.pending if thumbs is not None else 0
     imgui.text_disabled(
         f"{len(names)} presets" + (f" · {pending} thumbnails to make" if pending else "")
     )
     if thumbs is not None:
-        busy = state.active_attr is not None or (state.worker is not None and state.worker.busy)
+        busy = state.view.active_attr is not None or (
+            state.worker is not None and state.worker.busy
+        )
         thumbs.pause(busy)
         if not busy:
             thumbs.step(15.0)
@@ -739,8 +748,8 @@ def menus(state: AppState) -> None:
             actions.undo(state)
         if imgui.menu_item("Redo", "Ctrl+Y", False, bool(snap and snap.can_redo))[0]:
             actions.redo(state)
-        if imgui.menu_item("Unlock all", "", False, bool(state.locks))[0]:
-            state.locks.clear()
+        if imgui.menu_item("Unlock all", "", False, bool(state.doc.locks))[0]:
+            state.doc.locks.clear()
         imgui.end_menu()
     hello_imgui.show_view_menu(hello_imgui.get_runner_params())
 
@@ -751,8 +760,8 @@ def menus(state: AppState) -> None:
 def status_bar(state: AppState) -> None:
     """What the program is doing and how long the last solve, reconstruction and frame took."""
     worker = state.worker
-    if state.loading:
-        imgui.text(f"{state.load_stage} …")
+    if state.startup.loading:
+        imgui.text(f"{state.startup.stage} …")
     elif worker is not None and worker.busy:
         imgui.text(f"working: {worker.current_kind or 'queued'}")
     else:
@@ -763,14 +772,14 @@ def status_bar(state: AppState) -> None:
         imgui.same_line(max(imgui.get_window_width() - 560.0, 300.0))
         imgui.text_disabled(
             f"solve {_ms(snap.solve_ms)} · reconstruction {_ms(snap.reconstruct_ms)} · "
-            f"frame {state.frame_ms:.0f} ms"
+            f"frame {state.frame.ms:.0f} ms"
         )
         if state.viewport is not None:
             imgui.same_line()
             imgui.text_disabled(f"· {state.viewport.samples} spp")
-        if state.latency.results_ms:
+        if state.frame.latency.results_ms:
             imgui.same_line()
-            imgui.text_disabled(f"· slider-to-pixels {state.latency.results_ms[-1]:.0f} ms")
+            imgui.text_disabled(f"· slider-to-pixels {state.frame.latency.results_ms[-1]:.0f} ms")
 
 
 def _ms(value: float) -> str:
@@ -782,18 +791,18 @@ def _ms(value: float) -> str:
 
 def modals(state: AppState) -> None:
     """Start-up progress, in-app file dialog, overwrite / unsaved / recovery prompts."""
-    if state.loading:
+    if state.startup.loading:
         _loading_overlay(state)
         return
-    if state.load_error is not None:
+    if state.startup.error is not None:
         _centered_popup("Cannot start", lambda: _load_error(state))
-    if state.dialog is not None and state.dialog.get("native") is None:
+    if state.dialogs.dialog is not None and state.dialogs.dialog.native is None:
         _path_dialog(state)
-    if state.confirm_overwrite is not None:
+    if state.dialogs.confirm_overwrite is not None:
         _centered_popup("Replace file?", lambda: _overwrite_prompt(state))
-    if state.quit_prompt or state.pending_open is not None:
+    if state.dialogs.quit_prompt or state.dialogs.pending_open is not None:
         _centered_popup("Unsaved changes", lambda: _unsaved_prompt(state))
-    if state.recover is not None and state.ready:
+    if state.dialogs.recover is not None and state.ready:
         _centered_popup("Recover edits?", lambda: _recover_prompt(state))
 
 
@@ -822,114 +831,119 @@ def _loading_overlay(state: AppState) -> None:
     )
     imgui.begin("##loading", None, flags)
     imgui.text("Preparing the control space (the first launch builds it, up to a minute)")
-    fraction = state.load_fraction
+    fraction = state.startup.fraction
     imgui.progress_bar(
         fraction if fraction > 0 else -1.0 * imgui.get_time(),
         imgui.ImVec2(-1.0, 0.0),
-        state.load_stage,
+        state.startup.stage,
     )
     imgui.end()
 
 
 def _load_error(state: AppState) -> None:
-    imgui.text_colored(WARN, state.load_error or "")
+    imgui.text_colored(WARN, state.startup.error or "")
     if imgui.button("Quit"):
         hello_imgui.get_runner_params().app_shall_exit = True
 
 
 def _path_dialog(state: AppState) -> None:
-    dialog = state.dialog
+    dialog = state.dialogs.dialog
     assert dialog is not None
-    kind = dialog["kind"]
-    fallback = "Export" if fitted.is_export_dialog(kind) else f"Choose a {kind} file"
-    title = {"open": "Open a MERL BRDF", "save": "Save as"}.get(kind, fallback)
+    kind = dialog.kind
+    title = {
+        DialogKind.OPEN: "Open a MERL BRDF",
+        DialogKind.SAVE: "Save as",
+        DialogKind.EXPORT: "Export",
+    }.get(kind, f"Choose a {kind.value} file")
 
     def body() -> None:
         imgui.text("File path:")
         imgui.set_next_item_width(520.0)
         if imgui.is_window_appearing():
             imgui.set_keyboard_focus_here()
-        entered, dialog["path"] = imgui.input_text(
-            "##path", dialog.get("path", ""), imgui.InputTextFlags_.enter_returns_true.value
+        entered, dialog.path = imgui.input_text(
+            "##path", dialog.path, imgui.InputTextFlags_.enter_returns_true.value
         )
-        if kind == "open" and state.settings.recent:
+        if kind is DialogKind.OPEN and state.settings.recent:
             imgui.text_disabled("recent:")
             for item in state.settings.recent[:6]:
                 if imgui.selectable(item, False)[0]:
-                    dialog["path"] = item
+                    dialog.path = item
         ok = imgui.button("OK") or entered
         imgui.same_line()
         cancel = imgui.button("Cancel")
         if ok:
-            path = os.path.expanduser(dialog["path"].strip())
-            state.dialog = None
+            path = os.path.expanduser(dialog.path.strip())
+            state.dialogs.dialog = None
             imgui.close_current_popup()
-            actions.finish_path(state, kind, path)
+            actions.finish_path(state, dialog, path)
         elif cancel:
-            state.dialog = None
+            state.dialogs.dialog = None
             imgui.close_current_popup()
 
     _centered_popup(title, body)
 
 
 def _overwrite_prompt(state: AppState) -> None:
-    path = state.confirm_overwrite or ""
+    path = state.dialogs.confirm_overwrite or ""
     imgui.text(f"{path} already exists.")
     imgui.text("Replace it with the edited material?")
     if imgui.button("Replace"):
-        state.confirm_overwrite = None
+        state.dialogs.confirm_overwrite = None
         imgui.close_current_popup()
         actions.save_to(state, path, overwrite=True)
     imgui.same_line()
     if imgui.button("Cancel"):
-        state.confirm_overwrite = None
-        state.after_save = None
+        state.dialogs.confirm_overwrite = None
+        state.dialogs.after_save = None
         imgui.close_current_popup()
 
 
 def _unsaved_prompt(state: AppState) -> None:
     name = state.snap.name if state.snap is not None else "the material"
-    what = "quitting" if state.quit_prompt else f"opening {state.pending_open}"
+    what = "quitting" if state.dialogs.quit_prompt else f"opening {state.dialogs.pending_open}"
     imgui.text(f"{name} has unsaved edits. Save them before {what}?")
     if imgui.button("Save"):
-        pending, quitting = state.pending_open, state.quit_prompt
-        state.quit_prompt = False
-        state.pending_open = None
+        pending, quitting = state.dialogs.pending_open, state.dialogs.quit_prompt
+        state.dialogs.quit_prompt = False
+        state.dialogs.pending_open = None
         imgui.close_current_popup()
-        state.after_save = actions.QUIT if quitting else pending
+        state.dialogs.after_save = actions.QUIT if quitting else pending
         actions.request_save(state, save_as=False)
     imgui.same_line()
     if imgui.button("Discard"):
-        pending, quitting = state.pending_open, state.quit_prompt
-        state.quit_prompt = False
-        state.pending_open = None
+        pending, quitting = state.dialogs.pending_open, state.dialogs.quit_prompt
+        state.dialogs.quit_prompt = False
+        state.dialogs.pending_open = None
         imgui.close_current_popup()
         if quitting:
             from . import settings
 
             settings.clear_autosave()  # the user chose to discard the edits
-            state.autosave_enabled = False
+            state.prefs.autosave_enabled = False
             hello_imgui.get_runner_params().app_shall_exit = True
         elif pending is not None:
             actions.open_source(state, pending)
     imgui.same_line()
     if imgui.button("Cancel"):
-        state.quit_prompt = False
-        state.pending_open = None
+        state.dialogs.quit_prompt = False
+        state.dialogs.pending_open = None
         imgui.close_current_popup()
 
 
 def _recover_prompt(state: AppState) -> None:
-    record = state.recover
+    record = state.dialogs.recover
+    if record is None:
+        return
     imgui.text("The last session ended with unsaved edits of")
     imgui.text(f"  {record.source}  ({record.n_states} history states).")
     if imgui.button("Recover"):
-        state.recover = None
+        state.dialogs.recover = None
         imgui.close_current_popup()
         actions.recover(state, record)
     imgui.same_line()
     if imgui.button("Discard"):
-        state.recover = None
+        state.dialogs.recover = None
         imgui.close_current_popup()
         from . import settings
 

@@ -1,0 +1,295 @@
+"""What the editor window shows and remembers, in typed parts.
+
+:class:`AppState` is the one object every panel and action receives. Its fields are
+grouped by who owns them:
+
+* :class:`ViewState` (``state.view``): how things are shown (drags in progress, the
+  A/B view, caches of drawn views, pictures read back);
+* :class:`DocumentState` (``state.doc``): the open document beyond the material itself
+  (where it was saved, locks, gestures);
+* :class:`DialogState` (``state.dialogs``): file dialogs and the modal prompts;
+* :class:`Preferences` (``state.prefs``): remembered settings and session options;
+* :class:`StartupState`, :class:`Automation`, :class:`FrameStats`: start-up progress,
+  ``--screenshot`` and per-frame timing.
+
+Only the UI thread writes any of it: worker jobs return results, and the UI thread
+applies them when it takes the snapshot (:func:`brdfedit.gui.actions.on_ui_thread`).
+
+This module imports no panel and no action, so the panels, the actions and the window
+can all name :class:`AppState` without an import cycle.
+"""
+
+from __future__ import annotations
+
+import enum
+import queue
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import backend, display
+from .apps_state import AppsState
+from .library import Thumbnails
+from .settings import Autosave, Settings
+from .viewport import Viewport
+from .worker import MaterialWorker, Snapshot
+
+__all__ = [
+    "ABMode",
+    "AppState",
+    "AutoStage",
+    "Automation",
+    "DialogKind",
+    "DialogState",
+    "DocumentState",
+    "FileDialog",
+    "FrameStats",
+    "GamutKeep",
+    "LatencyProbe",
+    "Preferences",
+    "StartupState",
+    "ViewState",
+]
+
+
+class ABMode(enum.Enum):
+    """How the viewport compares the material with the original (or the reference)."""
+
+    OFF = 0
+    TOGGLE = 1
+    SPLIT = 2
+
+
+class AutoStage(enum.Enum):
+    """Where ``--screenshot`` is: waiting for the material, counting frames, written."""
+
+    WAITING = "waiting"
+    COUNTING = "counting"
+    WRITTEN = "written"
+
+
+class DialogKind(enum.Enum):
+    """What a file dialog asks for."""
+
+    OPEN = "open"
+    SAVE = "save"
+    MESH = "mesh"
+    ENVIRONMENT = "environment"
+    EXPORT = "export"
+
+
+class GamutKeep(enum.Enum):
+    """What bringing a material into the MERL gamut keeps (the gamut panel's choice)."""
+
+    NEAREST = "nearest point"
+    ALL = "all attributes"
+    CHOSEN = "chosen attributes"
+
+
+@dataclass
+class FileDialog:
+    """An open file dialog: a native one (``native``) or the in-app path prompt.
+
+    Attributes
+    ----------
+    kind
+        What the path is for.
+    export
+        With :attr:`DialogKind.EXPORT`: the export's key (``brdfedit.gui.fitted``).
+    native
+        The portable-file-dialogs object, ``None`` for the in-app prompt.
+    path
+        The in-app prompt's text.
+    """
+
+    kind: DialogKind
+    native: Any = None
+    path: str = ""
+    export: str = ""
+
+
+@dataclass
+class LatencyProbe:
+    """Slider-to-pixels timing: from a value change to the first frame showing it.
+
+    Attributes
+    ----------
+    start
+        ``perf_counter`` at the slider change.
+    seq
+        The worker job submitted for it.
+    results_ms
+        Measured latencies.
+    """
+
+    start: float = 0.0
+    seq: int = 0
+    armed: bool = False
+    pending_frame: bool = False
+    results_ms: list[float] = field(default_factory=list)
+    #: The frame parts (see ``FrameStats.parts``) of each measured frame.
+    parts_ms: list[dict[str, float]] = field(default_factory=list)
+
+
+@dataclass
+class ViewState:
+    """How the material is shown: drags in progress, the A/B view, drawn views' caches."""
+
+    slider_values: dict[str, float] = field(default_factory=dict)
+    active_attr: str | None = None
+    colour_active: str | None = None
+    colour_value: float = 0.0
+    ab_mode: ABMode = ABMode.OFF
+    show_original: bool = False
+    split: float = 0.5
+    original_generation: int = -1
+    fit_view: Any = None  # fitted.FitView: the fitted-model view and exports
+    uploaded_table_seq: int = 0
+    last_pixels_change: float = 0.0
+    space_cache: dict[str, Any] = field(default_factory=dict)
+    library_filter: str = ""
+    display_mode: display.DisplayMode = field(default_factory=display.DisplayMode)
+    #: An edit was submitted this frame: wait briefly for its table before rendering.
+    awaiting_edit: bool = False
+    #: Scripts and tests ask for the viewport's picture; the UI thread reads it.
+    picture_request: bool = False
+    picture: NDArray[np.uint8] | None = None
+
+
+@dataclass
+class DocumentState:
+    """The open document beyond the material the worker owns."""
+
+    saved_path: str | None = None
+    locks: set[str] = field(default_factory=set)
+    gesture: int = 0
+    new_gesture: bool = True
+    last_targets: dict[str, float] = field(default_factory=dict)
+    gamut_keep_mode: GamutKeep | None = None
+    gamut_keep: set[str] = field(default_factory=set)
+
+
+@dataclass
+class DialogState:
+    """File dialogs and modal prompts (each prompt is open while its field is set)."""
+
+    dialog: FileDialog | None = None
+    confirm_overwrite: str | None = None
+    quit_prompt: bool = False
+    after_save: str | None = None  # actions.QUIT, or a source to open once saved
+    pending_open: str | None = None
+    recover: Autosave | None = None
+    dropped: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Preferences:
+    """Remembered settings and this session's options."""
+
+    settings: Settings = field(default_factory=Settings.load)
+    native_dialogs: bool = True
+    autosave_enabled: bool = True
+    remember: bool = True
+
+
+@dataclass
+class StartupState:
+    """Start-up progress (the loading screen)."""
+
+    loading: bool = True
+    stage: str = "starting"
+    fraction: float = 0.0
+    error: str | None = None
+
+
+@dataclass
+class Automation:
+    """``--screenshot`` and queued screenshots."""
+
+    screenshot_requests: list[tuple[str, str]] = field(default_factory=list)
+    screenshot: str | None = None
+    frames: int = 0
+    frames_left: int = 0
+    stage: AutoStage = AutoStage.WAITING
+    deadline: float = 0.0
+
+
+@dataclass
+class FrameStats:
+    """Per-frame timing."""
+
+    ms: float = 0.0
+    last: float = field(default_factory=time.perf_counter)
+    count: int = 0
+    #: Milliseconds of the last frame spent per part (panels by title, "viewport
+    #: update", "late update"); the rest of :attr:`ms` is ImGui and GL.
+    parts: dict[str, float] = field(default_factory=dict)
+    render_start: float = 0.0
+    swap_end: float = 0.0
+    latency: LatencyProbe = field(default_factory=LatencyProbe)
+
+
+@dataclass
+class AppState:
+    """Everything the editor window shows and remembers (see the module docstring).
+
+    The material itself is owned by :attr:`worker`; :attr:`snap` is the newest view of it.
+    """
+
+    view: ViewState = field(default_factory=ViewState)
+    doc: DocumentState = field(default_factory=DocumentState)
+    dialogs: DialogState = field(default_factory=DialogState)
+    prefs: Preferences = field(default_factory=Preferences)
+    startup: StartupState = field(default_factory=StartupState)
+    auto: Automation = field(default_factory=Automation)
+    frame: FrameStats = field(default_factory=FrameStats)
+    # the paper's applications (contours, compare, sweep, similar, analysis)
+    apps: AppsState = field(default_factory=AppsState)
+    # app-wide: the worker, the GL objects, the status bar
+    initial_source: str | None = None
+    worker: MaterialWorker | None = None
+    snap: Snapshot | None = None
+    core: backend.CoreModels | None = None
+    ctx: Any = None
+    viewport: Viewport | None = None
+    thumbnails: Thumbnails | None = None
+    #: What worker jobs leave for the UI thread to apply (see ``actions.apply_ui_calls``).
+    ui_calls: queue.SimpleQueue[Callable[[], None]] = field(default_factory=queue.SimpleQueue)
+    keep_alive: list[Any] = field(default_factory=list)
+    status: str = ""
+    status_time: float = 0.0
+    error: str | None = None
+    last_error_seq: int = 0
+    exit_code: int = 0
+    panel_errors: list[str] = field(default_factory=list)
+    gl_renderer: str = ""
+
+    # ------------------------------------------------------------------ helpers
+
+    @property
+    def settings(self) -> Settings:
+        """The remembered settings (``prefs.settings``)."""
+        return self.prefs.settings
+
+    def say(self, message: str) -> None:
+        """Show ``message`` in the status bar."""
+        self.status = message
+        self.status_time = time.perf_counter()
+
+    @property
+    def ready(self) -> bool:
+        """Whether a material is open and shown."""
+        return self.snap is not None and not self.startup.loading and self.snap.generation > 0
+
+    def value(self, key: str) -> float:
+        """The displayed value of an attribute (the dragged value while dragging)."""
+        view = self.view
+        if view.active_attr == key and key in view.slider_values:
+            return view.slider_values[key]
+        if self.snap is not None and key in self.snap.attributes:
+            return self.snap.attributes[key]
+        return 0.0
