@@ -103,19 +103,26 @@ def test_saving_onto_bad_targets_is_refused(state: AppState, tmp_path: Path) -> 
     assert other.read_bytes() == b"x"
 
 
+def _take_snapshot(state: AppState) -> None:
+    """What the UI thread does each frame: take the newest snapshot, apply its results."""
+    assert state.worker is not None
+    state.snap = state.worker.latest()
+    actions.apply_ui_calls(state)
+
+
 def test_jobs_leave_ui_state_to_the_ui_thread(state: AppState, tmp_path: Path) -> None:
     # Worker jobs do not write UI state; the UI thread applies what they return when it
     # takes their snapshot (issue 11, the worker-thread boundary).
     worker = state.worker
     assert worker is not None
-    actions.apply_ui_calls(state)  # what the opening of the fixture left
+    _take_snapshot(state)  # what the opening of the fixture left
     recent = list(state.settings.recent)
     out = tmp_path / "saved.binary"
     actions.save_to(state, str(out), overwrite=False)
     assert worker.wait_idle(120.0)
     assert out.is_file()
     assert state.doc.saved_path is None and state.settings.recent == recent  # not yet
-    actions.apply_ui_calls(state)
+    _take_snapshot(state)
     assert state.doc.saved_path == str(out)
     assert state.settings.recent[0] == str(out)
     other = tmp_path / "other.binary"
@@ -124,6 +131,6 @@ def test_jobs_leave_ui_state_to_the_ui_thread(state: AppState, tmp_path: Path) -
     actions.open_source(state, str(other))
     assert worker.wait_idle(120.0)
     assert state.doc.saved_path == str(out) and "bright" in state.doc.locks  # still the UI's
-    actions.apply_ui_calls(state)
+    _take_snapshot(state)
     assert state.doc.saved_path is None and not state.doc.locks
     assert state.settings.recent[0] == str(other)

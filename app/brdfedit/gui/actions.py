@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import logging
 import os
-import queue
 import shutil
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -45,7 +44,6 @@ __all__ = [
     "install_drop_callback",
     "jump_to",
     "native_dialogs_available",
-    "on_ui_thread",
     "open_source",
     "poll_dialogs",
     "recover",
@@ -87,26 +85,36 @@ def start(state: AppState) -> None:
     if source is None:
         source = backend.default_material()
 
-    def progress(stage: str, fraction: float) -> None:
-        state.startup.stage = stage
-        state.startup.fraction = float(fraction)
+    progress = state.startup.progress  # shared behind its own lock
 
     def prepare(material: Any, w: MaterialWorker) -> str:
         try:
-            state.startup.stage = "loading the control space"
-            state.core = backend.load_core(progress)
-            state.startup.stage = f"opening {source}"
+            progress.report("loading the control space")
+            core = backend.load_core(progress.report)
+            progress.report(f"opening {source}")
             message = _open_into(w, source)
         except Exception as exc:
-            state.startup.error = str(exc)
+            error = str(exc)
+            w.hand_over(lambda: _start_failed(state, error))
             raise
-        finally:
-            state.startup.loading = False
-        if recovered is not None:
-            state.dialogs.recover = recovered
+        w.hand_over(lambda: _started(state, core, recovered))
         return message
 
     worker.submit(Job("start", prepare))
+
+
+def _started(state: AppState, core: backend.CoreModels, recovered: Any) -> None:
+    """The start job's result (UI thread): the models, and an autosave to offer back."""
+    state.core = core
+    state.startup.loading = False
+    if recovered is not None:
+        state.dialogs.recover = recovered
+
+
+def _start_failed(state: AppState, error: str) -> None:
+    """The start job failed (UI thread): the loading screen shows why."""
+    state.startup.error = error
+    state.startup.loading = False
 
 
 def _exists(source: str) -> bool:
@@ -157,11 +165,16 @@ def recover(state: AppState, record: settings.Autosave) -> None:
         original = backend.material_table(fresh)
         backend.restore_history(fresh, record.history)
         w.replace_material(fresh)
-        w.original = (w.generation, original)
-        state.doc.saved_path = record.saved_path
+        w.set_original(original)
+        w.hand_over(lambda: _recovered(state, record))
         return f"recovered {record.n_states} history states of {record.source}"
 
     _submit(state, Job("recover", job))
+
+
+def _recovered(state: AppState, record: settings.Autosave) -> None:
+    """After a recovery (UI thread): the file the recovered edits were last saved to."""
+    state.doc.saved_path = record.saved_path
 
 
 def _submit(state: AppState, job: Job) -> int:
@@ -170,22 +183,16 @@ def _submit(state: AppState, job: Job) -> int:
     return state.worker.submit(job)
 
 
-def on_ui_thread(state: AppState, call: Callable[[], None]) -> None:
-    """Leave ``call`` for the UI thread (a worker job never writes UI state itself).
-
-    The UI thread runs it when it takes the snapshot the job publishes.
-    """
-    state.ui_calls.put(call)
-
-
 def apply_ui_calls(state: AppState) -> None:
-    """Run what finished jobs left for the UI thread, in order (UI thread)."""
-    while True:
-        try:
-            call = state.ui_calls.get_nowait()
-        except queue.Empty:
-            return
-        call()
+    """Apply what the jobs up to the taken snapshot handed over, in order (UI thread).
+
+    See :meth:`brdfedit.gui.worker.MaterialWorker.hand_over`: a worker job never writes
+    UI state itself.
+    """
+    if state.worker is None or state.snap is None:
+        return
+    for apply in state.worker.take_handovers(state.snap.seq):
+        apply()
 
 
 def after_snapshot(state: AppState) -> None:
@@ -412,7 +419,7 @@ def save_to(state: AppState, path: str, overwrite: bool) -> int:
 
     def job(material: Any, w: MaterialWorker) -> str:
         material.save(target, overwrite=overwrite)
-        on_ui_thread(state, lambda: _saved(state, target))
+        w.hand_over(lambda: _saved(state, target))
         return f"saved {target}"
 
     return _submit(state, Job("save", job))
@@ -452,7 +459,7 @@ def _open_job(state: AppState, source: str) -> Job:
     def job(material: Any, w: MaterialWorker) -> str:
         message = _open_into(w, source)
         recent = os.path.abspath(source) if os.path.isfile(source) else source
-        on_ui_thread(state, lambda: _opened(state, recent))
+        w.hand_over(lambda: _opened(state, recent))
         return message
 
     return Job("open", job)

@@ -109,6 +109,8 @@ def _pick_up_snapshot(state: AppState) -> None:
         state.view.space_cache.clear()
     if snap.generation > 0:
         actions.after_snapshot(state)
+    else:
+        actions.apply_ui_calls(state)  # a failed start still hands its result over
 
 
 def _upload_table(state: AppState) -> None:

@@ -761,7 +761,7 @@ def status_bar(state: AppState) -> None:
     """What the program is doing and how long the last solve, reconstruction and frame took."""
     worker = state.worker
     if state.startup.loading:
-        imgui.text(f"{state.startup.stage} …")
+        imgui.text(f"{state.startup.progress.read()[0]} …")
     elif worker is not None and worker.busy:
         imgui.text(f"working: {worker.current_kind or 'queued'}")
     else:
@@ -831,11 +831,11 @@ def _loading_overlay(state: AppState) -> None:
     )
     imgui.begin("##loading", None, flags)
     imgui.text("Preparing the control space (the first launch builds it, up to a minute)")
-    fraction = state.startup.fraction
+    stage, fraction = state.startup.progress.read()
     imgui.progress_bar(
         fraction if fraction > 0 else -1.0 * imgui.get_time(),
         imgui.ImVec2(-1.0, 0.0),
-        state.startup.stage,
+        stage,
     )
     imgui.end()
 

@@ -12,8 +12,10 @@ grouped by who owns them:
 * :class:`StartupState`, :class:`Automation`, :class:`FrameStats`: start-up progress,
   ``--screenshot`` and per-frame timing.
 
-Only the UI thread writes any of it: worker jobs return results, and the UI thread
-applies them when it takes the snapshot (:func:`brdfedit.gui.actions.on_ui_thread`).
+Only the UI thread writes any of it: worker jobs return results (or hand over a change,
+:meth:`brdfedit.gui.worker.MaterialWorker.hand_over`), and the UI thread applies them
+when it takes the snapshot. The one exception is :class:`StartProgress`, shared behind
+a lock.
 
 This module imports no panel and no action, so the panels, the actions and the window
 can all name :class:`AppState` without an import cycle.
@@ -22,9 +24,8 @@ can all name :class:`AppState` without an import cycle.
 from __future__ import annotations
 
 import enum
-import queue
+import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -51,6 +52,7 @@ __all__ = [
     "GamutKeep",
     "LatencyProbe",
     "Preferences",
+    "StartProgress",
     "StartupState",
     "ViewState",
 ]
@@ -196,14 +198,38 @@ class Preferences:
     remember: bool = True
 
 
+class StartProgress:
+    """How far start-up is: reported by the start job, read by the loading screen.
+
+    The one value both threads share, so it sits behind a lock of its own.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._stage = "starting"
+        self._fraction = 0.0
+
+    def report(self, stage: str, fraction: float | None = None) -> None:
+        """Set the stage (any thread); ``fraction`` in [0, 1] of it, if known."""
+        with self._lock:
+            self._stage = stage
+            if fraction is not None:
+                self._fraction = float(fraction)
+
+    def read(self) -> tuple[str, float]:
+        """``(stage, fraction)``."""
+        with self._lock:
+            return self._stage, self._fraction
+
+
 @dataclass
 class StartupState:
-    """Start-up progress (the loading screen)."""
+    """Start-up (the loading screen); ``loading`` ends when the start job's result is
+    applied."""
 
     loading: bool = True
-    stage: str = "starting"
-    fraction: float = 0.0
     error: str | None = None
+    progress: StartProgress = field(default_factory=StartProgress)
 
 
 @dataclass
@@ -257,8 +283,6 @@ class AppState:
     ctx: Any = None
     viewport: Viewport | None = None
     thumbnails: Thumbnails | None = None
-    #: What worker jobs leave for the UI thread to apply (see ``actions.apply_ui_calls``).
-    ui_calls: queue.SimpleQueue[Callable[[], None]] = field(default_factory=queue.SimpleQueue)
     keep_alive: list[Any] = field(default_factory=list)
     status: str = ""
     status_time: float = 0.0

@@ -190,8 +190,8 @@ class MaterialWorker:
         self._gesture_generation = 0
         #: Called with the material after each successful job (worker thread).
         self.after_job: Callable[[Any], None] | None = None
-        #: ``(generation, table)`` of the material as opened, for the A/B view.
-        self.original: tuple[int, Any] | None = None
+        self._original: tuple[int, Any] | None = None
+        self._handovers: deque[tuple[int, Callable[[], None]]] = deque()
         self._thread = threading.Thread(target=self._loop, name="brdfedit-worker", daemon=True)
         self._thread.start()
 
@@ -246,6 +246,21 @@ class MaterialWorker:
                 self._cond.wait(remaining)
 
     @property
+    def original(self) -> tuple[int, Any] | None:
+        """``(generation, table)`` of the material as opened, for the A/B view."""
+        with self._cond:
+            return self._original
+
+    def take_handovers(self, upto_seq: int) -> list[Callable[[], None]]:
+        """What jobs up to ``upto_seq`` left for the UI thread (see :meth:`hand_over`),
+        in order; the UI thread runs them when it takes the snapshot of ``upto_seq``."""
+        with self._cond:
+            taken: list[Callable[[], None]] = []
+            while self._handovers and self._handovers[0][0] <= upto_seq:
+                taken.append(self._handovers.popleft()[1])
+            return taken
+
+    @property
     def busy(self) -> bool:
         """Whether a job is running or waiting."""
         with self._cond:
@@ -285,6 +300,22 @@ class MaterialWorker:
         self._need_table = True
         self._path = []
         self._path_key = ""
+
+    def hand_over(self, apply: Callable[[], None]) -> None:
+        """From a job: leave ``apply`` (a change of UI state) for the UI thread.
+
+        A job never writes UI state itself; the UI thread runs ``apply`` when it takes
+        the snapshot this job publishes (:meth:`take_handovers`). Call it before
+        raising, too: a failed job still publishes its snapshot.
+        """
+        with self._cond:
+            seq = self._busy.seq if self._busy is not None else self._seq
+            self._handovers.append((seq, apply))
+
+    def set_original(self, table: Any) -> None:
+        """From a job: the A/B view's "as opened" table of the current generation."""
+        with self._cond:
+            self._original = (self.generation, table)
 
     def invalidate_table(self) -> None:
         """Say the material's table changed (from a job)."""
@@ -383,8 +414,9 @@ class MaterialWorker:
                 self._need_table = False
                 self._table_seq = job.seq
                 self._table_time = time.perf_counter()
-                if self.original is None or self.original[0] != self.generation:
-                    self.original = (self.generation, rgb)
+                with self._cond:
+                    if self._original is None or self._original[0] != self.generation:
+                        self._original = (self.generation, rgb)
         fields_ = self._describe(self.material)
         previous = self._latest
         fields_.update(extra)
