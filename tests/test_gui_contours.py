@@ -110,7 +110,7 @@ def test_step_stops_at_the_edge_of_the_region() -> None:
 
 
 def test_tasks_run_in_order_and_report_errors() -> None:
-    from brdfedit.gui.apps_panels import Tasks
+    from brdfedit.gui.apps_state import Tasks
 
     tasks = Tasks()
     try:
@@ -166,7 +166,7 @@ def test_shading_codes_follow_the_paper_rule() -> None:
 
 
 def test_table_thumbnails_without_gl_make_cpu_previews() -> None:
-    from brdfedit.gui.apps_panels import TableThumbnails
+    from brdfedit.gui.apps_state import TableThumbnails
 
     thumbs = TableThumbnails(None)
     table = np.full((3, 90, 90, 180), 0.1, dtype=np.float32)

@@ -89,6 +89,14 @@ def test_fitted_model_toggle_shows_the_fit_in_the_split(
 
 
 @gui
+def _shown(state: Any) -> bool:
+    """The worker is idle and the window has taken its newest snapshot (so the status
+    bar shows what the last job said). The file existing is not enough: the job writes
+    it before its snapshot is published and taken."""
+    worker = state.worker
+    return _settled(state) and state.snap is worker.latest() and not worker.busy
+
+
 def test_export_menu_writes_gltf_and_a_table_scene(
     x_display: str,  # noqa: F811
     user_dirs: Path,  # noqa: F811
@@ -112,10 +120,10 @@ def test_export_menu_writes_gltf_and_a_table_scene(
     def body(ctx: Any, state: Any) -> None:
         labels = {kind.key: kind.label for kind in fitted.EXPORT_KINDS}
         export(ctx, state, labels["gltf"], gltf_out)
-        _wait(ctx, lambda: _settled(state) and gltf_out.exists(), 300.0, "the glTF export")
+        _wait(ctx, lambda: _shown(state) and gltf_out.exists(), 300.0, "the glTF export")
         seen["gltf_message"] = state.status
         export(ctx, state, labels["mitsuba-table"], scene_out)
-        _wait(ctx, lambda: _settled(state) and scene_out.exists(), 300.0, "the scene export")
+        _wait(ctx, lambda: _shown(state) and scene_out.exists(), 300.0, "the scene export")
         seen["scene_message"] = state.status
         seen["table"] = state.worker.material.to_merl().stored.copy()
         # Exporting onto an existing file asks first; cancelling leaves it alone.

@@ -62,7 +62,16 @@ __all__ = [
 ]
 
 MERL_FILTERS = ["MERL BRDF (*.binary)", "*.binary", "All files", "*"]
-#: ``AppState.after_save`` value meaning "quit once saved".
+#: The viewport's options and the remembered settings they come from.
+VIEW_OPTIONS: tuple[tuple[str, str], ...] = (
+    ("mesh", "mesh"),
+    ("environment", "environment"),
+    ("env_rotation", "env_rotation"),
+    ("exposure", "exposure"),
+    ("tonemap", "tonemap"),
+    ("background", "show_background"),
+)
+#: ``DialogState.after_save`` value meaning "quit once saved".
 QUIT = "\0quit"
 
 
@@ -296,30 +305,27 @@ def reset_colour(state: AppState) -> int:
 
 def undo(state: AppState) -> None:
     """Undo the last edit."""
-    if state.snap is None or not state.snap.can_undo:
-        state.say("nothing to undo")
-        return
-
-    def job(material: Any, w: MaterialWorker) -> str:
-        material.undo()
-        w.invalidate_table()
-        return "undo"
-
-    _submit(state, Job("undo", job))
+    _history_step(state, "undo")
 
 
 def redo(state: AppState) -> None:
     """Redo the last undone edit."""
-    if state.snap is None or not state.snap.can_redo:
-        state.say("nothing to redo")
+    _history_step(state, "redo")
+
+
+def _history_step(state: AppState, step: str) -> None:
+    """One step back (``"undo"``) or forward (``"redo"``) in the history."""
+    snap = state.snap
+    if snap is None or not (snap.can_undo if step == "undo" else snap.can_redo):
+        state.say(f"nothing to {step}")
         return
 
     def job(material: Any, w: MaterialWorker) -> str:
-        material.redo()
+        getattr(material, step)()  # Material.undo / Material.redo
         w.invalidate_table()
-        return "redo"
+        return step
 
-    _submit(state, Job("redo", job))
+    _submit(state, Job(step, job))
 
 
 def goto(state: AppState, index: int) -> None:
@@ -660,11 +666,4 @@ def apply_view_settings(state: AppState) -> None:
     if state.viewport is None:
         return
     s = state.settings
-    state.viewport.set_options(
-        mesh=s.mesh,
-        environment=s.environment,
-        env_rotation=s.env_rotation,
-        exposure=s.exposure,
-        tonemap=s.tonemap,
-        background=s.show_background,
-    )
+    state.viewport.set_options(**{option: getattr(s, name) for option, name in VIEW_OPTIONS})

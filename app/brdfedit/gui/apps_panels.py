@@ -33,37 +33,26 @@ from numpy.typing import NDArray
 from ..errors import BrdfEditError, InputError
 from . import actions, backend, contours, slicing
 from .apps_state import (
-    CONTOUR_STEP_DEFAULT,
     SWEEP_THUMBNAIL,
-    AppsState,
-    Captured,
     Reference,
     SweepStrip,
     TableThumbnails,
-    Tasks,
     capture,
     on_worker,
 )
 from .library import filter_names
 from .state import ABMode
+from .widgets import attribute_combo, material_or_notice
 from .worker import Job, MaterialWorker
 
 if TYPE_CHECKING:
     from .state import AppState
 
 __all__ = [
-    "CONTOUR_STEP_DEFAULT",
     "SIMILAR_TOP",
     "AnalysisViews",
-    "AppsState",
-    "Captured",
-    "Reference",
-    "SweepStrip",
-    "TableThumbnails",
-    "Tasks",
     "analysis_panel",
     "apply_sweep_step",
-    "capture",
     "choose_reference",
     "class_codes",
     "clear_reference",
@@ -72,7 +61,6 @@ __all__ = [
     "frame",
     "make_sweep",
     "move_along_contour",
-    "on_worker",
     "similar_panel",
     "space_overlay",
     "sweep_panel",
@@ -464,11 +452,11 @@ def _bars(comparison: Any) -> dict[str, NDArray[np.float64]]:
 
 def compare_panel(state: AppState) -> None:
     """Choose a second material; its attributes beside the material's; global metrics."""
-    snap, apps = state.snap, state.apps
-    if snap is None or not snap.attributes:
-        imgui.text_disabled("no material")
+    snap = material_or_notice(state.snap)
+    if snap is None:
         return
     _reference_chooser(state)
+    apps = state.apps
     ref = apps.reference
     if apps.reference_pending is not None:
         imgui.text_disabled("opening the second material …")
@@ -644,16 +632,11 @@ def apply_sweep_step(state: AppState, index: int) -> None:
 
 def sweep_panel(state: AppState) -> None:
     """A strip of thumbnails along the selected attribute; a click applies a step."""
-    snap, apps, s = state.snap, state.apps, state.settings
-    if snap is None or not snap.attributes:
-        imgui.text_disabled("no material")
+    apps, s = state.apps, state.settings
+    snap = material_or_notice(state.snap)
+    if snap is None:
         return
-    names = [backend.DISPLAY_NAMES[k] for k in backend.ATTRIBUTES]
-    index = backend.ATTRIBUTES.index(s.attribute) if s.attribute in backend.ATTRIBUTES else 0
-    imgui.set_next_item_width(180.0)
-    changed, index = imgui.combo("##sweep-attribute", index, names)
-    if changed:
-        s.attribute = backend.ATTRIBUTES[index]
+    attribute_combo(s, "##sweep-attribute")
     imgui.set_item_tooltip("The attribute to sweep (the space view's attribute)")
     imgui.same_line()
     value = float(snap.attributes[s.attribute])
@@ -745,10 +728,9 @@ def _schedule_similar(state: AppState) -> None:
 
 def similar_panel(state: AppState) -> None:
     """The presets nearest to the material in attribute space; a click opens one."""
-    snap, apps = state.snap, state.apps
-    if snap is None or not snap.attributes:
-        imgui.text_disabled("no material")
+    if (snap := material_or_notice(state.snap)) is None:
         return
+    apps = state.apps
     _schedule_similar(state)
     name = backend.DISPLAY_NAMES[state.settings.attribute]
     if imgui.radio_button("all attributes", not apps.similar_by_selected):

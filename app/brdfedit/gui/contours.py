@@ -21,6 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .slicing import Evaluate
+
+log = logging.getLogger(__name__)
+
 __all__ = [
     "CONTOUR_TOLERANCE",
     "ContourStep",
@@ -28,10 +32,6 @@ __all__ = [
     "segments_inside",
     "step_along_contour",
 ]
-
-log = logging.getLogger(__name__)
-
-Evaluate = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
 #: Largest |ŷ − c| a contour step may leave (normalised attribute units).
 CONTOUR_TOLERANCE = 1e-4

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 
 from ..errors import BrdfEditError
 from ..export_files import table_path_for
+from ..fit import MODELS as FIT_CORE_MODELS
 from . import display
 from .state import ABMode, DialogKind, FileDialog
 from .worker import Job, MaterialWorker
@@ -42,6 +43,7 @@ if TYPE_CHECKING:
     from .state import AppState
 
 __all__ = [
+    "DEFAULT_FIT_MODEL",
     "EXPORT_KINDS",
     "FIT_MODELS",
     "AnalyticEdits",
@@ -61,8 +63,13 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: Analytic models the view can fit.
-FIT_MODELS: tuple[str, ...] = ("ggx", "beckmann")
+#: The model the fitted view starts with (the choice offers every ``fit.MODELS``).
+DEFAULT_FIT_MODEL = "ggx"
+#: Analytic models the view can fit: the core's, the default first.
+FIT_MODELS: tuple[str, ...] = (
+    DEFAULT_FIT_MODEL,
+    *(m for m in FIT_CORE_MODELS if m != DEFAULT_FIT_MODEL),
+)
 #: Seconds the table must stay unchanged before a new fit starts (dragging refits less).
 REFIT_AFTER_S = 0.5
 

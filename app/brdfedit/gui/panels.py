@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from . import actions, apps_panels, backend, fitted, gamut_ui, slicing
 from .library import THUMBNAIL_SIZE, filter_names
 from .state import ABMode, DialogKind, FileDialog
+from .widgets import attribute_combo, material_or_notice
 
 if TYPE_CHECKING:
     from .state import AppState
@@ -61,9 +62,8 @@ def setup_style() -> None:
 
 def attributes_panel(state: AppState) -> None:
     """The 14 attribute sliders with a lock each, and the unreachable-target note."""
-    snap = state.snap
-    if snap is None or not snap.attributes:
-        imgui.text_disabled("no material")
+    snap = material_or_notice(state.snap)
+    if snap is None:
         return
     imgui.text(snap.name + ("  (edited)" if snap.dirty else ""))
     imgui.same_line()
@@ -454,18 +454,24 @@ def _space_data(state: AppState) -> dict[str, Any] | None:
     return data
 
 
+def _outline(label: str, polygon: NDArray[np.float64], colour: Any, weight: float) -> None:
+    """Draw a polygon ``(n, 2)`` as a closed line (nothing when it has under 3 corners)."""
+    if polygon.shape[0] < 3:
+        return
+    closed = np.vstack([polygon, polygon[:1]])
+    spec = implot.Spec(line_color=colour, line_weight=weight)
+    implot.plot_line(
+        label, np.ascontiguousarray(closed[:, 0]), np.ascontiguousarray(closed[:, 1]), spec
+    )
+
+
 def space_panel(state: AppState) -> None:
     """Heat map of an attribute over two components, the hull slice, and 1-D profiles."""
     snap, s = state.snap, state.settings
     if snap is None or state.core is None:
         imgui.text_disabled("the space is loading")
         return
-    names = [backend.DISPLAY_NAMES[k] for k in backend.ATTRIBUTES]
-    index = backend.ATTRIBUTES.index(s.attribute) if s.attribute in backend.ATTRIBUTES else 0
-    imgui.set_next_item_width(180.0)
-    changed, index = imgui.combo("Attribute", index, names)
-    if changed:
-        s.attribute = backend.ATTRIBUTES[index]
+    attribute_combo(s, "Attribute")
     i, j = s.pair
     imgui.same_line()
     imgui.set_next_item_width(64.0)
@@ -505,30 +511,11 @@ def space_panel(state: AppState) -> None:
         polygon = data["polygon"]
         merl_polygon = data["merl_polygon"]
         shadow = data["shadow"]
-        if snap.merl_distance > gamut_ui.SHOW_DISTANCE and shadow.shape[0] >= 3:
-            closed = np.vstack([shadow, shadow[:1]])
-            spec = implot.Spec(line_color=imgui.ImVec4(0.55, 0.75, 1.0, 0.7), line_weight=1.0)
-            implot.plot_line(
-                "edit hull outline",
-                np.ascontiguousarray(closed[:, 0]),
-                np.ascontiguousarray(closed[:, 1]),
-                spec,
-            )
-        if merl_polygon is not polygon and merl_polygon.shape[0] >= 3:
-            closed = np.vstack([merl_polygon, merl_polygon[:1]])
-            spec = implot.Spec(line_color=imgui.ImVec4(0.7, 0.7, 0.75, 0.6), line_weight=1.0)
-            implot.plot_line(
-                "MERL hull",
-                np.ascontiguousarray(closed[:, 0]),
-                np.ascontiguousarray(closed[:, 1]),
-                spec,
-            )
-        if polygon.shape[0] >= 3:
-            closed = np.vstack([polygon, polygon[:1]])
-            spec = implot.Spec(line_color=imgui.ImVec4(1, 1, 1, 0.95), line_weight=2.0)
-            implot.plot_line(
-                "hull", np.ascontiguousarray(closed[:, 0]), np.ascontiguousarray(closed[:, 1]), spec
-            )
+        if snap.merl_distance > gamut_ui.SHOW_DISTANCE:
+            _outline("edit hull outline", shadow, imgui.ImVec4(0.55, 0.75, 1.0, 0.7), 1.0)
+        if merl_polygon is not polygon:
+            _outline("MERL hull", merl_polygon, imgui.ImVec4(0.7, 0.7, 0.75, 0.6), 1.0)
+        _outline("hull", polygon, imgui.ImVec4(1, 1, 1, 0.95), 2.0)
         path = snap.path
         if path.shape[0] >= 2:
             spec = implot.Spec(line_color=imgui.ImVec4(1.0, 0.45, 0.2, 1.0), line_weight=2.0)
@@ -634,17 +621,18 @@ def history_panel(state: AppState) -> None:
     snap = state.snap
     if snap is None:
         return
-    imgui.begin_disabled(not snap.can_undo)
-    if imgui.button("Undo"):
-        actions.undo(state)
-    imgui.end_disabled()
-    imgui.set_item_tooltip("Ctrl+Z")
-    imgui.same_line()
-    imgui.begin_disabled(not snap.can_redo)
-    if imgui.button("Redo"):
-        actions.redo(state)
-    imgui.end_disabled()
-    imgui.set_item_tooltip("Ctrl+Y / Ctrl+Shift+Z")
+    buttons = (
+        ("Undo", snap.can_undo, actions.undo, "Ctrl+Z"),
+        ("Redo", snap.can_redo, actions.redo, "Ctrl+Y / Ctrl+Shift+Z"),
+    )
+    for n, (label, possible, step, shortcut) in enumerate(buttons):
+        if n:
+            imgui.same_line()
+        imgui.begin_disabled(not possible)
+        if imgui.button(label):
+            step(state)
+        imgui.end_disabled()
+        imgui.set_item_tooltip(shortcut)
     imgui.separator()
     if not snap.history:
         imgui.text_disabled("no edits yet")
@@ -904,18 +892,12 @@ def _unsaved_prompt(state: AppState) -> None:
     what = "quitting" if state.dialogs.quit_prompt else f"opening {state.dialogs.pending_open}"
     imgui.text(f"{name} has unsaved edits. Save them before {what}?")
     if imgui.button("Save"):
-        pending, quitting = state.dialogs.pending_open, state.dialogs.quit_prompt
-        state.dialogs.quit_prompt = False
-        state.dialogs.pending_open = None
-        imgui.close_current_popup()
+        pending, quitting = _close_unsaved_prompt(state)
         state.dialogs.after_save = actions.QUIT if quitting else pending
         actions.request_save(state, save_as=False)
     imgui.same_line()
     if imgui.button("Discard"):
-        pending, quitting = state.dialogs.pending_open, state.dialogs.quit_prompt
-        state.dialogs.quit_prompt = False
-        state.dialogs.pending_open = None
-        imgui.close_current_popup()
+        pending, quitting = _close_unsaved_prompt(state)
         if quitting:
             from . import settings
 
@@ -926,9 +908,18 @@ def _unsaved_prompt(state: AppState) -> None:
             actions.open_source(state, pending)
     imgui.same_line()
     if imgui.button("Cancel"):
-        state.dialogs.quit_prompt = False
-        state.dialogs.pending_open = None
-        imgui.close_current_popup()
+        _close_unsaved_prompt(state)
+
+
+def _close_unsaved_prompt(state: AppState) -> tuple[str | None, bool]:
+    """Close the unsaved-edits prompt; returns what it asked about: (the source to
+    open, whether quitting)."""
+    dialogs = state.dialogs
+    asked = dialogs.pending_open, dialogs.quit_prompt
+    dialogs.quit_prompt = False
+    dialogs.pending_open = None
+    imgui.close_current_popup()
+    return asked
 
 
 def _recover_prompt(state: AppState) -> None:

@@ -17,7 +17,11 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+#: A vectorised function of points: ``(n, d)`` x → ``(n,)`` values.
+Evaluate = Callable[[NDArray[np.float64]], NDArray[np.float64]]
+
 __all__ = [
+    "Evaluate",
     "axis_ranges",
     "clip_polygon",
     "heat_grid",
@@ -27,8 +31,6 @@ __all__ = [
     "shadow_polygon",
     "slice_polygon",
 ]
-
-Evaluate = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
 
 def axis_ranges(vertices: ArrayLike, pad: float = 0.05) -> NDArray[np.float64]:
