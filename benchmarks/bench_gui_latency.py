@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
             frame_parts_ms_median=frame_parts,
             render_size=list(state.viewport.size),
             gl_renderer=state.gl_renderer,
-            display_path=state.view.display_mode.reason,
+            display_path=state.display_mode.reason,
             load_average=[round(v, 2) for v in os.getloadavg()],
             ratio_median_to_goal_100ms=round(float(np.median(lat)) / GOAL_MS, 2),
         )

@@ -103,6 +103,9 @@ def test_jobs_never_write_ui_state_off_the_ui_thread(
             state.snap.attributes["metallic"], edited.attributes()["metallic"], atol=1e-6
         )
         assert state.worker is not None and state.worker.original is not None
+        # The autosave (worker thread) knows the saved path without reading the UI's.
+        rewritten = settings.load_autosave()
+        assert rewritten is not None and rewritten.saved_path == record.saved_path
 
         out = tmp_path / "saved.binary"
         actions.save_to(state, str(out), overwrite=False)

@@ -81,7 +81,7 @@ QUIT = "\0quit"
 def start(state: AppState) -> None:
     """Start the worker: load (or build) the space, then open the first material."""
     state.prefs.native_dialogs = native_dialogs_available()
-    mode = state.view.display_mode
+    mode = state.display_mode
     worker = MaterialWorker(backend.describe, lambda m: display.display_table(m, mode))
     worker.after_job = lambda material: _autosave(state, material)
     state.worker = worker
@@ -159,7 +159,9 @@ def _autosave(state: AppState, material: Any) -> None:
         return
     try:
         record = settings.Autosave(
-            backend.source_of(material), backend.history_record(material), state.doc.saved_path
+            backend.source_of(material),
+            backend.history_record(material),
+            backend.saved_path_of(material),
         )
         settings.write_autosave(record)
     except (OSError, TypeError, ValueError) as exc:  # InputError is a ValueError
@@ -173,6 +175,7 @@ def recover(state: AppState, record: settings.Autosave) -> None:
         fresh = backend.open_material(record.source)
         original = backend.material_table(fresh)
         backend.restore_history(fresh, record.history)
+        backend.set_saved_path(fresh, record.saved_path)
         w.replace_material(fresh)
         w.set_original(original)
         w.hand_over(lambda: _recovered(state, record))
@@ -425,6 +428,7 @@ def save_to(state: AppState, path: str, overwrite: bool) -> int:
 
     def job(material: Any, w: MaterialWorker) -> str:
         material.save(target, overwrite=overwrite)
+        backend.set_saved_path(material, target)
         w.hand_over(lambda: _saved(state, target))
         return f"saved {target}"
 

@@ -120,8 +120,8 @@ def _upload_table(state: AppState) -> None:
     taken = worker.take_table(state.view.uploaded_table_seq)
     if taken is not None:
         seq, rgb = taken
-        if isinstance(rgb, display.DisplayTable) and not state.view.display_mode.chosen:
-            display.choose(state.ctx, rgb, state.view.display_mode)  # once, at start-up
+        if isinstance(rgb, display.DisplayTable) and not state.display_mode.chosen:
+            display.choose(state.ctx, rgb, state.display_mode)  # once, at start-up
         viewport.set_material(rgb, seq)
         state.view.uploaded_table_seq = seq
     original = state.apps.reference_table() or worker.original  # the A/B view's B

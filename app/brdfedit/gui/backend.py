@@ -37,7 +37,9 @@ __all__ = [
     "open_material",
     "presets",
     "restore_history",
+    "saved_path_of",
     "set_colour",
+    "set_saved_path",
     "source_of",
 ]
 
@@ -131,6 +133,21 @@ def open_material(source: str | os.PathLike[str]) -> Any:
 def source_of(material: Any) -> str:
     """The path or preset name the material was opened from."""
     return str(getattr(material, "gui_source", "") or "")
+
+
+def saved_path_of(material: Any) -> str | None:
+    """Where the editor last saved the material (``None``: not saved since opened).
+
+    Kept on the material, which the worker owns, so the autosave (worker thread) never
+    reads the UI's copy.
+    """
+    path = getattr(material, "gui_saved_path", None)
+    return path if isinstance(path, str) else None
+
+
+def set_saved_path(material: Any, path: str | None) -> None:
+    """Remember where the material was saved (worker thread, from a job)."""
+    material.gui_saved_path = path
 
 
 def _name_of(material: Any) -> str:

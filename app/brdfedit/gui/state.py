@@ -14,8 +14,8 @@ grouped by who owns them:
 
 Only the UI thread writes any of it: worker jobs return results (or hand over a change,
 :meth:`brdfedit.gui.worker.MaterialWorker.hand_over`), and the UI thread applies them
-when it takes the snapshot. The one exception is :class:`StartProgress`, shared behind
-a lock.
+when it takes the snapshot. The exceptions are shared on purpose: :class:`StartProgress`
+behind a lock, and :attr:`AppState.display_mode` (see there).
 
 This module imports no panel and no action, so the panels, the actions and the window
 can all name :class:`AppState` without an import cycle.
@@ -154,7 +154,6 @@ class ViewState:
     last_pixels_change: float = 0.0
     space_cache: dict[str, Any] = field(default_factory=dict)
     library_filter: str = ""
-    display_mode: display.DisplayMode = field(default_factory=display.DisplayMode)
     #: An edit was submitted this frame: wait briefly for its table before rendering.
     awaiting_edit: bool = False
     #: Scripts and tests ask for the viewport's picture; the UI thread reads it.
@@ -283,6 +282,9 @@ class AppState:
     ctx: Any = None
     viewport: Viewport | None = None
     thumbnails: Thumbnails | None = None
+    #: The display reconstruction path, shared with the worker: the UI thread decides it
+    #: once (``display.choose``) and the worker's table function reuses its buffers.
+    display_mode: display.DisplayMode = field(default_factory=display.DisplayMode)
     keep_alive: list[Any] = field(default_factory=list)
     status: str = ""
     status_time: float = 0.0
