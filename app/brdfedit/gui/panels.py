@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from . import actions, apps_panels, backend, fitted, gamut_ui, slicing
 from .library import THUMBNAIL_SIZE, filter_names
-from .state import ABMode, DialogKind, FileDialog
+from .state import ABMode, DialogKind, FileDialog, Prompt
 from .widgets import attribute_combo, material_or_notice
 
 if TYPE_CHECKING:
@@ -782,16 +782,11 @@ def modals(state: AppState) -> None:
     if state.startup.loading:
         _loading_overlay(state)
         return
-    if state.startup.error is not None:
-        _centered_popup("Cannot start", lambda: _load_error(state))
     if state.dialogs.dialog is not None and state.dialogs.dialog.native is None:
         _path_dialog(state)
-    if state.dialogs.confirm_overwrite is not None:
-        _centered_popup("Replace file?", lambda: _overwrite_prompt(state))
-    if state.dialogs.quit_prompt or state.dialogs.pending_open is not None:
-        _centered_popup("Unsaved changes", lambda: _unsaved_prompt(state))
-    if state.dialogs.recover is not None and state.ready:
-        _centered_popup("Recover edits?", lambda: _recover_prompt(state))
+    for prompt in state.prompts():
+        draw = _PROMPTS[prompt]
+        _centered_popup(prompt.value, lambda draw=draw: draw(state))
 
 
 def _centered_popup(title: str, body: Any) -> None:
@@ -939,3 +934,12 @@ def _recover_prompt(state: AppState) -> None:
         from . import settings
 
         settings.clear_autosave()
+
+
+#: What each modal prompt draws (see :meth:`AppState.prompts`).
+_PROMPTS = {
+    Prompt.CANNOT_START: _load_error,
+    Prompt.REPLACE: _overwrite_prompt,
+    Prompt.UNSAVED: _unsaved_prompt,
+    Prompt.RECOVER: _recover_prompt,
+}

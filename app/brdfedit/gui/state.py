@@ -52,6 +52,7 @@ __all__ = [
     "GamutKeep",
     "LatencyProbe",
     "Preferences",
+    "Prompt",
     "StartProgress",
     "StartupState",
     "ViewState",
@@ -82,6 +83,15 @@ class DialogKind(enum.Enum):
     MESH = "mesh"
     ENVIRONMENT = "environment"
     EXPORT = "export"
+
+
+class Prompt(enum.Enum):
+    """The modal prompts of the window; the value is the popup's title."""
+
+    CANNOT_START = "Cannot start"
+    REPLACE = "Replace file?"
+    UNSAVED = "Unsaved changes"
+    RECOVER = "Recover edits?"
 
 
 class GamutKeep(enum.Enum):
@@ -310,6 +320,17 @@ class AppState:
     def ready(self) -> bool:
         """Whether a material is open and shown."""
         return self.snap is not None and not self.startup.loading and self.snap.generation > 0
+
+    def prompts(self) -> list[Prompt]:
+        """The modal prompts the state asks for, in the order they are drawn."""
+        dialogs = self.dialogs
+        wanted = {
+            Prompt.CANNOT_START: self.startup.error is not None,
+            Prompt.REPLACE: dialogs.confirm_overwrite is not None,
+            Prompt.UNSAVED: dialogs.quit_prompt or dialogs.pending_open is not None,
+            Prompt.RECOVER: dialogs.recover is not None and self.ready,
+        }
+        return [prompt for prompt, shown in wanted.items() if shown]
 
     def value(self, key: str) -> float:
         """The displayed value of an attribute (the dragged value while dragging)."""
