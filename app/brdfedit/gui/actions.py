@@ -112,7 +112,9 @@ def start(state: AppState) -> None:
     worker.submit(Job("start", prepare))
 
 
-def _started(state: AppState, core: backend.CoreModels, recovered: Any) -> None:
+def _started(
+    state: AppState, core: backend.CoreModels, recovered: settings.Autosave | None
+) -> None:
     """The start job's result (UI thread): the models, and an autosave to offer back."""
     state.core = core
     state.startup.loading = False

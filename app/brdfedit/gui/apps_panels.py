@@ -31,6 +31,7 @@ from imgui_bundle import imgui, implot
 from numpy.typing import NDArray
 
 from ..errors import BrdfEditError, InputError
+from ..gamut import INSIDE_TOL
 from . import actions, backend, contours, slicing
 from .apps_state import (
     SWEEP_THUMBNAIL,
@@ -69,8 +70,9 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 CONTOUR_STEP_RANGE = (0.005, 0.3)
-#: How much further outside the hull than where it starts a contour walk may go.
-HULL_SLACK = 1e-9
+#: How much further outside the hull than where it starts a contour walk may go: the
+#: solver's own tolerance on hull membership.
+HULL_SLACK = INSIDE_TOL
 CONTOUR_COLOUR = imgui.ImVec4(0.25, 1.0, 0.95, 1.0)
 CONTOUR_OUTSIDE = imgui.ImVec4(0.25, 1.0, 0.95, 0.35)
 ORIGIN_COLOUR = imgui.ImVec4(1.0, 0.85, 0.2, 1.0)

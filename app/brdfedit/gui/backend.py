@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import functionals, merl, nbrdf
 from ..errors import InputError
+from ..gamut import INSIDE_TOL
 
 __all__ = [
     "ATTRIBUTES",
@@ -96,7 +97,7 @@ class CoreModels:
         """One normalised attribute ``(...)`` at ``x`` ``(..., 5)``."""
         return self.attributes(x)[..., ATTRIBUTES.index(key)]
 
-    def contains(self, x: ArrayLike, tol: float = 1e-9) -> bool:
+    def contains(self, x: ArrayLike, tol: float = INSIDE_TOL) -> bool:
         """Whether ``x`` ``(5,)`` is inside the hull."""
         return bool(np.all(self.A @ np.asarray(x, dtype=np.float64) <= self.b + tol))
 
