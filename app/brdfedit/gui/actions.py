@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import logging
 import os
-import queue
 import shutil
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -24,12 +23,13 @@ from numpy.typing import NDArray
 from .. import fileio
 from ..errors import BrdfEditError, InputError
 from . import backend, display, fitted, settings
+from .state import DialogKind, FileDialog
 from .worker import Job, MaterialWorker
 
 log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:
-    from .app import AppState
+    from .state import AppState
 
 __all__ = [
     "after_snapshot",
@@ -44,7 +44,6 @@ __all__ = [
     "install_drop_callback",
     "jump_to",
     "native_dialogs_available",
-    "on_ui_thread",
     "open_source",
     "poll_dialogs",
     "recover",
@@ -63,7 +62,16 @@ __all__ = [
 ]
 
 MERL_FILTERS = ["MERL BRDF (*.binary)", "*.binary", "All files", "*"]
-#: ``AppState.after_save`` value meaning "quit once saved".
+#: The viewport's options and the remembered settings they come from.
+VIEW_OPTIONS: tuple[tuple[str, str], ...] = (
+    ("mesh", "mesh"),
+    ("environment", "environment"),
+    ("env_rotation", "env_rotation"),
+    ("exposure", "exposure"),
+    ("tonemap", "tonemap"),
+    ("background", "show_background"),
+)
+#: ``DialogState.after_save`` value meaning "quit once saved".
 QUIT = "\0quit"
 
 
@@ -72,38 +80,52 @@ QUIT = "\0quit"
 
 def start(state: AppState) -> None:
     """Start the worker: load (or build) the space, then open the first material."""
-    state.native_dialogs = native_dialogs_available()
+    state.prefs.native_dialogs = native_dialogs_available()
     mode = state.display_mode
     worker = MaterialWorker(backend.describe, lambda m: display.display_table(m, mode))
     worker.after_job = lambda material: _autosave(state, material)
     state.worker = worker
     source = state.initial_source
-    recovered = settings.load_autosave() if (state.autosave_enabled and source is None) else None
+    recovered = (
+        settings.load_autosave() if (state.prefs.autosave_enabled and source is None) else None
+    )
     if source is None:
         source = next((r for r in state.settings.recent if _exists(r)), None)
     if source is None:
         source = backend.default_material()
 
-    def progress(stage: str, fraction: float) -> None:
-        state.load_stage = stage
-        state.load_fraction = float(fraction)
+    progress = state.startup.progress  # shared behind its own lock
 
     def prepare(material: Any, w: MaterialWorker) -> str:
         try:
-            state.load_stage = "loading the control space"
-            state.core = backend.load_core(progress)
-            state.load_stage = f"opening {source}"
+            progress.report("loading the control space")
+            core = backend.load_core(progress.report)
+            progress.report(f"opening {source}")
             message = _open_into(w, source)
         except Exception as exc:
-            state.load_error = str(exc)
+            error = str(exc)
+            w.hand_over(lambda: _start_failed(state, error))
             raise
-        finally:
-            state.loading = False
-        if recovered is not None:
-            state.recover = recovered
+        w.hand_over(lambda: _started(state, core, recovered))
         return message
 
     worker.submit(Job("start", prepare))
+
+
+def _started(
+    state: AppState, core: backend.CoreModels, recovered: settings.Autosave | None
+) -> None:
+    """The start job's result (UI thread): the models, and an autosave to offer back."""
+    state.core = core
+    state.startup.loading = False
+    if recovered is not None:
+        state.dialogs.recover = recovered
+
+
+def _start_failed(state: AppState, error: str) -> None:
+    """The start job failed (UI thread): the loading screen shows why."""
+    state.startup.error = error
+    state.startup.loading = False
 
 
 def _exists(source: str) -> bool:
@@ -120,22 +142,28 @@ def shutdown(state: AppState) -> None:
     """Stop the worker, save preferences, remove the autosave after a clean exit."""
     if state.worker is not None:
         state.worker.stop()
-    if state.remember:
+    if state.prefs.remember:
         try:
             state.settings.save()
         except (OSError, BrdfEditError) as exc:
             log.warning("preferences not saved: %s", exc)
-    if state.autosave_enabled and (state.snap is None or not state.snap.dirty):
+    if state.prefs.autosave_enabled and (state.snap is None or not state.snap.dirty):
         settings.clear_autosave()
 
 
 def _autosave(state: AppState, material: Any) -> None:
     """Write the edit history for crash recovery (worker thread)."""
-    if not state.autosave_enabled or material is None or not getattr(material, "dirty", False):
+    if (
+        not state.prefs.autosave_enabled
+        or material is None
+        or not getattr(material, "dirty", False)
+    ):
         return
     try:
         record = settings.Autosave(
-            backend.source_of(material), backend.history_record(material), state.saved_path
+            backend.source_of(material),
+            backend.history_record(material),
+            backend.saved_path_of(material),
         )
         settings.write_autosave(record)
     except (OSError, TypeError, ValueError) as exc:  # InputError is a ValueError
@@ -149,12 +177,18 @@ def recover(state: AppState, record: settings.Autosave) -> None:
         fresh = backend.open_material(record.source)
         original = backend.material_table(fresh)
         backend.restore_history(fresh, record.history)
+        backend.set_saved_path(fresh, record.saved_path)
         w.replace_material(fresh)
-        w.original = (w.generation, original)
-        state.saved_path = record.saved_path
+        w.set_original(original)
+        w.hand_over(lambda: _recovered(state, record))
         return f"recovered {record.n_states} history states of {record.source}"
 
     _submit(state, Job("recover", job))
+
+
+def _recovered(state: AppState, record: settings.Autosave) -> None:
+    """After a recovery (UI thread): the file the recovered edits were last saved to."""
+    state.doc.saved_path = record.saved_path
 
 
 def _submit(state: AppState, job: Job) -> int:
@@ -163,22 +197,16 @@ def _submit(state: AppState, job: Job) -> int:
     return state.worker.submit(job)
 
 
-def on_ui_thread(state: AppState, call: Callable[[], None]) -> None:
-    """Leave ``call`` for the UI thread (a worker job never writes UI state itself).
-
-    The UI thread runs it when it takes the snapshot the job publishes.
-    """
-    state.ui_calls.put(call)
-
-
 def apply_ui_calls(state: AppState) -> None:
-    """Run what finished jobs left for the UI thread, in order (UI thread)."""
-    while True:
-        try:
-            call = state.ui_calls.get_nowait()
-        except queue.Empty:
-            return
-        call()
+    """Apply what the jobs up to the taken snapshot handed over, in order (UI thread).
+
+    See :meth:`brdfedit.gui.worker.MaterialWorker.hand_over`: a worker job never writes
+    UI state itself.
+    """
+    if state.worker is None or state.snap is None:
+        return
+    for apply in state.worker.take_handovers(state.snap.seq):
+        apply()
 
 
 def after_snapshot(state: AppState) -> None:
@@ -187,8 +215,8 @@ def after_snapshot(state: AppState) -> None:
     snap = state.snap
     if snap is None:
         return
-    if state.active_attr is None:
-        state.slider_values = dict(snap.attributes)
+    if state.view.active_attr is None:
+        state.view.slider_values = dict(snap.attributes)
 
 
 # ---------------------------------------------------------------------- editing
@@ -201,16 +229,16 @@ def begin_edit(state: AppState, key: str, value: float, *, new_gesture: bool) ->
     pending, so the worker always solves for the newest.
     """
     if new_gesture:
-        state.gesture += 1
-    state.last_targets = {key: float(value)}
-    hold = tuple(sorted(k for k in state.locks if k != key))
+        state.doc.gesture += 1
+    state.doc.last_targets = {key: float(value)}
+    hold = tuple(sorted(k for k in state.doc.locks if k != key))
     # A material from outside the MERL gamut may reach values beyond [0, 1].
     low, high = 0.0, 1.0
     if state.snap is not None and key in state.snap.reachable:
         low = min(low, state.snap.reachable[key][0])
         high = max(high, state.snap.reachable[key][1])
     targets = {key: float(np.clip(value, low, high))}
-    gesture = f"edit-{state.gesture}"
+    gesture = f"edit-{state.doc.gesture}"
 
     def job(material: Any, w: MaterialWorker) -> dict[str, Any]:
         if material is None:
@@ -222,8 +250,8 @@ def begin_edit(state: AppState, key: str, value: float, *, new_gesture: bool) ->
         return fields
 
     seq = _submit(state, Job("edit", job, coalesce=gesture))
-    state.awaiting_edit = True
-    probe = state.latency
+    state.view.awaiting_edit = True
+    probe = state.frame.latency
     if not probe.armed:
         probe.start = time.perf_counter()
         probe.seq = seq
@@ -252,8 +280,8 @@ def bring_into_gamut(state: AppState, keep: Sequence[str] | str | None) -> int:
 def set_colour(state: AppState, channel: str, value: float, *, new_gesture: bool) -> int:
     """Ask the worker to set the colour's a*, b* (``"a"``, ``"b"``) or chroma C*."""
     if new_gesture:
-        state.gesture += 1
-    gesture = f"colour-{state.gesture}"
+        state.doc.gesture += 1
+    gesture = f"colour-{state.doc.gesture}"
 
     def job(material: Any, w: MaterialWorker) -> str:
         if material is None:
@@ -282,30 +310,27 @@ def reset_colour(state: AppState) -> int:
 
 def undo(state: AppState) -> None:
     """Undo the last edit."""
-    if state.snap is None or not state.snap.can_undo:
-        state.say("nothing to undo")
-        return
-
-    def job(material: Any, w: MaterialWorker) -> str:
-        material.undo()
-        w.invalidate_table()
-        return "undo"
-
-    _submit(state, Job("undo", job))
+    _history_step(state, "undo")
 
 
 def redo(state: AppState) -> None:
     """Redo the last undone edit."""
-    if state.snap is None or not state.snap.can_redo:
-        state.say("nothing to redo")
+    _history_step(state, "redo")
+
+
+def _history_step(state: AppState, step: str) -> None:
+    """One step back (``"undo"``) or forward (``"redo"``) in the history."""
+    snap = state.snap
+    if snap is None or not (snap.can_undo if step == "undo" else snap.can_redo):
+        state.say(f"nothing to {step}")
         return
 
     def job(material: Any, w: MaterialWorker) -> str:
-        material.redo()
+        getattr(material, step)()  # Material.undo / Material.redo
         w.invalidate_table()
-        return "redo"
+        return step
 
-    _submit(state, Job("redo", job))
+    _submit(state, Job(step, job))
 
 
 def goto(state: AppState, index: int) -> None:
@@ -322,8 +347,8 @@ def goto(state: AppState, index: int) -> None:
 def jump_to(state: AppState, x: Sequence[float] | NDArray[np.float64]) -> int:
     """Move the material to the point ``x`` (5,) inside the hull."""
     target = np.asarray(x, dtype=np.float64).copy()
-    state.gesture += 1
-    gesture = f"jump-{state.gesture}"
+    state.doc.gesture += 1
+    gesture = f"jump-{state.doc.gesture}"
 
     def job(material: Any, w: MaterialWorker) -> str:
         material.jump_to(target)
@@ -348,35 +373,33 @@ def native_dialogs_available() -> bool:
 
 def request_open(state: AppState) -> None:
     """Show the open dialog (native if possible)."""
-    start_dir = str(Path(state.saved_path).parent) if state.saved_path else ""
-    if state.native_dialogs:
+    start_dir = str(Path(state.doc.saved_path).parent) if state.doc.saved_path else ""
+    if state.prefs.native_dialogs:
         from imgui_bundle import portable_file_dialogs as pfd
 
-        state.dialog = {
-            "kind": "open",
-            "native": pfd.open_file("Open a MERL BRDF", start_dir, MERL_FILTERS),
-        }
+        native = pfd.open_file("Open a MERL BRDF", start_dir, MERL_FILTERS)
+        state.dialogs.dialog = FileDialog(DialogKind.OPEN, native)
     else:
-        state.dialog = {"kind": "open", "native": None, "path": start_dir, "opened": False}
+        state.dialogs.dialog = FileDialog(DialogKind.OPEN, path=start_dir)
 
 
 def request_save(state: AppState, save_as: bool) -> None:
     """Save to the current file (Ctrl+S) or ask where (Ctrl+Shift+S / first save)."""
     if state.snap is None:
         return
-    if not save_as and state.saved_path:
-        save_to(state, state.saved_path, overwrite=True)
+    if not save_as and state.doc.saved_path:
+        save_to(state, state.doc.saved_path, overwrite=True)
         return
-    suggestion = state.saved_path or str(Path.cwd() / f"{state.snap.name}-edited.binary")
-    if state.native_dialogs:
+    suggestion = state.doc.saved_path or str(Path.cwd() / f"{state.snap.name}-edited.binary")
+    if state.prefs.native_dialogs:
         from imgui_bundle import portable_file_dialogs as pfd
 
         dialog = pfd.save_file(
             "Save the MERL BRDF", suggestion, MERL_FILTERS, pfd.opt.force_overwrite
         )
-        state.dialog = {"kind": "save", "native": dialog}
+        state.dialogs.dialog = FileDialog(DialogKind.SAVE, dialog)
     else:
-        state.dialog = {"kind": "save", "native": None, "path": suggestion, "opened": False}
+        state.dialogs.dialog = FileDialog(DialogKind.SAVE, path=suggestion)
 
 
 def choose_save_path(state: AppState, path: str) -> None:
@@ -388,7 +411,7 @@ def choose_save_path(state: AppState, path: str) -> None:
     try:
         fileio.check_target(path, force=False, inputs=[_source_file(state)])
     except fileio.TargetExistsError:
-        state.confirm_overwrite = path  # never replace a file without asking
+        state.dialogs.confirm_overwrite = path  # never replace a file without asking
         return
     except BrdfEditError as exc:
         state.say(f"cannot save: {exc}")  # a folder, a device, the open file's source…
@@ -407,7 +430,8 @@ def save_to(state: AppState, path: str, overwrite: bool) -> int:
 
     def job(material: Any, w: MaterialWorker) -> str:
         material.save(target, overwrite=overwrite)
-        on_ui_thread(state, lambda: _saved(state, target))
+        backend.set_saved_path(material, target)
+        w.hand_over(lambda: _saved(state, target))
         return f"saved {target}"
 
     return _submit(state, Job("save", job))
@@ -415,9 +439,9 @@ def save_to(state: AppState, path: str, overwrite: bool) -> int:
 
 def _saved(state: AppState, target: str) -> None:
     """After a save (UI thread): remember the file, then quit or open what was asked."""
-    state.saved_path = target
+    state.doc.saved_path = target
     state.settings.add_recent(target)
-    follow, state.after_save = state.after_save, None
+    follow, state.dialogs.after_save = state.dialogs.after_save, None
     if follow == QUIT:
         _exit_now()
     elif follow is not None:
@@ -433,7 +457,7 @@ def _exit_now() -> None:
 def request_open_source(state: AppState, source: str) -> None:
     """Open ``source`` after asking about unsaved changes."""
     if state.snap is not None and state.snap.dirty:
-        state.pending_open = source
+        state.dialogs.pending_open = source
         return
     open_source(state, source)
 
@@ -447,7 +471,7 @@ def _open_job(state: AppState, source: str) -> Job:
     def job(material: Any, w: MaterialWorker) -> str:
         message = _open_into(w, source)
         recent = os.path.abspath(source) if os.path.isfile(source) else source
-        on_ui_thread(state, lambda: _opened(state, recent))
+        w.hand_over(lambda: _opened(state, recent))
         return message
 
     return Job("open", job)
@@ -455,50 +479,51 @@ def _open_job(state: AppState, source: str) -> Job:
 
 def _opened(state: AppState, recent: str) -> None:
     """After an open (UI thread): a new document, no locks, first in the recent list."""
-    state.saved_path = None
-    state.locks.clear()
+    state.doc.saved_path = None
+    state.doc.locks.clear()
     state.settings.add_recent(recent)
 
 
 def poll_dialogs(state: AppState) -> None:
     """Collect answers of native dialogs (non-blocking)."""
-    dialog = state.dialog
-    if dialog is None or dialog.get("native") is None:
+    dialog = state.dialogs.dialog
+    if dialog is None or dialog.native is None:
         return
-    native = dialog["native"]
+    native = dialog.native
     if not native.ready(0):
         return
-    state.dialog = None
+    state.dialogs.dialog = None
     result = native.result()
     if isinstance(result, list):
         result = result[0] if result else ""
-    if not result and dialog["kind"] == "save":
-        state.after_save = None
-    finish_path(state, dialog["kind"], result)
+    if not result and dialog.kind is DialogKind.SAVE:
+        state.dialogs.after_save = None
+    finish_path(state, dialog, result)
 
 
-def finish_path(state: AppState, kind: str, path: str) -> None:
-    """A dialog of ``kind`` (open, save, mesh, environment) answered ``path``."""
+def finish_path(state: AppState, dialog: FileDialog, path: str) -> None:
+    """``dialog`` (open, save, mesh, environment, export) answered ``path``."""
+    kind = dialog.kind
     if not path:
         return
-    if kind == "open":
+    if kind is DialogKind.OPEN:
         request_open_source(state, path)
-    elif kind == "save":
+    elif kind is DialogKind.SAVE:
         choose_save_path(state, path)
-    elif kind == "mesh":
+    elif kind is DialogKind.MESH:
         state.settings.mesh = path
         apply_view_settings(state)
-    elif kind == "environment":
+    elif kind is DialogKind.ENVIRONMENT:
         state.settings.environment = path
         apply_view_settings(state)
-    elif fitted.is_export_dialog(kind):
-        fitted.finish_export_path(state, kind, path)
+    elif kind is DialogKind.EXPORT:
+        fitted.finish_export_path(state, dialog.export, path)
 
 
 def confirm_exit(state: AppState) -> bool:
     """hello_imgui's quit hook: ask first when there are unsaved changes."""
-    if state.snap is not None and state.snap.dirty and state.auto_screenshot is None:
-        state.quit_prompt = True
+    if state.snap is not None and state.snap.dirty and state.auto.screenshot is None:
+        state.dialogs.quit_prompt = True
         return False
     return True
 
@@ -515,7 +540,7 @@ def install_drop_callback(state: AppState) -> None:
         window = glfw_utils.glfw_window_hello_imgui()
 
         def on_drop(_window: Any, paths: list[str]) -> None:
-            state.dropped.extend(paths)
+            state.dialogs.dropped.extend(paths)
 
         state.keep_alive.append(on_drop)  # glfw keeps only a weak hold on callbacks
         glfw.set_drop_callback(window, on_drop)  # type: ignore[arg-type]
@@ -525,9 +550,9 @@ def install_drop_callback(state: AppState) -> None:
 
 def handle_drops(state: AppState) -> None:
     """Open a dropped ``.binary`` (the first one)."""
-    if not state.dropped:
+    if not state.dialogs.dropped:
         return
-    paths, state.dropped = state.dropped, []
+    paths, state.dialogs.dropped = state.dialogs.dropped, []
     binaries = [p for p in paths if p.lower().endswith(".binary")]
     if not binaries:
         state.say("drop a MERL .binary file to open it")
@@ -543,7 +568,7 @@ def handle_shortcuts(state: AppState) -> None:
     from imgui_bundle import imgui
 
     io = imgui.get_io()
-    if io.want_text_input or state.loading:
+    if io.want_text_input or state.startup.loading:
         return
     ctrl, shift, key = imgui.Key.mod_ctrl, imgui.Key.mod_shift, imgui.Key
 
@@ -585,7 +610,7 @@ def take_screenshot(state: AppState, kind: str = "window") -> str:
     EXR of the linear render (``"exr"``); returns the path it will have."""
     suffix = ".exr" if kind == "exr" else ".png"
     path = str(screenshot_folder() / f"{_stamp(state)}-{kind}{suffix}")
-    state.screenshot_requests.append((path, kind))
+    state.auto.screenshot_requests.append((path, kind))
     return path
 
 
@@ -647,11 +672,4 @@ def apply_view_settings(state: AppState) -> None:
     if state.viewport is None:
         return
     s = state.settings
-    state.viewport.set_options(
-        mesh=s.mesh,
-        environment=s.environment,
-        env_rotation=s.env_rotation,
-        exposure=s.exposure,
-        tonemap=s.tonemap,
-        background=s.show_background,
-    )
+    state.viewport.set_options(**{option: getattr(s, name) for option, name in VIEW_OPTIONS})

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import functionals, merl, nbrdf
 from ..errors import InputError
+from ..gamut import INSIDE_TOL
 
 __all__ = [
     "ATTRIBUTES",
@@ -37,7 +38,9 @@ __all__ = [
     "open_material",
     "presets",
     "restore_history",
+    "saved_path_of",
     "set_colour",
+    "set_saved_path",
     "source_of",
 ]
 
@@ -94,7 +97,7 @@ class CoreModels:
         """One normalised attribute ``(...)`` at ``x`` ``(..., 5)``."""
         return self.attributes(x)[..., ATTRIBUTES.index(key)]
 
-    def contains(self, x: ArrayLike, tol: float = 1e-9) -> bool:
+    def contains(self, x: ArrayLike, tol: float = INSIDE_TOL) -> bool:
         """Whether ``x`` ``(5,)`` is inside the hull."""
         return bool(np.all(self.A @ np.asarray(x, dtype=np.float64) <= self.b + tol))
 
@@ -131,6 +134,21 @@ def open_material(source: str | os.PathLike[str]) -> Any:
 def source_of(material: Any) -> str:
     """The path or preset name the material was opened from."""
     return str(getattr(material, "gui_source", "") or "")
+
+
+def saved_path_of(material: Any) -> str | None:
+    """Where the editor last saved the material (``None``: not saved since opened).
+
+    Kept on the material, which the worker owns, so the autosave (worker thread) never
+    reads the UI's copy.
+    """
+    path = getattr(material, "gui_saved_path", None)
+    return path if isinstance(path, str) else None
+
+
+def set_saved_path(material: Any, path: str | None) -> None:
+    """Remember where the material was saved (worker thread, from a job)."""
+    material.gui_saved_path = path
 
 
 def _name_of(material: Any) -> str:
