@@ -1,0 +1,75 @@
+"""The editor state's typed parts (no window, no worker)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from brdfedit.gui.settings import Autosave, Settings
+from brdfedit.gui.state import AppState, Preferences, Prompt
+from brdfedit.gui.worker import Snapshot
+
+
+def _state() -> AppState:
+    return AppState(prefs=Preferences(settings=Settings()))
+
+
+def test_prompts_follow_the_dialog_state() -> None:
+    state = _state()
+    assert state.prompts() == []
+    state.dialogs.confirm_overwrite = "/tmp/x.binary"
+    state.dialogs.pending_open = "blue-fabric"
+    assert state.prompts() == [Prompt.REPLACE, Prompt.UNSAVED]
+    state.dialogs.confirm_overwrite = None
+    state.dialogs.pending_open = None
+    state.dialogs.quit_prompt = True
+    assert state.prompts() == [Prompt.UNSAVED]
+    state.dialogs.quit_prompt = False
+    state.startup.error = "no space"
+    assert state.prompts() == [Prompt.CANNOT_START]
+
+
+def test_the_recovery_is_offered_only_once_a_material_is_shown() -> None:
+    state = _state()
+    state.dialogs.recover = Autosave("blue-fabric", {"entries": [{}]}, None)
+    assert state.prompts() == []  # still loading
+    state.startup.loading = False
+    snap = Snapshot(
+        seq=1,
+        generation=1,
+        name="m",
+        source="blue-fabric",
+        x=np.zeros(5),
+        lab=np.zeros((5, 3)),
+        attributes={},
+        table_seq=1,
+        rgb=None,
+        can_undo=False,
+        can_redo=False,
+        dirty=False,
+    )
+    state.snap = snap
+    assert state.prompts() == [Prompt.RECOVER]
+
+
+def test_the_shown_value_is_the_dragged_one_while_dragging() -> None:
+    state = _state()
+    state.snap = Snapshot(
+        seq=1,
+        generation=1,
+        name="m",
+        source="s",
+        x=np.zeros(5),
+        lab=np.zeros((5, 3)),
+        attributes={"glossy": 0.25},
+        table_seq=1,
+        rgb=None,
+        can_undo=False,
+        can_redo=False,
+        dirty=False,
+    )
+    assert state.value("glossy") == 0.25
+    state.view.slider_values["glossy"] = 0.7
+    assert state.value("glossy") == 0.25  # not dragging it
+    state.view.active_attr = "glossy"
+    assert state.value("glossy") == 0.7
+    assert state.value("bright") == 0.0  # not among the snapshot's attributes
