@@ -10,12 +10,12 @@
 
 moderngl issues every call into whatever context is current on the thread; it never
 makes its own context current. Creating a standalone context makes it current, and
-releasing it used to leave the thread bound to the destroyed context (EGL defers the
-destruction of a current context), so code that drew in another context afterwards
-drew into the wrong one or, once that one was unbound, into none: ``cannot create
-program`` and ``GL_INVALID_OPERATION`` in a long process (the test suite). A headless
-context therefore gives the thread back, on :meth:`release`, to the context that was
-current when it was made.
+moderngl's ``release()`` leaves the thread bound to the destroyed context (EGL defers
+the destruction of a current context). Code that drew in another context afterwards
+then drew into the wrong one or, once that one was unbound (an editor window), into
+none: ``cannot create program`` and ``GL_INVALID_OPERATION`` in a long process such
+as the test suite. So a headless context's ``release()`` gives the thread back to the
+EGL context that was current when it was made (or to none).
 
 Shaders target GLSL 3.30 core, so a 3.3 context suffices (macOS offers 4.1 core).
 """
