@@ -12,8 +12,10 @@ The yardstick of each step is the memory traffic it cannot avoid: the bytes it m
 read (its inputs, once) and write (its result, once). Next to each step the benchmark
 times a *stream* of the same bytes, an ``np.copyto`` between two preallocated byte
 buffers of half that total each (a copy reads and writes its size), and prints the
-ratio. Step and stream are timed alternately, so both see the same load from other
-work on the machine. Sections and their goals (issue 12, point 5):
+ratio. The stream runs as the kernels do, in blocks over the same two threads (so
+both need the same cores; on an idle machine it is no slower than one copy, which is
+printed too). Step and streams are timed alternately, so all see the same load from
+other work on the machine. Sections and their goals (issue 12, point 5):
 
 ``--recon``
     Full-table reconstruction of an edited state for display,
@@ -48,12 +50,15 @@ from pathlib import Path
 import numpy as np
 
 from brdfedit import config, merl, nbrdf
+from brdfedit._blas import for_blocks
 from brdfedit.material import Material
 from brdfedit.space import N_COMPONENTS, Space, build_space, load_space
 
 __all__ = ["bench_build", "bench_load", "bench_recon", "main"]
 
 Timing = tuple[float, float]
+#: Bytes per block of the threaded stream (about a kernel block's traffic).
+_STREAM_BLOCK = 1 << 19
 
 
 def _load() -> str:
@@ -65,35 +70,64 @@ def _line(label: str, t: Timing) -> str:
     return f"  {label:<44} best {t[0] * 1e3:8.2f} ms   median {t[1] * 1e3:8.2f} ms"
 
 
+def _interleaved_all(fns: list[Callable[[], object]], repeat: int) -> list[Timing]:
+    """(best, median) of each of ``fns``, run in turn ``repeat`` times."""
+    for f in fns:
+        f()
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeat):
+        for f, sink in zip(fns, times, strict=True):
+            start = time.perf_counter()
+            f()
+            sink.append(time.perf_counter() - start)
+    return [(min(t), float(np.median(t))) for t in times]
+
+
 def _interleaved(
     fn: Callable[[], object], base: Callable[[], object], repeat: int
 ) -> tuple[Timing, Timing]:
     """(best, median) of ``fn`` and of ``base``, run alternately ``repeat`` times each."""
-    fn()
-    base()
-    t_fn, t_base = [], []
-    for _ in range(repeat):
-        for f, sink in ((fn, t_fn), (base, t_base)):
-            start = time.perf_counter()
-            f()
-            sink.append(time.perf_counter() - start)
-    return (min(t_fn), float(np.median(t_fn))), (min(t_base), float(np.median(t_base)))
+    t_fn, t_base = _interleaved_all([fn, base], repeat)
+    return t_fn, t_base
 
 
-def _stream(total_bytes: int) -> Callable[[], object]:
-    """A copy that reads and writes ``total_bytes`` in all (both buffers touched first)."""
+def _stream(total_bytes: int, threads: bool = True) -> Callable[[], object]:
+    """A copy that reads and writes ``total_bytes`` in all (both buffers touched first).
+
+    With ``threads``, the copy runs as the kernels do: blocks shared by the same two
+    threads (:func:`brdfedit._blas.for_blocks`), so that the step and its yardstick
+    need the same cores; else one ``np.copyto``.
+    """
     half = max(total_bytes // 2, 1)
     src = np.random.default_rng(0).integers(0, 255, half, dtype=np.uint8)
     dst = np.empty_like(src)
-    return lambda: np.copyto(dst, src)
+    if not threads:
+        return lambda: np.copyto(dst, src)
+
+    def block(s: int, e: int) -> None:
+        np.copyto(dst[s:e], src[s:e])
+
+    return lambda: for_blocks(block, half, _STREAM_BLOCK)
 
 
-def _report(label: str, t: Timing, base: Timing, nbytes: int, goal: float | None) -> None:
+def _compare(
+    label: str, fn: Callable[[], object], nbytes: int, goal: float | None, repeat: int
+) -> Timing:
+    """Time ``fn`` against the two-thread and the one-thread stream of ``nbytes``,
+    alternately; print all three and the ratios (the goal is judged on the first)."""
+    t, two, one = _interleaved_all([fn, _stream(nbytes), _stream(nbytes, False)], repeat)
     print(_line(label, t))
-    print(_line(f"  stream of the same {nbytes / 1e6:.1f} MB", base))
-    best, median = t[0] / base[0], t[1] / base[1]
+    print(_line(f"  stream of the same {nbytes / 1e6:.1f} MB, 2 threads", two))
+    print(_line("  the same, one np.copyto", one))
+    best, median = t[0] / two[0], t[1] / two[1]
     verdict = "" if goal is None else f"   ({'meets' if best <= goal else 'misses'} <= {goal:g}x)"
-    print(f"  {'  ratio to the stream':<44} best {best:6.2f}x   median {median:6.2f}x{verdict}")
+    label_ratio = "  ratio to the stream (2 threads)"
+    print(f"  {label_ratio:<44} best {best:6.2f}x   median {median:6.2f}x{verdict}")
+    print(
+        f"  {'  ratio to one np.copyto':<44} best {t[0] / one[0]:6.2f}x   "
+        f"median {t[1] / one[1]:6.2f}x"
+    )
+    return t
 
 
 def _source(args: argparse.Namespace) -> merl.MerlBRDF:
@@ -158,8 +192,7 @@ def bench_recon(space: Space, source: merl.MerlBRDF, repeat: int) -> None:
         ("Material.to_merl (float64, save)", material.to_merl, save_bytes, None),
     ]
     for label, fn, nbytes, goal in runs:
-        t, base = _interleaved(fn, _stream(nbytes), repeat)
-        _report(label, t, base, nbytes, goal)
+        _compare(label, fn, nbytes, goal, repeat)
 
 
 def bench_load(space: Space, source: merl.MerlBRDF, folder: Path, repeat: int) -> None:
@@ -181,14 +214,12 @@ def bench_load(space: Space, source: merl.MerlBRDF, folder: Path, repeat: int) -
     project_bytes = space.project_streamed_bytes()
     both_bytes = 2 * size + project_bytes
     fused_bytes = space.project_streamed_bytes(with_file=True)
-    t, base = _interleaved(lambda: merl.read(path), _stream(2 * size), repeat)
-    _report("merl.read", t, base, 2 * size, None)
-    t, base = _interleaved(lambda: space.project(table), _stream(project_bytes), repeat)
-    _report("Space.project", t, base, project_bytes, None)
-    t, base = _interleaved(read_and_project, _stream(both_bytes), repeat)
-    _report("merl.read + Space.project", t, base, both_bytes, 2.0)
-    t_fused, base = _interleaved(lambda: space.read_project(path), _stream(fused_bytes), repeat)
-    _report("Space.read_project (one pass)", t_fused, base, fused_bytes, 2.0)
+    _compare("merl.read", lambda: merl.read(path), 2 * size, None, repeat)
+    _compare("Space.project", lambda: space.project(table), project_bytes, None, repeat)
+    _compare("merl.read + Space.project", read_and_project, both_bytes, 2.0, repeat)
+    _compare(
+        "Space.read_project (one pass)", lambda: space.read_project(path), fused_bytes, 2.0, repeat
+    )
     t, raw = _interleaved(
         read_and_project,
         lambda: np.fromfile(path, dtype="<f8", offset=merl.HEADER_BYTES),

@@ -9,6 +9,7 @@ holes (unmeasured or NaN entries) fall on their edges.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -280,3 +281,21 @@ def test_save_reconstruction_matches_the_float64_reference(
     expected = _reference_display(built, holey, lab, weight, proj.lab)
     scale = EPSILON / built.weights
     assert np.all(np.abs(got - expected) <= 1e-9 * (expected + scale))
+
+
+@pytest.mark.skipif(not hasattr(os, "preadv"), reason="positioned reads (POSIX) only")
+def test_read_completes_short_reads_and_reports_a_shrunk_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    table = nbrdf.preset("gray-plastic")
+    path = merl.write(tmp_path / "t.binary", table)
+    real = os.preadv
+
+    def short(fd: int, buffers: list[memoryview], offset: int) -> int:
+        return real(fd, [buffers[0][:1000]], offset)  # at most 1000 bytes a call
+
+    monkeypatch.setattr(os, "preadv", short)
+    assert np.array_equal(merl.read(path).stored, table.stored)
+    monkeypatch.setattr(os, "preadv", lambda fd, buffers, offset: 0)
+    with pytest.raises(MerlFormatError, match="shrank"):
+        merl.read(path)

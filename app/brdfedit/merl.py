@@ -233,12 +233,16 @@ def read_blocks(
         values = out[:, s:e]
         if positioned:
             for c in range(3):
-                want = 8 * (e - s)
-                got = os.preadv(fd, [values[c]], HEADER_BYTES + 8 * (c * m + s))
-                if got != want:
-                    raise MerlFormatError(
-                        p, "file size", "a file that does not change while read", "it shrank"
-                    )
+                view = memoryview(values[c]).cast("B")
+                start = HEADER_BYTES + 8 * (c * m + s)
+                got = 0
+                while got < len(view):  # a read may return less (e.g. after a signal)
+                    n = os.preadv(fd, [view[got:]], start + got)
+                    if n == 0:
+                        raise MerlFormatError(
+                            p, "file size", "a file that does not change while read", "it shrank"
+                        )
+                    got += n
             if swap:
                 values.byteswap(inplace=True)
         # Σx² of finite values is finite unless it overflows (|x| > 1e154): only then,
