@@ -42,6 +42,7 @@ import numpy.typing as npt
 from . import config, fileio, merl, nbrdf
 from . import hull as hull_module
 from ._blas import BLOCK_ENTRIES, N_THREADS, for_blocks, with_single_threaded_blas
+from .constants import N_COMPONENTS
 from .errors import DatasetError, InputError
 from .hull import published_merl_coordinates
 
@@ -64,7 +65,6 @@ __all__ = [
 ]
 
 EPSILON = 0.001
-N_COMPONENTS = 5
 #: The authors' damping of the least-squares projection (on the singular values).
 TIKHONOV_ETA = 40.0
 RGB_TO_XYZ: npt.NDArray[np.float64] = np.array(
