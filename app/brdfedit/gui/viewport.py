@@ -443,6 +443,10 @@ class Viewport:
         if key == self._screen_key:
             return
         renderer.copy_picture(self._screen[1])
+        if hasattr(self.ctx, "finish"):
+            # Measured on llvmpipe: a copy still queued when ImGui draws the screen
+            # texture stalls ImGui's render by ~40 ms; finished here it costs ~3 ms.
+            self.ctx.finish()
         self._screen_key = key
 
     def read_display(self) -> NDArray[np.uint8]:
