@@ -8,9 +8,12 @@ It opens the real window on a preset, drives an attribute slider with the ImGui 
 Engine (a press-and-drag in small steps, like a user), and for each step measures the
 time from the slider's value change (the moment the UI submits the edit) to the end of
 the first frame whose viewport picture was rendered from the new material, checking
-that the viewport's pixels did change. It prints one JSON object: the median and 90th
-percentile latency, the parts of it (solve, reconstruction, upload, one sample pass,
-frame), the GL renderer, and the ratio of the median to a 100 ms interactivity goal.
+that the viewport's pixels did change. (The panel shows one screen texture; an edit
+that arrives late in a frame is rendered by one pass of the quick tier and copied into
+that texture before ImGui draws, so the measured frame does show the new pixels.)
+It prints one JSON object: the median and 90th percentile latency, the parts of it
+(solve, reconstruction, upload, one sample pass, frame), the GL renderer, and the
+ratio of the median to a 100 ms interactivity goal.
 """
 
 from __future__ import annotations
@@ -131,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
             frame_ms_median=round(float(np.median(parts["frame"])), 1),
             frame_parts_ms_median=frame_parts,
             render_size=list(state.viewport.size),
+            quick_size=list(state.viewport.quick.size),
             gl_renderer=state.gl_renderer,
             display_path=state.display_mode.reason,
             load_average=[round(v, 2) for v in os.getloadavg()],
