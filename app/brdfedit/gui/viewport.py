@@ -34,7 +34,7 @@ __all__ = ["FRAME_BUDGET_MS", "IDLE_AFTER_S", "MAX_SAMPLES", "OrbitCamera", "Vie
 #: Time spent on sample passes per frame while idle, milliseconds.
 FRAME_BUDGET_MS = 60.0
 #: Time one quick pass may take while the user interacts, milliseconds.
-QUICK_BUDGET_MS = 25.0
+QUICK_BUDGET_MS = 12.0
 #: Seconds without a change after which the full-resolution picture takes over.
 IDLE_AFTER_S = 0.35
 #: Samples per pixel after which the picture counts as converged and rendering stops.
