@@ -149,6 +149,27 @@ def test_swatch_is_the_srgb_encoded_albedo(material: Material) -> None:
     np.testing.assert_allclose(material.swatch_srgb(), expected, atol=1e-6)
 
 
+def test_albedo_follows_every_state_and_cannot_be_changed_by_callers(material: Material) -> None:
+    """The albedo is remembered per state: it must never outlive its state."""
+
+    def fresh() -> np.ndarray:
+        # The space's own estimate at the current coordinates, computed anew.
+        return material.space.albedo(material.lab, material.projection, material.residual_weight)
+
+    first = material.albedo()
+    kept = first.copy()
+    first[:] = -1.0  # a caller scribbling on the result does not reach the memo
+    np.testing.assert_array_equal(material.albedo(), kept)
+    np.testing.assert_array_equal(kept, fresh())
+    material.shift_ab(0.0, -10.0)
+    shifted = material.albedo()
+    np.testing.assert_array_equal(shifted, fresh())
+    assert not np.allclose(shifted, kept)
+    material.undo()
+    np.testing.assert_array_equal(material.albedo(), fresh())
+    assert not np.array_equal(material.albedo(), shifted)
+
+
 @pytest.mark.parametrize("da, db", [(10.0, 0.0), (-8.0, 0.0), (0.0, 10.0), (0.0, -10.0)])
 def test_shift_ab_moves_colour_as_named(material: Material, da: float, db: float) -> None:
     before_colour = material.colour()

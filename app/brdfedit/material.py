@@ -258,6 +258,9 @@ class Material:
     _reach: dict[str, tuple[float, float]] | None = field(init=False, default=None, repr=False)
     _source_distance: float | None = field(init=False, default=None, repr=False)
     _distance_memo: tuple[bytes, float] | None = field(init=False, default=None, repr=False)
+    _albedo_memo: tuple[object, npt.NDArray[np.float64]] | None = field(
+        init=False, default=None, repr=False
+    )
 
     def __post_init__(self) -> None:
         self.projection = self.space.project(self.source)
@@ -594,7 +597,15 @@ class Material:
         """Cosine-weighted mean reflectance per channel, linear RGB (see :meth:`Space.albedo`)."""
         coords = self._history[self._index].lab if lab is None else np.asarray(lab, float)
         weight = self._residual_weight_at(coords[:, 0] / 100.0)
-        return self.space.albedo(coords, self.projection, weight)
+        # The colour and the swatch of one state both need it (≈18 ms on 2 cores): the
+        # last result is kept, keyed by the exact coordinates and residual weight.
+        key = (coords.tobytes(), coords.shape, float(weight))
+        memo = self._albedo_memo
+        if memo is not None and memo[0] == key:
+            return memo[1].copy()
+        value = self.space.albedo(coords, self.projection, weight)
+        self._albedo_memo = (key, value.copy())
+        return value
 
     def colour(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
         """CIE L*a*b* (D65) of the albedo: the material's colour as the a/b controls see it.
