@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from brdfedit.constants import N_COMPONENTS
 from brdfedit.gui.settings import Autosave, Settings
 from brdfedit.gui.state import AppState, Preferences, Prompt
 from brdfedit.gui.worker import Snapshot
@@ -11,6 +12,24 @@ from brdfedit.gui.worker import Snapshot
 
 def _state() -> AppState:
     return AppState(prefs=Preferences(settings=Settings()))
+
+
+def _snapshot(source: str, attributes: dict[str, float]) -> Snapshot:
+    """A shown material at the origin of the space (first job, nothing to undo)."""
+    return Snapshot(
+        seq=1,
+        generation=1,
+        name="m",
+        source=source,
+        x=np.zeros(N_COMPONENTS),
+        lab=np.zeros((N_COMPONENTS, 3)),
+        attributes=attributes,
+        table_seq=1,
+        rgb=None,
+        can_undo=False,
+        can_redo=False,
+        dirty=False,
+    )
 
 
 def test_prompts_follow_the_dialog_state() -> None:
@@ -33,40 +52,13 @@ def test_the_recovery_is_offered_only_once_a_material_is_shown() -> None:
     state.dialogs.recover = Autosave("blue-fabric", {"entries": [{}]}, None)
     assert state.prompts() == []  # still loading
     state.startup.loading = False
-    snap = Snapshot(
-        seq=1,
-        generation=1,
-        name="m",
-        source="blue-fabric",
-        x=np.zeros(5),
-        lab=np.zeros((5, 3)),
-        attributes={},
-        table_seq=1,
-        rgb=None,
-        can_undo=False,
-        can_redo=False,
-        dirty=False,
-    )
-    state.snap = snap
+    state.snap = _snapshot("blue-fabric", {})
     assert state.prompts() == [Prompt.RECOVER]
 
 
 def test_the_shown_value_is_the_dragged_one_while_dragging() -> None:
     state = _state()
-    state.snap = Snapshot(
-        seq=1,
-        generation=1,
-        name="m",
-        source="s",
-        x=np.zeros(5),
-        lab=np.zeros((5, 3)),
-        attributes={"glossy": 0.25},
-        table_seq=1,
-        rgb=None,
-        can_undo=False,
-        can_redo=False,
-        dirty=False,
-    )
+    state.snap = _snapshot("s", {"glossy": 0.25})
     assert state.value("glossy") == 0.25
     state.view.slider_values["glossy"] = 0.7
     assert state.value("glossy") == 0.25  # not dragging it

@@ -15,6 +15,7 @@ import numpy as np
 from imgui_bundle import hello_imgui, imgui, implot
 from numpy.typing import NDArray
 
+from ..constants import N_COMPONENTS
 from . import actions, apps_panels, backend, fitted, gamut_ui, slicing
 from .library import THUMBNAIL_SIZE, filter_names
 from .state import ABMode, DialogKind, FileDialog, Prompt
@@ -437,7 +438,7 @@ def _space_data(state: AppState) -> dict[str, Any] | None:
         np.zeros((0, 2)) if edit_hull is None else slicing.shadow_polygon(edit_hull.vertices, i, j)
     )
     ts, values = slicing.profiles(attribute, snap.x, ranges, 64)
-    intervals = [slicing.line_interval(A, b, snap.x, k) for k in range(5)]
+    intervals = [slicing.line_interval(A, b, snap.x, k) for k in range(N_COMPONENTS)]
     data = {
         "key": key,
         "heat": np.ascontiguousarray(heat),
@@ -582,7 +583,7 @@ def _profiles(state: AppState, data: dict[str, Any]) -> None:
         | implot.Flags_.no_box_select.value
         | implot.Flags_.no_inputs.value
     )
-    for k in range(5):
+    for k in range(N_COMPONENTS):
         if k:
             imgui.same_line()
         if implot.begin_plot(

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..constants import N_COMPONENTS
 from ..errors import BrdfEditError
 
 __all__ = [
@@ -443,14 +444,14 @@ class MaterialWorker:
             self._cond.notify_all()
 
     def _set_error_only(self, job: Job, error: str) -> None:
-        empty = np.full(5, np.nan)
+        empty = np.full(N_COMPONENTS, np.nan)
         snap = Snapshot(
             seq=job.seq,
             generation=self.generation,
             name="",
             source="",
             x=empty,
-            lab=np.full((5, 3), np.nan),
+            lab=np.full((N_COMPONENTS, 3), np.nan),
             attributes={},
             table_seq=0,
             rgb=None,
