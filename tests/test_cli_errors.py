@@ -301,16 +301,22 @@ def _started(path: Path) -> subprocess.Popen[str]:
     return proc
 
 
-@pytest.mark.parametrize("delay", [0.0, 0.05, 0.2, 0.5])
-def test_ctrl_c_early_exits_130_in_one_line(lambert_file: Path, delay: float) -> None:
-    proc = _started(lambert_file)
+def _signal_exits_in_one_line(
+    proc: subprocess.Popen[str], delay: float, signum: int, status: int, word: str
+) -> None:
+    """Send ``signum`` after ``delay`` s: exit ``status`` and the one line ``brdfedit: word``."""
     time.sleep(delay)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signum)
     _, err = proc.communicate(timeout=120)
     if proc.returncode == 0:
         pytest.skip(f"the command finished before the signal at {delay} s: nothing to interrupt")
-    assert proc.returncode == 130, err
-    assert err.strip().splitlines() == ["brdfedit: interrupted"], err
+    assert proc.returncode == status, err
+    assert err.strip().splitlines() == [f"brdfedit: {word}"], err
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.05, 0.2, 0.5])
+def test_ctrl_c_early_exits_130_in_one_line(lambert_file: Path, delay: float) -> None:
+    _signal_exits_in_one_line(_started(lambert_file), delay, signal.SIGINT, 130, "interrupted")
 
 
 def test_ctrl_c_in_the_console_script(tmp_path: Path) -> None:
@@ -318,25 +324,12 @@ def test_ctrl_c_in_the_console_script(tmp_path: Path) -> None:
     # however fast the machine is.
     command = [*brdfedit_command(), "--cache", str(tmp_path / "cache"), "space", "build"]
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(1.0)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    if proc.returncode == 0:
-        pytest.skip("the command finished before the signal: nothing to interrupt")
-    assert proc.returncode == 130, err
-    assert err.strip().splitlines() == ["brdfedit: interrupted"], err
+    _signal_exits_in_one_line(proc, 1.0, signal.SIGINT, 130, "interrupted")
 
 
 @pytest.mark.parametrize("delay", [0.2, 0.5])
 def test_sigterm_exits_143_in_one_line(lambert_file: Path, delay: float) -> None:
-    proc = _started(lambert_file)
-    time.sleep(delay)
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=120)
-    if proc.returncode == 0:
-        pytest.skip(f"the command finished before the signal at {delay} s: nothing to interrupt")
-    assert proc.returncode == 143, err
-    assert err.strip().splitlines() == ["brdfedit: terminated"], err
+    _signal_exits_in_one_line(_started(lambert_file), delay, signal.SIGTERM, 143, "terminated")
 
 
 # -------------------------------------------------------------- misleading messages
