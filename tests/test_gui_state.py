@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
 
 from brdfedit.constants import N_COMPONENTS
@@ -65,3 +68,31 @@ def test_the_shown_value_is_the_dragged_one_while_dragging() -> None:
     state.view.active_attr = "glossy"
     assert state.value("glossy") == 0.7
     assert state.value("bright") == 0.0  # not among the snapshot's attributes
+
+
+def test_an_export_never_offers_to_replace_the_source_a_folder_or_a_fifo(
+    tmp_path: Path,
+) -> None:
+    from brdfedit.gui import fitted
+
+    source = tmp_path / "measured.binary"
+    source.write_bytes(b"a measured table")
+    state = _state()
+    state.snap = _snapshot(str(source), {})
+    # A table scene writes its MERL file beside the scene: here, over the source.
+    fitted.finish_export_path(state, "mitsuba-table", str(tmp_path / "measured.xml"))
+    assert "cannot export" in state.status and "is also an input" in state.status
+    assert fitted.view(state).confirm is None
+    assert source.read_bytes() == b"a measured table"
+    (tmp_path / "folder.xml").mkdir()
+    fitted.finish_export_path(state, "mitsuba", str(tmp_path / "folder.xml"))
+    assert "cannot export" in state.status and "folder" in state.status
+    assert fitted.view(state).confirm is None
+    os.mkfifo(tmp_path / "pipe.gltf")
+    fitted.finish_export_path(state, "gltf", str(tmp_path / "pipe.gltf"))
+    assert "cannot export" in state.status and "FIFO" in state.status
+    # An existing regular file is a question, not an error.
+    existing = tmp_path / "old.xml"
+    existing.write_text("old")
+    fitted.finish_export_path(state, "mitsuba", str(existing))
+    assert fitted.view(state).confirm == ("mitsuba", str(existing))

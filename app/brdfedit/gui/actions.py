@@ -409,7 +409,7 @@ def choose_save_path(state: AppState, path: str) -> None:
     if not path.endswith(".binary"):
         path += ".binary"
     try:
-        fileio.check_target(path, force=False, inputs=[_source_file(state)])
+        fileio.check_target(path, force=False, inputs=[state.source_file()])
     except fileio.TargetExistsError:
         state.dialogs.confirm_overwrite = path  # never replace a file without asking
         return
@@ -417,11 +417,6 @@ def choose_save_path(state: AppState, path: str) -> None:
         state.say(f"cannot save: {exc}")  # a folder, a device, the open file's source…
         return
     save_to(state, path, overwrite=False)
-
-
-def _source_file(state: AppState) -> str | None:
-    source = getattr(state.snap, "source", None) if state.snap is not None else None
-    return source if isinstance(source, str) else None
 
 
 def save_to(state: AppState, path: str, overwrite: bool) -> int:

@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import fileio
 from ..errors import BrdfEditError
 from ..export_files import table_path_for
 from ..fit import MODELS as FIT_CORE_MODELS
@@ -511,7 +512,16 @@ def finish_export_path(state: AppState, key: str, path: str) -> None:
     if not Path(path).suffix:
         path += _KINDS[key].suffix
     taken = [path] + ([str(table_path_for(path))] if _KINDS[key].table else [])
-    if any(os.path.exists(p) for p in taken):
+    exists = False
+    for target in taken:
+        try:
+            fileio.check_target(target, force=False, inputs=[state.source_file()])
+        except fileio.TargetExistsError:
+            exists = True
+        except BrdfEditError as exc:
+            state.say(f"cannot export: {exc}")  # a folder, a device, the material's source…
+            return
+    if exists:
         view(state).confirm = (key, path)  # never replace a file without asking
         return
     export_to(state, key, path, overwrite=False)
@@ -530,6 +540,7 @@ def export_to(state: AppState, key: str, path: str, overwrite: bool) -> int:
         if fv.enabled and edits.table is not None and edits.base_key == fv.key
         else None
     )
+    source_file = state.source_file()
 
     def job(material: Any, w: MaterialWorker) -> str:
         from .. import export_files
@@ -544,6 +555,7 @@ def export_to(state: AppState, key: str, path: str, overwrite: bool) -> int:
             overwrite=overwrite,
             source=name,
             result=edited,
+            inputs=[source_file] if source_file is not None else [],
         )
         files = " and ".join(str(p) for p in written.paths)
         if edited is not None:

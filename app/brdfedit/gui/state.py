@@ -321,6 +321,12 @@ class AppState:
         """Whether a material is open and shown."""
         return self.snap is not None and not self.startup.loading and self.snap.generation > 0
 
+    def source_file(self) -> str | None:
+        """What the shown material was opened from (a path or a preset name), if any:
+        an input that no save or export may replace."""
+        source = getattr(self.snap, "source", None) if self.snap is not None else None
+        return source if isinstance(source, str) else None
+
     def prompts(self) -> list[Prompt]:
         """The modal prompts the state asks for, in the order they are drawn."""
         dialogs = self.dialogs
