@@ -33,6 +33,7 @@ from scipy.optimize import minimize
 from scipy.spatial import ConvexHull
 
 from . import config, fileio
+from ._blas import N_THREADS
 from .constants import HULL_TOL, N_COMPONENTS, RANGE_SEARCH_FTOL, RANGE_SEARCH_NEAR, VERTEX_NUDGE
 from .errors import DatasetError, InputError
 
@@ -61,8 +62,6 @@ __all__ = [
 RANGES_VERSION = "2"
 #: Bump when the way the MERL points are computed changes (part of their cache name).
 MERL_POINTS_VERSION = "2"
-#: Threads that tabulate and project the presets (numpy releases the GIL).
-_POINT_THREADS = 2
 
 _SUFFIX = " _5PCs.mat"  # the released file names have a space before "_5PCs"
 
@@ -485,7 +484,8 @@ def _compute_merl_coordinates(space: Any) -> tuple[list[str], NDArray[np.float64
         # Exactly what Material.open(name) does: tabulate the preset, project it.
         return np.asarray(space.project(nbrdf.preset(name)).lab, dtype=np.float64)
 
-    with ThreadPoolExecutor(max_workers=_POINT_THREADS) as pool:
+    # Threads pay: numpy releases the GIL.
+    with ThreadPoolExecutor(max_workers=N_THREADS) as pool:
         rows = list(pool.map(project, names))
     return names, np.stack(rows)
 
@@ -525,7 +525,7 @@ def _merl_coordinates_cached(key: tuple[str, str]) -> tuple[tuple[str, ...], byt
     # JSON floats round-trip float64 exactly (shortest repr), so the cached points
     # are bit-identical to what a preset opens with.
     payload = {"space": space_key, "names": names, "lab": lab.tolist()}
-    _atomic_write_text(path, json.dumps(payload, indent=1))
+    fileio.write_text(path, json.dumps(payload, indent=1))
     for old in path.parent.glob("merl-points-*.json"):
         if old != path:
             _log.info("removing stale MERL points %s", old)
@@ -868,12 +868,8 @@ def normalisation_ranges(
             "argmax": result.argmax.tolist(),
             "stats": stats,
         }
-        _atomic_write_text(path, json.dumps(payload, indent=1))
+        fileio.write_text(path, json.dumps(payload, indent=1))
     return result
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    fileio.write_text(path, text)  # the one atomic writer
 
 
 @lru_cache(maxsize=4)

@@ -82,7 +82,6 @@ _BUILD_VERSION = "space-v1"
 #: Every ALBEDO_STRIDE-th entry is used to estimate a material's albedo colour.
 ALBEDO_STRIDE = 37
 ProgressFn = Callable[[str, float], None]
-_THREADS = N_THREADS
 #: Entries per block of the streaming kernels (tests set odd values).
 _BLOCK = BLOCK_ENTRIES
 #: Longest float32 sum of a projection's block products (see Space.project).
@@ -818,8 +817,6 @@ class FastReconstructor:
     extra rows, with coefficient 1 or −(1 − weight), so no separate pass adds them.
     """
 
-    _CHUNK = BLOCK_ENTRIES
-
     def __init__(
         self,
         space: Space,
@@ -1068,7 +1065,7 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
     # Read every input file first: a damaged one fails at once, naming itself.
     for name in names:
         nbrdf.load(name)
-    published_merl_coordinates()
+    pub_names, pub_l = published_merl_coordinates()
     n = int(weights.shape[0])
     # Observations ρ·w, float32 to halve the 1.3 GB working set.
     obs = np.empty((3 * len(names), n), dtype=np.float32)
@@ -1082,7 +1079,7 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
         np.multiply(rho, w32, out=obs[3 * i : 3 * i + 3])
 
     # numpy releases the GIL in its loops, so two threads use both cores.
-    with ThreadPoolExecutor(max_workers=_THREADS) as pool:
+    with ThreadPoolExecutor(max_workers=N_THREADS) as pool:
         for _ in pool.map(tabulate, range(len(names))):
             done += 1
             report_progress("tabulating the 100 materials", done / len(names))
@@ -1101,7 +1098,7 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
             part[:, half - 1].astype(np.float64) + part[:, half].astype(np.float64)
         )
 
-    with ThreadPoolExecutor(max_workers=_THREADS) as pool:
+    with ThreadPoolExecutor(max_workers=N_THREADS) as pool:
         for k, _ in enumerate(pool.map(median_block, starts)):
             report_progress("median reference", (k + 1) / len(starts))
 
@@ -1121,7 +1118,7 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
         return block @ block.T
 
     gram = np.zeros((obs.shape[0], obs.shape[0]))
-    with ThreadPoolExecutor(max_workers=_THREADS) as pool:
+    with ThreadPoolExecutor(max_workers=N_THREADS) as pool:
         for k, part_gram in enumerate(pool.map(gram_block, starts)):
             gram += part_gram
             report_progress("principal components", 0.7 * (k + 1) / len(starts))
@@ -1138,8 +1135,7 @@ def build_space(progress: ProgressFn | None = None, n_components: int = N_COMPON
     t_pca = time.perf_counter() - start - t_tab
     training_alpha = u.reshape(len(names), 3, n_components)
 
-    # Alignment with the published coordinates on the materials both have.
-    pub_names, pub_l = published_merl_coordinates()
+    # Alignment with the published coordinates (read above) on the materials both have.
     index = {name: i for i, name in enumerate(names)}
     missing = [name for name in pub_names if name not in index]
     if missing:
