@@ -241,24 +241,24 @@ def stimulus_material(image: str) -> tuple[str, str]:
 
 
 def _batch_key(model: str) -> str:
+    # Hashing reads every dataset file: once per process and data folder (a report
+    # asks for the same batch several times).
+    return _batch_key_in(model, config.merl_nbrdf_dir(), config.serrano_dir())
+
+
+@lru_cache(maxsize=8)
+def _batch_key_in(model: str, nbrdf_dir: Path, serrano: Path) -> str:
+    from .space import _hash_files, space_cache_key
+
     digest = hashlib.sha256(f"{_BATCH_VERSION}-{model}-{BATCH_ENTRIES}-{EVAL_ENTRIES}".encode())
     # The code that makes the batch (not the rest of this module, so that editing the
     # functionals or the editor does not refit 400 materials).
     for obj in (_compute_batch, stimulus_material, StudyFit, fit):
         digest.update(inspect.getsource(obj).encode())
-    from .space import space_cache_key
-
     digest.update(space_cache_key().encode())  # hashes the neural BRDFs and MERL coordinates
-    folder = config.serrano_dir() / "projections_Lab"
-    for path in sorted(folder.glob("*.mat")):
-        digest.update(path.name.encode())
-        digest.update(path.read_bytes())
+    _hash_files(sorted((serrano / "projections_Lab").glob("*.mat")), digest)
     digest.update("\n".join(_study_names()).encode())
     return digest.hexdigest()[:20]
-
-
-def _atomic_json(path: Path, data: Any) -> None:
-    fileio.write_text(path, json.dumps(data))
 
 
 def _compute_batch(
@@ -355,7 +355,7 @@ def study_fits(
     fits = _compute_batch(model, progress)
     _LOG.info("analytic batch (%s): %d fits in %.1f s", model, len(fits), time.perf_counter() - t0)
     if use_cache:
-        _atomic_json(path, {"model": model, "fits": [f.to_dict() for f in fits]})
+        fileio.write_text(path, json.dumps({"model": model, "fits": [f.to_dict() for f in fits]}))
         for old in path.parent.glob(f"analytic-{model}-*.json"):
             if old != path:
                 old.unlink(missing_ok=True)
