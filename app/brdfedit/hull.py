@@ -525,7 +525,7 @@ def _merl_coordinates_cached(key: tuple[str, str]) -> tuple[tuple[str, ...], byt
     # JSON floats round-trip float64 exactly (shortest repr), so the cached points
     # are bit-identical to what a preset opens with.
     payload = {"space": space_key, "names": names, "lab": lab.tolist()}
-    fileio.write_text(path, json.dumps(payload, indent=1))
+    _atomic_write_text(path, json.dumps(payload, indent=1))
     for old in path.parent.glob("merl-points-*.json"):
         if old != path:
             _log.info("removing stale MERL points %s", old)
@@ -868,8 +868,13 @@ def normalisation_ranges(
             "argmax": result.argmax.tolist(),
             "stats": stats,
         }
-        fileio.write_text(path, json.dumps(payload, indent=1))
+        _atomic_write_text(path, json.dumps(payload, indent=1))
     return result
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    """The hull's cache writes, through the one atomic writer (a seam the tests use)."""
+    fileio.write_text(path, text)
 
 
 @lru_cache(maxsize=4)
