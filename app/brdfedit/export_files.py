@@ -136,12 +136,12 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
-def _payload_writer(payload: bytes | merl.MerlBRDF) -> Callable[[Path], None]:
+def _payload_writer(path: Path, payload: bytes | merl.MerlBRDF) -> Callable[[Path], None]:
+    if isinstance(payload, merl.MerlBRDF):
+        return merl.writer(path, payload)  # written straight into the set's temporary
+
     def write(tmp: Path) -> None:
-        if isinstance(payload, merl.MerlBRDF):
-            merl.write(tmp, payload, overwrite=True)
-        else:
-            tmp.write_bytes(payload)
+        tmp.write_bytes(payload)
 
     return write
 
@@ -152,7 +152,7 @@ def _write_all(
     inputs: Sequence[str | os.PathLike[str]] = (),
 ) -> None:
     """Write every file atomically as a set (all temporaries first, then the renames)."""
-    items = [(path, _payload_writer(p)) for path, p in data]
+    items = [(path, _payload_writer(path, p)) for path, p in data]
     fileio.write_files(items, overwrite=overwrite, inputs=inputs)
 
 

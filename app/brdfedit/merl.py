@@ -50,6 +50,7 @@ __all__ = [
     "read_blocks",
     "reference_grid",
     "write",
+    "writer",
 ]
 
 N_THETA_H = 90
@@ -342,6 +343,21 @@ def write(
         or the folder cannot be written.
     """
     p = Path(path)
+    return fileio.write_file(p, writer(p, brdf), overwrite, inputs=inputs)
+
+
+def writer(path: str | os.PathLike[str], brdf: MerlBRDF) -> Callable[[Path], None]:
+    """The checked table as a :mod:`brdfedit.fileio` writer callback for ``path``.
+
+    For writing a MERL file as one of a set (:func:`brdfedit.fileio.write_files`);
+    :func:`write` is the single-file case.
+
+    Raises
+    ------
+    InputError
+        If the table has the wrong shape or holds NaN/Inf (the message names ``path``).
+    """
+    p = Path(path)
     stored = np.asarray(brdf.stored)
     if stored.shape != (3, *SHAPE):
         raise InputError(f"{p}: cannot write table of shape {stored.shape}, expected {(3, *SHAPE)}")
@@ -350,12 +366,12 @@ def write(
     header = np.array(SHAPE, dtype=_HEADER_DTYPE)
     data = np.ascontiguousarray(stored, dtype=_DATA_DTYPE)
 
-    def writer(tmp: Path) -> None:
+    def write_to(tmp: Path) -> None:
         with tmp.open("wb") as fh:
             fh.write(header.tobytes())
             fh.write(memoryview(data).cast("B"))  # type: ignore[arg-type]
 
-    return fileio.write_file(p, writer, overwrite, inputs=inputs)
+    return write_to
 
 
 def bin_reference_angles() -> tuple[
