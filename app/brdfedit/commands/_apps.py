@@ -28,7 +28,6 @@ __all__ = [
     "check_image_output",
     "check_strip_args",
     "compose_strip",
-    "open_materials",
     "render_frames",
     "scene_from_args",
     "strip_writer",
@@ -46,21 +45,6 @@ _TITLE_WIDTH = 150
 _BACKGROUND = (255, 255, 255)
 _TEXT = (20, 20, 20)
 _WARN = (190, 30, 30)
-
-
-def open_materials(specs: Sequence[str]) -> list[Any]:
-    """Open files or presets as :class:`brdfedit.material.Material` in the cached space.
-
-    Every input is read before the space loads, so a malformed one fails at once.
-    """
-    from ..material import Material, open_source
-    from ..space import load_space
-    from ._common import stage_progress
-
-    sources = [open_source(spec) for spec in specs]
-    with stage_progress() as progress:
-        space = load_space(progress)
-    return [Material(source=table, name=name, space=space) for table, name in sources]
 
 
 def add_render_options(parser: argparse.ArgumentParser) -> None:
@@ -188,7 +172,7 @@ def compose_strip(
 
 
 def strip_writer(path: Path, image: npt.NDArray[np.uint8]) -> Callable[[Path], None]:
-    """A writer for :func:`brdfedit.commands.render.write_atomic` (PNG or JPEG by suffix)."""
+    """A :mod:`brdfedit.fileio` writer callback for a strip image (PNG or JPEG by suffix)."""
     if path.suffix.lower() == ".png":
         return _png_writer(path, image, keep_alpha=False)
     from PIL import Image

@@ -20,6 +20,7 @@ __all__ = [
     "add_materials",
     "add_output",
     "add_targets",
+    "open_materials",
     "parse_number",
     "per_attribute",
     "print_attribute_table",
@@ -180,3 +181,17 @@ def stage_progress(enabled: bool = True) -> Iterator[Callable[[str, float], None
     finally:
         for bar in bars.values():
             bar.close()
+
+
+def open_materials(specs: Sequence[str]) -> list[Any]:
+    """Open files or presets as :class:`brdfedit.material.Material` in the cached space.
+
+    Every input is read before the space loads, so a malformed one fails at once.
+    """
+    from ..material import Material, open_source
+    from ..space import load_space
+
+    sources = [open_source(spec) for spec in specs]
+    with stage_progress() as progress:
+        space = load_space(progress)
+    return [Material(source=table, name=name, space=space) for table, name in sources]

@@ -47,7 +47,7 @@ def format_comparison(data: dict[str, Any]) -> str:
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit compare``."""
     from ..compare import compare
-    from ._apps import open_materials
+    from ._common import open_materials
 
     a, b = open_materials([args.a, args.b])
     data = compare(a, b).to_dict()

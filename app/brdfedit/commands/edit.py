@@ -11,17 +11,15 @@ from typing import Any
 from .. import fileio
 from ..errors import InputError
 from ..gamut import DEFAULT_GAMUT, GAMUTS
-from ..material import Material, open_source
-from ..space import load_space
 from ._common import (
     add_command,
     add_json,
     add_materials,
     add_output,
     add_targets,
+    open_materials,
     parse_number,
     print_json,
-    stage_progress,
 )
 
 __all__ = ["parse_ab", "parse_set", "register", "run"]
@@ -142,11 +140,7 @@ def run(args: argparse.Namespace) -> int:
     ab = parse_ab(args.ab) if args.ab else None
     if args.chroma is not None and (not math.isfinite(args.chroma) or args.chroma < 0):
         raise InputError(f"--chroma {args.chroma}: must be a finite number >= 0")
-    # Read the input first: a malformed one fails at once, before the space loads.
-    table, name = open_source(args.input)
-    with stage_progress() as progress:
-        space = load_space(progress)
-    material = Material(source=table, name=name, space=space)
+    (material,) = open_materials([args.input])
     before = material.info()
     own = args.gamut == "own"
     targets = _targets(args, before["attributes"], material.reachable_ranges if own else None)

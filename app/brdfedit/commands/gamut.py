@@ -10,9 +10,14 @@ from .. import fileio
 from ..errors import InputError
 from ..functionals import ATTRIBUTES
 from ..gamut import KEEP_TOL, parse_keep
-from ..material import Material, open_source
-from ..space import load_space
-from ._common import add_command, add_json, add_materials, add_output, print_json, stage_progress
+from ._common import (
+    add_command,
+    add_json,
+    add_materials,
+    add_output,
+    open_materials,
+    print_json,
+)
 
 __all__ = ["register", "run"]
 
@@ -54,11 +59,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("say what to keep: --keep ATTR[,ATTR...], --keep all, or --nearest")
     keep = None if args.nearest else args.keep
     keys = parse_keep(keep, tuple(ATTRIBUTES))  # bad names fail before the space loads
-    # Read the input first: a malformed one fails at once, before the space loads.
-    table, name = open_source(args.input)
-    with stage_progress() as progress:
-        space = load_space(progress)
-    material = Material(source=table, name=name, space=space)
+    (material,) = open_materials([args.input])
     distance_before = material.gamut_distance
     result = material.bring_into_gamut(keys if keys else None)
     material.save(out, overwrite=args.force)
@@ -75,9 +76,9 @@ def run(args: argparse.Namespace) -> int:
         print_json(report)
         return 0
     if not result.moved:
-        print(f"{name}: {result.message}")
+        print(f"{material.name}: {result.message}")
     else:
-        print(f"{name}: {distance_before:.4f} outside the MERL gamut (in x = L/100)")
+        print(f"{material.name}: {distance_before:.4f} outside the MERL gamut (in x = L/100)")
         for key in result.before:
             mark = ""
             if key in result.kept:

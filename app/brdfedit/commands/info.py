@@ -5,9 +5,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..material import Material, open_source
-from ..space import load_space
-from ._common import add_command, add_json, add_materials, print_json, stage_progress
+from ._common import (
+    add_command,
+    add_json,
+    add_materials,
+    open_materials,
+    print_json,
+)
 
 __all__ = ["register", "run"]
 
@@ -52,11 +56,7 @@ def format_info(info: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit info``."""
-    # Read the file first: a malformed one fails at once, before the space loads.
-    table, name = open_source(args.file)
-    with stage_progress() as progress:
-        space = load_space(progress)
-    material = Material(source=table, name=name, space=space)
+    (material,) = open_materials([args.file])
     info = material.info()
     if args.json:
         print_json(info)

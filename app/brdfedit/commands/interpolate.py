@@ -17,7 +17,14 @@ from typing import Any
 
 from ..errors import InputError
 from . import _apps
-from ._common import add_command, add_json, add_materials, add_output, print_json
+from ._common import (
+    add_command,
+    add_json,
+    add_materials,
+    add_output,
+    open_materials,
+    print_json,
+)
 
 __all__ = ["register", "run"]
 
@@ -57,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     if args.steps < 2:
         raise InputError("--steps must be >= 2 to measure uniformity (two differences at least)")
     scene = _apps.scene_from_args(args)
-    a, b = _apps.open_materials([args.a, args.b])
+    a, b = open_materials([args.a, args.b])
     result = interpolate(a, b, args.steps, pc_row=args.pc_row)
     named = result.rows()
     labs = [s.lab for row in named.values() for s in row]

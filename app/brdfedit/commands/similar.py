@@ -35,7 +35,7 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit similar``."""
     from ..compare import folder_coordinates, parse_attributes, similar
-    from ._apps import open_materials
+    from ._common import open_materials
 
     if args.top < 1:
         raise InputError(f"--top must be >= 1, got {args.top}")

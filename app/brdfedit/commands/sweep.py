@@ -18,7 +18,14 @@ from typing import Any
 from .. import fileio
 from ..errors import InputError
 from . import _apps
-from ._common import add_command, add_json, add_materials, add_output, print_json
+from ._common import (
+    add_command,
+    add_json,
+    add_materials,
+    add_output,
+    open_materials,
+    print_json,
+)
 
 __all__ = ["register", "run"]
 
@@ -77,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     save_dir = Path(args.save_dir) if args.save_dir else None
     if save_dir is not None and not save_dir.is_dir():
         raise InputError(f"--save-dir {save_dir}: folder does not exist")
-    (material,) = _apps.open_materials([args.input])
+    (material,) = open_materials([args.input])
     targets: list[Path] = []
     if save_dir is not None:
         targets = [
