@@ -34,6 +34,14 @@ other work on the machine. Sections and their goals (issue 12, point 5):
     :func:`build_space` from the neural BRDFs into a temporary cache folder. Goal ≤ 60 s
     on 2 cores.
 
+After the display reconstruction and after read + project, a lower bound is printed
+for a kernel whose memory traffic, per-value math and fresh result pages do not
+overlap: the stream, plus the same number of exp (display) or log (projection) values
+computed in cache over the two threads, plus the cost of new pages for the arrays the
+step returns (the display writes into reused buffers; a projection returns the table,
+z − μ and the flags, about 71 MB the kernel has to zero first). It shows how much of a
+step's distance to its goal is arithmetic and page zeroing rather than traffic.
+
 Every figure is the best (and median) of ``--repeat`` runs; the load average is printed
 with each section, since other work on the machine slows everything down.
 """
@@ -130,6 +138,60 @@ def _compare(
     return t
 
 
+def _fresh(nbytes: int) -> Callable[[], object]:
+    """New memory of ``nbytes``, touched once per page over the two threads: what a
+    step pays, beyond the stream, for the arrays it returns (the kernel must zero every
+    new page; the stream's buffers are touched before it is timed)."""
+    page = 4096
+
+    def run() -> object:
+        buf = np.empty(max(nbytes, 1), dtype=np.uint8)
+
+        def block(s: int, e: int) -> None:
+            buf[s:e:page] = 0
+
+        for_blocks(block, buf.size, _STREAM_BLOCK)
+        return buf
+
+    return run
+
+
+def _math(ufunc: np.ufunc, dtype: type[np.floating], count: int) -> Callable[[], object]:
+    """``ufunc`` over ``count`` values in cache-sized blocks over the two threads: the
+    per-value transcendental work of a step (a log per projected value, an exp per
+    reconstructed one), with no memory traffic to speak of."""
+    block = _STREAM_BLOCK // np.dtype(dtype).itemsize
+    values = np.linspace(0.5, 1.5, block, dtype=dtype)
+    outs = [np.empty_like(values) for _ in range(2)]
+
+    def run() -> object:
+        def one(s: int, e: int) -> None:
+            ufunc(values[: e - s], out=outs[(s // block) % 2][: e - s])
+
+        return for_blocks(one, count, block)
+
+    return run
+
+
+def _floor(
+    label: str, nbytes: int, fresh_bytes: int, math: Callable[[], object], repeat: int
+) -> None:
+    """Print what a step costs at least if its memory traffic, its new pages and its
+    per-value math do not overlap, next to the stream alone."""
+    fns = [_stream(nbytes), math] + ([_fresh(fresh_bytes)] if fresh_bytes else [])
+    stream, work, *fresh = _interleaved_all(fns, repeat)
+    print(f"  {label}, at least:")
+    print(_line("    its per-value math alone", work))
+    floor = stream[0] + work[0]
+    if fresh:
+        print(_line(f"    new pages for its {fresh_bytes / 1e6:.1f} MB of results", fresh[0]))
+        floor += fresh[0][0]
+    print(
+        f"  {'  stream + math' + (' + new pages' if fresh else ''):<44} best "
+        f"{floor * 1e3:8.2f} ms = {floor / stream[0]:.2f}x the stream (the goal's scale)"
+    )
+
+
 def _source(args: argparse.Namespace) -> merl.MerlBRDF:
     if args.file is not None:
         return merl.read(args.file)
@@ -193,6 +255,8 @@ def bench_recon(space: Space, source: merl.MerlBRDF, repeat: int) -> None:
     ]
     for label, fn, nbytes, goal in runs:
         _compare(label, fn, nbytes, goal, repeat)
+    # The display tables are written into reused buffers: no new pages, one e^x each.
+    _floor("display", fast.streamed_bytes(weight), 0, _math(np.expm1, np.float32, 3 * grid), repeat)
 
 
 def bench_load(space: Space, source: merl.MerlBRDF, folder: Path, repeat: int) -> None:
@@ -219,6 +283,14 @@ def bench_load(space: Space, source: merl.MerlBRDF, folder: Path, repeat: int) -
     _compare("merl.read + Space.project", read_and_project, both_bytes, 2.0, repeat)
     _compare(
         "Space.read_project (one pass)", lambda: space.read_project(path), fused_bytes, 2.0, repeat
+    )
+    # New pages: the table, z − μ (float64 each) and the flags; one log per value.
+    _floor(
+        "read + project",
+        both_bytes,
+        2 * 3 * merl.N_ENTRIES * 8 + merl.N_ENTRIES,
+        _math(np.log, np.float64, 3 * merl.N_ENTRIES),
+        repeat,
     )
     t, raw = _interleaved(
         read_and_project,
