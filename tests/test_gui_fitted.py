@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from brdfedit.gui.display import DisplayTable
-from brdfedit.gui.state import ABMode
+from brdfedit.gui.state import ABMode, Prompt
 from test_gui import _settled, _wait, gui, run_gui, user_dirs, x_display  # noqa: F401
 
 FIT_TIMEOUT_S = 300.0  # a fit plus its tabulation, on a busy 2-core machine
@@ -129,12 +129,12 @@ def test_export_menu_writes_gltf_and_a_table_scene(
         # Exporting onto an existing file asks first; cancelling leaves it alone.
         seen["mtime"] = gltf_out.stat().st_mtime_ns
         export(ctx, state, labels["gltf"], gltf_out)
-        fv = fitted.view(state)
-        _wait(ctx, lambda: fv.confirm is not None, 5.0, "the replace question")
-        ctx.set_ref("//Replace exported file?")
+        dialogs = state.dialogs
+        _wait(ctx, lambda: dialogs.confirm_export is not None, 5.0, "the replace question")
+        ctx.set_ref(f"//{Prompt.REPLACE_EXPORT.value}")
         ctx.item_click("Cancel")
         ctx.set_ref("")
-        _wait(ctx, lambda: fv.confirm is None, 5.0, "the cancel")
+        _wait(ctx, lambda: dialogs.confirm_export is None, 5.0, "the cancel")
 
     run_gui(body)
     assert seen["gltf_message"].startswith(f"exported {gltf_out}")

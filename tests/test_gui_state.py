@@ -48,6 +48,9 @@ def test_prompts_follow_the_dialog_state() -> None:
     state.dialogs.quit_prompt = False
     state.startup.error = "no space"
     assert state.prompts() == [Prompt.CANNOT_START]
+    state.startup.error = None
+    state.dialogs.confirm_export = ("gltf", "/tmp/x.gltf")
+    assert state.prompts() == [Prompt.REPLACE_EXPORT]
 
 
 def test_the_recovery_is_offered_only_once_a_material_is_shown() -> None:
@@ -82,12 +85,12 @@ def test_an_export_never_offers_to_replace_the_source_a_folder_or_a_fifo(
     # A table scene writes its MERL file beside the scene: here, over the source.
     fitted.finish_export_path(state, "mitsuba-table", str(tmp_path / "measured.xml"))
     assert "cannot export" in state.status and "is also an input" in state.status
-    assert fitted.view(state).confirm is None
+    assert state.dialogs.confirm_export is None
     assert source.read_bytes() == b"a measured table"
     (tmp_path / "folder.xml").mkdir()
     fitted.finish_export_path(state, "mitsuba", str(tmp_path / "folder.xml"))
     assert "cannot export" in state.status and "folder" in state.status
-    assert fitted.view(state).confirm is None
+    assert state.dialogs.confirm_export is None
     os.mkfifo(tmp_path / "pipe.gltf")
     fitted.finish_export_path(state, "gltf", str(tmp_path / "pipe.gltf"))
     assert "cannot export" in state.status and "FIFO" in state.status
@@ -95,4 +98,4 @@ def test_an_export_never_offers_to_replace_the_source_a_folder_or_a_fifo(
     existing = tmp_path / "old.xml"
     existing.write_text("old")
     fitted.finish_export_path(state, "mitsuba", str(existing))
-    assert fitted.view(state).confirm == ("mitsuba", str(existing))
+    assert state.dialogs.confirm_export == ("mitsuba", str(existing))

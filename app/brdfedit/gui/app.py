@@ -161,7 +161,6 @@ def _frame(state: AppState) -> None:
     actions.handle_shortcuts(state)
     actions.handle_drops(state)
     panels.modals(state)
-    fitted.modals(state)
     _automation(state)
 
 

@@ -56,7 +56,7 @@ __all__ = [
     "export_to",
     "finish_export_path",
     "labels",
-    "modals",
+    "replace_export_prompt",
     "request_export",
     "update",
     "view",
@@ -170,8 +170,6 @@ class FitView:
         ``(original_generation, key)`` last given to the viewport as its B picture.
     error, failed
         Why the last fit failed (shown instead of the error figure), and what it fitted.
-    confirm
-        ``(kind key, path)`` of an export waiting for the user to allow replacing a file.
     """
 
     enabled: bool = False
@@ -185,7 +183,6 @@ class FitView:
     error: str | None = None
     failed: tuple[int, int, str] | None = None
     restored: bool = True
-    confirm: tuple[str, str] | None = None
     last_table_seq: int = 0
     table_changed_at: float = field(default_factory=time.perf_counter)
     analytic: AnalyticEdits = field(default_factory=AnalyticEdits)
@@ -522,7 +519,7 @@ def finish_export_path(state: AppState, key: str, path: str) -> None:
             state.say(f"cannot export: {exc}")  # a folder, a device, the material's source…
             return
     if exists:
-        view(state).confirm = (key, path)  # never replace a file without asking
+        state.dialogs.confirm_export = (key, path)  # never replace a file without asking
         return
     export_to(state, key, path, overwrite=False)
 
@@ -567,32 +564,24 @@ def export_to(state: AppState, key: str, path: str, overwrite: bool) -> int:
     return state.worker.submit(Job("export", job))
 
 
-def modals(state: AppState) -> None:
-    """The "replace file?" question of an export (called with the other modals)."""
-    fv = view(state)
-    if fv.confirm is None:
-        return
+def replace_export_prompt(state: AppState) -> None:
+    """The body of the "replace exported file?" prompt (:attr:`Prompt.REPLACE_EXPORT`)."""
     from imgui_bundle import imgui
 
-    title = "Replace exported file?"
-    if not imgui.is_popup_open(title):
-        imgui.open_popup(title)
-    centre = imgui.get_main_viewport().get_center()
-    imgui.set_next_window_pos(centre, imgui.Cond_.appearing.value, imgui.ImVec2(0.5, 0.5))
-    if imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize.value)[0]:
-        key, path = fv.confirm
-        if _KINDS[key].table:
-            imgui.text(f"{path} or the table {table_path_for(path).name} already exists.")
-        else:
-            imgui.text(f"{path} already exists.")
-        imgui.text("Replace it with the export?")
-        if imgui.button("Replace"):
-            fv.confirm = None
-            imgui.close_current_popup()
-            export_to(state, key, path, overwrite=True)
-        imgui.same_line()
-        if imgui.button("Cancel"):
-            fv.confirm = None
-            imgui.close_current_popup()
-            state.say("export cancelled")
-        imgui.end_popup()
+    if state.dialogs.confirm_export is None:
+        return
+    key, path = state.dialogs.confirm_export
+    if _KINDS[key].table:
+        imgui.text(f"{path} or the table {table_path_for(path).name} already exists.")
+    else:
+        imgui.text(f"{path} already exists.")
+    imgui.text("Replace it with the export?")
+    if imgui.button("Replace"):
+        state.dialogs.confirm_export = None
+        imgui.close_current_popup()
+        export_to(state, key, path, overwrite=True)
+    imgui.same_line()
+    if imgui.button("Cancel"):
+        state.dialogs.confirm_export = None
+        imgui.close_current_popup()
+        state.say("export cancelled")

@@ -779,7 +779,7 @@ def _ms(value: float) -> str:
 
 
 def modals(state: AppState) -> None:
-    """Start-up progress, in-app file dialog, overwrite / unsaved / recovery prompts."""
+    """Start-up progress, in-app file dialog and the modal prompts (:class:`Prompt`)."""
     if state.startup.loading:
         _loading_overlay(state)
         return
@@ -943,4 +943,5 @@ _PROMPTS = {
     Prompt.REPLACE: _overwrite_prompt,
     Prompt.UNSAVED: _unsaved_prompt,
     Prompt.RECOVER: _recover_prompt,
+    Prompt.REPLACE_EXPORT: fitted.replace_export_prompt,
 }

@@ -92,6 +92,7 @@ class Prompt(enum.Enum):
     REPLACE = "Replace file?"
     UNSAVED = "Unsaved changes"
     RECOVER = "Recover edits?"
+    REPLACE_EXPORT = "Replace exported file?"
 
 
 class GamutKeep(enum.Enum):
@@ -190,6 +191,9 @@ class DialogState:
 
     dialog: FileDialog | None = None
     confirm_overwrite: str | None = None
+    #: ``(export key, path)`` of an export waiting for leave to replace a file
+    #: (``brdfedit.gui.fitted``).
+    confirm_export: tuple[str, str] | None = None
     quit_prompt: bool = False
     after_save: str | None = None  # actions.QUIT, or a source to open once saved
     pending_open: str | None = None
@@ -335,6 +339,7 @@ class AppState:
             Prompt.REPLACE: dialogs.confirm_overwrite is not None,
             Prompt.UNSAVED: dialogs.quit_prompt or dialogs.pending_open is not None,
             Prompt.RECOVER: dialogs.recover is not None and self.ready,
+            Prompt.REPLACE_EXPORT: dialogs.confirm_export is not None,
         }
         return [prompt for prompt, shown in wanted.items() if shown]
 
