@@ -268,10 +268,8 @@ def _lab_key(state: AppState) -> tuple[Any, ...]:
     return (snap.generation, np.round(snap.lab, 9).tobytes())
 
 
-def _take(state: AppState, future: Future[Any] | None, what: str) -> tuple[bool, Any]:
-    """``(True, result)`` once ``future`` is done and succeeded; errors are reported."""
-    if future is None or not future.done():
-        return False, None
+def _take(state: AppState, future: Future[Any], what: str) -> tuple[bool, Any]:
+    """``(True, result)`` of a done ``future`` that succeeded; errors are reported."""
     try:
         return True, future.result()
     except BrdfEditError as exc:
@@ -285,51 +283,72 @@ def _take(state: AppState, future: Future[Any] | None, what: str) -> tuple[bool,
     return False, None
 
 
+def _got_reference(state: AppState, ref: Reference) -> bool:
+    apps = state.apps
+    apps.reference = ref
+    apps.comparison = None
+    apps.comparison_key = ()
+    apps.compare_bars = {}
+    state.view.ab_mode = ABMode.SPLIT  # show it: the split view against the chosen material
+    state.say(f"comparing with {ref.name}")
+    return True
+
+
+def _got_comparison(state: AppState, result: Any) -> bool:
+    apps = state.apps
+    key = apps.comparison_pending_key
+    if apps.reference is None or key[-1] != apps.reference.token:
+        return False  # made for a reference no longer chosen
+    apps.comparison = result
+    apps.comparison_key = key
+    apps.compare_bars = _bars(result)
+    return True
+
+
+def _got_sweep(state: AppState, made: tuple[SweepStrip, list[NDArray[np.float32]]]) -> bool:
+    strip, tables = made
+    thumbs = _thumbs(state)
+    thumbs.clear()
+    for k, table in enumerate(tables):
+        thumbs.add((strip.key, k), table)
+    state.apps.sweep = strip
+    return True
+
+
+def _got_similar(state: AppState, ranking: list[tuple[str, float]]) -> bool:
+    state.apps.similar = list(ranking)
+    state.apps.similar_key = state.apps.similar_pending_key
+    return True
+
+
+def _got_analysis(state: AppState, views: AnalysisViews) -> bool:
+    state.apps.analysis = views
+    return True
+
+
+#: The background results :func:`frame` collects: the ``AppsState`` field of the future,
+#: the key of its errors (:func:`_take`) and what takes a success in (returns whether it
+#: was used; a used one clears the earlier error).
+_RESULTS: tuple[tuple[str, str, Callable[[AppState, Any], bool]], ...] = (
+    ("reference_pending", "compare", _got_reference),
+    ("comparison_pending", "compare", _got_comparison),
+    ("sweep_pending", "sweep", _got_sweep),
+    ("similar_pending", "similar", _got_similar),
+    ("analysis_pending", "analysis", _got_analysis),
+)
+
+
 def frame(state: AppState) -> None:
     """Once per frame (UI thread): collect background results, schedule follow-ups."""
     apps = state.apps
-    if apps.reference_pending is not None and apps.reference_pending.done():
-        ok, ref = _take(state, apps.reference_pending, "compare")
-        apps.reference_pending = None
-        if ok:
-            apps.reference = ref
-            apps.comparison = None
-            apps.comparison_key = ()
-            apps.compare_bars = {}
-            apps.errors.pop("compare", None)
-            state.view.ab_mode = ABMode.SPLIT  # show it: the split view against the chosen material
-            state.say(f"comparing with {ref.name}")
-    if apps.comparison_pending is not None and apps.comparison_pending.done():
-        ok, result = _take(state, apps.comparison_pending, "compare")
-        key, apps.comparison_pending = apps.comparison_pending_key, None
-        if ok and apps.reference is not None and key[-1] == apps.reference.token:
-            apps.comparison = result
-            apps.comparison_key = key
-            apps.compare_bars = _bars(result)
-            apps.errors.pop("compare", None)
-    if apps.sweep_pending is not None and apps.sweep_pending.done():
-        ok, made = _take(state, apps.sweep_pending, "sweep")
-        apps.sweep_pending = None
-        if ok:
-            strip, tables = made
-            thumbs = _thumbs(state)
-            thumbs.clear()
-            for k, table in enumerate(tables):
-                thumbs.add((strip.key, k), table)
-            apps.sweep = strip
-            apps.errors.pop("sweep", None)
-    if apps.similar_pending is not None and apps.similar_pending.done():
-        ok, ranking = _take(state, apps.similar_pending, "similar")
-        key, apps.similar_pending = apps.similar_pending_key, None
-        if ok:
-            apps.similar = list(ranking)
-            apps.similar_key = key
-            apps.errors.pop("similar", None)
-    if apps.analysis_pending is not None and apps.analysis_pending.done():
-        ok, result = _take(state, apps.analysis_pending, "analysis")
-        apps.analysis_pending = None
-        if ok:
-            apps.analysis = result
+    for name, what, take_in in _RESULTS:
+        future = getattr(apps, name)
+        if future is None or not future.done():
+            continue
+        setattr(apps, name, None)
+        ok, result = _take(state, future, what)
+        if ok and take_in(state, result):
+            apps.errors.pop(what, None)
     _schedule_comparison(state)
     if apps.thumbs is not None and apps.thumbs.pending:
         apps.thumbs.step(SWEEP_BUDGET_MS)
