@@ -178,3 +178,34 @@ def test_table_thumbnails_without_gl_make_cpu_previews() -> None:
     assert thumbs.texture_id(("strip", 0)) is not None
     thumbs.clear()
     assert thumbs.texture_id(("strip", 1)) is None
+
+
+def test_a_contour_walk_stays_in_the_edit_hull_of_an_outside_material() -> None:
+    """The walk's region is the hull the material's edits move in (the one the space
+    view draws), not the MERL hull widened by how far the material lies outside it."""
+    import dataclasses
+    import itertools
+    from types import SimpleNamespace
+
+    from brdfedit.gamut import edit_hull_for
+    from brdfedit.gui.apps_panels import _hull_margin
+    from brdfedit.hull import Hull
+    from test_gui_state import _snapshot, _state
+
+    # A unit cube stands for the MERL hull; the material sits 0.5 beyond one face.
+    cube = Hull(np.array(list(itertools.product((0.0, 1.0), repeat=5))))
+    source = np.array([1.5, 0.5, 0.5, 0.5, 0.5])
+    edit_hull = edit_hull_for(source, cube)
+    state = _state()
+    state.core = SimpleNamespace(A=cube.A, b=cube.b)  # type: ignore[assignment]
+    state.snap = dataclasses.replace(_snapshot("s", {}), x=source, edit_hull=edit_hull)
+    inside = _hull_margin(state)
+    # Towards the cube, inside the edit hull (the segment from the source to a corner's
+    # neighbourhood): allowed.
+    assert inside(0.5 * source + 0.5 * np.array([1.0, 0.9, 0.5, 0.5, 0.5]))
+    assert inside(np.full(5, 0.5))
+    # As far outside the cube as the source, but beside it: outside the edit hull (only
+    # its tip reaches x0 = 1.5), so a walk may not go there.
+    beside = np.array([1.5, 1.4, 0.5, 0.5, 0.5])
+    assert not bool(edit_hull.contains(beside))
+    assert not inside(beside)

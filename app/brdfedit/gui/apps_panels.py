@@ -92,14 +92,16 @@ COLOUR_B = imgui.ImVec4(0.867, 0.518, 0.322, 1.0)
 
 
 def _hull_margin(state: AppState) -> Callable[[NDArray[np.float64]], bool]:
-    """The region a contour walk from the current point may use: the hull, or (for a
-    material that starts outside it) no further outside than it starts."""
-    core, snap = state.core, state.snap
-    assert core is not None and snap is not None
-    start = max(float(np.max(core.A @ snap.x - core.b)), 0.0)
+    """The region a contour walk from the current point may use: the hull edits move in
+    (:meth:`AppState.edit_halfspaces`, the region the space view draws the contour
+    inside), or (for a point that lies outside it) no further outside than it starts."""
+    snap = state.snap
+    assert snap is not None
+    A, b = state.edit_halfspaces()
+    start = max(float(np.max(A @ snap.x - b)), 0.0)
 
     def inside(point: NDArray[np.float64]) -> bool:
-        return bool(np.max(core.A @ point - core.b) <= start + HULL_SLACK)
+        return bool(np.max(A @ point - b) <= start + HULL_SLACK)
 
     return inside
 

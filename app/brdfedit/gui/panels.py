@@ -427,7 +427,7 @@ def _space_data(state: AppState) -> dict[str, Any] | None:
     # The hull edits use: the MERL hull plus the material's own point when it lies
     # outside; the MERL hull alone is then drawn too, dimmer.
     edit_hull = snap.edit_hull
-    A, b = (core.A, core.b) if edit_hull is None else (edit_hull.A, edit_hull.b)
+    A, b = state.edit_halfspaces()
     polygon = slicing.slice_polygon(A, b, snap.x, i, j, box)
     merl_polygon = (
         polygon if edit_hull is None else slicing.slice_polygon(core.A, core.b, snap.x, i, j, box)

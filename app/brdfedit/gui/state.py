@@ -343,6 +343,23 @@ class AppState:
         }
         return [prompt for prompt, shown in wanted.items() if shown]
 
+    def edit_halfspaces(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(A, b)`` of the hull edits move in (``A·x ≤ b``): the material's edit hull
+        (:attr:`Snapshot.edit_hull`, the MERL hull plus its own point when it lies
+        outside), else the MERL hull.
+
+        Raises
+        ------
+        RuntimeError
+            Before the control space is loaded.
+        """
+        hull = self.snap.edit_hull if self.snap is not None else None
+        if hull is not None:
+            return hull.A, hull.b
+        if self.core is None:
+            raise RuntimeError("the control space is not loaded")
+        return self.core.A, self.core.b
+
     def value(self, key: str) -> float:
         """The displayed value of an attribute (the dragged value while dragging)."""
         view = self.view
