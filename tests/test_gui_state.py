@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -99,3 +100,19 @@ def test_an_export_never_offers_to_replace_the_source_a_folder_or_a_fifo(
     existing.write_text("old")
     fitted.finish_export_path(state, "mitsuba", str(existing))
     assert state.dialogs.confirm_export == ("mitsuba", str(existing))
+
+
+def test_an_edit_may_target_what_its_slider_spans() -> None:
+    from brdfedit.gui import reach
+
+    snap = dataclasses.replace(
+        _snapshot("s", {}), reachable={"glossy": (-1e-12, 1.3), "bright": (-0.2, 0.8)}
+    )
+    # Round-off of the range search does not widen [0, 1]; a reach beyond it does.
+    assert reach.target_range(snap, "glossy") == (0.0, 1.3)
+    assert reach.target_range(snap, "bright") == (-0.2, 1.0)
+    assert reach.target_range(snap, "metallic") == (0.0, 1.0)  # no range known
+    assert reach.target_range(None, "glossy") == (0.0, 1.0)
+    # The slider also shows an off-scale value; an on-scale one changes nothing.
+    assert reach.slider_range(snap, "glossy", 1.5) == (0.0, 1.5)
+    assert reach.slider_range(snap, "glossy", 0.5) == (0.0, 1.3)

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from .. import fileio
 from ..errors import BrdfEditError, InputError
-from . import backend, display, fitted, settings
+from . import backend, display, fitted, reach, settings
 from .state import DialogKind, FileDialog
 from .worker import Job, MaterialWorker
 
@@ -233,10 +233,7 @@ def begin_edit(state: AppState, key: str, value: float, *, new_gesture: bool) ->
     state.doc.last_targets = {key: float(value)}
     hold = tuple(sorted(k for k in state.doc.locks if k != key))
     # A material from outside the MERL gamut may reach values beyond [0, 1].
-    low, high = 0.0, 1.0
-    if state.snap is not None and key in state.snap.reachable:
-        low = min(low, state.snap.reachable[key][0])
-        high = max(high, state.snap.reachable[key][1])
+    low, high = reach.target_range(state.snap, key)
     targets = {key: float(np.clip(value, low, high))}
     gesture = f"edit-{state.doc.gesture}"
 

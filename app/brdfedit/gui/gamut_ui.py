@@ -1,10 +1,11 @@
-"""The attribute panel's gamut parts: reachable bands, out-of-scale values, gamut notice.
+"""The attribute panel's gamut parts: reachable bands and the gamut notice.
 
 A material from outside the MERL gamut (DESIGN §5.1) keeps its true attribute values
 on the MERL scale, so a slider may read 1.224: the slider then spans its reachable
 range, the value shows in the warning colour, and a thin band under each slider shows
 what is reachable from the material (ticks mark the MERL scale's 0 and 1). A notice says
 how far the material lies outside, and offers "Bring into the MERL gamut, keeping …".
+The sliders' spans follow :mod:`brdfedit.gui.reach`.
 
 Only the UI thread calls these; the mapping itself runs as a worker job
 (:func:`brdfedit.gui.actions.bring_into_gamut`).
@@ -30,8 +31,6 @@ __all__ = [
     "KEEP_ARGUMENT",
     "draw_reach_band",
     "gamut_notice",
-    "outside_scale",
-    "slider_range",
 ]
 
 WARN = imgui.ImVec4(1.0, 0.72, 0.3, 1.0)
@@ -49,27 +48,6 @@ BRING_POPUP = "Bring into the MERL gamut"
 #: What :meth:`Material.bring_into_gamut` gets for each choice of the popup ("chosen":
 #: the ticked attributes).
 KEEP_ARGUMENT: dict[GamutKeep, str | None] = {GamutKeep.NEAREST: None, GamutKeep.ALL: "all"}
-
-
-def outside_scale(value: float) -> bool:
-    """Whether a normalised value lies outside the MERL scale [0, 1] (by > 0.0005)."""
-    return value < -5e-4 or value > 1.0 + 5e-4
-
-
-def slider_range(state: AppState, key: str, value: float) -> tuple[float, float]:
-    """The slider's span: [0, 1], widened to the reachable range and the value."""
-    low, high = 0.0, 1.0
-    snap = state.snap
-    if snap is not None and key in snap.reachable:
-        reach_low, reach_high = snap.reachable[key]
-        # Round-off of the range search (−1e−12) does not widen the slider.
-        if outside_scale(reach_low):
-            low = reach_low
-        if outside_scale(reach_high):
-            high = reach_high
-    if outside_scale(value):
-        low, high = min(low, value), max(high, value)
-    return low, high
 
 
 def _pack(rgba: tuple[int, int, int, int]) -> int:

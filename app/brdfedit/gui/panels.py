@@ -16,7 +16,7 @@ from imgui_bundle import hello_imgui, imgui, implot
 from numpy.typing import NDArray
 
 from ..constants import N_COMPONENTS
-from . import actions, apps_panels, backend, fitted, gamut_ui, slicing
+from . import actions, apps_panels, backend, fitted, gamut_ui, reach, slicing
 from .library import THUMBNAIL_SIZE, filter_names
 from .state import ABMode, DialogKind, FileDialog, Prompt
 from .widgets import attribute_combo, material_or_notice
@@ -95,8 +95,8 @@ def _attribute_row(state: AppState, key: str) -> None:
         imgui.begin_disabled()
     value = state.value(key)
     # Values outside the MERL scale are shown as they are, in the warning colour.
-    span = gamut_ui.slider_range(state, key, value)
-    off_scale = gamut_ui.outside_scale(value)
+    span = reach.slider_range(state.snap, key, value)
+    off_scale = reach.outside_scale(value)
     if off_scale:
         imgui.push_style_color(imgui.Col_.text.value, WARN)
     moved, new = imgui.slider_float(backend.DISPLAY_NAMES[key], value, span[0], span[1], "%.3f")
