@@ -50,8 +50,11 @@ if TYPE_CHECKING:
     from .state import AppState
 
 __all__ = [
+    "CLUSTER_PLOTS",
     "SIMILAR_TOP",
     "AnalysisViews",
+    "BoxView",
+    "CorrelationView",
     "analysis_panel",
     "apply_sweep_step",
     "choose_reference",
@@ -821,22 +824,114 @@ POPULATIONS = ("mos", "functionals")
 _colormap: dict[str, int] = {}
 
 
+def _frozen(array: Any, dtype: Any) -> NDArray[Any]:
+    """A contiguous read-only copy (what implot takes, shared by every frame)."""
+    out = np.array(array, dtype=dtype, order="C")
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True)
+class CorrelationView:
+    """One population's Fig. 8, ready to draw (computed once, in the background).
+
+    Attributes
+    ----------
+    result
+        The :class:`brdfedit.analysis.Correlation`.
+    pearson
+        (14, 14) Pearson's r, float64.
+    codes
+        (14, 14) shading codes −3..3 (:func:`class_codes`); ``heat`` the same as float64.
+    cells
+        The numbers written in the cells, row by row.
+    same_trend
+        Share of the pairs where Spearman agrees (``Correlation.same_trend``).
+    """
+
+    result: Any
+    pearson: NDArray[np.float64]
+    codes: NDArray[np.int64]
+    heat: NDArray[np.float64]
+    cells: tuple[tuple[str, ...], ...]
+    same_trend: float
+
+    @classmethod
+    def of(cls, result: Any) -> CorrelationView:
+        """The view of a correlation."""
+        pearson = _frozen(result.pearson, np.float64)
+        codes = _frozen(class_codes(result), np.int64)
+        cells = tuple(tuple(f"{r:.2f}" for r in row) for row in pearson)
+        return cls(result, pearson, codes, _frozen(codes, np.float64), cells, result.same_trend())
+
+
+@dataclass(frozen=True)
+class BoxView:
+    """One Fig. 7 box plot, ready to draw: quartiles per attribute and the materials."""
+
+    median: NDArray[np.float64]
+    below: NDArray[np.float64]  # median − first quartile
+    above: NDArray[np.float64]  # third quartile − median
+    points_x: NDArray[np.float64]
+    points_y: NDArray[np.float64]
+    top: float
+
+    @classmethod
+    def of(cls, values: Any, top: float | None) -> BoxView:
+        """The box plot of ``values`` (n_materials, 14); ``top`` the y limit (None: from
+        the values)."""
+        values = np.asarray(values, dtype=np.float64)
+        q1, median, q3 = np.nanpercentile(values, [25, 50, 75], axis=0)
+        xs = np.arange(values.shape[1], dtype=np.float64)
+        spread = np.linspace(-0.2, 0.2, values.shape[0]) if values.shape[0] > 1 else np.zeros(1)
+        high = top if top is not None else float(np.nanmax(values)) * 1.1 + 1e-6
+        return cls(
+            _frozen(median, np.float64),
+            _frozen(median - q1, np.float64),
+            _frozen(q3 - median, np.float64),
+            _frozen((xs[None, :] + spread[:, None]).ravel(), np.float64),
+            _frozen(values.ravel(), np.float64),
+            high,
+        )
+
+
+#: The two box plots of a cluster: title, ``ClusterStats`` field, y limit (None: from
+#: the values).
+CLUSTER_PLOTS = (
+    ("Mean score", "mean_scores", 1.0),
+    ("Agreement (variance of the ratings)", "agreement", None),
+)
+
+
 @dataclass(frozen=True)
 class AnalysisViews:
-    """What the Analysis window shows (computed once, in the background)."""
+    """What the Analysis window shows, computed once in the background (its inputs are
+    the study's data, not the material) and drawn from as is every frame."""
 
-    correlations: dict[str, Any]  # population → brdfedit.analysis.Correlation
+    correlations: dict[str, CorrelationView]  # population → its Fig. 8
     clusters: dict[str, Any]  # cluster → brdfedit.analysis.ClusterStats
+    boxes: dict[str, tuple[BoxView, ...]]  # cluster → its CLUSTER_PLOTS
     slices: Any  # brdfedit.analysis.Slices over all 14 attributes
+    grids: dict[tuple[str, str], NDArray[np.float64]]  # (attribute, level) → heat map rows
 
 
 def _compute_analysis() -> AnalysisViews:
     from .. import analysis
 
-    correlations = {p: analysis.correlation(p) for p in POPULATIONS}
-    return AnalysisViews(
-        correlations, analysis.cluster_agreement(), analysis.slices(backend.ATTRIBUTES)
-    )
+    correlations = {p: CorrelationView.of(analysis.correlation(p)) for p in POPULATIONS}
+    clusters = analysis.cluster_agreement()
+    boxes = {
+        name: tuple(BoxView.of(getattr(stats, field), top) for _, field, top in CLUSTER_PLOTS)
+        for name, stats in clusters.items()
+    }
+    slices = analysis.slices(backend.ATTRIBUTES)
+    # implot draws a heat map's first row at the top: rows from high x2 down.
+    grids = {
+        (key, level): _frozen(values[::-1], np.float64)
+        for key, levels in slices.values.items()
+        for level, values in levels.items()
+    }
+    return AnalysisViews(correlations, clusters, boxes, slices, grids)
 
 
 def class_codes(correlation: Any) -> NDArray[np.int64]:
@@ -885,23 +980,22 @@ def analysis_panel(state: AppState) -> None:
 
 def _correlation_view(state: AppState, views: AnalysisViews) -> None:
     apps = state.apps
-    population = apps.analysis_drawn.get("choice", "mos")
     for name, label in (("mos", "rated stimuli (MOS)"), ("functionals", "400 materials")):
-        if imgui.radio_button(f"{label}##population-{name}", population == name):
-            population = name
+        if imgui.radio_button(f"{label}##population-{name}", apps.analysis_population == name):
+            apps.analysis_population = name
         imgui.same_line()
-    apps.analysis_drawn["choice"] = population
-    result = views.correlations[population]
-    spearman = result.same_trend()
+    population = apps.analysis_population
+    drawn = views.correlations[population]
+    if apps.analysis_drawn.get("population") != population:
+        # What is drawn, for scripts and tests (read-only arrays, shared with the view).
+        apps.analysis_drawn.update(population=population, pearson=drawn.pearson, codes=drawn.codes)
+    result, matrix, codes = drawn.result, drawn.pearson, drawn.codes
     imgui.push_text_wrap_pos(0.0)
     imgui.text_disabled(
         f"Pearson r over {result.n} samples: the {result.description}. Spearman's ρ agrees "
-        f"in sign and significance on {100 * spearman:.0f} % of the 91 pairs."
+        f"in sign and significance on {100 * drawn.same_trend:.0f} % of the 91 pairs."
     )
     imgui.pop_text_wrap_pos()
-    codes = class_codes(result)
-    matrix = np.ascontiguousarray(result.pearson, dtype=np.float64)
-    apps.analysis_drawn.update(population=population, pearson=matrix.copy(), codes=codes.copy())
     n = len(backend.ATTRIBUTES)
     avail = imgui.get_content_region_avail()
     side = max(240.0, min(avail.x - 300.0, avail.y - 4.0))
@@ -929,7 +1023,7 @@ def _correlation_view(state: AppState, views: AnalysisViews) -> None:
         )
         implot.plot_heatmap(
             "##shading",
-            np.ascontiguousarray(codes, dtype=np.float64),
+            drawn.heat,
             -3.0,
             3.0,
             "",
@@ -944,7 +1038,7 @@ def _correlation_view(state: AppState, views: AnalysisViews) -> None:
                         imgui.ImVec4(0.1, 0.1, 0.12, 1.0) if light else imgui.ImVec4(1, 1, 1, 1)
                     )
                     implot.push_style_color(implot.Col_.inlay_text.value, colour)
-                    implot.plot_text(f"{matrix[i, j]:.2f}", j + 0.5, n - 0.5 - i)
+                    implot.plot_text(drawn.cells[i][j], j + 0.5, n - 0.5 - i)
                     implot.pop_style_color()
         if implot.is_plot_hovered():
             mouse = implot.get_plot_mouse_pos()
@@ -986,38 +1080,29 @@ def _cluster_view(state: AppState, views: AnalysisViews) -> None:
     )
     avail = imgui.get_content_region_avail()
     height = max(140.0, (avail.y - 8.0) / 2.0)
-    for title, values, top in (
-        ("Mean score", stats.mean_scores, 1.0),
-        ("Agreement (variance of the ratings)", stats.agreement, None),
-    ):
-        _box_plot(title, np.asarray(values, dtype=np.float64), top, imgui.ImVec2(-1.0, height))
+    boxes = views.boxes[names[apps.analysis_cluster]]
+    for (title, _, _), box in zip(CLUSTER_PLOTS, boxes, strict=True):
+        _box_plot(title, box, imgui.ImVec2(-1.0, height))
 
 
-def _box_plot(title: str, values: NDArray[np.float64], top: float | None, size: Any) -> None:
+#: The x positions of the attributes in a box plot.
+_BOX_XS = np.arange(len(backend.ATTRIBUTES), dtype=np.float64)
+
+
+def _box_plot(title: str, box: BoxView, size: Any) -> None:
     n = len(backend.ATTRIBUTES)
     flags = implot.Flags_.no_legend.value | implot.Flags_.no_menus.value
     if implot.begin_plot(f"{title}##fig7-{title}", size, flags):
         lock = implot.AxisFlags_.lock.value
         implot.setup_axes("", "", lock, lock)
-        high = top if top is not None else float(np.nanmax(values)) * 1.1 + 1e-6
-        implot.setup_axes_limits(-0.6, n - 0.4, 0.0, high, implot.Cond_.always.value)
+        implot.setup_axes_limits(-0.6, n - 0.4, 0.0, box.top, implot.Cond_.always.value)
         implot.setup_axis_ticks(
             implot.ImAxis_.x1.value, [float(k) for k in range(n)], list(backend.ATTRIBUTES)
         )
-        xs = np.arange(n, dtype=np.float64)
-        q1, median, q3 = np.nanpercentile(values, [25, 50, 75], axis=0)
-        implot.plot_bars("median", xs, np.ascontiguousarray(median), 0.6)
-        implot.plot_error_bars(
-            "quartiles",
-            xs,
-            np.ascontiguousarray(median),
-            np.ascontiguousarray(median - q1),
-            np.ascontiguousarray(q3 - median),
-        )
-        spread = np.linspace(-0.2, 0.2, values.shape[0]) if values.shape[0] > 1 else np.zeros(1)
-        points_x = (xs[None, :] + spread[:, None]).ravel()
+        implot.plot_bars("median", _BOX_XS, box.median, 0.6)
+        implot.plot_error_bars("quartiles", _BOX_XS, box.median, box.below, box.above)
         spec = implot.Spec(marker=implot.Marker_.circle.value, marker_size=2.5)
-        implot.plot_scatter("materials", points_x, np.ascontiguousarray(values.ravel()), spec)
+        implot.plot_scatter("materials", box.points_x, box.points_y, spec)
         implot.end_plot()
 
 
@@ -1046,10 +1131,9 @@ def _slice_view(state: AppState, views: AnalysisViews) -> None:
             lock = implot.AxisFlags_.lock.value
             implot.setup_axes("α1 (L1/100)", "α2 (L2/100)", lock, lock)
             implot.setup_axes_limits(x1[0], x1[-1], x2[0], x2[-1], implot.Cond_.always.value)
-            grid = np.ascontiguousarray(result.values[key][level][::-1], dtype=np.float64)
             implot.plot_heatmap(
                 f"##fig9-heat-{level}",
-                grid,
+                views.grids[key, level],
                 0.0,
                 1.0,
                 "",

@@ -226,6 +226,10 @@ class AppsState:
         The newest sweep strip; ``sweep_pending`` the one being made.
     similar
         The newest ranking ``[(preset, distance)]`` and ``similar_key`` its query.
+    analysis
+        The Analysis window's :class:`brdfedit.gui.apps_panels.AnalysisViews`;
+        ``analysis_population``, ``analysis_cluster`` and ``analysis_attribute`` its
+        choices, ``analysis_drawn`` what its correlation tab shows (for scripts).
     """
 
     contour_step: float = CONTOUR_STEP_DEFAULT
@@ -258,6 +262,7 @@ class AppsState:
     # analysis
     analysis: Any = None
     analysis_pending: Future[Any] | None = None
+    analysis_population: str = "mos"
     analysis_cluster: int = 0
     analysis_attribute: str = "metallic"
     analysis_drawn: dict[str, Any] = field(default_factory=dict)
