@@ -121,16 +121,16 @@ def test_jobs_leave_ui_state_to_the_ui_thread(state: AppState, tmp_path: Path) -
     actions.save_to(state, str(out), overwrite=False)
     assert worker.wait_idle(120.0)
     assert out.is_file()
-    assert state.doc.saved_path is None and state.settings.recent == recent  # not yet
+    assert state.saved_path is None and state.settings.recent == recent  # not yet
     _take_snapshot(state)
-    assert state.doc.saved_path == str(out)
+    assert state.saved_path == str(out)
     assert state.settings.recent[0] == str(out)
     other = tmp_path / "other.binary"
     other.write_bytes((tmp_path / "good.binary").read_bytes())
     state.doc.locks.add("bright")
     actions.open_source(state, str(other))
     assert worker.wait_idle(120.0)
-    assert state.doc.saved_path == str(out) and "bright" in state.doc.locks  # still the UI's
+    assert state.saved_path == str(out) and "bright" in state.doc.locks  # still the UI's
     _take_snapshot(state)
-    assert state.doc.saved_path is None and not state.doc.locks
+    assert state.saved_path is None and not state.doc.locks
     assert state.settings.recent[0] == str(other)

@@ -95,9 +95,9 @@ def test_jobs_never_write_ui_state_off_the_ui_thread(
 
         actions.recover(state, record)
         _idle(state)
-        assert state.doc.saved_path is None  # not yet: the UI has not taken the snapshot
+        assert state.saved_path is None  # not yet: the UI has not taken the snapshot
         _take_snapshot(state)
-        assert state.doc.saved_path == record.saved_path
+        assert state.saved_path == record.saved_path
         assert state.snap is not None and state.snap.dirty
         np.testing.assert_allclose(
             state.snap.attributes["metallic"], edited.attributes()["metallic"], atol=1e-6
@@ -110,22 +110,22 @@ def test_jobs_never_write_ui_state_off_the_ui_thread(
         out = tmp_path / "saved.binary"
         actions.save_to(state, str(out), overwrite=False)
         _idle(state)
-        assert out.is_file() and state.doc.saved_path == record.saved_path
+        assert out.is_file() and state.saved_path == record.saved_path
         _take_snapshot(state)
-        assert state.doc.saved_path == str(out) and state.settings.recent[0] == str(out)
+        assert state.saved_path == str(out) and state.settings.recent[0] == str(out)
 
         state.doc.locks.add("bright")
         actions.open_source(state, str(good))
         _idle(state)
-        assert "bright" in state.doc.locks and state.doc.saved_path == str(out)
+        assert "bright" in state.doc.locks and state.saved_path == str(out)
         _take_snapshot(state)
-        assert not state.doc.locks and state.doc.saved_path is None
+        assert not state.doc.locks and state.saved_path is None
     finally:
         if state.worker is not None:
             state.worker.stop()
     off_thread = [w for w in writes if w[0] != ui_thread]
     assert not off_thread, off_thread
-    assert any(w[2] == "saved_path" for w in writes)  # the recorder saw the writes
+    assert any(w[2] == "recent" for w in writes)  # the recorder saw the writes
 
 
 def test_a_failed_start_reaches_the_loading_screen_through_the_ui_thread(

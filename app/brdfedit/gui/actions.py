@@ -180,15 +180,9 @@ def recover(state: AppState, record: settings.Autosave) -> None:
         backend.set_saved_path(fresh, record.saved_path)
         w.replace_material(fresh)
         w.set_original(original)
-        w.hand_over(lambda: _recovered(state, record))
         return f"recovered {record.n_states} history states of {record.source}"
 
     _submit(state, Job("recover", job))
-
-
-def _recovered(state: AppState, record: settings.Autosave) -> None:
-    """After a recovery (UI thread): the file the recovered edits were last saved to."""
-    state.doc.saved_path = record.saved_path
 
 
 def _submit(state: AppState, job: Job) -> int:
@@ -370,7 +364,7 @@ def native_dialogs_available() -> bool:
 
 def request_open(state: AppState) -> None:
     """Show the open dialog (native if possible)."""
-    start_dir = str(Path(state.doc.saved_path).parent) if state.doc.saved_path else ""
+    start_dir = str(Path(state.saved_path).parent) if state.saved_path else ""
     if state.prefs.native_dialogs:
         from imgui_bundle import portable_file_dialogs as pfd
 
@@ -384,10 +378,10 @@ def request_save(state: AppState, save_as: bool) -> None:
     """Save to the current file (Ctrl+S) or ask where (Ctrl+Shift+S / first save)."""
     if state.snap is None:
         return
-    if not save_as and state.doc.saved_path:
-        save_to(state, state.doc.saved_path, overwrite=True)
+    if not save_as and state.saved_path:
+        save_to(state, state.saved_path, overwrite=True)
         return
-    suggestion = state.doc.saved_path or str(Path.cwd() / f"{state.snap.name}-edited.binary")
+    suggestion = state.saved_path or str(Path.cwd() / f"{state.snap.name}-edited.binary")
     if state.prefs.native_dialogs:
         from imgui_bundle import portable_file_dialogs as pfd
 
@@ -430,8 +424,8 @@ def save_to(state: AppState, path: str, overwrite: bool) -> int:
 
 
 def _saved(state: AppState, target: str) -> None:
-    """After a save (UI thread): remember the file, then quit or open what was asked."""
-    state.doc.saved_path = target
+    """After a save (UI thread): a recent file, then quit or open what was asked (the
+    material itself remembers where it was saved)."""
     state.settings.add_recent(target)
     follow, state.dialogs.after_save = state.dialogs.after_save, None
     if follow == QUIT:
@@ -471,7 +465,6 @@ def _open_job(state: AppState, source: str) -> Job:
 
 def _opened(state: AppState, recent: str) -> None:
     """After an open (UI thread): a new document, no locks, first in the recent list."""
-    state.doc.saved_path = None
     state.doc.locks.clear()
     state.settings.add_recent(recent)
 

@@ -139,8 +139,8 @@ def source_of(material: Any) -> str:
 def saved_path_of(material: Any) -> str | None:
     """Where the editor last saved the material (``None``: not saved since opened).
 
-    Kept on the material, which the worker owns, so the autosave (worker thread) never
-    reads the UI's copy.
+    Kept on the material, which the worker owns: the one record of it, which the
+    autosave (worker thread) reads and snapshots carry to the window.
     """
     path = getattr(material, "gui_saved_path", None)
     return path if isinstance(path, str) else None
@@ -171,6 +171,7 @@ def describe(material: Any) -> dict[str, Any]:
         "history_index": int(material.history_index),
         "colour": np.asarray(material.colour(), dtype=np.float64).copy(),
         "swatch": tuple(float(c) for c in material.swatch_srgb()),
+        "saved_path": saved_path_of(material),
         **describe_gamut(material),
     }
 

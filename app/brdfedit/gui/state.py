@@ -6,7 +6,7 @@ grouped by who owns them:
 * :class:`ViewState` (``state.view``): how things are shown (drags in progress, the
   A/B view, caches of drawn views, pictures read back);
 * :class:`DocumentState` (``state.doc``): the open document beyond the material itself
-  (where it was saved, locks, gestures);
+  (locks, gestures);
 * :class:`DialogState` (``state.dialogs``): file dialogs and the modal prompts;
 * :class:`Preferences` (``state.prefs``): remembered settings and session options;
 * :class:`StartupState`, :class:`Automation`, :class:`FrameStats`: start-up progress,
@@ -176,7 +176,6 @@ class ViewState:
 class DocumentState:
     """The open document beyond the material the worker owns."""
 
-    saved_path: str | None = None
     locks: set[str] = field(default_factory=set)
     gesture: int = 0
     new_gesture: bool = True
@@ -324,6 +323,12 @@ class AppState:
     def ready(self) -> bool:
         """Whether a material is open and shown."""
         return self.snap is not None and not self.startup.loading and self.snap.generation > 0
+
+    @property
+    def saved_path(self) -> str | None:
+        """The file the shown material was last saved to (the material's own record,
+        :attr:`Snapshot.saved_path`), if any."""
+        return self.snap.saved_path if self.snap is not None else None
 
     def source_file(self) -> str | None:
         """What the shown material was opened from (a path or a preset name), if any:

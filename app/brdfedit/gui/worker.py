@@ -92,6 +92,8 @@ class Snapshot:
         Attribute → (low, high) normalised range over the edit hull (MERL scale).
     edit_hull
         The :class:`brdfedit.hull.Hull` edits move in (``None`` before the first open).
+    saved_path
+        The file the material was last saved to (``None``: not saved since opened).
     """
 
     seq: int
@@ -121,6 +123,7 @@ class Snapshot:
     merl_distance: float = 0.0
     reachable: dict[str, tuple[float, float]] = field(default_factory=dict)
     edit_hull: Any = None
+    saved_path: str | None = None
 
 
 @dataclass(eq=False)
