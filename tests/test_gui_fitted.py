@@ -15,11 +15,17 @@ from typing import Any
 import numpy as np
 import pytest
 
+from brdfedit import merl
+from brdfedit.gui import fitted
 from brdfedit.gui.display import DisplayTable
 from brdfedit.gui.state import ABMode, Prompt
-from test_gui import _settled, _wait, gui, run_gui, user_dirs, x_display  # noqa: F401
+from test_gui import _settled, _wait, gui, run_gui
+from test_gui import user_dirs as user_dirs  # fixtures, re-exported for this module
+from test_gui import x_display as x_display
 
 FIT_TIMEOUT_S = 300.0  # a fit plus its tabulation, on a busy 2-core machine
+#: Cells of the MERL grid the checks compare.
+N_CHECKED = 500
 
 
 def _planar(table: Any) -> Any:
@@ -27,25 +33,32 @@ def _planar(table: Any) -> Any:
     return table.planar() if isinstance(table, DisplayTable) else table
 
 
-@gui
-def test_fitted_model_toggle_shows_the_fit_in_the_split(
-    x_display: str,  # noqa: F811
-    user_dirs: Path,  # noqa: F811
-) -> None:
-    from brdfedit.gui import fitted
+def _show_the_fit(ctx: Any, state: Any) -> fitted.FitView:
+    """Tick "Fitted model" and wait until the fit is the B side of the split."""
+    fv = fitted.view(state)
+    ctx.item_check("//Viewport/Fitted model")
+    assert fv.enabled
+    _wait(ctx, lambda: fv.uploaded is not None and fv.key is not None, FIT_TIMEOUT_S, "the fit")
+    return fv
 
+
+def _cells(seed: int) -> tuple[Any, Any, Any]:
+    """Random cells of the MERL grid with both directions above the surface: their flat
+    indices and their directions (wi, wo)."""
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, merl.N_ENTRIES, N_CHECKED)
+    th, td, pd = (g.reshape(-1)[idx] for g in merl.reference_grid())
+    wi, wo = merl.half_diff_to_directions(th, td, pd)
+    above = (wi[:, 2] > 0) & (wo[:, 2] > 0)
+    return idx[above], wi[above], wo[above]
+
+
+@gui
+def test_fitted_model_toggle_shows_the_fit_in_the_split(x_display: str, user_dirs: Path) -> None:
     seen: dict[str, Any] = {}
 
     def body(ctx: Any, state: Any) -> None:
-        fv = fitted.view(state)
-        ctx.item_check("//Viewport/Fitted model")
-        assert fv.enabled
-        _wait(
-            ctx,
-            lambda: fv.uploaded is not None and fv.key is not None,
-            FIT_TIMEOUT_S,
-            "the fit",
-        )
+        fv = _show_the_fit(ctx, state)
         _wait(ctx, lambda: state.viewport.original is not None, 30.0, "the B picture")
         taken = state.worker.take_table(0)
         seen.update(
@@ -73,22 +86,16 @@ def test_fitted_model_toggle_shows_the_fit_in_the_split(
     assert left == f"GGX fit: error {100 * seen['relative_error']:.1f} %"
     assert seen["labels_off"] == ("original", "edited")
     # The same fit, redone here on the table the window showed.
-    from brdfedit import fit, merl
+    from brdfedit import fit
 
     table = merl.MerlBRDF.from_rgb(seen["fitted_rgb"].astype(np.float64))
     again = fit.fit(table, "ggx", use_cache=False)
     assert again.relative_error == pytest.approx(seen["relative_error"], rel=1e-6)
-    rng = np.random.default_rng(0)
-    idx = rng.integers(0, merl.N_ENTRIES, 500)
-    th, td, pd = (g.reshape(-1)[idx] for g in merl.reference_grid())
-    wi, wo = merl.half_diff_to_directions(th, td, pd)
-    above = (wi[:, 2] > 0) & (wo[:, 2] > 0)
-    expected = again.evaluate_dirs(wi[above], wo[above])
-    shown = seen["fit_table"].reshape(3, -1)[:, idx[above]].T
-    np.testing.assert_allclose(shown, expected, rtol=1e-5, atol=1e-7)
+    idx, wi, wo = _cells(0)
+    shown = seen["fit_table"].reshape(3, -1)[:, idx].T
+    np.testing.assert_allclose(shown, again.evaluate_dirs(wi, wo), rtol=1e-5, atol=1e-7)
 
 
-@gui
 def _shown(state: Any) -> bool:
     """The worker is idle and the window has taken its newest snapshot (so the status
     bar shows what the last job said). The file existing is not enough: the job writes
@@ -97,13 +104,10 @@ def _shown(state: Any) -> bool:
     return _settled(state) and state.snap is worker.latest() and not worker.busy
 
 
+@gui
 def test_export_menu_writes_gltf_and_a_table_scene(
-    x_display: str,  # noqa: F811
-    user_dirs: Path,  # noqa: F811
-    monkeypatch: pytest.MonkeyPatch,
+    x_display: str, user_dirs: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from brdfedit.gui import fitted
-
     monkeypatch.setenv("BRDFEDIT_NO_NATIVE_DIALOGS", "1")
     gltf_out = user_dirs / "sphere.gltf"
     scene_out = user_dirs / "scene.xml"
@@ -145,8 +149,6 @@ def test_export_menu_writes_gltf_and_a_table_scene(
     assert len(gltf.materials) == 1 and gltf.materials[0].pbrMetallicRoughness is not None
     assert len(gltf.meshes) == 1
     # The scene and the table beside it: the editor's material, bit for bit.
-    from brdfedit import merl
-
     beside = user_dirs / "scene.binary"
     assert seen["scene_message"].startswith(f"exported {scene_out} and {beside}")
     assert np.array_equal(merl.read(beside).stored, seen["table"])
@@ -157,19 +159,12 @@ def test_export_menu_writes_gltf_and_a_table_scene(
 
 
 @gui
-def test_analytic_sliders_edit_the_fit(
-    x_display: str,  # noqa: F811
-    user_dirs: Path,  # noqa: F811
-) -> None:
-    from brdfedit.gui import fitted
-
+def test_analytic_sliders_edit_the_fit(x_display: str, user_dirs: Path) -> None:
     seen: dict[str, Any] = {}
 
     def body(ctx: Any, state: Any) -> None:
-        fv = fitted.view(state)
+        fv = _show_the_fit(ctx, state)
         edits = fv.analytic
-        ctx.item_check("//Viewport/Fitted model")
-        _wait(ctx, lambda: fv.uploaded is not None, FIT_TIMEOUT_S, "the fit")
         ctx.window_focus("//Analytic model")
         # The editor's hull ranges are cached after the first build (which takes minutes).
         _wait(
@@ -205,7 +200,7 @@ def test_analytic_sliders_edit_the_fit(
     after, before = seen["after"], seen["before"]
     assert after["glossy"] > before["glossy"] + 0.05
     # The same edit, redone here from the same fit.
-    from brdfedit import analytic, merl
+    from brdfedit import analytic
 
     # ImGui's sliders hold float32: the window solved for the float32 target.
     target = float(np.float32(seen["target"]))
@@ -214,12 +209,6 @@ def test_analytic_sliders_edit_the_fit(
     np.testing.assert_allclose(again.params.specular, seen["params"].specular, rtol=1e-4)
     np.testing.assert_allclose(again.params.diffuse, seen["params"].diffuse, rtol=1e-4)
     assert again.attributes["glossy"] == pytest.approx(after["glossy"], abs=1e-4)
-    rng = np.random.default_rng(1)
-    idx = rng.integers(0, merl.N_ENTRIES, 500)
-    th, td, pd = (g.reshape(-1)[idx] for g in merl.reference_grid())
-    wi, wo = merl.half_diff_to_directions(th, td, pd)
-    above = (wi[:, 2] > 0) & (wo[:, 2] > 0)
-    shown = seen["table"].reshape(3, -1)[:, idx[above]].T
-    np.testing.assert_allclose(
-        shown, seen["params"].evaluate_dirs(wi[above], wo[above]), rtol=1e-5, atol=1e-7
-    )
+    idx, wi, wo = _cells(1)
+    shown = seen["table"].reshape(3, -1)[:, idx].T
+    np.testing.assert_allclose(shown, seen["params"].evaluate_dirs(wi, wo), rtol=1e-5, atol=1e-7)
