@@ -18,7 +18,7 @@ import pytest
 from brdfedit import merl
 from brdfedit.gui import fitted
 from brdfedit.gui.display import DisplayTable
-from brdfedit.gui.state import ABMode, Prompt
+from brdfedit.gui.state import ABMode, BSide, Prompt
 from test_gui import _settled, _wait, gui, run_gui
 from test_gui import user_dirs as user_dirs  # fixtures, re-exported for this module
 from test_gui import x_display as x_display
@@ -33,12 +33,17 @@ def _planar(table: Any) -> Any:
     return table.planar() if isinstance(table, DisplayTable) else table
 
 
+def _b_side(state: Any) -> BSide | None:
+    """What the viewport has as its B picture."""
+    return None if state.view.b_key is None else state.view.b_key[0]
+
+
 def _show_the_fit(ctx: Any, state: Any) -> fitted.FitView:
     """Tick "Fitted model" and wait until the fit is the B side of the split."""
     fv = fitted.view(state)
     ctx.item_check("//Viewport/Fitted model")
     assert fv.enabled
-    _wait(ctx, lambda: fv.uploaded is not None and fv.key is not None, FIT_TIMEOUT_S, "the fit")
+    _wait(ctx, lambda: _b_side(state) is BSide.FIT, FIT_TIMEOUT_S, "the fit")
     return fv
 
 
@@ -72,13 +77,20 @@ def test_fitted_model_toggle_shows_the_fit_in_the_split(x_display: str, user_dir
             b_is_fit=state.viewport._original_rgb is fv.table,
             labels=fitted.labels(state),
         )
+        # Another A/B mode stays chosen (the view no longer forces the split), and the
+        # fit stays the B picture.
+        state.view.ab_mode = ABMode.TOGGLE
+        ctx.yield_(3)
+        seen["chosen_mode"] = state.view.ab_mode
+        seen["b_still_fit"] = state.viewport._original_rgb is fv.table
         ctx.item_uncheck("//Viewport/Fitted model")
-        _wait(ctx, lambda: fv.restored, 10.0, "the original back")
+        _wait(ctx, lambda: _b_side(state) is BSide.ORIGINAL, 10.0, "the original back")
         seen["b_is_original"] = state.viewport._original_rgb is state.worker.original[1]
         seen["labels_off"] = fitted.labels(state)
 
     run_gui(body)
     assert seen["ab_mode"] is ABMode.SPLIT  # the toggle shows the split
+    assert seen["chosen_mode"] is ABMode.TOGGLE and seen["b_still_fit"]
     assert seen["key"] == (seen["generation"], seen["table_seq"], "ggx")
     assert seen["b_is_fit"] and seen["b_is_original"]
     left, right = seen["labels"]

@@ -21,7 +21,7 @@ from . import actions, apps_panels, backend, display, fitted, panels
 from .glstate import egl_released
 from .library import Thumbnails
 from .settings import Settings, layout_ini_path
-from .state import ABMode, AppState, AutoStage, Preferences
+from .state import ABMode, AppState, AutoStage, BSide, Preferences
 from .viewport import Viewport
 from .worker import MaterialWorker
 
@@ -124,10 +124,32 @@ def _upload_table(state: AppState) -> None:
             display.choose(state.ctx, rgb, state.display_mode)  # once, at start-up
         viewport.set_material(rgb, seq)
         state.view.uploaded_table_seq = seq
-    original = state.apps.reference_table() or worker.original  # the A/B view's B
-    if original is not None and original[0] != state.view.original_generation:
-        state.view.original_generation = original[0]
-        viewport.set_original(original[1])
+
+
+def _b_picture(state: AppState, worker: MaterialWorker) -> tuple[tuple[BSide, Any], Any] | None:
+    """``((side, version), table)`` the A/B view's B shows: the fitted view's picture
+    while it has one, else the Compare panel's material, else the material as opened."""
+    fit = fitted.b_picture(state)
+    if fit is not None:
+        return (BSide.FIT, fit[0]), fit[1]
+    reference = state.apps.reference_table()
+    if reference is not None:
+        return (BSide.REFERENCE, reference[0]), reference[1]
+    original = worker.original
+    if original is not None:
+        return (BSide.ORIGINAL, original[0]), original[1]
+    return None
+
+
+def _upload_b(state: AppState) -> None:
+    """The one place that gives the viewport its B picture, once each time it changes."""
+    worker, viewport = state.worker, state.viewport
+    if worker is None or viewport is None:
+        return
+    chosen = _b_picture(state, worker)
+    if chosen is not None and chosen[0] != state.view.b_key:
+        state.view.b_key = chosen[0]
+        viewport.set_original(chosen[1])
 
 
 def _pixels_changed(state: AppState) -> None:
@@ -146,6 +168,7 @@ def _frame(state: AppState) -> None:
     _pick_up_snapshot(state)
     _upload_table(state)
     fitted.update(state)
+    _upload_b(state)
     if state.viewport is not None and state.ready:
         start = time.perf_counter()
         if state.viewport.update(ab=state.view.ab_mode is not ABMode.OFF):

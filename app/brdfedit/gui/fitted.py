@@ -1,10 +1,12 @@
 """The editor's analytic-model view and its exports.
 
-- **Fitted model** (a checkbox beside the A/B mode): the A/B split shows the edited
-  table against its fit to Lambert + Cook–Torrance (:mod:`brdfedit.fit`, GGX or
-  Beckmann), tabulated on the MERL grid, with the fit's error. The fit runs on a
-  background thread whenever the table changed and the previous fit is done; the UI
-  thread only picks the result up. Turning the view off brings the original back.
+- **Fitted model** (a checkbox beside the A/B mode): the A/B view's B side is the
+  edited table's fit to Lambert + Cook–Torrance (:mod:`brdfedit.fit`, GGX or
+  Beckmann), tabulated on the MERL grid, with the fit's error; turning it on shows the
+  split. The fit runs on a background thread whenever the table changed and the
+  previous fit is done; the UI thread only picks the result up (:func:`b_picture`
+  gives it to the window, which decides the B side). Turning the view off brings the
+  original back.
 - **Analytic model** panel (paper §7, Fig. 14): the 14 attribute sliders on the fit's
   parameters (ρd, ks, α, F0), solved inside the hull of the study materials' fitted
   parameters by :class:`brdfedit.analytic.AnalyticEditor`; the B side then shows the
@@ -51,7 +53,9 @@ __all__ = [
     "ExportKind",
     "FitView",
     "analytic_panel",
+    "b_picture",
     "draw_controls",
+    "enable",
     "export_menu",
     "export_to",
     "finish_export_path",
@@ -166,8 +170,6 @@ class FitView:
         The newest fit and its tabulation (float32 (3, 90, 90, 180), physical).
     pending, pending_key
         The running fit, if any, and what it fits.
-    uploaded
-        ``(original_generation, key)`` last given to the viewport as its B picture.
     error, failed
         Why the last fit failed (shown instead of the error figure), and what it fitted.
     """
@@ -179,10 +181,8 @@ class FitView:
     table: NDArray[np.float32] | None = None
     pending: concurrent.futures.Future[Any] | None = None
     pending_key: tuple[int, int, str] | None = None
-    uploaded: tuple[int, tuple[int, int, str], int] | None = None
     error: str | None = None
     failed: tuple[int, int, str] | None = None
-    restored: bool = True
     last_table_seq: int = 0
     table_changed_at: float = field(default_factory=time.perf_counter)
     analytic: AnalyticEdits = field(default_factory=AnalyticEdits)
@@ -232,11 +232,20 @@ def _fit_table(rgb: NDArray[np.float32], model: str) -> tuple[Any, NDArray[np.fl
     return result, np.asarray(result.table().rgb, dtype=np.float32)
 
 
-def update(state: AppState) -> None:
-    """Once per frame (UI thread): start fits, pick up results, feed the viewport."""
+def enable(state: AppState) -> None:
+    """Turn the fitted view on: fit at once, and show the A/B split (the user may then
+    choose another A/B mode)."""
     fv = view(state)
-    worker, viewport = state.worker, state.viewport
-    if worker is None or viewport is None or not state.ready or state.snap is None:
+    fv.enabled = True
+    fv.table_changed_at = 0.0
+    state.view.ab_mode = ABMode.SPLIT
+
+
+def update(state: AppState) -> None:
+    """Once per frame (UI thread): start fits and analytic solves, pick up results."""
+    fv = view(state)
+    worker = state.worker
+    if worker is None or state.viewport is None or not state.ready or state.snap is None:
         return
     if fv.pending is not None and fv.pending.done():
         future, key = fv.pending, fv.pending_key
@@ -254,17 +263,7 @@ def update(state: AppState) -> None:
             fv.result, fv.table, fv.key, fv.error = result, table, key, None
             state.say(f"fitted {result.model}: relative error {_percent(result)}")
     if not fv.enabled:
-        if not fv.restored:
-            # Give the A/B view its B back: the chosen comparison material, else the
-            # original (the next table upload re-checks it).
-            original = state.apps.reference_table() or worker.original
-            viewport.set_original(original[1] if original is not None else None)
-            state.view.original_generation = original[0] if original is not None else -1
-            fv.restored = True
-            fv.uploaded = None
         return
-    if state.view.ab_mode is not ABMode.SPLIT:
-        state.view.ab_mode = ABMode.SPLIT
     taken = worker.take_table(0)
     if taken is None:
         return
@@ -285,14 +284,22 @@ def update(state: AppState) -> None:
         planar = rgb.planar() if isinstance(rgb, display.DisplayTable) else rgb
         fv.pending = _background("fit", _fit_table, planar, fv.model)
     _update_analytic(state, fv)
-    if fv.table is not None and fv.key is not None and fv.key[0] == state.snap.generation:
-        edits = fv.analytic
-        edited = edits.table is not None and edits.base_key == fv.key
-        shown = (state.view.original_generation, fv.key, edits.version if edited else -1)
-        if fv.uploaded != shown:
-            viewport.set_original(edits.table if edited else fv.table)
-            fv.uploaded = shown
-            fv.restored = False
+
+
+def b_picture(state: AppState) -> tuple[Any, NDArray[np.float32]] | None:
+    """``(version, table)`` of the B picture the fitted view asks for: the analytic
+    edit, else the fit, of the shown material; ``None`` while the view is off or has no
+    fit of this material yet (the window then shows another B)."""
+    fv = view(state)
+    snap = state.snap
+    if not fv.enabled or fv.table is None or fv.key is None or snap is None:
+        return None
+    if fv.key[0] != snap.generation:
+        return None
+    edits = fv.analytic
+    if edits.table is not None and edits.base_key == fv.key:
+        return (fv.key, edits.version), edits.table
+    return (fv.key, -1), fv.table
 
 
 def _percent(result: Any) -> str:
@@ -317,14 +324,14 @@ def status_text(state: AppState) -> str:
 
 
 def labels(state: AppState) -> tuple[str, str]:
-    """Labels of the A/B split's two sides (left: B, right: the edited table)."""
+    """Labels of the A/B view's two sides: B (the split's left) and the edited table."""
     fv = view(state)
     if fv.enabled:
         edits = fv.analytic
         if edits.table is not None and edits.base_key == fv.key and edits.params is not None:
             return f"{edits.params.model.upper()} fit, edited (Analytic model panel)", "table"
         return status_text(state), "table"
-    return "original", "edited"
+    return state.apps.ab_label(), "edited"
 
 
 def draw_controls(state: AppState) -> None:
@@ -333,12 +340,14 @@ def draw_controls(state: AppState) -> None:
 
     fv = view(state)
     imgui.same_line()
-    changed, fv.enabled = imgui.checkbox("Fitted model", fv.enabled)
+    changed, enabled = imgui.checkbox("Fitted model", fv.enabled)
     imgui.set_item_tooltip(
         "A/B split: the fitted Lambert + Cook–Torrance model (left) against the table"
     )
-    if changed and fv.enabled:
-        fv.table_changed_at = 0.0  # fit at once
+    if changed and enabled:
+        enable(state)
+    elif changed:
+        fv.enabled = False
     if fv.enabled:
         imgui.same_line()
         imgui.set_next_item_width(90.0)
@@ -429,8 +438,7 @@ def analytic_panel(state: AppState) -> None:
             "Edit the material's analytic fit (Lambert + Cook–Torrance) with the attributes."
         )
         if imgui.button("Show the fitted model"):
-            fv.enabled = True
-            fv.table_changed_at = 0.0
+            enable(state)
         return
     _ensure_editor(fv)
     if edits.error is not None:

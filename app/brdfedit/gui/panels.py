@@ -346,8 +346,6 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
             1.5,
         )
         left, right = fitted.labels(state)
-        if not fitted.view(state).enabled:
-            left = state.apps.ab_label()
         draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, left)
         right_x = end.x - imgui.calc_text_size(right).x - 6
         draw.add_text(imgui.ImVec2(right_x, top_left.y + 4), 0xFFFFFFFF, right)
@@ -361,7 +359,8 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
             imgui.ImVec2(1.0, v1),
         )
         if state.view.ab_mode is ABMode.TOGGLE:
-            label = state.apps.ab_label() if original else "edited"
+            b_label, a_label = fitted.labels(state)
+            label = b_label if original else a_label
             draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, label)
     w, h = viewport.size
     draw.add_text(

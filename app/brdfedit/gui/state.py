@@ -44,6 +44,7 @@ __all__ = [
     "AppState",
     "AutoStage",
     "Automation",
+    "BSide",
     "DialogKind",
     "DialogState",
     "DocumentState",
@@ -65,6 +66,14 @@ class ABMode(enum.Enum):
     OFF = 0
     TOGGLE = 1
     SPLIT = 2
+
+
+class BSide(enum.Enum):
+    """What the B side of the A/B view shows (see ``app._upload_b``, which decides it)."""
+
+    ORIGINAL = "original"  # the material as opened
+    REFERENCE = "reference"  # the Compare panel's second material
+    FIT = "fit"  # the fitted model, or its analytic edit (brdfedit.gui.fitted)
 
 
 class AutoStage(enum.Enum):
@@ -159,7 +168,8 @@ class ViewState:
     ab_mode: ABMode = ABMode.OFF
     show_original: bool = False
     split: float = 0.5
-    original_generation: int = -1
+    #: ``(BSide, version)`` of the table the viewport has as its B picture.
+    b_key: tuple[BSide, Any] | None = None
     fit_view: Any = None  # fitted.FitView: the fitted-model view and exports
     uploaded_table_seq: int = 0
     last_pixels_change: float = 0.0
