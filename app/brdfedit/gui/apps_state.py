@@ -12,7 +12,7 @@ import logging
 import queue
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any
@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import BrdfEditError, InputError
-from . import backend
+from .library import ThumbnailRenderer
 from .worker import Job, MaterialWorker
 
 __all__ = [
@@ -284,7 +284,7 @@ class AppsState:
         return "original" if self.reference is None else self.reference.name
 
 
-class TableThumbnails:
+class TableThumbnails(ThumbnailRenderer):
     """Small renders of arbitrary tables (the sweep strip), made on the UI thread.
 
     Parameters
@@ -296,82 +296,25 @@ class TableThumbnails:
     """
 
     def __init__(self, ctx: Any, samples: int = SWEEP_SAMPLES) -> None:
-        self.ctx = ctx
-        self.samples = samples
-        self._queue: list[tuple[Any, NDArray[np.float32]]] = []
-        self._textures: dict[Any, Any] = {}
-        self._renderer: Any = None
-        self._current: Any = None
+        super().__init__(ctx, SWEEP_THUMBNAIL, samples)
+        self._queue: list[tuple[Hashable, NDArray[np.float32]]] = []
 
-    def add(self, key: Any, rgb: NDArray[np.float32]) -> None:
+    def add(self, key: Hashable, rgb: NDArray[np.float32]) -> None:
         """Queue a table (the thumbnail appears once rendered)."""
         self._queue.append((key, rgb))
 
     def clear(self) -> None:
         """Forget every thumbnail and queued table."""
-        for texture in self._textures.values():
-            release = getattr(texture, "release", None)
-            if release is not None:
-                release()
-        self._textures.clear()
+        super().clear()
         self._queue.clear()
-        self._current = None
-
-    def texture_id(self, key: Any) -> int | None:
-        """The GL texture of a thumbnail, ``None`` while it is being made."""
-        texture = self._textures.get(key)
-        return None if texture is None else int(texture.glo)
 
     @property
     def pending(self) -> int:
         """Thumbnails still to be made."""
-        return len(self._queue) + (self._current is not None)
+        return len(self._queue) + self.rendering
 
-    def step(self, budget_ms: float) -> None:
-        """Render for up to ``budget_ms`` (a few sample passes at a time)."""
-        start = time.perf_counter()
-        while (time.perf_counter() - start) * 1000.0 < budget_ms:
-            if self._current is None:
-                if not self._queue:
-                    return
-                key, rgb = self._queue.pop(0)
-                if self.ctx is None or self._renderer is False:
-                    self._upload(key, backend.lookup_preview(rgb, SWEEP_THUMBNAIL))
-                    continue
-                if self._renderer is None:
-                    try:
-                        renderer = backend.create_renderer(
-                            self.ctx, (SWEEP_THUMBNAIL, SWEEP_THUMBNAIL)
-                        )
-                        renderer.set_mesh("sphere")
-                        renderer.set_environment("studio")
-                        self._renderer = renderer
-                    except Exception as exc:
-                        log.warning("sweep thumbnails: no GL renderer (%s), CPU previews", exc)
-                        self._renderer = False
-                        self._queue.insert(0, (key, rgb))
-                        continue
-                self._renderer.set_material(rgb)
-                self._current = key
-            self._renderer.render_samples(1)
-            if int(self._renderer.sample_count) >= self.samples:
-                image = np.asarray(self._renderer.read_display(), dtype=np.uint8)
-                if image.shape[-1] == 3:
-                    alpha = np.full((*image.shape[:2], 1), 255, np.uint8)
-                    image = np.concatenate([image, alpha], -1)
-                self._upload(self._current, image)
-                self._current = None
-
-    def _upload(self, key: Any, image: NDArray[np.uint8]) -> None:
-        if self.ctx is None:
-            self._textures[key] = _NoTexture()
-            return
-        h, w = image.shape[:2]
-        self._textures[key] = self.ctx.texture((w, h), 4, np.ascontiguousarray(image).tobytes())
-
-
-class _NoTexture:
-    glo = 0
+    def _next_table(self) -> tuple[Hashable, NDArray[np.float32]] | None:
+        return self._queue.pop(0) if self._queue else None
 
 
 def on_worker(worker: MaterialWorker, fn: Callable[[Any, int], Any], kind: str) -> Future[Any]:

@@ -5,6 +5,9 @@ the UI thread renders each table once with a small renderer in the window's GL
 context, writes the PNG to the cache folder and shows it as a texture. Cached PNGs are
 keyed by a hash of the preset's weights file and of the thumbnail recipe, so they are
 re-rendered only when either changes.
+
+:class:`ThumbnailRenderer` is the rendering part, shared with the sweep strip's
+thumbnails of arbitrary tables (:class:`brdfedit.gui.apps_state.TableThumbnails`).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import logging
 import queue
 import threading
 import time
+from collections.abc import Hashable
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +31,13 @@ from . import backend
 
 log = logging.getLogger(__name__)
 
-__all__ = ["THUMBNAIL_SIZE", "THUMBNAIL_VERSION", "Thumbnails", "filter_names"]
+__all__ = [
+    "THUMBNAIL_SIZE",
+    "THUMBNAIL_VERSION",
+    "ThumbnailRenderer",
+    "Thumbnails",
+    "filter_names",
+]
 
 #: Side of a thumbnail in pixels.
 THUMBNAIL_SIZE = 96
@@ -64,8 +74,132 @@ def _weights_hash(name: str) -> str:
     return digest.hexdigest()[:16]
 
 
-class Thumbnails:
-    """Preset thumbnails as GL textures.
+class ThumbnailRenderer:
+    """Small sphere renders of tables as GL textures, made on the UI thread a few sample
+    passes at a time (:meth:`step`), so the window never stalls.
+
+    Without a GL context (``ctx`` None) or when no renderer can be made, each thumbnail
+    is a CPU preview (:func:`brdfedit.gui.backend.lookup_preview`). Subclasses say
+    where the tables come from (:meth:`_next`) and may keep the finished pictures
+    (:meth:`_finished`).
+
+    Parameters
+    ----------
+    ctx
+        The window's moderngl context (``None``: no textures, for tests of the logic).
+    size
+        Side of a thumbnail in pixels.
+    samples
+        Samples per pixel of each thumbnail.
+    """
+
+    def __init__(self, ctx: Any, size: int, samples: int) -> None:
+        self.ctx = ctx
+        self.size = size
+        self.samples = samples
+        self._textures: dict[Hashable, Any] = {}
+        self._renderer: Any = None  # made on first use; False: none, CPU previews
+        self._current: Hashable | None = None
+        self._rgb: NDArray[np.float32] | None = None
+
+    def _next_table(self) -> tuple[Hashable, NDArray[np.float32]] | None:
+        """The next table to render and its key, ``None`` when there is none yet."""
+        raise NotImplementedError
+
+    def _on_finished(self, key: Hashable, image: NDArray[np.uint8]) -> None:
+        """A thumbnail is done (before its texture is made); ``image`` (size, size, 4)."""
+
+    def _on_failed(self, key: Hashable) -> None:
+        """Rendering the thumbnail of ``key`` failed (already logged)."""
+
+    @property
+    def rendering(self) -> bool:
+        """Whether a thumbnail is half made."""
+        return self._current is not None
+
+    def step(self, budget_ms: float) -> int:
+        """Render for up to ``budget_ms``; returns how many thumbnails were finished."""
+        made = 0
+        start = time.perf_counter()
+        while (time.perf_counter() - start) * 1000.0 < budget_ms:
+            key = self._current
+            try:
+                if key is None:
+                    item = self._next_table()
+                    if item is None:
+                        break
+                    key = item[0]
+                    self._begin(*item)
+                image = self._advance()
+            except Exception:
+                log.warning("thumbnail of %s failed", key, exc_info=True)
+                self._current = self._rgb = None
+                self._on_failed(key)
+                continue
+            if image is not None:
+                self._current = None
+                self._on_finished(key, image)
+                self.upload(key, image)
+                made += 1
+        return made
+
+    def texture_id(self, key: Hashable) -> int | None:
+        """The GL texture of a finished thumbnail, ``None`` if there is none."""
+        texture = self._textures.get(key)
+        return None if texture is None else int(texture.glo)
+
+    def upload(self, key: Hashable, image: NDArray[np.uint8]) -> None:
+        """Make ``image`` (h, w, 4) the texture of ``key``."""
+        if self.ctx is None:
+            self._textures[key] = _FakeTexture()
+            return
+        h, w = image.shape[:2]
+        self._textures[key] = self.ctx.texture((w, h), 4, np.ascontiguousarray(image).tobytes())
+
+    def clear(self) -> None:
+        """Forget every texture and the thumbnail being made."""
+        for texture in self._textures.values():
+            release = getattr(texture, "release", None)
+            if release is not None:
+                release()
+        self._textures.clear()
+        self._current = self._rgb = None
+
+    def _begin(self, key: Hashable, rgb: NDArray[np.float32]) -> None:
+        self._current, self._rgb = key, rgb
+        if self.ctx is None:
+            return
+        if self._renderer is None:
+            try:
+                renderer = backend.create_renderer(self.ctx, (self.size, self.size))
+                renderer.set_mesh("sphere")
+                renderer.set_environment("studio")
+                self._renderer = renderer
+            except Exception as exc:
+                log.warning("thumbnails: no GL renderer (%s), CPU previews", exc)
+                self._renderer = False
+        if self._renderer is not False:
+            self._renderer.set_material(rgb)
+
+    def _advance(self) -> NDArray[np.uint8] | None:
+        """One sample pass; the finished (size, size, 4) image once it has its samples."""
+        rgb = self._rgb
+        assert rgb is not None
+        if self.ctx is None or self._renderer is False:
+            self._rgb = None
+            return backend.lookup_preview(rgb, self.size)
+        self._renderer.render_samples(1)
+        if int(self._renderer.sample_count) < self.samples:
+            return None
+        self._rgb = None
+        image = np.asarray(self._renderer.read_display(), dtype=np.uint8)
+        if image.shape[-1] == 3:
+            image = np.concatenate([image, np.full((*image.shape[:2], 1), 255, np.uint8)], -1)
+        return image
+
+
+class Thumbnails(ThumbnailRenderer):
+    """Preset thumbnails as GL textures, tabulated in the background and cached as PNGs.
 
     Parameters
     ----------
@@ -76,18 +210,14 @@ class Thumbnails:
     """
 
     def __init__(self, ctx: Any, folder: Path | None = None) -> None:
-        self.ctx = ctx
+        super().__init__(ctx, THUMBNAIL_SIZE, _SAMPLES)
         self.folder = folder or (config.cache_dir() / "thumbnails")
         self.folder.mkdir(parents=True, exist_ok=True)
-        self._textures: dict[str, Any] = {}
-        self._failed: set[str] = set()
+        self._broken: set[str] = set()
         self._wanted: list[str] = []
         self._requested: set[str] = set()
         self._tables: queue.Queue[tuple[str, NDArray[np.float32]]] = queue.Queue(maxsize=2)
-        self._renderer: Any = None
         self._placeholder: Any = None
-        self._current: str | None = None
-        self._rgb: NDArray[np.float32] | None = None
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._paused = threading.Event()
@@ -97,18 +227,17 @@ class Thumbnails:
         """The cached PNG of a preset."""
         return self.folder / f"{name}-{_weights_hash(name)}.png"
 
-    def texture_id(self, name: str) -> int | None:
+    def texture_id(self, name: Hashable) -> int | None:
         """The GL texture of a preset's thumbnail, or ``None`` while it is being made."""
-        texture = self._textures.get(name)
-        if texture is not None:
-            return int(texture.glo)
-        if name in self._failed:
-            return None
+        made = super().texture_id(name)
+        if made is not None or name in self._broken:
+            return made
+        assert isinstance(name, str)
         path = self.path(name)
         if path.is_file():
             try:
-                self._upload(name, _read_png(path))
-                return int(self._textures[name].glo)
+                self.upload(name, _read_png(path))
+                return super().texture_id(name)
             except OSError:
                 path.unlink(missing_ok=True)
         with self._lock:
@@ -131,7 +260,7 @@ class Thumbnails:
     def pending(self) -> int:
         """Thumbnails still to be made."""
         with self._lock:
-            return len(self._wanted) + self._tables.qsize() + (self._current is not None)
+            return len(self._wanted) + self._tables.qsize() + self.rendering
 
     def pause(self, paused: bool) -> None:
         """Hold the background tabulation (e.g. while the user edits)."""
@@ -141,40 +270,9 @@ class Thumbnails:
             self._paused.clear()
 
     def step(self, budget_ms: float = 30.0) -> int:
-        """Spend up to ``budget_ms`` rendering thumbnails (UI thread, a few sample passes
-        at a time so the window never stalls); returns how many were finished."""
-        made = 0
-        start = time.perf_counter()
-        while (time.perf_counter() - start) * 1000.0 < budget_ms:
-            if self._current is None:
-                try:
-                    name, rgb = self._tables.get_nowait()
-                except queue.Empty:
-                    break
-                try:
-                    self._begin(rgb)
-                except Exception:
-                    self._failed.add(name)
-                    continue
-                self._current = name
-            name = self._current
-            try:
-                done = self._advance()
-            except Exception:
-                log.warning("thumbnail of %s failed", name, exc_info=True)
-                self._failed.add(name)
-                self._current = None
-                continue
-            if done:
-                image = self._finish()
-                try:
-                    _write_png(self.path(name), image)
-                except BrdfEditError as exc:
-                    log.warning("thumbnail not cached: %s", exc)  # still shown
-                self._upload(name, image)
-                self._current = None
-                made += 1
-        return made
+        """Spend up to ``budget_ms`` rendering thumbnails (see
+        :meth:`ThumbnailRenderer.step`); returns how many were finished."""
+        return super().step(budget_ms)
 
     def stop(self) -> None:
         """End the background thread."""
@@ -183,6 +281,21 @@ class Thumbnails:
             self._thread.join(timeout=5.0)
 
     # ------------------------------------------------------------------ internals
+
+    def _next_table(self) -> tuple[Hashable, NDArray[np.float32]] | None:
+        try:
+            return self._tables.get_nowait()
+        except queue.Empty:
+            return None
+
+    def _on_finished(self, key: Hashable, image: NDArray[np.uint8]) -> None:
+        try:
+            _write_png(self.path(str(key)), image)
+        except BrdfEditError as exc:
+            log.warning("thumbnail not cached: %s", exc)  # still shown
+
+    def _on_failed(self, key: Hashable) -> None:
+        self._broken.add(str(key))
 
     def _ensure_thread(self) -> None:
         if self._thread is None:
@@ -203,7 +316,7 @@ class Thumbnails:
                 rgb = np.asarray(nbrdf.preset(name).rgb, dtype=np.float32)
             except Exception:
                 log.warning("thumbnail of %s failed", name, exc_info=True)
-                self._failed.add(name)
+                self._broken.add(name)
                 continue
             while not self._stop.is_set():
                 try:
@@ -211,47 +324,6 @@ class Thumbnails:
                     break
                 except queue.Full:
                     continue
-
-    def _begin(self, rgb: NDArray[np.float32]) -> None:
-        self._rgb = rgb
-        if self.ctx is None:
-            return
-        if self._renderer is None:
-            try:
-                renderer = backend.create_renderer(self.ctx, (THUMBNAIL_SIZE, THUMBNAIL_SIZE))
-                renderer.set_mesh("sphere")
-                renderer.set_environment("studio")
-                self._renderer = renderer
-            except Exception:
-                self._renderer = False
-        if self._renderer is not False:
-            self._renderer.set_material(rgb)
-
-    def _advance(self) -> bool:
-        """One sample pass; True once the thumbnail has its samples."""
-        if self.ctx is None or self._renderer is False:
-            return True
-        self._renderer.render_samples(1)
-        return int(self._renderer.sample_count) >= _SAMPLES
-
-    def _finish(self) -> NDArray[np.uint8]:
-        rgb = self._rgb
-        self._rgb = None
-        if self.ctx is None or self._renderer is False:
-            assert rgb is not None
-            return backend.lookup_preview(rgb, THUMBNAIL_SIZE)
-        image = np.asarray(self._renderer.read_display(), dtype=np.uint8)
-        if image.shape[-1] == 3:
-            image = np.concatenate([image, np.full((*image.shape[:2], 1), 255, np.uint8)], -1)
-        return image
-
-    def _upload(self, name: str, image: NDArray[np.uint8]) -> None:
-        if self.ctx is None:
-            self._textures[name] = _FakeTexture()
-            return
-        h, w = image.shape[:2]
-        texture = self.ctx.texture((w, h), 4, np.ascontiguousarray(image).tobytes())
-        self._textures[name] = texture
 
 
 class _FakeTexture:
