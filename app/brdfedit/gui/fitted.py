@@ -286,6 +286,17 @@ def update(state: AppState) -> None:
     _update_analytic(state, fv)
 
 
+def _edit_shown(fv: FitView) -> bool:
+    """Whether the view shows an analytic edit of its current fit (not the fit itself)."""
+    edits = fv.analytic
+    return (
+        fv.enabled
+        and edits.table is not None
+        and edits.params is not None
+        and edits.base_key == fv.key
+    )
+
+
 def b_picture(state: AppState) -> tuple[Any, NDArray[np.float32]] | None:
     """``(version, table)`` of the B picture the fitted view asks for: the analytic
     edit, else the fit, of the shown material; ``None`` while the view is off or has no
@@ -297,7 +308,7 @@ def b_picture(state: AppState) -> tuple[Any, NDArray[np.float32]] | None:
     if fv.key[0] != snap.generation:
         return None
     edits = fv.analytic
-    if edits.table is not None and edits.base_key == fv.key:
+    if _edit_shown(fv) and edits.table is not None:
         return (fv.key, edits.version), edits.table
     return (fv.key, -1), fv.table
 
@@ -326,10 +337,9 @@ def status_text(state: AppState) -> str:
 def labels(state: AppState) -> tuple[str, str]:
     """Labels of the A/B view's two sides: B (the split's left) and the edited table."""
     fv = view(state)
+    if _edit_shown(fv):
+        return f"{fv.analytic.params.model.upper()} fit, edited (Analytic model panel)", "table"
     if fv.enabled:
-        edits = fv.analytic
-        if edits.table is not None and edits.base_key == fv.key and edits.params is not None:
-            return f"{edits.params.model.upper()} fit, edited (Analytic model panel)", "table"
         return status_text(state), "table"
     return state.apps.ab_label(), "edited"
 
@@ -538,13 +548,8 @@ def export_to(state: AppState, key: str, path: str, overwrite: bool) -> int:
     target = os.fspath(path)
     fv = view(state)
     model = fv.model
-    edits = fv.analytic
     # An analytic edit on screen is what a fitted export writes.
-    edited = (
-        edits.params
-        if fv.enabled and edits.table is not None and edits.base_key == fv.key
-        else None
-    )
+    edited = fv.analytic.params if _edit_shown(fv) else None
     source_file = state.source_file()
 
     def job(material: Any, w: MaterialWorker) -> str:
