@@ -16,7 +16,7 @@ from imgui_bundle import hello_imgui, imgui, implot
 from numpy.typing import NDArray
 
 from ..constants import N_COMPONENTS
-from . import actions, apps_panels, backend, fitted, gamut_ui, slicing
+from . import actions, apps_panels, backend, fitted, gamut_ui, reach, slicing
 from .library import THUMBNAIL_SIZE, filter_names
 from .state import ABMode, DialogKind, FileDialog, Prompt
 from .widgets import attribute_combo, material_or_notice
@@ -95,8 +95,8 @@ def _attribute_row(state: AppState, key: str) -> None:
         imgui.begin_disabled()
     value = state.value(key)
     # Values outside the MERL scale are shown as they are, in the warning colour.
-    span = gamut_ui.slider_range(state, key, value)
-    off_scale = gamut_ui.outside_scale(value)
+    span = reach.slider_range(state.snap, key, value)
+    off_scale = reach.outside_scale(value)
     if off_scale:
         imgui.push_style_color(imgui.Col_.text.value, WARN)
     moved, new = imgui.slider_float(backend.DISPLAY_NAMES[key], value, span[0], span[1], "%.3f")
@@ -346,8 +346,6 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
             1.5,
         )
         left, right = fitted.labels(state)
-        if not fitted.view(state).enabled:
-            left = state.apps.ab_label()
         draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, left)
         right_x = end.x - imgui.calc_text_size(right).x - 6
         draw.add_text(imgui.ImVec2(right_x, top_left.y + 4), 0xFFFFFFFF, right)
@@ -361,7 +359,8 @@ def _draw_render(state: AppState, top_left: Any, side: float) -> None:
             imgui.ImVec2(1.0, v1),
         )
         if state.view.ab_mode is ABMode.TOGGLE:
-            label = state.apps.ab_label() if original else "edited"
+            b_label, a_label = fitted.labels(state)
+            label = b_label if original else a_label
             draw.add_text(imgui.ImVec2(top_left.x + 6, top_left.y + 4), 0xFFFFFFFF, label)
     w, h = viewport.size
     draw.add_text(
@@ -427,7 +426,7 @@ def _space_data(state: AppState) -> dict[str, Any] | None:
     # The hull edits use: the MERL hull plus the material's own point when it lies
     # outside; the MERL hull alone is then drawn too, dimmer.
     edit_hull = snap.edit_hull
-    A, b = (core.A, core.b) if edit_hull is None else (edit_hull.A, edit_hull.b)
+    A, b = state.edit_halfspaces()
     polygon = slicing.slice_polygon(A, b, snap.x, i, j, box)
     merl_polygon = (
         polygon if edit_hull is None else slicing.slice_polygon(core.A, core.b, snap.x, i, j, box)
@@ -779,7 +778,7 @@ def _ms(value: float) -> str:
 
 
 def modals(state: AppState) -> None:
-    """Start-up progress, in-app file dialog, overwrite / unsaved / recovery prompts."""
+    """Start-up progress, in-app file dialog and the modal prompts (:class:`Prompt`)."""
     if state.startup.loading:
         _loading_overlay(state)
         return
@@ -943,4 +942,5 @@ _PROMPTS = {
     Prompt.REPLACE: _overwrite_prompt,
     Prompt.UNSAVED: _unsaved_prompt,
     Prompt.RECOVER: _recover_prompt,
+    Prompt.REPLACE_EXPORT: fitted.replace_export_prompt,
 }

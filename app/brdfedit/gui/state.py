@@ -6,7 +6,7 @@ grouped by who owns them:
 * :class:`ViewState` (``state.view``): how things are shown (drags in progress, the
   A/B view, caches of drawn views, pictures read back);
 * :class:`DocumentState` (``state.doc``): the open document beyond the material itself
-  (where it was saved, locks, gestures);
+  (locks, gestures);
 * :class:`DialogState` (``state.dialogs``): file dialogs and the modal prompts;
 * :class:`Preferences` (``state.prefs``): remembered settings and session options;
 * :class:`StartupState`, :class:`Automation`, :class:`FrameStats`: start-up progress,
@@ -44,6 +44,7 @@ __all__ = [
     "AppState",
     "AutoStage",
     "Automation",
+    "BSide",
     "DialogKind",
     "DialogState",
     "DocumentState",
@@ -65,6 +66,14 @@ class ABMode(enum.Enum):
     OFF = 0
     TOGGLE = 1
     SPLIT = 2
+
+
+class BSide(enum.Enum):
+    """What the B side of the A/B view shows (see ``app._upload_b``, which decides it)."""
+
+    ORIGINAL = "original"  # the material as opened
+    REFERENCE = "reference"  # the Compare panel's second material
+    FIT = "fit"  # the fitted model, or its analytic edit (brdfedit.gui.fitted)
 
 
 class AutoStage(enum.Enum):
@@ -92,6 +101,7 @@ class Prompt(enum.Enum):
     REPLACE = "Replace file?"
     UNSAVED = "Unsaved changes"
     RECOVER = "Recover edits?"
+    REPLACE_EXPORT = "Replace exported file?"
 
 
 class GamutKeep(enum.Enum):
@@ -158,7 +168,8 @@ class ViewState:
     ab_mode: ABMode = ABMode.OFF
     show_original: bool = False
     split: float = 0.5
-    original_generation: int = -1
+    #: ``(BSide, version)`` of the table the viewport has as its B picture.
+    b_key: tuple[BSide, Any] | None = None
     fit_view: Any = None  # fitted.FitView: the fitted-model view and exports
     uploaded_table_seq: int = 0
     last_pixels_change: float = 0.0
@@ -175,7 +186,6 @@ class ViewState:
 class DocumentState:
     """The open document beyond the material the worker owns."""
 
-    saved_path: str | None = None
     locks: set[str] = field(default_factory=set)
     gesture: int = 0
     new_gesture: bool = True
@@ -190,6 +200,9 @@ class DialogState:
 
     dialog: FileDialog | None = None
     confirm_overwrite: str | None = None
+    #: ``(export key, path)`` of an export waiting for leave to replace a file
+    #: (``brdfedit.gui.fitted``).
+    confirm_export: tuple[str, str] | None = None
     quit_prompt: bool = False
     after_save: str | None = None  # actions.QUIT, or a source to open once saved
     pending_open: str | None = None
@@ -321,6 +334,12 @@ class AppState:
         """Whether a material is open and shown."""
         return self.snap is not None and not self.startup.loading and self.snap.generation > 0
 
+    @property
+    def saved_path(self) -> str | None:
+        """The file the shown material was last saved to (the material's own record,
+        :attr:`Snapshot.saved_path`), if any."""
+        return self.snap.saved_path if self.snap is not None else None
+
     def source_file(self) -> str | None:
         """What the shown material was opened from (a path or a preset name), if any:
         an input that no save or export may replace."""
@@ -335,8 +354,26 @@ class AppState:
             Prompt.REPLACE: dialogs.confirm_overwrite is not None,
             Prompt.UNSAVED: dialogs.quit_prompt or dialogs.pending_open is not None,
             Prompt.RECOVER: dialogs.recover is not None and self.ready,
+            Prompt.REPLACE_EXPORT: dialogs.confirm_export is not None,
         }
         return [prompt for prompt, shown in wanted.items() if shown]
+
+    def edit_halfspaces(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(A, b)`` of the hull edits move in (``A·x ≤ b``): the material's edit hull
+        (:attr:`Snapshot.edit_hull`, the MERL hull plus its own point when it lies
+        outside), else the MERL hull.
+
+        Raises
+        ------
+        RuntimeError
+            Before the control space is loaded.
+        """
+        hull = self.snap.edit_hull if self.snap is not None else None
+        if hull is not None:
+            return hull.A, hull.b
+        if self.core is None:
+            raise RuntimeError("the control space is not loaded")
+        return self.core.A, self.core.b
 
     def value(self, key: str) -> float:
         """The displayed value of an attribute (the dragged value while dragging)."""
