@@ -52,6 +52,7 @@ import numpy as np
 import numpy.typing as npt
 
 from . import config, fileio, fit, merl, nbrdf, survey
+from .colours import LUMINANCE
 from .constants import N_COMPONENTS, RANGE_SEARCH_FTOL, RANGE_SEARCH_NEAR
 from .errors import DatasetError, InputError
 from .functionals import ATTRIBUTES, PAPER_RECIPE, RBFNetworks, fit_all
@@ -88,8 +89,6 @@ BATCH_ENTRIES = 2500
 EVAL_ENTRIES = 10000
 _EVAL_SEED = 7
 _BATCH_VERSION = "analytic-v1"
-#: Rec. 709 luminance weights.
-LUMINANCE: npt.NDArray[np.float64] = np.array([0.2126, 0.7152, 0.0722])
 #: Names of the five inputs of the analytic functionals.
 INPUT_NAMES: tuple[str, ...] = (
     "diffuse luminance",

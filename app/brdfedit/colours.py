@@ -6,7 +6,8 @@
   swatches;
 - :func:`display_srgb_to_cielab`: L*a*b* of *display* sRGB pixels (8-bit or [0, 1]),
   for comparing rendered frames;
-- :func:`delta_e2000`: CIE ΔE2000 between L*a*b* colours.
+- :func:`delta_e2000`: CIE ΔE2000 between L*a*b* colours;
+- :data:`LUMINANCE`: the Rec. 709 luminance weights of linear RGB.
 
 colour-science is imported on first use (it takes about a second and warns that
 matplotlib is absent, which does not matter here).
@@ -21,7 +22,18 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["delta_e2000", "display_srgb_to_cielab", "encode_srgb", "srgb_to_cielab"]
+__all__ = [
+    "LUMINANCE",
+    "delta_e2000",
+    "display_srgb_to_cielab",
+    "encode_srgb",
+    "srgb_to_cielab",
+]
+
+#: Rec. 709 / sRGB luminance weights: Y = 0.2126 R + 0.7152 G + 0.0722 B of linear RGB
+#: (read-only: every module shares this one array).
+LUMINANCE: npt.NDArray[np.float64] = np.array([0.2126, 0.7152, 0.0722])
+LUMINANCE.setflags(write=False)
 
 #: Largest value of an 8-bit channel: integer pixels are divided by it.
 _UINT8_MAX = 255.0

@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from .colours import LUMINANCE
 from .errors import InputError
 from .fit import FitResult
 
@@ -76,7 +77,6 @@ FORMATS: tuple[str, ...] = ("mitsuba", "gltf", "mtlx")
 F0_MIRROR = 0.9999
 #: glTF's fixed dielectric reflectance at normal incidence.
 GLTF_DIELECTRIC_F0 = 0.04
-_LUM = np.array([0.2126, 0.7152, 0.0722])
 _ETA_MIN = 1.0001  # eta = 1 would make the exact Fresnel vanish even at grazing
 _MITSUBA_EXTRA = "export"  # the pyproject extra holding mitsuba, materialx, pygltflib
 
@@ -190,7 +190,7 @@ def gltf_material(result: FitResult) -> dict[str, Any]:
     """baseColor (RGB), metallic and roughness for the fit (see the module docstring)."""
     kd = np.asarray(result.diffuse, dtype=np.float64)
     s = np.asarray(result.specular, dtype=np.float64) * result.f0
-    y_d, y_s = float(_LUM @ kd), float(_LUM @ s)
+    y_d, y_s = float(LUMINANCE @ kd), float(LUMINANCE @ s)
     a, b, c = GLTF_DIELECTRIC_F0, -(y_d + y_s), y_d
     disc = max(b * b - 4.0 * a * c, 0.0)
     u = (-b - math.sqrt(disc)) / (2.0 * a)  # the smaller root lies in [0, 1]

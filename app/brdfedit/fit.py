@@ -53,6 +53,7 @@ from scipy.optimize import least_squares
 
 from . import config, fileio, merl
 from ._blas import with_single_threaded_blas
+from .colours import LUMINANCE
 from .errors import InputError
 
 __all__ = [
@@ -372,10 +373,9 @@ class FitResult:
         average of Schlick's F weighted by cosθ, a plain estimate of the lobe's albedo);
         they sum to 1 (0.5/0.5 for a black fit).
         """
-        lum = np.array([0.2126, 0.7152, 0.0722])
         fres = self.f0 + (1.0 - self.f0) / 21.0
-        d = float(lum @ self.diffuse)
-        s = float(lum @ self.specular) * fres
+        d = float(LUMINANCE @ self.diffuse)
+        s = float(LUMINANCE @ self.specular) * fres
         if d + s <= 0:
             return 0.5, 0.5
         return d / (d + s), s / (d + s)

@@ -32,6 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .. import fileio
+from ..colours import LUMINANCE
 from ..errors import InputError
 
 __all__ = [
@@ -58,8 +59,6 @@ __all__ = [
 #: Names accepted by :func:`environment_from_spec` besides a file path.
 ENVIRONMENT_NAMES: tuple[str, ...] = ("studio", "sky", "furnace", "none")
 
-#: Rec. 709 luminance weights, used for importance sampling.
-_LUMA = np.array([0.2126, 0.7152, 0.0722])
 _MAX_WIDTH = 4096
 
 
@@ -255,7 +254,7 @@ def importance_tables(radiance: npt.NDArray[np.float32]) -> SamplingTables:
     A black image gives uniform tables (the renderer then skips image lighting).
     """
     height, width = radiance.shape[:2]
-    lum = np.asarray(radiance, dtype=np.float64) @ _LUMA
+    lum = np.asarray(radiance, dtype=np.float64) @ LUMINANCE
     theta = (np.arange(height) + 0.5) / height * np.pi
     f = np.maximum(lum, 0.0) * np.sin(theta)[:, None]
     total = float(f.sum())
