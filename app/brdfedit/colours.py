@@ -1,4 +1,5 @@
-"""The core's colour science, all by colour-science (``colour``), in one place.
+"""The core's colour science in one place, by colour-science (``colour``) but for the
+sRGB curve, which is written out.
 
 - :func:`srgb_to_cielab`: CIE L*a*b* (D65) of *linear* sRGB colours, e.g. an albedo
   (:meth:`brdfedit.material.Material.colour`, the colour the a*/b* edits move);
@@ -35,6 +36,10 @@ __all__ = [
 LUMINANCE: npt.NDArray[np.float64] = np.array([0.2126, 0.7152, 0.0722])
 LUMINANCE.setflags(write=False)
 
+#: Below this linear value the sRGB curve is the straight line of this slope.
+_SRGB_LINEAR_KNEE = 0.0031308
+_SRGB_LINEAR_SLOPE = 12.92
+
 #: Largest value of an 8-bit channel: integer pixels are divided by it.
 _UINT8_MAX = 255.0
 
@@ -66,9 +71,17 @@ def srgb_to_cielab(rgb: npt.ArrayLike) -> npt.NDArray[np.float64]:
 
 
 def encode_srgb(rgb: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    """Display sRGB in [0, 1] of linear sRGB ``(..., 3)`` (clipped to [0, 1] first)."""
-    clipped = np.clip(np.asarray(rgb, dtype=np.float64), 0.0, 1.0)
-    return np.asarray(colour_science().cctf_encoding(clipped, function="sRGB"), dtype=np.float64)
+    """Display sRGB in [0, 1] of linear sRGB ``(..., 3)`` (clipped to [0, 1] first).
+
+    The IEC 61966-2-1 curve, written out (the same values as colour-science's
+    ``cctf_encoding(..., function="sRGB")``, bit for bit, without importing it): this is
+    the one sRGB encoder of the package, which :mod:`brdfedit.render.tonemap` and the
+    shader ``shaders/resolve.frag`` follow.
+    """
+    v = np.clip(np.asarray(rgb, dtype=np.float64), 0.0, 1.0)
+    return np.where(
+        v <= _SRGB_LINEAR_KNEE, _SRGB_LINEAR_SLOPE * v, 1.055 * np.power(v, 1 / 2.4) - 0.055
+    )
 
 
 def display_srgb_to_cielab(pixels: npt.ArrayLike) -> npt.NDArray[np.float64]:

@@ -7,6 +7,7 @@
   clamped to [0, 1] — a soft shoulder that keeps highlights from clipping.
 
 The shader ``shaders/resolve.frag`` implements the same functions; tests compare them.
+The sRGB curve is the core's :func:`brdfedit.colours.encode_srgb` (re-exported here).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ..colours import encode_srgb
 from ..errors import InputError
 
 __all__ = ["TONEMAPS", "encode_srgb", "to_display", "to_display_uint8", "tone_curve"]
@@ -31,12 +33,6 @@ def tone_curve(x: npt.ArrayLike, curve: str = "filmic") -> npt.NDArray[np.float6
     if curve == "filmic":
         return np.clip(v * (2.51 * v + 0.03) / (v * (2.43 * v + 0.59) + 0.14), 0.0, 1.0)
     raise InputError(f"tone curve must be one of {TONEMAPS}, got {curve!r}")
-
-
-def encode_srgb(x: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    """The sRGB transfer function (IEC 61966-2-1) on values in [0, 1]."""
-    v = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
-    return np.where(v <= 0.0031308, 12.92 * v, 1.055 * np.power(v, 1 / 2.4) - 0.055)
 
 
 def to_display(linear: npt.ArrayLike, exposure: float = 0.0, curve: str = "filmic") -> Any:
