@@ -52,6 +52,8 @@ log = logging.getLogger(__name__)
 #: Prefix of every temporary file; with the writer's pid it marks a file as ours.
 TEMP_PREFIX = ".brdfedit-tmp-"
 _TEMP_RE = re.compile(re.escape(TEMP_PREFIX) + r"(\d+)-[0-9a-f]{8}$")
+#: Random names tried for one temporary file (or backup link) before giving up.
+_NAME_TRIES = 16
 #: A temporary file of a process that is gone is removed only once it is this old
 #: (seconds): a writer in another PID namespace sharing the folder keeps its file.
 STALE_AGE_S = 60.0
@@ -181,18 +183,33 @@ def check_target(
     return target
 
 
-def _make_temp(folder: Path) -> Path:
-    for _ in range(16):
-        name = f"{TEMP_PREFIX}{os.getpid()}-{secrets.token_hex(4)}"
-        tmp = folder / name
+def _fresh_name(folder: Path, create: Callable[[Path], None]) -> Path | None:
+    """``create(path)`` at a fresh temporary name in ``folder`` (:data:`TEMP_PREFIX`,
+    pid, random part, so :func:`remove_stale_temps` knows it); returns that path.
+
+    A name already taken (``create`` raises FileExistsError) is retried with another
+    random part, up to :data:`_NAME_TRIES` times; then None. Other errors propagate.
+    """
+    for _ in range(_NAME_TRIES):
+        path = folder / f"{TEMP_PREFIX}{os.getpid()}-{secrets.token_hex(4)}"
         try:
-            # O_EXCL reserves the name; the mode follows the umask as for open().
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            create(path)
         except FileExistsError:
             continue
-        os.close(fd)
-        return tmp
-    raise InputError(f"{folder}: cannot make a temporary file")
+        return path
+    return None
+
+
+def _create_empty(path: Path) -> None:
+    # O_EXCL reserves the name; the mode follows the umask as for open().
+    os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+
+
+def _make_temp(folder: Path) -> Path:
+    tmp = _fresh_name(folder, _create_empty)
+    if tmp is None:
+        raise InputError(f"{folder}: cannot make a temporary file")
+    return tmp
 
 
 def _fsync_path(path: Path, directory: bool = False) -> None:
@@ -329,17 +346,11 @@ def _backup(target: Path) -> Path | None:
     """A hard link to the file at ``target`` (to put back if a later rename fails)."""
     if not os.path.isfile(target):
         return None
-    for _ in range(16):
-        backup = target.parent / f"{TEMP_PREFIX}{os.getpid()}-{secrets.token_hex(4)}"
-        try:
-            os.link(target, backup)
-        except FileExistsError:
-            continue
-        except OSError as exc:
-            log.debug("no backup link of %s (%s): a failed rename cannot put it back", target, exc)
-            return None
-        return backup
-    return None
+    try:
+        return _fresh_name(target.parent, lambda backup: os.link(target, backup))
+    except OSError as exc:
+        log.debug("no backup link of %s (%s): a failed rename cannot put it back", target, exc)
+        return None
 
 
 def _commit_all(targets: list[Path], temps: list[Path], overwrite: bool, option: str) -> None:
