@@ -210,12 +210,9 @@ def microfacet_brdf(
 
 @lru_cache(maxsize=1)
 def _grid_cosines() -> tuple[npt.NDArray[np.float64], ...]:
-    # Closed forms at the bin reference angles with φh = 0 (see merl's index math):
-    # cosθi, cosθo = cosθd·cosθh ∓ sinθd·cosφd·sinθh.
-    th, td, pd = merl.reference_grid()
-    a = np.cos(td) * np.cos(th)
-    c = np.sin(td) * np.cos(pd) * np.sin(th)
-    out = (np.cos(th), np.cos(td), a - c, a + c)
+    # cosθh, cosθd, cosθi, cosθo at the bin reference angles (φh = 0).
+    th, td, _ = merl.reference_grid()
+    out = (np.cos(th), np.cos(td), *merl.reference_cosines())
     for arr in out:
         arr.setflags(write=False)
     return out
