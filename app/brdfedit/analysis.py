@@ -148,13 +148,6 @@ def functional_population() -> tuple[tuple[str, ...], npt.NDArray[np.float64]]:
     return names, survey.stimulus_inputs(names)
 
 
-def _normalised_values(x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    from . import functionals, hull
-
-    raw = functionals.load_released().evaluate(x)
-    return np.asarray(hull.load_normalisation().normalise(raw), dtype=np.float64)
-
-
 # ------------------------------------------------------------------- Fig. 8
 
 
@@ -253,8 +246,10 @@ def correlation(population: str = "mos") -> Correlation:
         _, values = mos_population()
         description = "mean opinion scores of the rated stimuli (raw survey, authors' processing)"
     elif population == "functionals":
+        from .compare import attributes_at
+
         _, x = functional_population()
-        values = _normalised_values(x)
+        values = attributes_at(x)
         description = "released functionals' normalised values at the 400 materials' coordinates"
     else:
         raise InputError(f"unknown population {population!r} (choose mos or functionals)")
@@ -431,6 +426,8 @@ def slices(attributes: Sequence[str] | None = None, resolution: int = 41) -> Sli
     InputError
         Unknown attribute, or resolution outside 2..512.
     """
+    from .compare import attributes_at  # the normalised attributes' one rule
+
     keys = tuple(attributes) if attributes else DEFAULT_SLICE_ATTRIBUTES
     for key in keys:
         if key not in ATTRIBUTES:
@@ -450,7 +447,7 @@ def slices(attributes: Sequence[str] | None = None, resolution: int = 41) -> Sli
         grid = np.concatenate(
             [g1[..., None], g2[..., None], np.broadcast_to(rest, (*g1.shape, 3))], axis=-1
         )
-        v = _normalised_values(grid.reshape(-1, N_COMPONENTS)).reshape(*g1.shape, -1)
+        v = attributes_at(grid.reshape(-1, N_COMPONENTS)).reshape(*g1.shape, -1)
         for key, col in zip(keys, columns, strict=True):
             values[key][level] = v[..., col]
     return Slices(
