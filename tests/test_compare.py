@@ -176,7 +176,7 @@ def test_preset_cache_is_written_read_and_refreshed(
     stale.write_text("{}")
     hull._merl_coordinates_cached.cache_clear()
     try:
-        coords = C.preset_coordinates(space)
+        coords = C.preset_coordinates()
         (path,) = tmp_path.glob("merl-points-*.json")
         assert not stale.exists()
         for name in few:
@@ -190,7 +190,7 @@ def test_preset_cache_is_written_read_and_refreshed(
         space.project = refuse  # type: ignore[method-assign]
         hull._merl_coordinates_cached.cache_clear()
         try:
-            again = C.preset_coordinates(space)
+            again = C.preset_coordinates()
         finally:
             del space.project  # back to the class's method
         assert all(np.array_equal(again[n], coords[n]) for n in few)
@@ -198,7 +198,7 @@ def test_preset_cache_is_written_read_and_refreshed(
         path.write_text("{not json")
         hull._merl_coordinates_cached.cache_clear()
         with caplog.at_level("WARNING", logger="brdfedit.hull"):
-            fixed = C.preset_coordinates(space)
+            fixed = C.preset_coordinates()
         assert "unreadable" in caplog.text
         assert all(np.array_equal(fixed[n], coords[n]) for n in few)
         assert json.loads(path.read_text())["names"] == few

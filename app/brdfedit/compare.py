@@ -274,19 +274,17 @@ def parse_attributes(names: Iterable[str] | None) -> list[str]:
 
 
 def preset_coordinates(
-    space: Space | None = None, progress: Callable[[float], None] | None = None
+    progress: Callable[[float], None] | None = None,
 ) -> dict[str, npt.NDArray[np.float64]]:
     """(L, a, b) coordinates (5, 3) of every preset, as :meth:`Material.open` projects them.
 
     These are the MERL hull's own points (:func:`brdfedit.hull.merl_lab_coordinates`),
-    projected once per space and cached in the user cache; the attribute values follow
-    from them with the functionals (:func:`attributes_at`), which is cheap. ``space`` is
-    accepted for symmetry with :func:`folder_coordinates` (the hull uses the loaded
-    space); ``progress`` is told when the coordinates are ready.
+    projected once with the loaded space and cached in the user cache; the attribute
+    values follow from them with the functionals (:func:`attributes_at`), which is
+    cheap. ``progress`` is told when the coordinates are ready.
     """
     from .hull import merl_lab_coordinates
 
-    del space  # the cached points belong to the loaded space
     names, lab = merl_lab_coordinates()
     if progress is not None:
         progress(1.0)
@@ -356,7 +354,7 @@ def similar(
         raise InputError(f"top must be an integer >= 1, got {top!r}")
     keys = parse_attributes(by)
     columns = [ATTRIBUTES.index(k) for k in keys]
-    pool = preset_coordinates(a.space) if candidates is None else candidates
+    pool = preset_coordinates() if candidates is None else candidates
     if not pool:
         raise InputError("no candidates to compare with")
     names = list(pool)

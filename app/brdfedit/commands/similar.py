@@ -55,9 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
         # The first call projects the 100 presets (about a minute); later ones read the cache.
         with stage_progress() as progress:
-            candidates = preset_coordinates(
-                material.space, lambda f: progress("projecting the presets", f)
-            )
+            candidates = preset_coordinates(lambda f: progress("projecting the presets", f))
     ranked = similar(material, candidates, by=by, top=args.top)
     data = {
         "a": material.name,
