@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import numpy.typing as npt
@@ -110,25 +109,20 @@ def test_lobe_parameters_are_checked_and_clamped() -> None:
 
 
 def test_lobe_from_fit_shares_the_albedo() -> None:
-    fit = SimpleNamespace(
-        model="beckmann",
-        roughness=0.15,
-        f0=1.0,
-        diffuse=np.array([0.1, 0.1, 0.1]),
-        specular=np.array([0.3, 0.3, 0.3]),
-    )
+    from brdfedit.fit import FitResult
+
+    grey = np.full(3, 0.1)
+    fit = FitResult("beckmann", grey, np.full(3, 0.3), 0.15, 1.0)
     lobe = lobe_from_fit(fit)
     assert lobe.distribution == "beckmann" and lobe.alpha == pytest.approx(0.15)
     # F0 = 1: the microfacet albedo is ks = 0.3 against ρd = 0.1.
     assert lobe.specular_probability == pytest.approx(0.75)
-    matte = lobe_from_fit(SimpleNamespace(**{**vars(fit), "specular": np.zeros(3)}))
+    matte = lobe_from_fit(FitResult("beckmann", grey, np.zeros(3), 0.15, 1.0))
     assert matte.specular_probability == pytest.approx(0.02)
-    from brdfedit.fit import FitResult
-
-    real = FitResult("ggx", np.full(3, 0.1), np.full(3, 0.3), 0.2, 1.0)
-    lobe = lobe_from_fit(real)
-    assert (lobe.distribution, lobe.alpha) == ("ggx", 0.2)
-    assert lobe.specular_probability == pytest.approx(0.75)
+    # F0 = 0: Schlick's F averages 1/21 over the cosine-weighted hemisphere.
+    dielectric = lobe_from_fit(FitResult("ggx", grey, np.full(3, 2.1), 0.2, 0.0))
+    assert (dielectric.distribution, dielectric.alpha) == ("ggx", 0.2)
+    assert dielectric.specular_probability == pytest.approx(0.5)
 
 
 def test_bsdf_xml_is_a_mitsuba_bsdf_element(tmp_path: Path) -> None:

@@ -102,6 +102,8 @@ _COS_EPS = 1e-7
 # Walter et al. 2007: the rational approximation of Beckmann's Smith G1.
 _BECKMANN_A_MAX = 1.6
 _N_PARAMS = 8
+#: Hemispherical average of Schlick's (1 − cosθ)⁵ term weighted by cosθ: 2∫(1−μ)⁵μ dμ.
+_SCHLICK_AVERAGE = 1.0 / 21.0
 
 
 def _check_model(model: str) -> str:
@@ -373,7 +375,7 @@ class FitResult:
         average of Schlick's F weighted by cosθ, a plain estimate of the lobe's albedo);
         they sum to 1 (0.5/0.5 for a black fit).
         """
-        fres = self.f0 + (1.0 - self.f0) / 21.0
+        fres = self.f0 + (1.0 - self.f0) * _SCHLICK_AVERAGE
         d = float(LUMINANCE @ self.diffuse)
         s = float(LUMINANCE @ self.specular) * fres
         if d + s <= 0:

@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from typing import Any
+from typing import Protocol
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -41,6 +41,7 @@ from .render.texture import prepare_table
 __all__ = [
     "DISTRIBUTIONS",
     "PLUGIN_NAME",
+    "FittedLobe",
     "SamplingLobe",
     "TableEvaluator",
     "bsdf_xml",
@@ -61,8 +62,6 @@ _PROB_MIN = 0.02
 _PROB_MAX = 0.98
 _INV_PI = 1.0 / math.pi
 _HALF_PI = 0.5 * math.pi
-# Hemispherical average of Schlick's (1 − cosθ)⁵ term weighted by cosθ: 2∫(1−μ)⁵μ dμ.
-_SCHLICK_AVERAGE = 1.0 / 21.0
 
 
 class TableEvaluator:
@@ -248,32 +247,42 @@ def mixture_pdf(
     return p * spec + (1.0 - p) * wo[2] * _INV_PI
 
 
-def lobe_from_fit(fit: Any) -> SamplingLobe:
+class FittedLobe(Protocol):
+    """What :func:`lobe_from_fit` reads of a fit; :class:`brdfedit.fit.FitResult` is one."""
+
+    @property
+    def model(self) -> str:
+        """``"ggx"`` or ``"beckmann"``."""
+        ...
+
+    @property
+    def roughness(self) -> float:
+        """The distribution's α."""
+        ...
+
+    def lobe_weights(self) -> tuple[float, float]:
+        """Probabilities (diffuse, specular), summing to 1."""
+        ...
+
+
+def lobe_from_fit(fit: FittedLobe) -> SamplingLobe:
     """The sampling lobe of a fitted Lambert + Cook–Torrance model.
 
     Parameters
     ----------
     fit
-        A :class:`brdfedit.fit.FitResult` (``model``, ``roughness``, and
-        ``lobe_weights()`` or ``diffuse``, ``specular``, ``f0``).
+        A :class:`brdfedit.fit.FitResult` (or anything with its ``model``,
+        ``roughness`` and ``lobe_weights()``).
 
     Notes
     -----
-    The lobe's probability is its share of the albedo at normal incidence, estimated as
-    ks·F̄ for the microfacet term (∫ D·G/(4cosθi·cosθo)·cosθo dω ≈ 1 when G ≈ 1, and F̄
-    the cosine-weighted average of Schlick's Fresnel) against ρd for the diffuse term.
+    The lobe's probability is the fit's own specular share,
+    :meth:`brdfedit.fit.FitResult.lobe_weights`: its share of the albedo at normal
+    incidence, the luminance of ks·F̄ for the microfacet term (∫ D·G/(4cosθi·cosθo)·cosθo
+    dω ≈ 1 when G ≈ 1, and F̄ the cosine-weighted average of Schlick's Fresnel) against
+    that of ρd for the diffuse term.
     """
-    weights = getattr(fit, "lobe_weights", None)
-    if callable(weights):
-        # The fit's own estimate (luminance-weighted, same Fresnel average).
-        share = float(weights()[1])
-    else:
-        f0 = float(fit.f0)
-        fresnel = f0 + (1.0 - f0) * _SCHLICK_AVERAGE
-        spec = float(np.mean(fit.specular)) * fresnel
-        diff = float(np.mean(fit.diffuse))
-        share = spec / (spec + diff) if spec + diff > 0 else 0.5
-    return SamplingLobe(str(fit.model), float(fit.roughness), share)
+    return SamplingLobe(str(fit.model), float(fit.roughness), float(fit.lobe_weights()[1]))
 
 
 def bsdf_xml(filename: str, lobe: SamplingLobe | None = None, bsdf_id: str = "material") -> str:
