@@ -53,7 +53,7 @@ import numpy.typing as npt
 
 from . import config, fileio, fit, merl, nbrdf, survey
 from .colours import LUMINANCE
-from .constants import N_COMPONENTS, RANGE_SEARCH_FTOL, RANGE_SEARCH_NEAR
+from .constants import LOCAL_NUDGE, N_COMPONENTS, RANGE_SEARCH_FTOL, RANGE_SEARCH_NEAR
 from .errors import DatasetError, InputError
 from .functionals import ATTRIBUTES, PAPER_RECIPE, RBFNetworks, fit_all
 
@@ -564,8 +564,7 @@ def hull_ranges(hull: Any, functionals: RBFNetworks, n_refine: int = 4) -> Any:
                 return sign * value, sign * grad
 
             for k in order[:n_refine]:
-                # Nudged towards the centre: SLSQP is slow at a vertex where many facets meet.
-                start = candidates[k] + 0.02 * (hull.centre - candidates[k])
+                start = hull.nudge(candidates[k], LOCAL_NUDGE)
                 x = hull.minimize(
                     objective, start, ftol=RANGE_SEARCH_FTOL, maxiter=200, near=RANGE_SEARCH_NEAR
                 ).x

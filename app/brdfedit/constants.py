@@ -8,6 +8,7 @@ from __future__ import annotations
 
 __all__ = [
     "HULL_TOL",
+    "LOCAL_NUDGE",
     "N_COMPONENTS",
     "RANGE_SEARCH_FTOL",
     "RANGE_SEARCH_NEAR",
@@ -25,6 +26,10 @@ HULL_TOL: float = 1e-9
 #: A search that starts at a hull vertex starts this fraction of the way towards the
 #: hull's centre instead: SLSQP is slow at a vertex, where many facets are active.
 VERTEX_NUDGE: float = 0.05
+#: The smaller nudge (same reason) of the searches over a material's edit hull
+#: (:mod:`brdfedit.gamut`: reachable ranges, gamut mapping) and of the analytic editor's
+#: ranges: 2 %, the value they were tuned with. Both go through ``Hull.nudge``.
+LOCAL_NUDGE: float = 0.02
 
 #: A search for an attribute's extreme over a hull (``Hull.minimize``'s ``near``) starts
 #: with the facets within this distance (units of x) of its start in the working set.

@@ -26,7 +26,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import QhullError
 
-from .constants import HULL_TOL, N_COMPONENTS, RANGE_SEARCH_FTOL, RANGE_SEARCH_NEAR
+from .constants import (
+    HULL_TOL,
+    LOCAL_NUDGE,
+    N_COMPONENTS,
+    RANGE_SEARCH_FTOL,
+    RANGE_SEARCH_NEAR,
+)
 from .errors import InputError
 from .hull import Hull
 from .solver import Solver
@@ -70,9 +76,6 @@ KEEP_TOL = 0.01
 SOURCE_NAME = "source"
 #: Fractions along the segments source → MERL vertex sampled to seed the range search.
 _SEGMENT_FRACTIONS = (0.05, 0.2, 0.5)
-#: Fraction of the way towards the centre a start at a vertex is moved (SLSQP is slow
-#: where many facets meet).
-_NUDGE = 0.02
 #: Up to this many kept attributes, the gamut mapping also starts near their extremes.
 _EXTREME_STARTS_UP_TO = 3
 
@@ -149,10 +152,6 @@ def edit_hull_for(x_source: ArrayLike, merl_hull: Hull) -> Hull:
         return merl_hull
 
 
-def _nudge(hull: Hull, x: NDArray[np.float64]) -> NDArray[np.float64]:
-    return x + _NUDGE * (hull.centre - x)
-
-
 def reachable_ranges(
     edit_hull: Hull, merl_hull: Hull, solver: Solver
 ) -> dict[str, tuple[float, float]]:
@@ -165,8 +164,8 @@ def reachable_ranges(
     evaluated at the source and along the segments from it to every MERL vertex
     (fractions :data:`_SEGMENT_FRACTIONS`), and a local SLSQP over the edit hull
     (:meth:`Hull.minimize`) runs from the best two of those and from the source
-    (moved 2 % towards the centre). The result is the MERL range widened by the best
-    value found.
+    (moved :data:`~brdfedit.constants.LOCAL_NUDGE` towards the centre). The result is
+    the MERL range widened by the best value found.
 
     Parameters
     ----------
@@ -204,7 +203,7 @@ def reachable_ranges(
             score = sign * values[:, j]
             best = float(np.min(score))
             order = np.argsort(score)[:2]
-            starts = [_nudge(edit_hull, source), *candidates[order]]
+            starts = [edit_hull.nudge(source, LOCAL_NUDGE), *candidates[order]]
             for start in starts:
                 opt = edit_hull.minimize(
                     objective, start, ftol=RANGE_SEARCH_FTOL, maxiter=150, near=RANGE_SEARCH_NEAR
@@ -328,14 +327,14 @@ def map_into_gamut(
         score = np.sum((seed_values - goal) ** 2, axis=1) + lam * np.sum(
             (seeds - point) ** 2, axis=1
         )
-        starts = [nearest, *[_nudge(merl_hull, s) for s in seeds[np.argsort(score)[:2]]]]
+        starts = [nearest, *merl_hull.nudge(seeds[np.argsort(score)[:2]], LOCAL_NUDGE)]
         if len(idx) <= _EXTREME_STARTS_UP_TO:
             # Towards where each kept attribute's MERL extreme on the side of its old
             # value is attained: the kept value is on the segment from there.
             at_nearest = solver.values(nearest)[idx]
             for j, g, c in zip(idx, goal, at_nearest, strict=True):
                 extreme = norm.argmax[j] if g > c else norm.argmin[j]
-                starts.append(_nudge(merl_hull, np.asarray(extreme, dtype=np.float64)))
+                starts.append(merl_hull.nudge(extreme, LOCAL_NUDGE))
         best_value = objective(nearest)[0]
         for start in starts:
             opt = merl_hull.minimize(objective, start, ftol=1e-12, maxiter=200)

@@ -212,6 +212,15 @@ class Hull:
         """Number of facets (rows of ``A``)."""
         return int(self.A.shape[0])
 
+    def nudge(self, x: ArrayLike, fraction: float = VERTEX_NUDGE) -> NDArray[np.float64]:
+        """Points ``x`` ``(..., 5)`` moved ``fraction`` of the way towards :attr:`centre`.
+
+        A local search starts there rather than at a vertex: SLSQP is slow where many
+        facets meet. Points of the hull stay inside (it is convex).
+        """
+        x = _as_points(x)
+        return x + fraction * (self.centre - x)
+
     def violation(self, x: ArrayLike) -> NDArray[np.float64]:
         """Largest ``A·x − b`` over the facets, ``(...)`` for ``x`` ``(..., 5)``.
 
@@ -752,7 +761,7 @@ def _compute_ranges(
             # where up to ~200 facets meet, and the vertex's own value is a candidate.
             starts = np.concatenate(
                 [
-                    candidates[hull.vertex_indices] + VERTEX_NUDGE * (hull.centre - hull.vertices),
+                    hull.nudge(hull.vertices),
                     candidates[others],
                 ]
             )

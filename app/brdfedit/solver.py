@@ -50,7 +50,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq
 
-from .constants import HULL_TOL, N_COMPONENTS, VERTEX_NUDGE
+from .constants import HULL_TOL, N_COMPONENTS
 from .errors import InputError
 from .hull import Functionals, Hull, Normalisation, load_hull, load_normalisation
 from .hull import normalisation_ranges as _normalisation_ranges
@@ -612,8 +612,8 @@ class Solver:
             for i, yi, ci in zip(t_idx, y, current, strict=True)
         ]
         # SLSQP is slow at a vertex where many facets meet (extremes often are such
-        # vertices): start 5 % of the way towards the centre instead.
-        nudged = [e + VERTEX_NUDGE * (hull.centre - e) for e in extremes]
+        # vertices): start 5 % of the way towards the centre instead (VERTEX_NUDGE).
+        nudged = [hull.nudge(e) for e in extremes]
         candidates: list[NDArray[np.float64]] = []
         if nt == 1 and not h_idx:
             # The hull is convex, so the segment start → extreme is inside it, and the
@@ -630,7 +630,7 @@ class Solver:
             if h_idx:
                 score = score + 100.0 * np.sum((table[:, h_idx] - held_target) ** 2, axis=1)
             seeds = points[np.argsort(score)[:2]]
-            seeds = seeds + VERTEX_NUDGE * (hull.centre - seeds)
+            seeds = hull.nudge(seeds)
             inits = [start, *nudged, *seeds]
             for x_init in inits:
                 opt = hull.minimize(request.residual, x_init, hold_cons, ftol=1e-9, maxiter=100)
