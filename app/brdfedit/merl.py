@@ -48,7 +48,6 @@ __all__ = [
     "open_checked",
     "read",
     "read_blocks",
-    "reference_cosines",
     "reference_grid",
     "write",
     "writer",
@@ -498,11 +497,10 @@ def half_diff_to_directions(
     return wi, wo
 
 
-def reference_cosines() -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+def _reference_cosines() -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """cosθi and cosθo at the bin reference angles (φh = 0), each (90, 90, 180)."""
     th, td, pd = reference_grid()
-    # Closed forms of the z components of wi and wo for φh = 0:
-    # cosθi, cosθo = cosθd·cosθh ∓ sinθd·cosφd·sinθh.
+    # Closed forms of the z components of wi and wo for φh = 0.
     a = np.cos(td) * np.cos(th)
     c = np.sin(td) * np.cos(pd) * np.sin(th)
     return a - c, a + c
@@ -513,13 +511,13 @@ def cosine_weights() -> npt.NDArray[np.float64]:
 
     Zero where either direction is below the horizon (see :func:`geometric_mask`).
     """
-    cos_i, cos_o = reference_cosines()
+    cos_i, cos_o = _reference_cosines()
     return np.where((cos_i > 0) & (cos_o > 0), cos_i * cos_o, 0.0)
 
 
 def geometric_mask() -> npt.NDArray[np.bool_]:
     """Entries whose reference directions are both above the horizon, shape (90, 90, 180)."""
-    cos_i, cos_o = reference_cosines()
+    cos_i, cos_o = _reference_cosines()
     return (cos_i > 0) & (cos_o > 0)
 
 

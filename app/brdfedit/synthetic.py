@@ -212,7 +212,7 @@ def microfacet_brdf(
 def _grid_cosines() -> tuple[npt.NDArray[np.float64], ...]:
     # cosθh, cosθd, cosθi, cosθo at the bin reference angles (φh = 0).
     th, td, _ = merl.reference_grid()
-    out = (np.cos(th), np.cos(td), *merl.reference_cosines())
+    out = (np.cos(th), np.cos(td), *merl._reference_cosines())
     for arr in out:
         arr.setflags(write=False)
     return out
