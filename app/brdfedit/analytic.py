@@ -53,7 +53,7 @@ import numpy.typing as npt
 
 from . import config, fileio, fit, merl, nbrdf, survey
 from .colours import LUMINANCE
-from .constants import LOCAL_NUDGE, N_COMPONENTS, RANGE_SEARCH_FTOL, RANGE_SEARCH_NEAR
+from .constants import LOCAL_NUDGE, N_COMPONENTS
 from .errors import DatasetError, InputError
 from .functionals import ATTRIBUTES, PAPER_RECIPE, RBFNetworks, fit_all
 
@@ -541,10 +541,10 @@ def hull_ranges(hull: Any, functionals: RBFNetworks, n_refine: int = 4) -> Any:
     inputs spanning about 1, so they are close to linear, and a linear function's
     extremes over a polytope are at vertices). So: evaluate at every hull point and
     facet centroid, then refine the ``n_refine`` best candidates of each extreme by a
-    local SLSQP run inside the hull (:meth:`brdfedit.hull.Hull.minimize`) and keep the
+    local SLSQP run inside the hull (:func:`brdfedit.hull.local_extreme`) and keep the
     best of all. Every study material therefore normalises into [0, 1].
     """
-    from .hull import Normalisation
+    from .hull import Normalisation, local_extreme
 
     candidates = np.concatenate([hull.points, hull.facet_centroids()])
     values = functionals.evaluate(candidates)
@@ -556,19 +556,10 @@ def hull_ranges(hull: Any, functionals: RBFNetworks, n_refine: int = 4) -> Any:
             score = sign * values[:, j]
             order = np.argsort(score)
             best, best_x = float(score[order[0]]), candidates[order[0]].copy()
-
-            def objective(
-                x: npt.NDArray[np.float64], j: int = j, sign: float = sign
-            ) -> tuple[float, npt.NDArray[np.float64]]:
-                value, grad = functionals.value_and_gradient_one(x, j)
-                return sign * value, sign * grad
-
             for k in order[:n_refine]:
                 start = hull.nudge(candidates[k], LOCAL_NUDGE)
-                x = hull.minimize(
-                    objective, start, ftol=RANGE_SEARCH_FTOL, maxiter=200, near=RANGE_SEARCH_NEAR
-                ).x
-                value = sign * float(functionals.evaluate(x)[j])
+                raw, x = local_extreme(hull, functionals, j, sign, start, maxiter=200)
+                value = sign * raw
                 if value < best:
                     best, best_x = value, x
             best_out[j], arg_out[j] = sign * best, best_x

@@ -26,15 +26,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import QhullError
 
-from .constants import (
-    HULL_TOL,
-    LOCAL_NUDGE,
-    N_COMPONENTS,
-    RANGE_SEARCH_FTOL,
-    RANGE_SEARCH_NEAR,
-)
+from .constants import HULL_TOL, LOCAL_NUDGE, N_COMPONENTS
 from .errors import InputError
-from .hull import Hull
+from .hull import Hull, local_extreme
 from .solver import Solver
 
 __all__ = [
@@ -163,7 +157,7 @@ def reachable_ranges(
     hull or lie in that extra part. The extra part is searched: each attribute is
     evaluated at the source and along the segments from it to every MERL vertex
     (fractions :data:`_SEGMENT_FRACTIONS`), and a local SLSQP over the edit hull
-    (:meth:`Hull.minimize`) runs from the best two of those and from the source
+    (:func:`brdfedit.hull.local_extreme`) runs from the best two of those and from the source
     (moved :data:`~brdfedit.constants.LOCAL_NUDGE` towards the centre). The result is
     the MERL range widened by the best value found.
 
@@ -182,33 +176,23 @@ def reachable_ranges(
     along = [source + t * (vertices - source) for t in _SEGMENT_FRACTIONS]
     candidates = np.concatenate([source[None, :], *along])
     values = solver.values(candidates)
-    funcs: Any = solver.functionals
     norm = solver.normalisation
-    fast = getattr(funcs, "value_and_gradient_one", None)
     out: dict[str, tuple[float, float]] = {}
     for j, key in enumerate(names):
         scale = float(norm.scale[j])
         low, high = 0.0, 1.0
         for sign in (1.0, -1.0):
-
-            def objective(
-                x: NDArray[np.float64], j: int = j, sign: float = sign, scale: float = scale
-            ) -> tuple[float, NDArray[np.float64]]:
-                if fast is not None:
-                    value, grad = fast(x, j)
-                else:
-                    value, grad = funcs.evaluate(x)[j], funcs.gradient(x)[j]
-                return sign * scale * float(value), sign * scale * np.asarray(grad, float)
-
             score = sign * values[:, j]
             best = float(np.min(score))
             order = np.argsort(score)[:2]
             starts = [edit_hull.nudge(source, LOCAL_NUDGE), *candidates[order]]
             for start in starts:
-                opt = edit_hull.minimize(
-                    objective, start, ftol=RANGE_SEARCH_FTOL, maxiter=150, near=RANGE_SEARCH_NEAR
+                # On the normalised scale (scale), so that ftol means the same for
+                # every attribute.
+                _, x = local_extreme(
+                    edit_hull, solver.functionals, j, sign, start, scale=scale, maxiter=150
                 )
-                value = float(solver.values(opt.x)[j])
+                value = float(solver.values(x)[j])
                 best = min(best, sign * value)
             if sign > 0:
                 low = min(low, best)

@@ -50,6 +50,7 @@ __all__ = [
     "load_hull",
     "load_normalisation",
     "load_published_hull",
+    "local_extreme",
     "merl_coordinates",
     "merl_lab_coordinates",
     "normalisation_ranges",
@@ -708,26 +709,42 @@ def _cache_key(hull: Hull, functionals: Functionals, attributes: Sequence[str]) 
     return digest.hexdigest()[:24]
 
 
-def _local_extreme(
+def local_extreme(
     hull: Hull,
     functionals: Functionals,
     attribute: int,
     sign: float,
-    start: NDArray[np.float64],
+    start: ArrayLike,
+    *,
+    scale: float = 1.0,
+    maxiter: int = 300,
 ) -> tuple[float, NDArray[np.float64]]:
-    """Minimise ``sign·φ_attribute`` over the hull from ``start`` (SLSQP)."""
+    """Minimise ``sign·scale·φ_attribute`` over the hull from ``start`` (local SLSQP).
+
+    The one extreme search of the package: the MERL ranges, the reach of a
+    material's edit hull (:func:`brdfedit.gamut.reachable_ranges`) and the analytic
+    editor's ranges. ``scale`` (> 0, e.g. a normalisation's) sets the units the
+    objective, and so SLSQP's ``ftol`` (:data:`RANGE_SEARCH_FTOL`), is measured in.
+
+    Returns
+    -------
+    value, x
+        The raw functional value ``φ_attribute(x)`` at the optimum ``x`` ``(5,)``
+        (inside the hull).
+    """
     fast = getattr(functionals, "value_and_gradient_one", None)
+    factor = sign * scale
 
     def objective(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
         if fast is not None:  # brdfedit.functionals.RBFNetworks: one network, low overhead
             value, grad = fast(x, attribute)
         else:
             value, grad = functionals.evaluate(x)[attribute], functionals.gradient(x)[attribute]
-        return sign * float(value), sign * np.asarray(grad, dtype=np.float64)
+        return factor * float(value), factor * np.asarray(grad, dtype=np.float64)
 
     # The optimum is inside the hull (A·x ≤ b): the extreme is attained there.
     x = hull.minimize(
-        objective, start, ftol=RANGE_SEARCH_FTOL, maxiter=300, near=RANGE_SEARCH_NEAR
+        objective, start, ftol=RANGE_SEARCH_FTOL, maxiter=maxiter, near=RANGE_SEARCH_NEAR
     ).x
     return float(functionals.evaluate(x)[attribute]), x
 
@@ -772,7 +789,7 @@ def _compute_ranges(
             best_x = candidates[best_i].copy()
             found = []
             for start in starts:
-                value, x = _local_extreme(hull, functionals, j, sign, start)
+                value, x = local_extreme(hull, functionals, j, sign, start)
                 found.append(sign * value)
                 if sign * value < best:
                     best, best_x = sign * value, x
