@@ -235,14 +235,6 @@ def parse_keep(keep: Sequence[str] | str | None, attributes: Sequence[str]) -> t
     return tuple(out)
 
 
-def _seed_points(hull: Hull) -> NDArray[np.float64]:
-    """Hull points to seed the gamut mapping: the MERL points, facet centroids and
-    random interior points (fixed seed)."""
-    return np.concatenate(
-        [hull.points, hull.facet_centroids(), hull.random_points(1000, np.random.default_rng(15))]
-    )
-
-
 def map_into_gamut(
     x: ArrayLike,
     keep: Sequence[str] | str | None,
@@ -256,8 +248,10 @@ def map_into_gamut(
     (DESIGN §5.1). With nothing to keep it is the nearest hull point (Euclidean in x);
     with ``keep="all"`` the nearest point in attribute space. The objective has
     several local minima, so SLSQP (:meth:`Hull.minimize`) runs from the nearest
-    hull point, from the two MERL-hull sample points (MERL points, facet centroids,
-    1,000 random points) with the lowest objective, and the best optimum is kept.
+    hull point, from the two MERL-hull sample points (the solver's
+    :meth:`~brdfedit.solver.Solver.sample_table`: MERL points, facet centroids, random
+    points on the facets and inside) with the lowest objective, and the best optimum
+    is kept.
 
     Parameters
     ----------
@@ -306,8 +300,13 @@ def map_into_gamut(
             d = y - point
             return float(r @ r + lam * (d @ d)), 2.0 * (r @ jac) + 2.0 * lam * d
 
-        seeds = _seed_points(merl_hull)
-        seed_values = solver.values(seeds)[:, idx]
+        # The solver's own sample of its hull, values included (computed once per
+        # solver); only those in merl_hull, should the solver's hull be another.
+        seeds, seed_values = solver.sample_table()
+        if solver.hull is not merl_hull:
+            inside = merl_hull.contains(seeds)
+            seeds, seed_values = seeds[inside], seed_values[inside]
+        seed_values = seed_values[:, idx]
         score = np.sum((seed_values - goal) ** 2, axis=1) + lam * np.sum(
             (seeds - point) ** 2, axis=1
         )

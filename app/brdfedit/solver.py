@@ -308,11 +308,13 @@ class Solver:
             self._substack = lambda idx: getitem(list(idx))
         self._samples: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
-    def _sample_table(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Hull points and their normalised values, to seed the best-attainable stage.
+    def sample_table(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Hull points ``(s, 5)`` and their normalised values ``(s, n_attributes)``, to
+        seed searches over the hull (the best-attainable stage, the gamut mapping).
 
         The MERL points, the facet centroids, four random points on each facet (the
         extremes lie on the boundary) and 2,000 random interior points; fixed seed.
+        Computed once per solver; the arrays are shared, so read-only.
         """
         if self._samples is None:
             hull = self.hull
@@ -328,7 +330,10 @@ class Solver:
                 ]
             )
             points = hull.pull_inside(points)
-            self._samples = (points, self.values(points))
+            values = self.values(points)
+            points.setflags(write=False)
+            values.setflags(write=False)
+            self._samples = (points, values)
         return self._samples
 
     # -- helpers -----------------------------------------------------------------------------
@@ -625,7 +630,7 @@ class Solver:
             # Seeds: the start, near each target's extreme, and the sample points
             # that best trade the targets against the holds (the residual can have
             # several local minima once attributes are held).
-            points, table = self._sample_table()
+            points, table = self.sample_table()
             score = np.sum((table[:, t_idx] - y) ** 2, axis=1)
             if h_idx:
                 score = score + 100.0 * np.sum((table[:, h_idx] - held_target) ** 2, axis=1)
