@@ -10,6 +10,7 @@ from brdfedit.errors import InputError
 from brdfedit.render import Camera, DirectionalLight
 from brdfedit.render.meshes import uv_sphere
 from brdfedit.render.scene import MAX_LIGHTS, Scene
+from brdfedit.render.texture import MAX_RENDER_VALUE
 
 
 def test_geometry_version_follows_what_moves_pixels() -> None:
@@ -81,6 +82,12 @@ def test_light_arrays_and_validation() -> None:
     assert np.allclose(rgbs[:2], [(1, 2, 3), (1, 1, 1)])
     with pytest.raises(InputError, match="at most"):
         scene.set_lights([DirectionalLight((0, 0, 1))] * (MAX_LIGHTS + 1))
+    # A light the float32 picture cannot hold is refused here, not only by the CLI:
+    # 1e300 would be Inf in light_arrays.
+    assert scene.set_lights([DirectionalLight((0, 0, 1), MAX_RENDER_VALUE)])
+    for huge in (1e300, (1.0, 1.0, 1e13)):
+        with pytest.raises(InputError, match="intensity must be <="):
+            scene.set_lights([DirectionalLight((0, 0, 1), huge)])
     with pytest.raises(InputError, match="exposure"):
         scene.set_exposure(float("inf"))
     with pytest.raises(InputError, match="rotation"):

@@ -58,12 +58,13 @@ def parse_light(text: str) -> tuple[tuple[float, float, float], float]:
     intensity = float(m.group(4)) if m.group(4) is not None else 1.0
     if not all(np.isfinite(direction)) or float(np.linalg.norm(direction)) == 0.0:
         raise InputError(f"--light: direction must be a finite non-zero vector, got {text!r}")
-    if not np.isfinite(intensity) or intensity < 0:
-        raise InputError(f"--light: intensity must be finite and >= 0, got {text!r}")
-    from ..render.texture import MAX_RENDER_VALUE
+    from ..render.scene import DirectionalLight
 
-    if intensity > MAX_RENDER_VALUE:
-        raise InputError(f"--light: intensity must be <= {MAX_RENDER_VALUE:g}, got {text!r}")
+    try:
+        # The renderer's own rule on intensities (finite, >= 0, at most MAX_RENDER_VALUE).
+        DirectionalLight(direction, intensity).rgb()
+    except InputError as exc:
+        raise InputError(f"--light: {exc} (in {text!r})") from None
     return direction, intensity
 
 

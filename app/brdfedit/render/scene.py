@@ -24,6 +24,7 @@ from ..errors import InputError
 from .camera import Camera
 from .environments import Environment
 from .meshes import Mesh
+from .texture import MAX_RENDER_VALUE
 from .tonemap import TONEMAPS
 
 __all__ = ["MAX_EXPOSURE_EV", "MAX_LIGHTS", "MAX_SIZE", "DirectionalLight", "Scene", "parse_size"]
@@ -64,10 +65,21 @@ class DirectionalLight:
         return d / norm
 
     def rgb(self) -> npt.NDArray[np.float64]:
-        """The intensity as RGB, each ≥ 0."""
+        """The intensity as RGB, each in [0, :data:`~brdfedit.render.texture.MAX_RENDER_VALUE`].
+
+        Raises
+        ------
+        InputError
+            For a negative or non-finite intensity, or one beyond that cap (the
+            picture would overflow float32).
+        """
         value = np.broadcast_to(np.asarray(self.intensity, dtype=np.float64), (3,))
         if not np.all(np.isfinite(value)) or np.any(value < 0):
             raise InputError(f"light intensity must be finite and >= 0, got {self.intensity}")
+        if np.any(value > MAX_RENDER_VALUE):
+            raise InputError(
+                f"light intensity must be <= {MAX_RENDER_VALUE:g}, got {self.intensity}"
+            )
         return value.copy()
 
 
