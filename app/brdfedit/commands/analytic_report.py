@@ -18,7 +18,7 @@ import numpy as np
 from .. import analytic, survey
 from ..errors import InputError
 from ..fileio import write_files
-from ..functionals import DISPLAY_NAMES
+from ..functionals import DISPLAY_NAMES, RBFNetworks
 from ._common import per_attribute, print_attribute_table, print_json, with_mean
 
 __all__ = ["PLOT_ATTRIBUTES", "PLOT_MATERIAL", "build_report", "run", "write_plots"]
@@ -38,14 +38,23 @@ class _MeanScore:
         return np.broadcast_to(self.value, (len(x), len(self.value))).copy()
 
 
-def build_report(model: str, folds: int = survey.DEFAULT_FOLDS, seed: int = 0) -> dict[str, Any]:
-    """CV MSE of the analytic and PCA functionals on the same folds, and the fit errors."""
+def build_report(
+    model: str,
+    folds: int = survey.DEFAULT_FOLDS,
+    seed: int = 0,
+    networks: RBFNetworks | None = None,
+) -> dict[str, Any]:
+    """CV MSE of the analytic and PCA functionals on the same folds, and the fit errors.
+
+    ``networks`` are ``analytic.train(model)``'s (trained here when not given).
+    """
     pca = survey.cross_validate(folds, seed, fit=survey.paper_recipe)
     # A floor to read the two against: predicting the training folds' mean score.
     mean = survey.cross_validate(folds, seed, fit=_MeanScore)
     ours = analytic.cross_validate(model, folds, seed)
     data = analytic.training_set(model)
-    networks = analytic.train(model)
+    if networks is None:
+        networks = analytic.train(model)
     train_mse = np.mean((networks.evaluate(data.x) - data.y) ** 2, axis=0)
     batch = analytic.batch_report(model)
     return {
@@ -85,8 +94,15 @@ def _print(report: dict[str, Any]) -> None:
         )
 
 
-def write_plots(model: str, folder: Path, material: str = PLOT_MATERIAL) -> list[Path]:
+def write_plots(
+    model: str,
+    folder: Path,
+    material: str = PLOT_MATERIAL,
+    networks: RBFNetworks | None = None,
+) -> list[Path]:
     """Fig. 14: PNGs of functionals over (ks, α) at ``material``'s other parameters.
+
+    ``networks`` are ``analytic.train(model)``'s (trained here when not given).
 
     Raises
     ------
@@ -106,7 +122,8 @@ def write_plots(model: str, folder: Path, material: str = PLOT_MATERIAL) -> list
     if material not in by_name:
         raise InputError(f"{material}: not a preset")
     base = analytic.to_vector(by_name[material].fit)
-    networks = analytic.train(model)
+    if networks is None:
+        networks = analytic.train(model)
     from ..hull import Hull
 
     hull = Hull(np.array([analytic.to_vector(f.fit) for f in by_name.values() if f.in_study]))
@@ -153,9 +170,12 @@ def run(args: argparse.Namespace) -> int:
     plots = Path(args.plots) if args.plots else None
     if plots is not None and not plots.is_dir():
         raise InputError(f"--plots {plots}: folder does not exist")
-    report = build_report(args.model, folds=args.folds, seed=args.seed)
+    # Trained once (a few seconds) for both the report and the plots.
+    networks = analytic.train(args.model)
+    report = build_report(args.model, folds=args.folds, seed=args.seed, networks=networks)
     if plots is not None:
-        report["plots"] = [str(p) for p in write_plots(args.model, plots)]
+        written = write_plots(args.model, plots, networks=networks)
+        report["plots"] = [str(p) for p in written]
     if args.json:
         print_json(report)
     else:
