@@ -111,6 +111,28 @@ def test_bad_input_is_a_one_line_input_error(
     assert "\n" not in str(info.value)
 
 
+def test_lazy_target_bounds_are_asked_only_beyond_zero_one(solver: Solver) -> None:
+    asked: list[int] = []
+    n = len(solver.attributes)
+
+    def bounds() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        asked.append(1)
+        return np.full(n, -0.2), np.full(n, 1.3)
+
+    lazy = Solver(
+        solver.hull, solver.functionals, solver.normalisation, target_bounds=bounds,
+        target_note="what this test allows",
+    )  # fmt: skip
+    assert lazy.check_target("metallic", 0.0) == 0.0 and lazy.check_target(2, 1.0) == 1.0
+    assert asked == []  # [0, 1] is inside every range: the bounds were not needed
+    assert lazy.check_target("metallic", 1.25) == 1.25 and asked == [1]
+    with pytest.raises(InputError, match=r"in \[-0.2, 1.3\] \(what this test allows\)"):
+        lazy.check_target("metallic", -0.3)
+    assert lazy.target_range("metallic") == (-0.2, 1.3) and asked == [1]  # asked once
+    with pytest.raises(InputError, match="what the MERL hull spans"):
+        solver.check_target("metallic", 1.01)
+
+
 @pytest.mark.parametrize("x0", [np.zeros(4), np.array([0.0, np.nan, 0.0, 0.0, 0.0])])
 def test_bad_start_is_an_input_error(solver: Solver, x0: NDArray[np.float64]) -> None:
     with pytest.raises(InputError, match="x0"):

@@ -21,11 +21,9 @@ is a history entry that :meth:`Material.undo` and :meth:`Material.redo` walk.
 from __future__ import annotations
 
 import logging
-import math
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from numbers import Real
 from pathlib import Path
 from typing import Any
 
@@ -388,7 +386,6 @@ class Material:
             goal = {k: current[k] + v for k, v in goal.items()}
         if not goal:
             return EditResult({}, {}, True, 0.0, "", gamut=gamut)
-        self._check_targets(goal, gamut)
         goals: dict[str | int, float] = {k: v for k, v in goal.items()}
         result = self.solver(gamut).solve(self.x, goals, hold=tuple(hold))
         lab = self.lab
@@ -415,8 +412,8 @@ class Material:
         """The :class:`brdfedit.solver.Solver` edits in ``gamut`` use (cached).
 
         ``"merl"`` and any material inside the MERL hull share the default solver;
-        a material outside gets one over its :attr:`edit_hull`; :meth:`edit` accepts
-        its targets within :meth:`reachable_ranges` (widened to [0, 1]).
+        a material outside gets one over its :attr:`edit_hull`, which accepts targets
+        within :meth:`reachable_ranges` (widened to [0, 1]; see :meth:`Solver.check_target`).
         """
         from . import solver as solver_module
 
@@ -428,45 +425,29 @@ class Material:
         if gamut == "merl" or self.edit_hull is hull.load_hull():
             return default
         if self._own_solver is None:
-            # Targets are checked against reachable_ranges() by edit(), and only when
-            # outside [0, 1]: the ranges cost a few hundred ms, too much for the first
-            # drag of a slider.
-            n = len(default.attributes)
             self._own_solver = solver_module.Solver(
                 self.edit_hull,
                 default.functionals,
                 default.normalisation,
                 default.tol,
-                target_bounds=(np.full(n, -np.inf), np.full(n, np.inf)),
+                # Asked only for a target outside [0, 1]: the ranges cost a few hundred
+                # ms, too much for the first drag of a slider.
+                target_bounds=self._own_target_bounds,
                 # Edits from outside the MERL gamut never jump (issue 8): each moves at
                 # most as far as the same edit typically moves an in-hull preset.
                 trust_per_unit=solver_module.TRUST_PER_UNIT,
+                target_note="what this material's edit hull reaches",
             )
         return self._own_solver
 
-    def _check_targets(self, goal: Mapping[str, float], gamut: str) -> None:
-        """Refuse targets beyond what the edit hull reaches (one line saying the range)."""
-        for key, value in goal.items():
-            if isinstance(value, bool) or not isinstance(value, Real):
-                continue  # the solver names the bad value
-            number = float(value)
-            if 0.0 <= number <= 1.0:
-                continue
-            own = gamut == "own" and self.solver("own") is not self.solver("merl")
-            if own and math.isfinite(number):
-                reach = self.reachable_ranges()
-                if key not in reach:
-                    continue  # the solver names the unknown attribute
-                lo, hi = min(reach[key][0], 0.0), max(reach[key][1], 1.0)
-                where = "this material's edit hull reaches"
-            else:
-                lo, hi = 0.0, 1.0
-                where = "the MERL hull spans"
-            if not lo <= number <= hi:
-                raise InputError(
-                    f"target for {key!r} must be in [{lo:.4g}, {hi:.4g}] (what {where}), "
-                    f"got {value!r}"
-                )
+    def _own_target_bounds(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """The targets an edit in :attr:`edit_hull` accepts: :meth:`reachable_ranges`
+        widened to [0, 1] (the solver asks only for a target outside [0, 1])."""
+        reach = self.reachable_ranges()
+        names = tuple(reach)
+        lo = np.array([min(reach[k][0], 0.0) for k in names])
+        hi = np.array([max(reach[k][1], 1.0) for k in names])
+        return lo, hi
 
     @property
     def edit_hull(self) -> Any:

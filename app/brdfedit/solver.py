@@ -61,6 +61,7 @@ __all__ = [
     "TRUST_RADIUS_MIN",
     "SolveResult",
     "Solver",
+    "TargetBounds",
     "default_solver",
     "solve",
 ]
@@ -88,6 +89,9 @@ _INSIDE_BALL_NUDGE = 0.05
 TRUST_PER_UNIT = 5.0
 #: Smallest trust radius (units of x), so that a tiny request may still move a little.
 TRUST_RADIUS_MIN = 0.01
+
+#: ``(lo, hi)`` bounds of the targets, each ``(n_attributes,)`` or a scalar.
+TargetBounds = tuple[ArrayLike, ArrayLike]
 
 
 @dataclass(frozen=True)
@@ -264,7 +268,11 @@ class Solver:
     target_bounds
         ``(lo, hi)``, each ``(n_attributes,)``: the targets accepted per attribute
         (normalised). Default [0, 1], the range over the MERL hull; a hull that
-        reaches further (a material's own edit hull) may accept more.
+        reaches further (a material's own edit hull) may accept more. Or a function
+        giving them, asked only when a target falls outside [0, 1] (and then kept),
+        for a reach that is costly to find; its bounds must include [0, 1].
+    target_note
+        Says in a refusal what the bounds are, e.g. ``"what the MERL hull spans"``.
     trust_per_unit
         ``None`` (default): no trust region. Otherwise an edit moves at most
         ``max(TRUST_RADIUS_MIN, trust_per_unit · Δ)`` in x, Δ the largest requested
@@ -277,8 +285,9 @@ class Solver:
         functionals: Functionals | None = None,
         normalisation: Normalisation | None = None,
         tol: float = 0.01,
-        target_bounds: tuple[ArrayLike, ArrayLike] | None = None,
+        target_bounds: TargetBounds | Callable[[], TargetBounds] | None = None,
         trust_per_unit: float | None = None,
+        target_note: str = "",
     ) -> None:
         if functionals is None:
             from . import functionals as _functionals
@@ -292,12 +301,13 @@ class Solver:
         self.attributes = normalisation.attributes
         self.tol = float(tol)
         self.trust_per_unit = None if trust_per_unit is None else float(trust_per_unit)
-        n_attr = len(self.attributes)
-        if target_bounds is None:
-            self.target_lo, self.target_hi = np.zeros(n_attr), np.ones(n_attr)
+        self.target_note = str(target_note)
+        self._bounds: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+        self._bounds_source: Callable[[], TargetBounds] | None = None
+        if callable(target_bounds):
+            self._bounds_source = target_bounds
         else:
-            self.target_lo = np.broadcast_to(np.asarray(target_bounds[0], float), n_attr).copy()
-            self.target_hi = np.broadcast_to(np.asarray(target_bounds[1], float), n_attr).copy()
+            self._set_bounds(target_bounds)
         self._lo = np.asarray(normalisation.lo, dtype=np.float64)
         self._scale = np.asarray(normalisation.scale, dtype=np.float64)
         self._models: dict[tuple[int, ...], _Model] = {}
@@ -307,6 +317,59 @@ class Solver:
         if has_stack and getitem is not None:
             self._substack = lambda idx: getitem(list(idx))
         self._samples: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+
+    def _set_bounds(self, bounds: TargetBounds | None) -> None:
+        n_attr = len(self.attributes)
+        if bounds is None:
+            self._bounds = (np.zeros(n_attr), np.ones(n_attr))
+        else:
+            lo = np.broadcast_to(np.asarray(bounds[0], float), n_attr).copy()
+            hi = np.broadcast_to(np.asarray(bounds[1], float), n_attr).copy()
+            self._bounds = (lo, hi)
+
+    def _resolved_bounds(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        if self._bounds is None and self._bounds_source is not None:
+            self._set_bounds(self._bounds_source())
+        assert self._bounds is not None  # set in __init__ or just now
+        return self._bounds
+
+    @property
+    def target_lo(self) -> NDArray[np.float64]:
+        """Smallest target accepted per attribute, ``(n_attributes,)`` (normalised)."""
+        return self._resolved_bounds()[0]
+
+    @property
+    def target_hi(self) -> NDArray[np.float64]:
+        """Largest target accepted per attribute, ``(n_attributes,)`` (normalised)."""
+        return self._resolved_bounds()[1]
+
+    def target_range(self, key: str | int) -> tuple[float, float]:
+        """``(lo, hi)``: the targets accepted for attribute ``key`` (name or index)."""
+        index = self._index(key)
+        return float(self.target_lo[index]), float(self.target_hi[index])
+
+    def check_target(self, key: str | int, value: object) -> float:
+        """``value`` as a target of attribute ``key``, if accepted (the one rule).
+
+        Raises
+        ------
+        InputError
+            For a value that is not a number, or outside :meth:`target_range` (a lazy
+            ``target_bounds`` is asked only for a value outside [0, 1]).
+        """
+        name = self.attributes[self._index(key)]
+        if isinstance(value, bool) or not isinstance(value, Real):
+            raise InputError(f"target for {name!r} must be a number, got {value!r}")
+        number = float(value)
+        if self._bounds is None and 0.0 <= number <= 1.0:
+            return number  # inside every range: no need to find the reach
+        lo, hi = self.target_range(key)
+        if not (math.isfinite(number) and lo <= number <= hi):
+            note = f" ({self.target_note})" if self.target_note else ""
+            raise InputError(
+                f"target for {name!r} must be in [{lo:.4g}, {hi:.4g}]{note}, got {value!r}"
+            )
+        return number
 
     def sample_table(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Hull points ``(s, 5)`` and their normalised values ``(s, n_attributes)``, to
@@ -364,14 +427,7 @@ class Solver:
             name = self.attributes[index]
             if index in target_idx:
                 raise InputError(f"attribute {name!r} is set twice")
-            if isinstance(value, bool) or not isinstance(value, Real):
-                raise InputError(f"target for {name!r} must be a number, got {value!r}")
-            number = float(value)
-            lo, hi = float(self.target_lo[index]), float(self.target_hi[index])
-            if not (math.isfinite(number) and lo <= number <= hi):
-                raise InputError(
-                    f"target for {name!r} must be in [{lo:.4g}, {hi:.4g}], got {value!r}"
-                )
+            number = self.check_target(index, value)
             target_idx.append(index)
             target_val.append(number)
         if isinstance(hold, (str, int)):
@@ -680,7 +736,7 @@ class Solver:
 @lru_cache(maxsize=1)
 def default_solver() -> Solver:
     """The solver with the released functionals, the MERL hull and their ranges."""
-    return Solver(load_hull(), None, load_normalisation())
+    return Solver(load_hull(), None, load_normalisation(), target_note="what the MERL hull spans")
 
 
 def solve(

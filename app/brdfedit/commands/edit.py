@@ -100,10 +100,11 @@ def parse_ab(text: str) -> tuple[float, float]:
 def _targets(
     args: argparse.Namespace,
     current: dict[str, float],
-    ranges: Callable[[], dict[str, tuple[float, float]]] | None = None,
+    target_range: Callable[[str], tuple[float, float]] | None = None,
 ) -> dict[str, float]:
-    """The absolute targets; ``ranges`` gives the accepted range of each attribute
-    (asked only for a target outside [0, 1]; default [0, 1])."""
+    """The absolute targets; ``target_range`` gives the accepted range of an attribute
+    (the edit's solver's :meth:`~brdfedit.solver.Solver.target_range`; asked only for
+    a target outside [0, 1]; default [0, 1])."""
     targets: dict[str, float] = {}
     for text in args.sets:
         name, value, relative = parse_set(text)
@@ -115,9 +116,8 @@ def _targets(
             raise InputError(f"--set {text!r}: attribute {name!r} is set twice")
         goal = current[name] + value if relative else value
         lo, hi = 0.0, 1.0
-        if not lo <= goal <= hi and ranges is not None:
-            lo, hi = ranges()[name]
-            lo, hi = min(lo, 0.0), max(hi, 1.0)
+        if not lo <= goal <= hi and target_range is not None:
+            lo, hi = target_range(name)
         if not lo <= goal <= hi:
             what = f"{current[name]:.3f} {value:+.3f} = {goal:.3f}" if relative else f"{goal}"
             raise InputError(
@@ -142,8 +142,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--chroma {args.chroma}: must be a finite number >= 0")
     (material,) = open_materials([args.input])
     before = material.info()
-    own = args.gamut == "own"
-    targets = _targets(args, before["attributes"], material.reachable_ranges if own else None)
+    targets = _targets(
+        args, before["attributes"], lambda name: material.solver(args.gamut).target_range(name)
+    )
     result = material.edit(targets, hold=args.hold, gamut=args.gamut) if targets else None
     if ab is not None:
         try:
