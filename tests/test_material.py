@@ -184,6 +184,30 @@ def test_shift_ab_moves_colour_as_named(material: Material, da: float, db: float
     assert max(abs(after[k] - before_attrs[k]) for k in after) < 1e-12
 
 
+def test_save_writes_the_checked_table_reconstructed_once(
+    material: Material, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    calls: list[int] = []
+    reconstruct = material.space.reconstruct_entries
+
+    def counted(*args: object, **kwargs: object) -> np.ndarray:
+        if kwargs.get("index") is None and (len(args) < 4 or args[3] is None):
+            calls.append(1)  # a full reconstruction, not the albedo's subsample
+        return reconstruct(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(material.space, "reconstruct_entries", counted)
+    material.shift_ab(6.0, -4.0)
+    assert calls == [1]  # the colour edit's read-back check
+    out = material.save(tmp_path / "shifted.binary")
+    assert calls == [1]  # that state was checked: saved without another reconstruction
+    np.testing.assert_array_equal(merl.read(out).stored, material.to_merl().stored)
+    material.edit({"metallic": material.attributes()["metallic"] + 0.05})
+    calls.clear()
+    out = material.save(tmp_path / "edited.binary")
+    assert calls == [1]  # an attribute edit is checked on save, and rebuilt by that once
+    np.testing.assert_array_equal(merl.read(out).stored, material.to_merl().stored)
+
+
 def test_chroma_zero_is_grey_and_one_is_identity(material: Material) -> None:
     lab = material.lab
     material.set_chroma(1.0)

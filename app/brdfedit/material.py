@@ -259,6 +259,11 @@ class Material:
     _albedo_memo: tuple[object, npt.NDArray[np.float64]] | None = field(
         init=False, default=None, repr=False
     )
+    #: The last coordinates (with residual weight) that passed check_readback, and
+    #: their table's values on the space's entries.
+    _checked_memo: tuple[object, npt.NDArray[np.float64]] | None = field(
+        init=False, default=None, repr=False
+    )
 
     def __post_init__(self) -> None:
         self.projection = self.space.project(self.source)
@@ -687,6 +692,28 @@ class Material:
         self.check_readback(lab, f"chroma scale {scale:g}")
         self._push(f"chroma x{scale:.2f}", lab)
 
+    def _entries(self, coords: npt.NDArray[np.float64]) -> tuple[object, npt.NDArray[np.float64]]:
+        """(key, ρ): the physical values (3, n) the saved table holds on the space's
+        entries at ``coords`` (with their residual weight), and the key that fixes them."""
+        weight = self._residual_weight_at(coords[:, 0] / 100.0)
+        key = (coords.tobytes(), coords.shape, float(weight))
+        memo = self._checked_memo
+        if memo is not None and memo[0] == key:
+            return key, memo[1]
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            rho = self.space.reconstruct_entries(coords, self.projection, weight)
+        return key, rho
+
+    def _readback_of(
+        self, coords: npt.NDArray[np.float64], rho: npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.float64]:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            stored = rho / merl.SCALE[:, None]
+            if not np.all(np.isfinite(stored)):
+                return np.full_like(coords, np.nan)
+            alpha, _ = self.space.project_alpha(rho, self.projection.valid)
+            return np.asarray(self.space.alpha_to_lab(alpha), dtype=np.float64)
+
     def readback_lab(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
         """The (L, a, b) that reading the saved table at ``lab`` would give (5, 3).
 
@@ -695,20 +722,20 @@ class Material:
         project with the source's valid entries. NaN where the table would not be finite.
         """
         coords = self._history[self._index].lab if lab is None else np.asarray(lab, float)
-        weight = self._residual_weight_at(coords[:, 0] / 100.0)
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            rho = self.space.reconstruct_entries(coords, self.projection, weight)
-            stored = rho / merl.SCALE[:, None]
-            if not np.all(np.isfinite(stored)):
-                return np.full_like(coords, np.nan)
-            alpha, _ = self.space.project_alpha(rho, self.projection.valid)
-            return np.asarray(self.space.alpha_to_lab(alpha), dtype=np.float64)
+        return self._readback_of(coords, self._entries(coords)[1])
 
-    def check_readback(self, lab: npt.ArrayLike, what: str) -> None:
+    def check_readback(self, lab: npt.ArrayLike, what: str) -> npt.NDArray[np.float64]:
         """Refuse coordinates whose saved table would not read back as them.
 
         Colour coordinates far from the source push table values past 0 (clamped) or
         past the float range; the file would then describe another material.
+
+        Returns
+        -------
+        ndarray
+            The table's physical values on the space's entries (3, n), float64. The
+            last coordinates that passed are remembered with them, so that saving a
+            state a colour edit already checked neither checks nor reconstructs it again.
 
         Raises
         ------
@@ -718,7 +745,11 @@ class Material:
             :data:`READBACK_ATTRIBUTE_TOL`, or the table would overflow.
         """
         coords = np.asarray(lab, dtype=np.float64)
-        back = self.readback_lab(coords)
+        key, rho = self._entries(coords)
+        memo = self._checked_memo
+        if memo is not None and memo[0] == key:
+            return rho  # these very coordinates and weight passed already
+        back = self._readback_of(coords, rho)
         log.info("%s: the saved table would read back with L %s", what, np.round(back[:, 0], 3))
         if not np.all(np.isfinite(back)):
             raise InputError(f"{what}: too much for this material (its table would overflow)")
@@ -740,6 +771,9 @@ class Material:
                 f"{what}: too much for this material: the saved file's lightness would "
                 f"move by {d_l:.2f}; try a smaller change"
             )
+        rho.setflags(write=False)  # kept and shared: the saved table is built from it
+        self._checked_memo = (key, rho)
+        return rho
 
     def reset(self) -> None:
         """Go back to the source's coordinates (as a new history entry)."""
@@ -869,8 +903,12 @@ class Material:
         """
         target = fileio.check_target(path, overwrite, inputs=[self.source.path])
         if self.edited:
-            self.check_readback(self._history[self._index].lab, "this state")
-        table = self.to_merl()
+            # The checked values are the table's: reconstructed once (or not at all
+            # when a colour edit already checked this state).
+            rho = self.check_readback(self._history[self._index].lab, "this state")
+            table = self.space.table_from_entries(rho, self.projection, carry=self.source)
+        else:
+            table = self.to_merl()
         if progress is not None:
             progress(0.5)
         written = merl.write(target, table, overwrite=overwrite, inputs=[self.source.path])

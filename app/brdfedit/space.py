@@ -671,7 +671,19 @@ class Space:
         carry
             Entries outside the space's mask are carried over from this table (else 0).
         """
-        rho = self.reconstruct_entries(lab, source, residual_weight)
+        return self.table_from_entries(
+            self.reconstruct_entries(lab, source, residual_weight), source, carry
+        )
+
+    def table_from_entries(
+        self,
+        rho: npt.NDArray[np.float64],
+        source: Projection | None = None,
+        carry: merl.MerlBRDF | None = None,
+    ) -> merl.MerlBRDF:
+        """The full MERL table of physical values ``rho`` (3, n) on the space's entries
+        (:meth:`reconstruct_entries`'s); ``source`` and ``carry`` as for :meth:`reconstruct`.
+        ``rho`` is not modified."""
         flat_mask = self.mask.reshape(-1)
         if carry is not None:
             stored = carry.stored.reshape(3, -1).copy()
