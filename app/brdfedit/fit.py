@@ -53,6 +53,7 @@ from scipy.optimize import least_squares
 
 from . import config, fileio, merl
 from ._blas import with_single_threaded_blas
+from .colours import LUMINANCE
 from .errors import InputError
 
 __all__ = [
@@ -101,6 +102,8 @@ _COS_EPS = 1e-7
 # Walter et al. 2007: the rational approximation of Beckmann's Smith G1.
 _BECKMANN_A_MAX = 1.6
 _N_PARAMS = 8
+#: Hemispherical average of Schlick's (1 − cosθ)⁵ term weighted by cosθ: 2∫(1−μ)⁵μ dμ.
+_SCHLICK_AVERAGE = 1.0 / 21.0
 
 
 def _check_model(model: str) -> str:
@@ -372,10 +375,9 @@ class FitResult:
         average of Schlick's F weighted by cosθ, a plain estimate of the lobe's albedo);
         they sum to 1 (0.5/0.5 for a black fit).
         """
-        lum = np.array([0.2126, 0.7152, 0.0722])
-        fres = self.f0 + (1.0 - self.f0) / 21.0
-        d = float(lum @ self.diffuse)
-        s = float(lum @ self.specular) * fres
+        fres = self.f0 + (1.0 - self.f0) * _SCHLICK_AVERAGE
+        d = float(LUMINANCE @ self.diffuse)
+        s = float(LUMINANCE @ self.specular) * fres
         if d + s <= 0:
             return 0.5, 0.5
         return d / (d + s), s / (d + s)

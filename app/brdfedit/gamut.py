@@ -26,9 +26,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import QhullError
 
-from .constants import HULL_TOL, N_COMPONENTS, RANGE_SEARCH_FTOL, RANGE_SEARCH_NEAR
+from .constants import HULL_TOL, LOCAL_NUDGE, N_COMPONENTS
 from .errors import InputError
-from .hull import Hull
+from .hull import Hull, local_extreme
 from .solver import Solver
 
 __all__ = [
@@ -70,9 +70,6 @@ KEEP_TOL = 0.01
 SOURCE_NAME = "source"
 #: Fractions along the segments source → MERL vertex sampled to seed the range search.
 _SEGMENT_FRACTIONS = (0.05, 0.2, 0.5)
-#: Fraction of the way towards the centre a start at a vertex is moved (SLSQP is slow
-#: where many facets meet).
-_NUDGE = 0.02
 #: Up to this many kept attributes, the gamut mapping also starts near their extremes.
 _EXTREME_STARTS_UP_TO = 3
 
@@ -149,10 +146,6 @@ def edit_hull_for(x_source: ArrayLike, merl_hull: Hull) -> Hull:
         return merl_hull
 
 
-def _nudge(hull: Hull, x: NDArray[np.float64]) -> NDArray[np.float64]:
-    return x + _NUDGE * (hull.centre - x)
-
-
 def reachable_ranges(
     edit_hull: Hull, merl_hull: Hull, solver: Solver
 ) -> dict[str, tuple[float, float]]:
@@ -164,9 +157,9 @@ def reachable_ranges(
     hull or lie in that extra part. The extra part is searched: each attribute is
     evaluated at the source and along the segments from it to every MERL vertex
     (fractions :data:`_SEGMENT_FRACTIONS`), and a local SLSQP over the edit hull
-    (:meth:`Hull.minimize`) runs from the best two of those and from the source
-    (moved 2 % towards the centre). The result is the MERL range widened by the best
-    value found.
+    (:func:`brdfedit.hull.local_extreme`) runs from the best two of those and from the source
+    (moved :data:`~brdfedit.constants.LOCAL_NUDGE` towards the centre). The result is
+    the MERL range widened by the best value found.
 
     Parameters
     ----------
@@ -183,33 +176,23 @@ def reachable_ranges(
     along = [source + t * (vertices - source) for t in _SEGMENT_FRACTIONS]
     candidates = np.concatenate([source[None, :], *along])
     values = solver.values(candidates)
-    funcs: Any = solver.functionals
     norm = solver.normalisation
-    fast = getattr(funcs, "value_and_gradient_one", None)
     out: dict[str, tuple[float, float]] = {}
     for j, key in enumerate(names):
         scale = float(norm.scale[j])
         low, high = 0.0, 1.0
         for sign in (1.0, -1.0):
-
-            def objective(
-                x: NDArray[np.float64], j: int = j, sign: float = sign, scale: float = scale
-            ) -> tuple[float, NDArray[np.float64]]:
-                if fast is not None:
-                    value, grad = fast(x, j)
-                else:
-                    value, grad = funcs.evaluate(x)[j], funcs.gradient(x)[j]
-                return sign * scale * float(value), sign * scale * np.asarray(grad, float)
-
             score = sign * values[:, j]
             best = float(np.min(score))
             order = np.argsort(score)[:2]
-            starts = [_nudge(edit_hull, source), *candidates[order]]
+            starts = [edit_hull.nudge(source, LOCAL_NUDGE), *candidates[order]]
             for start in starts:
-                opt = edit_hull.minimize(
-                    objective, start, ftol=RANGE_SEARCH_FTOL, maxiter=150, near=RANGE_SEARCH_NEAR
+                # On the normalised scale (scale), so that ftol means the same for
+                # every attribute.
+                _, x = local_extreme(
+                    edit_hull, solver.functionals, j, sign, start, scale=scale, maxiter=150
                 )
-                value = float(solver.values(opt.x)[j])
+                value = float(solver.values(x)[j])
                 best = min(best, sign * value)
             if sign > 0:
                 low = min(low, best)
@@ -252,14 +235,6 @@ def parse_keep(keep: Sequence[str] | str | None, attributes: Sequence[str]) -> t
     return tuple(out)
 
 
-def _seed_points(hull: Hull) -> NDArray[np.float64]:
-    """Hull points to seed the gamut mapping: the MERL points, facet centroids and
-    random interior points (fixed seed)."""
-    return np.concatenate(
-        [hull.points, hull.facet_centroids(), hull.random_points(1000, np.random.default_rng(15))]
-    )
-
-
 def map_into_gamut(
     x: ArrayLike,
     keep: Sequence[str] | str | None,
@@ -273,8 +248,10 @@ def map_into_gamut(
     (DESIGN §5.1). With nothing to keep it is the nearest hull point (Euclidean in x);
     with ``keep="all"`` the nearest point in attribute space. The objective has
     several local minima, so SLSQP (:meth:`Hull.minimize`) runs from the nearest
-    hull point, from the two MERL-hull sample points (MERL points, facet centroids,
-    1,000 random points) with the lowest objective, and the best optimum is kept.
+    hull point, from the two MERL-hull sample points (the solver's
+    :meth:`~brdfedit.solver.Solver.sample_table`: MERL points, facet centroids, random
+    points on the facets and inside) with the lowest objective, and the best optimum
+    is kept.
 
     Parameters
     ----------
@@ -323,19 +300,24 @@ def map_into_gamut(
             d = y - point
             return float(r @ r + lam * (d @ d)), 2.0 * (r @ jac) + 2.0 * lam * d
 
-        seeds = _seed_points(merl_hull)
-        seed_values = solver.values(seeds)[:, idx]
+        # The solver's own sample of its hull, values included (computed once per
+        # solver); only those in merl_hull, should the solver's hull be another.
+        seeds, seed_values = solver.sample_table()
+        if solver.hull is not merl_hull:
+            inside = merl_hull.contains(seeds)
+            seeds, seed_values = seeds[inside], seed_values[inside]
+        seed_values = seed_values[:, idx]
         score = np.sum((seed_values - goal) ** 2, axis=1) + lam * np.sum(
             (seeds - point) ** 2, axis=1
         )
-        starts = [nearest, *[_nudge(merl_hull, s) for s in seeds[np.argsort(score)[:2]]]]
+        starts = [nearest, *merl_hull.nudge(seeds[np.argsort(score)[:2]], LOCAL_NUDGE)]
         if len(idx) <= _EXTREME_STARTS_UP_TO:
             # Towards where each kept attribute's MERL extreme on the side of its old
             # value is attained: the kept value is on the segment from there.
             at_nearest = solver.values(nearest)[idx]
             for j, g, c in zip(idx, goal, at_nearest, strict=True):
                 extreme = norm.argmax[j] if g > c else norm.argmin[j]
-                starts.append(_nudge(merl_hull, np.asarray(extreme, dtype=np.float64)))
+                starts.append(merl_hull.nudge(extreme, LOCAL_NUDGE))
         best_value = objective(nearest)[0]
         for start in starts:
             opt = merl_hull.minimize(objective, start, ftol=1e-12, maxiter=200)

@@ -21,11 +21,9 @@ is a history entry that :meth:`Material.undo` and :meth:`Material.redo` walk.
 from __future__ import annotations
 
 import logging
-import math
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from numbers import Real
 from pathlib import Path
 from typing import Any
 
@@ -261,6 +259,11 @@ class Material:
     _albedo_memo: tuple[object, npt.NDArray[np.float64]] | None = field(
         init=False, default=None, repr=False
     )
+    #: The last coordinates (with residual weight) that passed check_readback, and
+    #: their table's values on the space's entries.
+    _checked_memo: tuple[object, npt.NDArray[np.float64]] | None = field(
+        init=False, default=None, repr=False
+    )
 
     def __post_init__(self) -> None:
         self.projection = self.space.project(self.source)
@@ -388,7 +391,6 @@ class Material:
             goal = {k: current[k] + v for k, v in goal.items()}
         if not goal:
             return EditResult({}, {}, True, 0.0, "", gamut=gamut)
-        self._check_targets(goal, gamut)
         goals: dict[str | int, float] = {k: v for k, v in goal.items()}
         result = self.solver(gamut).solve(self.x, goals, hold=tuple(hold))
         lab = self.lab
@@ -415,8 +417,8 @@ class Material:
         """The :class:`brdfedit.solver.Solver` edits in ``gamut`` use (cached).
 
         ``"merl"`` and any material inside the MERL hull share the default solver;
-        a material outside gets one over its :attr:`edit_hull`; :meth:`edit` accepts
-        its targets within :meth:`reachable_ranges` (widened to [0, 1]).
+        a material outside gets one over its :attr:`edit_hull`, which accepts targets
+        within :meth:`reachable_ranges` (widened to [0, 1]; see :meth:`Solver.check_target`).
         """
         from . import solver as solver_module
 
@@ -428,45 +430,29 @@ class Material:
         if gamut == "merl" or self.edit_hull is hull.load_hull():
             return default
         if self._own_solver is None:
-            # Targets are checked against reachable_ranges() by edit(), and only when
-            # outside [0, 1]: the ranges cost a few hundred ms, too much for the first
-            # drag of a slider.
-            n = len(default.attributes)
             self._own_solver = solver_module.Solver(
                 self.edit_hull,
                 default.functionals,
                 default.normalisation,
                 default.tol,
-                target_bounds=(np.full(n, -np.inf), np.full(n, np.inf)),
+                # Asked only for a target outside [0, 1]: the ranges cost a few hundred
+                # ms, too much for the first drag of a slider.
+                target_bounds=self._own_target_bounds,
                 # Edits from outside the MERL gamut never jump (issue 8): each moves at
                 # most as far as the same edit typically moves an in-hull preset.
                 trust_per_unit=solver_module.TRUST_PER_UNIT,
+                target_note="what this material's edit hull reaches",
             )
         return self._own_solver
 
-    def _check_targets(self, goal: Mapping[str, float], gamut: str) -> None:
-        """Refuse targets beyond what the edit hull reaches (one line saying the range)."""
-        for key, value in goal.items():
-            if isinstance(value, bool) or not isinstance(value, Real):
-                continue  # the solver names the bad value
-            number = float(value)
-            if 0.0 <= number <= 1.0:
-                continue
-            own = gamut == "own" and self.solver("own") is not self.solver("merl")
-            if own and math.isfinite(number):
-                reach = self.reachable_ranges()
-                if key not in reach:
-                    continue  # the solver names the unknown attribute
-                lo, hi = min(reach[key][0], 0.0), max(reach[key][1], 1.0)
-                where = "this material's edit hull reaches"
-            else:
-                lo, hi = 0.0, 1.0
-                where = "the MERL hull spans"
-            if not lo <= number <= hi:
-                raise InputError(
-                    f"target for {key!r} must be in [{lo:.4g}, {hi:.4g}] (what {where}), "
-                    f"got {value!r}"
-                )
+    def _own_target_bounds(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """The targets an edit in :attr:`edit_hull` accepts: :meth:`reachable_ranges`
+        widened to [0, 1] (the solver asks only for a target outside [0, 1])."""
+        reach = self.reachable_ranges()
+        names = tuple(reach)
+        lo = np.array([min(reach[k][0], 0.0) for k in names])
+        hi = np.array([max(reach[k][1], 1.0) for k in names])
+        return lo, hi
 
     @property
     def edit_hull(self) -> Any:
@@ -706,6 +692,28 @@ class Material:
         self.check_readback(lab, f"chroma scale {scale:g}")
         self._push(f"chroma x{scale:.2f}", lab)
 
+    def _entries(self, coords: npt.NDArray[np.float64]) -> tuple[object, npt.NDArray[np.float64]]:
+        """(key, ρ): the physical values (3, n) the saved table holds on the space's
+        entries at ``coords`` (with their residual weight), and the key that fixes them."""
+        weight = self._residual_weight_at(coords[:, 0] / 100.0)
+        key = (coords.tobytes(), coords.shape, float(weight))
+        memo = self._checked_memo
+        if memo is not None and memo[0] == key:
+            return key, memo[1]
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            rho = self.space.reconstruct_entries(coords, self.projection, weight)
+        return key, rho
+
+    def _readback_of(
+        self, coords: npt.NDArray[np.float64], rho: npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.float64]:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            stored = rho / merl.SCALE[:, None]
+            if not np.all(np.isfinite(stored)):
+                return np.full_like(coords, np.nan)
+            alpha, _ = self.space.project_alpha(rho, self.projection.valid)
+            return np.asarray(self.space.alpha_to_lab(alpha), dtype=np.float64)
+
     def readback_lab(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
         """The (L, a, b) that reading the saved table at ``lab`` would give (5, 3).
 
@@ -714,20 +722,20 @@ class Material:
         project with the source's valid entries. NaN where the table would not be finite.
         """
         coords = self._history[self._index].lab if lab is None else np.asarray(lab, float)
-        weight = self._residual_weight_at(coords[:, 0] / 100.0)
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            rho = self.space.reconstruct_entries(coords, self.projection, weight)
-            stored = rho / merl.SCALE[:, None]
-            if not np.all(np.isfinite(stored)):
-                return np.full_like(coords, np.nan)
-            alpha, _ = self.space.project_alpha(rho, self.projection.valid)
-            return np.asarray(self.space.alpha_to_lab(alpha), dtype=np.float64)
+        return self._readback_of(coords, self._entries(coords)[1])
 
-    def check_readback(self, lab: npt.ArrayLike, what: str) -> None:
+    def check_readback(self, lab: npt.ArrayLike, what: str) -> npt.NDArray[np.float64]:
         """Refuse coordinates whose saved table would not read back as them.
 
         Colour coordinates far from the source push table values past 0 (clamped) or
         past the float range; the file would then describe another material.
+
+        Returns
+        -------
+        ndarray
+            The table's physical values on the space's entries (3, n), float64. The
+            last coordinates that passed are remembered with them, so that saving a
+            state a colour edit already checked neither checks nor reconstructs it again.
 
         Raises
         ------
@@ -737,7 +745,11 @@ class Material:
             :data:`READBACK_ATTRIBUTE_TOL`, or the table would overflow.
         """
         coords = np.asarray(lab, dtype=np.float64)
-        back = self.readback_lab(coords)
+        key, rho = self._entries(coords)
+        memo = self._checked_memo
+        if memo is not None and memo[0] == key:
+            return rho  # these very coordinates and weight passed already
+        back = self._readback_of(coords, rho)
         log.info("%s: the saved table would read back with L %s", what, np.round(back[:, 0], 3))
         if not np.all(np.isfinite(back)):
             raise InputError(f"{what}: too much for this material (its table would overflow)")
@@ -759,6 +771,9 @@ class Material:
                 f"{what}: too much for this material: the saved file's lightness would "
                 f"move by {d_l:.2f}; try a smaller change"
             )
+        rho.setflags(write=False)  # kept and shared: the saved table is built from it
+        self._checked_memo = (key, rho)
+        return rho
 
     def reset(self) -> None:
         """Go back to the source's coordinates (as a new history entry)."""
@@ -888,8 +903,12 @@ class Material:
         """
         target = fileio.check_target(path, overwrite, inputs=[self.source.path])
         if self.edited:
-            self.check_readback(self._history[self._index].lab, "this state")
-        table = self.to_merl()
+            # The checked values are the table's: reconstructed once (or not at all
+            # when a colour edit already checked this state).
+            rho = self.check_readback(self._history[self._index].lab, "this state")
+            table = self.space.table_from_entries(rho, self.projection, carry=self.source)
+        else:
+            table = self.to_merl()
         if progress is not None:
             progress(0.5)
         written = merl.write(target, table, overwrite=overwrite, inputs=[self.source.path])
