@@ -22,8 +22,8 @@ from scipy.spatial import ConvexHull
 
 from brdfedit import cli, config, hull, merl, nbrdf, synthetic
 from brdfedit.errors import InputError
-from brdfedit.gamut import KEEP_TOL, parse_keep
-from brdfedit.material import Material
+from brdfedit.gamut import KEEP_TOL, OUTSIDE_TOL, parse_keep
+from brdfedit.material import READBACK_ATTRIBUTE_TOL, Material
 from brdfedit.solver import LARGE_MOVE, TRUST_PER_UNIT, TRUST_RADIUS_MIN, Solver, default_solver
 from cli_helpers import run_cli
 
@@ -569,6 +569,30 @@ def test_bring_into_gamut_of_a_preset_does_nothing() -> None:
     assert not material.can_undo
 
 
+@pytest.mark.parametrize(
+    ("name", "keep"),
+    [("beckmann-dark-glossy", "all"), ("ggx-saturated-red-plastic", "glossy,rough")],
+)
+def test_a_mapped_material_reopens_inside_the_merl_gamut(name: str, keep: str) -> None:
+    # Two mappings whose optimum lies on the hull's boundary and whose saved table
+    # used to read back about 1e-3 outside it (so the file re-opened "outside").
+    material = Material(source=synthetic.outside_material(name), name=name)
+    result = material.bring_into_gamut(keep)
+    assert result.moved
+    reopened = Material(source=material.to_merl(), name="reopened")
+    merl_points = hull.load_hull().points
+    assert reopened.gamut_distance <= OUTSIDE_TOL, reopened.gamut_distance
+    assert _distance_scipy(merl_points, reopened.x) <= OUTSIDE_TOL
+    assert result.readback_distance == pytest.approx(reopened.gamut_distance, abs=1e-6)
+    # The state is inside the MERL hull too, and the file reads back as the state
+    # (the truthful-save rule: every attribute within READBACK_ATTRIBUTE_TOL).
+    assert _distance_scipy(merl_points, material.x) <= OUTSIDE_TOL
+    state, back = material.attributes(), reopened.attributes()
+    assert max(abs(back[k] - state[k]) for k in state) <= READBACK_ATTRIBUTE_TOL + 1e-6
+    for key, kept in result.kept.items():
+        assert kept == (abs(result.after[key] - result.before[key]) <= KEEP_TOL)
+
+
 # -- the command line -----------------------------------------------------------------------
 
 
@@ -600,6 +624,9 @@ def test_cli_info_and_gamut_keep(outside_file: Path, tmp_path: Path) -> None:
     assert report["distance"] > 0.0 and report["moved"]
     again = _main_json("info", str(out))
     assert again["outside_merl_gamut"] is False
+    assert report["input_outside_merl_gamut"] is True
+    assert report["input_gamut_distance"] == pytest.approx(info["gamut_distance"], abs=1e-12)
+    assert report["gamut_distance_after"] == pytest.approx(again["gamut_distance"], abs=1e-6)
     # The saved file, re-opened, has the attributes the report promised (within the
     # re-projection error of a save).
     for key in ("glossy", "bright"):

@@ -44,6 +44,7 @@ __all__ = [
     "map_into_gamut",
     "parse_keep",
     "reachable_ranges",
+    "result_at",
 ]
 
 _log = logging.getLogger(__name__)
@@ -57,9 +58,10 @@ DEFAULT_GAMUT = "own"
 #: less counts as inside: the solver's own tolerance on hull membership.
 INSIDE_TOL = HULL_TOL
 #: A material whose source lies at most this far from the MERL hull (Euclidean, units
-#: of x) is reported inside the MERL gamut: saving a material re-projects it to within
-#: about 5e-6 of its coordinates, so one mapped onto the hull's boundary and saved must
-#: still count as inside when re-opened (attributes move by ~1e-4 at most over 1e-4).
+#: of x) is reported inside the MERL gamut. A saved table reads back a little away
+#: from its coordinates (up to ~3e-3 outwards was seen for a point on the boundary), so
+#: :meth:`brdfedit.material.Material.bring_into_gamut` moves a mapped state inwards
+#: until its table reads back within half this distance.
 OUTSIDE_TOL = 1e-4
 #: Weight of the proximity term of the gamut mapping: small, it only breaks ties
 #: towards the nearest point (a miss of 0.01 costs 1e-4, a move of 0.5 costs 2.5e-5).
@@ -92,6 +94,9 @@ class GamutResult:
         The new point ``(5,)``, inside the MERL hull.
     moved
         Whether the material moved (it was outside the MERL hull).
+    readback_distance
+        Distance from the MERL hull of the point the saved table reads back as (what
+        ``brdfedit info`` reports for the file); None where not computed.
     """
 
     before: dict[str, float]
@@ -101,6 +106,7 @@ class GamutResult:
     message: str
     x: NDArray[np.float64] = field(default_factory=lambda: np.zeros(N_COMPONENTS))
     moved: bool = False
+    readback_distance: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data (for ``brdfedit gamut --json``)."""
@@ -112,6 +118,7 @@ class GamutResult:
             "message": self.message,
             "moved": self.moved,
             "L_after": [float(100.0 * v) for v in self.x],
+            "gamut_distance_after": self.readback_distance,
         }
 
 
@@ -324,10 +331,31 @@ def map_into_gamut(
             value = objective(opt.x)[0]
             if value < best_value:
                 best, best_value = opt.x, value
-    after_values = solver.values(best)
+    return result_at(best, point, before, keys, solver)
+
+
+def result_at(
+    x: ArrayLike,
+    x_before: ArrayLike,
+    before: dict[str, float],
+    keep: Sequence[str],
+    solver: Solver,
+) -> GamutResult:
+    """The :class:`GamutResult` of a move from ``x_before`` to ``x`` (both ``(5,)``):
+    the attributes at ``x``, which of ``keep`` are held within :data:`KEEP_TOL` of
+    ``before``, the distance and the message.
+
+    :func:`map_into_gamut` describes its optimum with it, and
+    :meth:`brdfedit.material.Material.bring_into_gamut` the point the saved file
+    reads back as.
+    """
+    point = np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
+    names = solver.attributes
+    keys = list(keep)
+    after_values = solver.values(point)
     after = {k: float(v) for k, v in zip(names, after_values, strict=True)}
     kept = {k: bool(abs(after[k] - before[k]) <= KEEP_TOL) for k in keys}
-    distance = float(np.linalg.norm(best - point))
+    distance = float(np.linalg.norm(point - np.asarray(x_before, dtype=np.float64)))
     notes: list[str] = []
     if not keys:
         notes.append(f"moved to the nearest point of the MERL gamut ({distance:.3g} in x)")
@@ -343,4 +371,4 @@ def map_into_gamut(
                 f"(was {before[k]:.3f}, closest {after[k]:.3f})"
             )
         notes.append(f"moved {distance:.3g} in x")
-    return GamutResult(before, after, distance, kept, "; ".join(notes), best.copy(), True)
+    return GamutResult(before, after, distance, kept, "; ".join(notes), point.copy(), True)

@@ -23,9 +23,9 @@ from __future__ import annotations
 import logging
 import os
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -34,8 +34,11 @@ from . import fileio, merl, nbrdf
 from .colours import encode_srgb, srgb_to_cielab
 from .constants import N_COMPONENTS
 from .errors import DatasetError, InputError, MerlFormatError
-from .gamut import DEFAULT_GAMUT, GAMUTS, GamutResult
+from .gamut import DEFAULT_GAMUT, GAMUTS, OUTSIDE_TOL, GamutResult
 from .space import FastReconstructor, Projection, Space, load_space
+
+if TYPE_CHECKING:
+    from .hull import Hull
 
 __all__ = [
     "MAX_AB_SHIFT",
@@ -80,6 +83,14 @@ READBACK_ATTRIBUTE_TOL = 0.01
 #: component of an attribute edit read back a unit or two off (e.g. 1.6 for
 #: blue-fabric, metallic = 0.7) while every attribute stays within 0.005.
 READBACK_L_TOL = 5.0
+#: A state brought into the MERL gamut must read back at most this far outside it
+#: (units of x): half the distance at which a file is reported outside.
+GAMUT_READBACK_MARGIN = 0.5 * OUTSIDE_TOL
+#: Read-backs :meth:`Material.bring_into_gamut` may spend aiming its saved table inside.
+GAMUT_READBACK_TRIES = 6
+#: Share of the way to the hull's centre the aim moves inwards per read-back that
+#: lands outside (beyond the read-back's own distance outside): about 5e-4 in x.
+GAMUT_INWARD_NUDGE = 1e-3
 
 
 def residual_fade(distance: float, scale: float) -> float:
@@ -487,8 +498,6 @@ class Material:
     def outside_merl_gamut(self) -> bool:
         """Whether the source point lies outside the MERL hull (by more than
         :data:`brdfedit.gamut.OUTSIDE_TOL`, the re-projection noise of a saved file)."""
-        from .gamut import OUTSIDE_TOL
-
         return self.gamut_distance > OUTSIDE_TOL
 
     def distance_to_merl_gamut(self, x: npt.ArrayLike | None = None) -> float:
@@ -541,14 +550,64 @@ class Material:
         """
         from . import gamut, hull, solver
 
-        result = gamut.map_into_gamut(self.x, keep, hull.load_hull(), solver.default_solver())
+        merl_hull = hull.load_hull()
+        default = solver.default_solver()
+        start = self.x
+        result = gamut.map_into_gamut(start, keep, merl_hull, default)
         if result.moved:
-            lab = self.lab
-            lab[:, 0] = 100.0 * result.x
             kept = gamut.parse_keep(keep, tuple(result.before))
+            lab, back = self._aim_inside(result.x, merl_hull)
+            result = replace(
+                gamut.result_at(lab[:, 0] / 100.0, start, result.before, kept, default),
+                readback_distance=gamut.distance_to_hull(merl_hull, back),
+            )
             what = "all" if len(kept) == len(result.before) else (", ".join(kept) or "nearest")
             self._push(f"into the MERL gamut (keeping {what})", lab)
         return result
+
+    def _aim_inside(
+        self, x: npt.NDArray[np.float64], merl_hull: Hull
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Coordinates at or inside ``x`` (5,), a point of the MERL hull, whose saved
+        table also reads back inside the hull; and that read-back point.
+
+        A saved table reads back a little away from its coordinates (values clamped at
+        0, the residual kept), which for a point on the hull's boundary can be outwards:
+        the file would re-open outside the MERL gamut. The state then moves inwards by
+        the read-back's distance outside, until the read-back is inside (within
+        :data:`GAMUT_READBACK_MARGIN`); the state stays
+        as truthful as any other (:meth:`check_readback` holds it to its read-back).
+        """
+        from . import gamut
+
+        lab = self.lab
+        aim = np.array(x, dtype=np.float64)
+        lab[:, 0] = 100.0 * aim
+        back = aim
+        for _ in range(GAMUT_READBACK_TRIES):
+            back = self.readback_lab(lab)[:, 0] / 100.0
+            if not np.all(np.isfinite(back)):
+                return lab, aim  # the save refuses such a table and says why
+            if gamut.distance_to_hull(merl_hull, back) <= GAMUT_READBACK_MARGIN:
+                break
+            # The correction the read-back needs, applied to the aim (the drift varies
+            # slowly with it); the aim, inside the convex hull, moves further in.
+            aim = merl_hull.project(aim + (merl_hull.project(back) - back))
+            aim = merl_hull.nudge(aim, GAMUT_INWARD_NUDGE)
+            lab[:, 0] = 100.0 * aim
+        else:
+            back = self.readback_lab(lab)[:, 0] / 100.0
+        shift = float(np.linalg.norm(aim - x))
+        outside = gamut.distance_to_hull(merl_hull, back) if np.all(np.isfinite(back)) else 0.0
+        if outside > gamut.OUTSIDE_TOL:
+            log.warning(
+                "%s: the mapped state reads back %.2g outside the MERL gamut", self.name, outside
+            )
+        elif shift > 0.0:
+            log.info(
+                "%s: moved %.2g further in, to read back inside the MERL gamut", self.name, shift
+            )
+        return lab, back
 
     def jump_to(self, x: npt.ArrayLike, label: str = "jump") -> bool:
         """Move to a point x (5,); a point outside the edit hull is moved to its nearest.
@@ -937,8 +996,6 @@ class Material:
             return out
         # Of the current state (what a saved file would show); the source's own
         # distance is the property gamut_distance.
-        from .gamut import OUTSIDE_TOL
-
         distance = self.distance_to_merl_gamut()
         out["outside_merl_gamut"] = bool(distance > OUTSIDE_TOL)
         out["gamut_distance"] = float(distance)

@@ -9,7 +9,7 @@ from typing import Any
 from .. import fileio
 from ..errors import InputError
 from ..functionals import ATTRIBUTES
-from ..gamut import KEEP_TOL, parse_keep
+from ..gamut import KEEP_TOL, OUTSIDE_TOL, parse_keep
 from ._common import (
     add_command,
     add_json,
@@ -67,8 +67,9 @@ def run(args: argparse.Namespace) -> int:
         "input": str(args.input),
         "output": str(out),
         "keep": list(keys),
-        "outside_merl_gamut": material.outside_merl_gamut,
-        "gamut_distance": distance_before,
+        # The input's standing; the saved file's is gamut_distance_after.
+        "input_outside_merl_gamut": material.outside_merl_gamut,
+        "input_gamut_distance": distance_before,
         **result.to_dict(),
         "residual_weight": material.residual_weight,
     }
@@ -85,5 +86,9 @@ def run(args: argparse.Namespace) -> int:
                 mark = "kept" if result.kept[key] else "NOT kept"
             print(f"  {key:<10} {result.before[key]:7.3f} -> {result.after[key]:7.3f}  {mark}")
         print(result.message)
+        after = result.readback_distance
+        if after is not None:
+            where = "inside" if after <= OUTSIDE_TOL else f"{after:.4f} outside"
+            print(f"the saved file lies {where} the MERL gamut")
     print(f"wrote {out}")
     return 0
