@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from brdfedit import hull
+from brdfedit import hull, synthetic
 from brdfedit import sweep as S
 from brdfedit.errors import InputError
 from brdfedit.functionals import ATTRIBUTES
@@ -88,6 +88,32 @@ def test_hull_stop_reports_the_first_unreached_step(fabric: Material) -> None:
     assert S.hull_stop(steps) is None
     stopped = [*steps[:2], S.SweepStep(2, 0.5, 0.4, False, steps[2].x, steps[2].lab, {}, "hull")]
     assert S.hull_stop(stopped) == 2
+
+
+def test_sweep_of_an_outside_material_moves_as_its_edits_do() -> None:
+    # Issue 8's rule: from outside the MERL gamut a sweep's steps move in the material's
+    # own edit hull, locally, exactly as `edit` moves it; "merl" clamps the start first.
+    material = Material(source=synthetic.outside_material("ggx-rough-silver"), name="silver")
+    assert material.outside_merl_gamut
+    start = material.attributes()["fabric"]
+    goal = min(1.0, start + 0.4)
+    steps = S.sweep(material, "fabric", goal, 4)
+    np.testing.assert_array_equal(material.x, material.x_source)  # not changed
+    first = steps[1]
+    edit = material.solver("own").solve(material.x, {"fabric": first.target})
+    np.testing.assert_allclose(first.x, edit.x, atol=1e-12)
+    assert not edit.start_clamped
+    clamped = S.sweep(material, "fabric", goal, 4, gamut="merl")
+    merl_first = material.solver("merl").solve(material.x, {"fabric": first.target})
+    assert merl_first.start_clamped
+    np.testing.assert_allclose(clamped[1].x, merl_first.x, atol=1e-12)
+    # The own-hull step stays near the material; the clamped one jumps to the hull.
+    own_move = float(np.linalg.norm(first.x - material.x))
+    merl_move = float(np.linalg.norm(clamped[1].x - material.x))
+    assert own_move < merl_move
+    assert merl_move >= material.gamut_distance - 1e-9
+    with pytest.raises(InputError, match="unknown gamut"):
+        S.sweep(material, "fabric", goal, 4, gamut="mine")
 
 
 def test_sweep_rejects_bad_arguments(fabric: Material) -> None:

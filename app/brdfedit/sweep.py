@@ -44,6 +44,7 @@ import numpy.typing as npt
 from .colours import delta_e2000, display_srgb_to_cielab
 from .errors import InputError
 from .functionals import ATTRIBUTES
+from .gamut import DEFAULT_GAMUT
 from .material import Material, residual_weight_for
 from .space import Space
 
@@ -154,11 +155,16 @@ def _as_dict(values: npt.NDArray[np.float64]) -> dict[str, float]:
     return {k: float(v) for k, v in zip(ATTRIBUTES, values, strict=True)}
 
 
-def sweep(material: Material, attr: str, to: float, steps: int) -> list[SweepStep]:
+def sweep(
+    material: Material, attr: str, to: float, steps: int, gamut: str = DEFAULT_GAMUT
+) -> list[SweepStep]:
     """Move ``attr`` of ``material`` to ``to`` in ``steps`` equal steps.
 
     Step k targets ``v0 + (to − v0)·k/steps`` (v0 the current value) and is solved
-    from step k − 1 (the first from the material's current coordinates). The material
+    from step k − 1 (the first from the material's current coordinates), by the solver
+    an edit in ``gamut`` uses (:meth:`Material.solver`): by default a material from
+    outside the MERL gamut moves in its own edit hull, locally, as ``brdfedit edit``
+    moves it; ``"merl"`` first moves it to the MERL hull's nearest point. The material
     itself is not changed.
 
     Returns
@@ -169,14 +175,12 @@ def sweep(material: Material, attr: str, to: float, steps: int) -> list[SweepSte
     Raises
     ------
     InputError
-        Unknown attribute, target outside [0, 1], steps outside 1..64.
+        Unknown attribute, target outside [0, 1], steps outside 1..64, unknown gamut.
     """
-    from .solver import default_solver
-
     key = _attribute_key(attr)
     goal = _check_target(to, "target")
     n = _check_steps(steps)
-    solver = default_solver()
+    solver = material.solver(gamut)
     column = ATTRIBUTES.index(key)
     lab0 = material.lab
     x = material.x.copy()
@@ -196,7 +200,7 @@ def sweep(material: Material, attr: str, to: float, steps: int) -> list[SweepSte
         achieved = float(values[column])
         reached = abs(achieved - target) <= _TOL
         if not reached:
-            _LOG.info("sweep of %s: step %d stopped by the hull (%s)", key, k, result.message)
+            _LOG.info("sweep of %s: step %d stopped short (%s)", key, k, result.message)
         out.append(
             SweepStep(k, target, achieved, reached, x.copy(), lab, _as_dict(values), result.message)
         )

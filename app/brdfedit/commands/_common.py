@@ -16,6 +16,7 @@ __all__ = [
     "MATERIAL_HELP",
     "NUMBER",
     "add_command",
+    "add_gamut",
     "add_json",
     "add_materials",
     "add_output",
@@ -101,6 +102,20 @@ def add_targets(parser: argparse.ArgumentParser, set_help: str, hold_help: str) 
         "--set", dest="sets", metavar="ATTR=VALUE", action="append", default=[], help=set_help
     )
     parser.add_argument("--hold", metavar="ATTR", action="append", default=[], help=hold_help)
+
+
+def add_gamut(parser: argparse.ArgumentParser) -> None:
+    """``--gamut own|merl``: the feasible set an edit (or a sweep's steps) may use."""
+    from ..gamut import DEFAULT_GAMUT, GAMUTS
+
+    parser.add_argument(
+        "--gamut",
+        choices=GAMUTS,
+        default=DEFAULT_GAMUT,
+        help="where edits may move: 'own' (default) = the MERL hull plus this material's "
+        "own point, so a material from outside the MERL gamut moves locally; 'merl' = the "
+        "MERL hull only (a material outside is first moved to its nearest point)",
+    )
 
 
 def add_json(parser: argparse.ArgumentParser, help: str = "print a JSON report") -> None:

@@ -10,9 +10,9 @@ from typing import Any
 
 from .. import fileio
 from ..errors import InputError
-from ..gamut import DEFAULT_GAMUT, GAMUTS
 from ._common import (
     add_command,
+    add_gamut,
     add_json,
     add_materials,
     add_output,
@@ -51,14 +51,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--chroma", metavar="SCALE", type=_chroma, help="multiply a* and b* (0 = grey, 1 = same)"
     )
-    parser.add_argument(
-        "--gamut",
-        choices=GAMUTS,
-        default=DEFAULT_GAMUT,
-        help="where edits may move: 'own' (default) = the MERL hull plus this material's "
-        "own point, so a material from outside the MERL gamut moves locally; 'merl' = the "
-        "MERL hull only (a material outside is first moved to its nearest point)",
-    )
+    add_gamut(parser)
     add_json(parser)
 
 

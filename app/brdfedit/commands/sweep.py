@@ -20,6 +20,7 @@ from ..errors import InputError
 from . import _apps
 from ._common import (
     add_command,
+    add_gamut,
     add_json,
     add_materials,
     add_output,
@@ -45,6 +46,7 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--steps", type=int, default=6, metavar="N", help="steps (default 6)")
     add_output(parser, "strip (PNG/JPEG)", "STRIP.png", "overwrite existing outputs")
     parser.add_argument("--save-dir", metavar="DIR", help="also save each step as a .binary")
+    add_gamut(parser)
     _apps.add_render_options(parser)
     add_json(parser)
 
@@ -92,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         ]
         for path in targets:  # the one overwrite rule, before any work
             fileio.check_target(path, args.force, inputs=[args.input], option="--save-dir")
-    steps = sweep(material, args.attr, args.to, args.steps)
+    steps = sweep(material, args.attr, args.to, args.steps, gamut=args.gamut)
     frames = _apps.render_frames(step_tables(material, [s.lab for s in steps]), scene)
     labels = [
         f"{s.index}: {s.achieved:.2f}" + ("" if s.reached else f"\n(target {s.target:.2f})")
@@ -111,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
         "to": args.to,
         "steps": [s.to_dict() for s in steps],
         "hull_stop": stop,
+        "gamut": args.gamut,
         "output": str(out),
         "saved": [str(p) for p in targets],
     }
@@ -118,9 +121,9 @@ def run(args: argparse.Namespace) -> int:
         print_json(report)
     else:
         for s in steps:
-            note = "" if s.reached else "  NOT reached (hull)"
+            note = "" if s.reached else "  NOT reached"
             print(f"step {s.index:2d}  target {s.target:.3f}  {args.attr} {s.achieved:.3f}{note}")
         if stop is not None:
-            print(f"the hull stops the sweep at step {stop}: {steps[stop].message}")
+            print(f"the sweep stops short at step {stop}: {steps[stop].message}")
         print(f"wrote {out}" + (f" and {len(targets)} files in {save_dir}" if targets else ""))
     return 0
