@@ -536,10 +536,13 @@ class Solver:
                     if abs(far_values[i] - yi) <= self.tol
                     else f"getting nearest to {yi:.2f} ({far_values[i]:.2f})"
                 )
+                # Edits stay within the radius; the best point there need not lie on
+                # its edge (a local extreme of the attribute can come first).
+                step = float(np.linalg.norm(x - start))
                 notes.append(
                     f"{name}: {what} needs a move of {need:.2f} in x from this material"
-                    f"{held_phrase}; stopped at {values[i]:.2f} to stay local "
-                    f"(within {radius:.2f})"
+                    f"{held_phrase}; to stay local an edit moves at most {radius:.2f}: the "
+                    f"nearest there is {values[i]:.2f} (moved {step:.2f})"
                 )
             else:
                 notes.append(

@@ -217,6 +217,7 @@ def edit(material: Any, targets: dict[str, float], hold: Sequence[str]) -> dict[
         "message": str(getattr(result, "message", "") or ""),
         "unreachable": unreachable,
         "inside_hull": bool(getattr(result, "inside_hull", True)),
+        "stopped_local": bool(getattr(result, "stopped_local", False)),
         "solve_ms": float(getattr(result, "solve_ms", float("nan"))),
     }
 

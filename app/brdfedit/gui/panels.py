@@ -150,12 +150,20 @@ def _unreachable_note(state: AppState) -> None:
         target = state.doc.last_targets[key]
         got = snap.attributes.get(key, float("nan"))
         imgui.push_text_wrap_pos(0.0)
-        imgui.text_colored(
-            WARN,
-            f"{backend.DISPLAY_NAMES[key]}: {target:.2f} is out of reach from here; "
-            f"the nearest reachable value is {got:.2f}"
-            + (" with the locked attributes held." if state.doc.locks else "."),
-        )
+        held = " with the locked attributes held" if state.doc.locks else ""
+        if snap.stopped_local:
+            # Reachable in the edit hull, but further than one edit moves this material.
+            text = (
+                f"{backend.DISPLAY_NAMES[key]}: {target:.2f} needs a larger move than one "
+                f"edit makes from this material; stopped at {got:.2f}{held}. "
+                "Edit again to go on."
+            )
+        else:
+            text = (
+                f"{backend.DISPLAY_NAMES[key]}: {target:.2f} is out of reach from here; "
+                f"the nearest reachable value is {got:.2f}{held}."
+            )
+        imgui.text_colored(WARN, text)
         imgui.pop_text_wrap_pos()
     if drifted:
         names = ", ".join(backend.DISPLAY_NAMES[k] for k in drifted)

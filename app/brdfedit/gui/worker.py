@@ -72,6 +72,9 @@ class Snapshot:
         Attributes whose last target could not be met.
     inside_hull
         Whether the last edit stayed inside the hull.
+    stopped_local
+        Whether the last edit stopped short of a target to stay near the material (a
+        material from outside the MERL gamut; another edit goes on from there).
     solve_ms, reconstruct_ms
         Duration of the last solve and of the last reconstruction.
     path
@@ -111,6 +114,7 @@ class Snapshot:
     message: str = ""
     unreachable: tuple[str, ...] = ()
     inside_hull: bool = True
+    stopped_local: bool = False
     solve_ms: float = float("nan")
     reconstruct_ms: float = float("nan")
     path: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 5)))
