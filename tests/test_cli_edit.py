@@ -337,6 +337,20 @@ def test_chroma_zero_makes_grey(preset_file: Path, folder: Path) -> None:
     assert abs(lab_out[1]) <= 1.0 and abs(lab_out[2]) <= 1.0, lab_out
 
 
+@pytest.mark.parametrize("scale", [0.5, 2.0])
+def test_chroma_scales_the_albedo_chroma_by_its_factor(
+    preset_file: Path, folder: Path, scale: float
+) -> None:
+    # The saved file's albedo, integrated here, has `scale` times the input's C*
+    # (multiplying the components' a and b by `scale` alone gave 1.76x for 2x).
+    out = folder / f"chroma-{scale:g}.binary"
+    main_json("edit", str(preset_file), "-o", str(out), "--chroma", str(scale), "--force")
+    lab_in = albedo_lab(stored_of(preset_file))
+    lab_out = albedo_lab(stored_of(out))
+    ratio = math.hypot(lab_out[1], lab_out[2]) / math.hypot(lab_in[1], lab_in[2])
+    assert ratio == pytest.approx(scale, rel=0.01)
+
+
 def test_ab_negative_shift(preset_file: Path, folder: Path) -> None:
     out = folder / "greener.binary"
     proc = run_cli("edit", str(preset_file), "-o", str(out), "--ab", "-5,0")

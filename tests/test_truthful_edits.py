@@ -83,6 +83,21 @@ def test_colour_requests_the_table_cannot_take_are_refused(
     assert list(tmp_path.iterdir()) == []
 
 
+def test_an_attribute_edit_the_table_cannot_carry_names_its_request(tmp_path: Path) -> None:
+    # blue-acrylic's table, made glossier by 0.3, would read back with plastic-like
+    # 0.012 off what the edit reports (more than READBACK_ATTRIBUTE_TOL): refused, with
+    # the --set it is about, and nothing written.
+    out = tmp_path / "glossier.binary"
+    status, stdout, stderr = run_main(
+        "edit", "blue-acrylic", "-o", str(out), "--set", "glossy=+0.3"
+    )
+    assert status == 2 and stdout == ""
+    lines = stderr.splitlines()
+    assert len(lines) == 1, stderr
+    assert "--set glossy=+0.3" in lines[0] and "would read plastic" in lines[0]
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_refused_colour_requests_print_no_warnings(source: Path, tmp_path: Path) -> None:
     import warnings
 

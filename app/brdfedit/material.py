@@ -69,6 +69,14 @@ RESIDUAL_DISTANCE = 0.43
 #: Weight of the size of the a/b shifts against the colour error (in a*, b* units)
 #: when :meth:`Material.shift_ab` fits them.
 _COLOUR_PENALTY = 1e-5
+#: Below this chroma C* a material counts as without colour: scaling it does nothing.
+_MIN_CHROMA = 1e-6
+#: :meth:`Material.set_chroma` scales C* by its factor within this share of it.
+CHROMA_TOL = 0.002
+#: Further off than this share of the factor, :meth:`Material.set_chroma` refuses.
+CHROMA_REFUSE = 0.01
+#: Most secant steps :meth:`Material.set_chroma` takes (each computes one albedo).
+CHROMA_STEPS = 6
 
 log = logging.getLogger(__name__)
 
@@ -733,10 +741,22 @@ class Material:
         achieved = current - start
         return float(achieved[0]), float(achieved[1])
 
-    def set_chroma(self, scale: float) -> None:
-        """Scale the colourfulness: multiply a and b of every component by ``scale``.
+    def set_chroma(self, scale: float) -> float:
+        """Scale the colourfulness: the albedo's chroma C* becomes ``scale`` times its
+        value (as far as the material allows).
 
-        0 makes the material grey (equal channels), 1 leaves it, > 1 saturates it.
+        0 makes the material grey: every component's a and b are 0, so the table's
+        channels are equal. 1 leaves it. Otherwise the a and b of every component are
+        multiplied by one factor t, found by a few secant steps so that C* scales by
+        ``scale`` within :data:`CHROMA_TOL` (t = ``scale`` alone scales C* by another
+        factor: the table is exponential in the coordinates). L (and so every attribute)
+        is untouched; the hue and the albedo's L* can move a little (a few degrees and
+        units at 2×).
+
+        Returns
+        -------
+        float
+            The factor by which C* changed (1 for a material without colour).
 
         Raises
         ------
@@ -746,10 +766,44 @@ class Material:
         """
         if not np.isfinite(scale) or scale < 0:
             raise InputError(f"chroma scale must be a finite number >= 0, found {scale}")
-        lab = self.lab
-        lab[:, 1:] *= scale
+        base = self._history[self._index].lab
+        start = self.colour(base)
+        chroma = float(np.hypot(start[1], start[2]))
+
+        def scaled(t: float) -> npt.NDArray[np.float64]:
+            lab = base.copy()
+            lab[:, 1:] *= t
+            return lab
+
+        def factor(t: float) -> float:
+            with np.errstate(over="ignore", invalid="ignore"):
+                c = self.colour(scaled(t))
+            value = float(np.hypot(c[1], c[2])) / chroma
+            return value if np.isfinite(value) else float("inf")
+
+        t = float(scale)
+        if scale not in (0.0, 1.0) and chroma > _MIN_CHROMA:
+            # Secant steps on t ↦ factor(t) − scale from t = 1 (factor 1) and t = scale.
+            t_prev, f_prev = 1.0, 1.0 - scale
+            f_t = factor(t) - scale
+            for _ in range(CHROMA_STEPS):
+                if abs(f_t) <= CHROMA_TOL * scale or not np.isfinite(f_t) or f_t == f_prev:
+                    break
+                t_next = t - f_t * (t - t_prev) / (f_t - f_prev)
+                if not np.isfinite(t_next) or t_next <= 0.0:
+                    break
+                t_prev, f_prev, t = t, f_t, t_next
+                f_t = factor(t) - scale
+            log.info("chroma x%g: a and b scaled by %.4g (C* x%.4g)", scale, t, f_t + scale)
+            if not abs(f_t) <= CHROMA_REFUSE * scale:
+                raise InputError(
+                    f"chroma scale {scale:g}: too much for this material: its colour "
+                    f"reaches C* x{f_t + scale:.3g} at most here; try a smaller change"
+                )
+        lab = scaled(t)
         self.check_readback(lab, f"chroma scale {scale:g}")
         self._push(f"chroma x{scale:.2f}", lab)
+        return 1.0 if chroma <= _MIN_CHROMA else factor(t)
 
     def _entries(self, coords: npt.NDArray[np.float64]) -> tuple[object, npt.NDArray[np.float64]]:
         """(key, ρ): the physical values (3, n) the saved table holds on the space's

@@ -139,6 +139,14 @@ def run(args: argparse.Namespace) -> int:
         args, before["attributes"], lambda name: material.solver(args.gamut).target_range(name)
     )
     result = material.edit(targets, hold=args.hold, gamut=args.gamut) if targets else None
+    if result is not None:
+        # The saved file must read back as the edit (save() checks it too; the check is
+        # remembered): a refusal here names the request it is about.
+        try:
+            material.check_readback(material.lab, "this edit")
+        except InputError as exc:
+            asked = " ".join(f"--set {item}" for item in args.sets)
+            raise InputError(f"{asked}: {exc}") from None
     if ab is not None:
         try:
             material.shift_ab(*ab)
