@@ -49,7 +49,10 @@ def register(subparsers: Any) -> None:
         "--ab", metavar="DA,DB", help="move the colour (CIELab a*, b* of the albedo) by DA, DB"
     )
     parser.add_argument(
-        "--chroma", metavar="SCALE", type=_chroma, help="multiply a* and b* (0 = grey, 1 = same)"
+        "--chroma",
+        metavar="SCALE",
+        type=_chroma,
+        help="multiply the albedo's chroma C* (0 = grey, 1 = same)",
     )
     add_gamut(parser)
     add_json(parser)
