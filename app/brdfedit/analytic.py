@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from . import config, fileio, fit, merl, nbrdf, survey
+from . import config, fileio, fit, merl, nbrdf, strictjson, survey
 from .colours import LUMINANCE
 from .constants import LOCAL_NUDGE, N_COMPONENTS
 from .errors import DatasetError, InputError
@@ -216,8 +216,8 @@ class StudyFit:
             kind=str(data["kind"]),
             in_study=bool(data["in_study"]),
             fit=fit.FitResult.from_dict(dict(data["fit"])),
-            eval_error=float(data["eval_error"]),
-            eval_relative_error=float(data["eval_relative_error"]),
+            eval_error=strictjson.number_or_nan(data["eval_error"]),
+            eval_relative_error=strictjson.number_or_nan(data["eval_relative_error"]),
         )
 
 
@@ -354,7 +354,9 @@ def study_fits(
     fits = _compute_batch(model, progress)
     _LOG.info("analytic batch (%s): %d fits in %.1f s", model, len(fits), time.perf_counter() - t0)
     if use_cache:
-        fileio.write_text(path, json.dumps({"model": model, "fits": [f.to_dict() for f in fits]}))
+        fileio.write_text(
+            path, strictjson.dumps({"model": model, "fits": [f.to_dict() for f in fits]})
+        )
         for old in path.parent.glob(f"analytic-{model}-*.json"):
             if old != path:
                 old.unlink(missing_ok=True)

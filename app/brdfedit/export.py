@@ -54,6 +54,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from . import strictjson
 from .colours import LUMINANCE
 from .errors import InputError
 from .fit import FitResult
@@ -302,9 +303,10 @@ def gltf_bytes(result: FitResult, binary: bool = True) -> bytes:
         doc.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(
             blob
         ).decode("ascii")
-        return (doc.to_json() + "\n").encode("utf-8")
+        # pygltflib's own text would carry a NaN as the non-JSON token NaN
+        return (strictjson.dumps(json.loads(doc.to_json()), indent=2) + "\n").encode("utf-8")
     # GLB: 12-byte header, a JSON chunk padded with spaces, a BIN chunk padded with 0.
-    text = json.dumps(json.loads(doc.to_json()), separators=(",", ":")).encode("utf-8")
+    text = strictjson.dumps(json.loads(doc.to_json()), compact=True).encode("utf-8")
     text += b" " * (-len(text) % 4)
     body = blob + b"\x00" * (-len(blob) % 4)
     total = 12 + 8 + len(text) + 8 + len(body)

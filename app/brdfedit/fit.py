@@ -51,7 +51,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import least_squares
 
-from . import config, fileio, merl
+from . import config, fileio, merl, strictjson
 from ._blas import with_single_threaded_blas
 from .colours import LUMINANCE
 from .errors import InputError
@@ -415,8 +415,9 @@ class FitResult:
                 specular=np.asarray(data["specular"], dtype=np.float64),
                 roughness=float(data["roughness"]),
                 f0=float(data["f0"]),
-                error=float(data.get("error", math.nan)),
-                relative_error=float(data.get("relative_error", math.nan)),
+                # null (written for NaN, "not computed") reads back as NaN
+                error=strictjson.number_or_nan(data.get("error")),
+                relative_error=strictjson.number_or_nan(data.get("relative_error")),
                 seconds=float(data.get("seconds", 0.0)),
                 n_entries=int(data.get("n_entries", 0)),
                 source=str(data.get("source", "")),
@@ -597,7 +598,7 @@ def load_cached_fit(key: str) -> FitResult | None:
 def _write_cache(key: str, result: FitResult) -> None:
     path = _cache_path(key)
     try:
-        fileio.write_text(path, json.dumps(result.to_dict()))
+        fileio.write_text(path, strictjson.dumps(result.to_dict()))
     except InputError as exc:  # a cache that cannot be written only costs time
         _LOG.warning("could not cache fit %s: %s", path, exc)
 

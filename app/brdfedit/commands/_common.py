@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -11,6 +10,8 @@ from contextlib import contextmanager
 from typing import Any
 
 from tqdm import tqdm
+
+from .. import strictjson
 
 __all__ = [
     "MATERIAL_HELP",
@@ -154,9 +155,11 @@ def print_attribute_table(
 
 
 def print_json(data: Any) -> None:
-    """Print data as indented JSON on stdout."""
-    json.dump(data, sys.stdout, indent=2, sort_keys=False)
-    sys.stdout.write("\n")
+    """Print data as indented strict JSON on stdout (NaN/±inf, "not computed", as null).
+
+    Every ``--json`` report goes through here: see :mod:`brdfedit.strictjson`.
+    """
+    sys.stdout.write(strictjson.dumps(data, indent=2) + "\n")
 
 
 @contextmanager

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from typing import Any
 
@@ -55,9 +56,14 @@ def _print_fit(result: fit_module.FitResult, name: str, fitted: bool = True) -> 
     print(f"  F0              {result.f0:.4f}")
     if not fitted:
         return
-    print(
-        f"  error           {result.error:.3e} (cube-root loss), "
+    # The relative error divides by the data's cube-root RMS: undefined for black data.
+    relative = (
         f"relative {result.relative_error:.4f}"
+        if math.isfinite(result.relative_error)
+        else "relative error undefined (the data are black)"
+    )
+    print(
+        f"  error           {result.error:.3e} (cube-root loss), {relative}"
         f" on {result.n_entries} entries"
     )
     print(f"  fit time        {result.seconds:.2f} s")

@@ -9,14 +9,13 @@ ridge model, on the same folds).
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
 import numpy as np
 
 from .. import functionals, survey
 from ..errors import DatasetError, InputError
-from ._common import per_attribute, print_attribute_table, with_mean
+from ._common import per_attribute, print_attribute_table, print_json, with_mean
 
 __all__ = ["build_report", "register", "run"]
 
@@ -96,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         return analytic_report.run(args)
     report = build_report(folds=args.folds, seed=args.seed)
     if args.json:
-        print(json.dumps(report, indent=2))
+        print_json(report)
     else:
         _print_table(report)
     return 0
