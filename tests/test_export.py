@@ -5,9 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import stat
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -16,11 +14,13 @@ import pytest
 from brdfedit import export, merl
 from brdfedit.fit import FitResult
 from cli_helpers import run_cli
-from render_reference import ggx_table, ortho_sphere, to_local
-
-REPO = Path(__file__).resolve().parents[1]
-NODE_MODULES = REPO / ".node"
-VALIDATOR = REPO / "tests" / "gltf_validate.js"
+from consumers import (
+    analytic_sphere,
+    mitsuba_scalar_rgb,
+    mtlx_read_and_validate,
+    validate_gltf,
+)
+from render_reference import ggx_table, ortho_sphere
 
 GGX = FitResult("ggx", (0.3, 0.2, 0.1), (0.5, 0.45, 0.4), 0.2, 0.04, source="ggx test")
 BECKMANN = FitResult("beckmann", (0.05, 0.1, 0.2), (0.8, 0.8, 0.8), 0.08, 0.3)
@@ -29,22 +29,9 @@ MIRROR = FitResult("ggx", (0.0, 0.0, 0.0), (0.9, 0.6, 0.3), 0.05, 1.0)
 FABRIC = FitResult("ggx", (0.001, 0.001, 0.02), (0.83, 0.9, 1.4), 0.78, 0.067)
 
 
-def _analytic_sphere(result: FitResult, size: int, light: tuple[float, ...]) -> np.ndarray:
-    """f·cosθi on the orthographic sphere, the fit evaluated in closed form per pixel."""
-    normals, inside, _ = ortho_sphere(size)
-    n = np.where(inside[..., None], normals, [[0.0, 0.0, 1.0]])
-    l_dir = np.asarray(light) / np.linalg.norm(light)
-    wi, wo = to_local(n, np.broadcast_to(l_dir, n.shape), np.broadcast_to([0, 0, 1.0], n.shape))
-    f = result.evaluate_dirs(wi, wo)
-    cos_i = np.clip(np.sum(n * l_dir, -1), 0, None)
-    return f * cos_i[..., None] * inside[..., None]
-
-
 @pytest.fixture(scope="module")
 def mi():
-    mitsuba = pytest.importorskip("mitsuba", reason="mitsuba not installed (extra 'export')")
-    mitsuba.set_variant("scalar_rgb")
-    return mitsuba
+    return mitsuba_scalar_rgb()
 
 
 @pytest.mark.parametrize(
@@ -60,7 +47,7 @@ def test_mitsuba_scene_renders_the_fit(mi, tmp_path: Path, result: FitResult) ->
     # Mitsuba's render against the closed form (pixel centres; silhouette pixels left
     # out, where Mitsuba's pixel integration differs from a centre sample). The
     # remaining difference: exact Fresnel (Mitsuba) vs Schlick's approximation (the fit).
-    expected = _analytic_sphere(result, size, light)
+    expected = analytic_sphere(result, size, light)
     _, inside, radius = ortho_sphere(size)
     keep = inside & (radius < 0.9) & (expected.sum(-1) > 1e-3)
     rel = np.abs(image - expected)[keep] / expected[keep]
@@ -84,28 +71,12 @@ def test_mitsuba_bsdf_blend_keeps_reflectances_physical() -> None:
 # --------------------------------------------------------------------------- glTF
 
 
-def _validate_gltf(path: Path) -> dict:
-    if shutil.which("node") is None:
-        pytest.skip("node is not installed: the Khronos glTF validator cannot run")
-    if not (NODE_MODULES / "node_modules" / "gltf-validator").is_dir():
-        pytest.skip("gltf-validator is not installed: run scripts/bootstrap.sh (needs npm)")
-    proc = subprocess.run(
-        ["node", str(VALIDATOR), str(NODE_MODULES), str(path)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout)
-
-
 @pytest.mark.parametrize("suffix", [".glb", ".gltf"])
 def test_gltf_export_passes_the_khronos_validator(tmp_path: Path, suffix: str) -> None:
     pytest.importorskip("pygltflib", reason="pygltflib not installed (extra 'export')")
     path = tmp_path / f"sphere{suffix}"
     path.write_bytes(export.gltf_bytes(GGX, binary=suffix == ".glb"))
-    report = _validate_gltf(path)
+    report = validate_gltf(path)
     issues = report["issues"]
     assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
     assert report["info"]["materialCount"] == 1
@@ -146,11 +117,8 @@ def test_uv_sphere_is_a_closed_unit_sphere() -> None:
 
 
 def test_mtlx_export_validates_and_carries_the_mapping() -> None:
-    mx = pytest.importorskip("MaterialX", reason="materialx not installed (extra 'export')")
     text = export.mtlx_document(BECKMANN)
-    doc = mx.createDocument()
-    mx.readFromXmlString(doc, text)
-    ok, message = doc.validate()
+    doc, ok, message = mtlx_read_and_validate(text)
     assert ok, message
     shader = doc.getNode("SR_brdfedit")
     assert shader.getCategory() == "standard_surface"
@@ -158,6 +126,29 @@ def test_mtlx_export_validates_and_carries_the_mapping() -> None:
     gltf = export.gltf_material(BECKMANN)
     assert shader.getInputValue("metalness") == pytest.approx(gltf["metallicFactor"], abs=1e-5)
     assert len(doc.getMaterialNodes()) == 1
+
+
+def test_mtlx_validation_uses_the_standard_libraries() -> None:
+    # A misspelt standard_surface input: validate() alone passes it (no node definitions
+    # loaded); with the standard libraries imported it fails, in the tests and in the
+    # exporter's own check.
+    mx = pytest.importorskip("MaterialX", reason="materialx not installed (extra 'export')")
+    good = export.mtlx_document(GGX)
+    bad = good.replace('name="specular_roughness"', 'name="specular_rougness"')
+    assert bad != good
+    bare = mx.createDocument()
+    mx.readFromXmlString(bare, bad)
+    assert bare.validate()[0]  # why the libraries are needed
+    _, ok, message = mtlx_read_and_validate(bad)
+    assert not ok and "specular_rougness" in message
+    with pytest.raises(export.InputError, match="specular_rougness"):
+        export.check_mtlx(bad)
+    # A wrong type is caught too; the exporter's own document passes.
+    retyped = good.replace('name="metalness" type="float"', 'name="metalness" type="color3"')
+    assert retyped != good and not mtlx_read_and_validate(retyped)[1]
+    with pytest.raises(export.InputError, match="does not validate"):
+        export.check_mtlx(retyped)
+    export.check_mtlx(good)
 
 
 # ---------------------------------------------------------------------------- CLI

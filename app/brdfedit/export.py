@@ -40,6 +40,9 @@ glTF's baseColor, ``metalness`` = glTF's metallic, ``specular`` = 1 (white),
 ``specular_roughness`` = sqrt(α) (standard_surface's α is roughness², GGX) and
 ``specular_IOR`` = 1.5 (F0 = 0.04 for the dielectric part). standard_surface
 attenuates its base layer by the specular layer's (1 − F), which the fit does not.
+The document is checked (:func:`check_mtlx`) against MaterialX's standard data
+libraries, where ``standard_surface`` and its inputs are declared: without them
+``validate()`` knows no node definitions and passes any input name.
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ import json
 import math
 import struct
 import xml.etree.ElementTree as ET
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -63,6 +67,7 @@ __all__ = [
     "F0_MIRROR",
     "FORMATS",
     "GLTF_DIELECTRIC_F0",
+    "check_mtlx",
     "eta_from_f0",
     "gltf_bytes",
     "gltf_material",
@@ -349,7 +354,54 @@ def mtlx_document(result: FitResult) -> str:
     for name, kind, value in values:
         shader.setInputValue(name, value, kind)
     doc.addMaterialNode("M_brdfedit", shader)
+    text = str(mx.writeToXmlString(doc))
+    check_mtlx(text)
+    return text
+
+
+@lru_cache(maxsize=1)
+def _mtlx_standard_libraries() -> Any:
+    """MaterialX's standard data libraries (node definitions), loaded once per process."""
+    import MaterialX as mx
+
+    libraries = mx.createDocument()
+    files = mx.loadLibraries(
+        mx.getDefaultDataLibraryFolders(), mx.getDefaultDataSearchPath(), libraries
+    )
+    if not files:
+        # Validating without them would pass any input name: refuse instead.
+        raise InputError(
+            "MaterialX's standard libraries were not found "
+            f"(searched {mx.getDefaultDataSearchPath().asString()})"
+        )
+    return libraries
+
+
+def check_mtlx(text: str) -> None:
+    """Check a MaterialX document (XML text) against the standard data libraries.
+
+    The libraries are imported into a copy read from ``text`` (the written text is what
+    is checked, and it stays free of the libraries' thousands of definitions), so a
+    node's inputs must match its declaration (e.g. ``standard_surface``'s names and
+    types).
+
+    Raises
+    ------
+    InputError
+        If MaterialX is missing, its libraries are not found, the text does not parse
+        or the document does not validate.
+    """
+    try:
+        import MaterialX as mx
+    except ImportError:
+        raise _missing("materialx") from None
+    doc = mx.createDocument()
+    try:
+        mx.readFromXmlString(doc, text)
+    except (mx.ExceptionParseError, mx.Exception) as exc:
+        raise InputError(f"MaterialX document does not parse: {exc}") from None
+    doc.importLibrary(_mtlx_standard_libraries())
     ok, message = doc.validate()
     if not ok:
-        raise InputError(f"MaterialX document does not validate: {message.strip()}")
-    return str(mx.writeToXmlString(doc))
+        detail = "; ".join(line.strip() for line in message.splitlines() if line.strip())
+        raise InputError(f"MaterialX document does not validate: {detail}")
