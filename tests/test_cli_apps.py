@@ -168,12 +168,37 @@ def test_sweep_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> 
     assert_one_line_error(
         capsys, [*base, "--attr", "glossy", "--to", "0.5", "--steps", "0"], "steps"
     )
+    (tmp_path / "x").write_text("a file")  # a missing --save-dir is made; a file is not
     assert_one_line_error(
-        capsys, [*base, "--attr", "glossy", "--to", "0.5", "--save-dir", str(tmp_path / "x")], "x"
+        capsys,
+        [*base, "--attr", "glossy", "--to", "0.5", "--save-dir", str(tmp_path / "x")],
+        "x: is a file, not a folder",
+    )
+    # Checked with the other arguments: a bad one leaves no new folder behind.
+    new_dir = tmp_path / "new" / "steps"
+    assert_one_line_error(
+        capsys, [*base, "--attr", "shiny", "--to", "0.5", "--save-dir", str(new_dir)], "shiny"
     )
     bad_out = ["sweep", FABRIC, "--attr", "glossy", "--to", "0.5", "-o", str(tmp_path / "s.txt")]
     assert_subprocess_error(bad_out, "s.txt")
-    assert list(tmp_path.iterdir()) == []
+    assert [p.name for p in tmp_path.iterdir()] == ["x"]
+
+
+@pytest.mark.gl
+def test_sweep_creates_a_missing_save_dir(
+    gl_ctx: Any, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    save = tmp_path / "new" / "steps"  # neither folder exists
+    args = ["sweep", FABRIC, "--attr", "glossy", "--to", "0.5", "--steps", "1"]
+    out = tmp_path / "strip.png"
+    data = main_json(capsys, *args, "-o", str(out), "--save-dir", str(save), *TINY)
+    names = [f"blue-fabric-glossy-{k:02d}.binary" for k in range(2)]
+    assert sorted(p.name for p in save.iterdir()) == names
+    assert data["saved"] == [str(save / n) for n in names] and out.is_file()
+    assert np.array_equal(merl.read(save / names[0]).stored, nbrdf.preset(FABRIC).stored)
+    # Once made, the folder holds outputs like any other: not overwritten without --force.
+    again = [*args, "-o", str(tmp_path / "other.png"), "--save-dir", str(save), *TINY]
+    assert_one_line_error(capsys, again, "glossy-00.binary: file exists")
 
 
 # ------------------------------------------------------------------------ interpolate

@@ -285,3 +285,32 @@ def test_sigkill_leftover_cleaned_by_next_write(tmp_path: Path) -> None:
         time.sleep(0.05)
     merl.write(target, TABLE, overwrite=False)
     assert _listing(tmp_path) == ["out.binary"]
+
+
+def test_missing_folders_lists_what_to_make_and_makes_nothing(tmp_path: Path) -> None:
+    assert fileio.missing_folders(tmp_path) == []
+    nested = tmp_path / "a" / "b" / "c"
+    missing = fileio.missing_folders(nested, option="--save-dir")
+    assert missing == [tmp_path / "a", tmp_path / "a" / "b", nested]
+    assert _listing(tmp_path) == []  # only checked
+    fileio.create_folders(missing, option="--save-dir")
+    assert nested.is_dir() and fileio.missing_folders(nested) == []
+    # A failed command removes what it made; a folder someone filled meanwhile stays.
+    (tmp_path / "a" / "keep.txt").write_text("x")
+    fileio.remove_created_folders(missing)
+    assert _listing(tmp_path) == ["a"] and _listing(tmp_path / "a") == ["keep.txt"]
+
+
+def test_missing_folders_refuses_files_in_the_way(tmp_path: Path) -> None:
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(InputError, match=r"^--save-dir .*file: is a file, not a folder$"):
+        fileio.missing_folders(tmp_path / "file", option="--save-dir")
+    with pytest.raises(InputError, match=r"file is a file, not a folder$"):
+        fileio.missing_folders(tmp_path / "file" / "sub" / "deeper", option="--save-dir")
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    with pytest.raises(InputError, match="dangling symlink"):
+        fileio.missing_folders(tmp_path / "dangling" / "sub")
+    os.mkfifo(tmp_path / "fifo")
+    with pytest.raises(InputError, match="is a FIFO, not a folder"):
+        fileio.missing_folders(tmp_path / "fifo")
+    assert _listing(tmp_path) == ["dangling", "fifo", "file"]

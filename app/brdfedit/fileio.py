@@ -39,7 +39,10 @@ __all__ = [
     "TEMP_PREFIX",
     "TargetExistsError",
     "check_target",
+    "create_folders",
+    "missing_folders",
     "read_mat",
+    "remove_created_folders",
     "remove_stale_temps",
     "write_bytes",
     "write_file",
@@ -181,6 +184,92 @@ def check_target(
         if not force:
             raise TargetExistsError(f"{label}: file exists (use --force to overwrite)")
     return target
+
+
+def missing_folders(path: PathLike, option: str = "") -> list[Path]:
+    """Check that the folder ``path`` exists or can be made; list what must be made.
+
+    Nothing is created: a command checks its output folder with its other arguments
+    and creates it (:func:`create_folders`) only when it writes.
+
+    Parameters
+    ----------
+    path
+        The folder the user named.
+    option
+        The option that named it (e.g. ``"--save-dir"``), for the message.
+
+    Returns
+    -------
+    list of Path
+        The folders to create, outermost first (empty when ``path`` is a folder).
+
+    Raises
+    ------
+    InputError
+        ``path`` or a folder above it exists but is not a folder (a file, a dangling
+        symlink, ...), or the nearest existing folder is not writable (one line).
+    """
+    text = os.fspath(path)
+    label = f"{option} {text}" if option else text
+    if not text:
+        raise InputError(f"{option or 'folder'}: empty folder name")
+    missing: list[Path] = []
+    current = Path(text)
+    while True:
+        if current.parent == current and not current.exists():
+            raise InputError(f"{label}: {current} does not exist")  # no root to build on
+        try:
+            st = current.stat()
+        except FileNotFoundError:
+            if current.is_symlink():
+                raise InputError(f"{label}: {current} is a dangling symlink") from None
+            missing.append(current)
+            current = current.parent
+            continue
+        except NotADirectoryError:
+            current = current.parent  # a file above: reported when the walk reaches it
+            continue
+        except OSError as exc:
+            raise InputError(f"{label}: {current}: {_os_reason(exc)}") from None
+        if not stat.S_ISDIR(st.st_mode):
+            what = "a file" if stat.S_ISREG(st.st_mode) else _kind(st.st_mode)
+            where = "is" if current == Path(text) else f"{current} is"
+            raise InputError(f"{label}: {where} {what}, not a folder")
+        if missing and not os.access(current, os.W_OK | os.X_OK):
+            raise InputError(f"{label}: cannot create it in {current} (permission denied)")
+        break
+    missing.reverse()
+    return missing
+
+
+def create_folders(folders: Sequence[Path], option: str = "") -> None:
+    """Create ``folders`` (from :func:`missing_folders`, outermost first).
+
+    Raises
+    ------
+    InputError
+        A folder cannot be created (one line naming it).
+    """
+    for folder in folders:
+        label = f"{option} {folder}" if option else os.fspath(folder)
+        try:
+            folder.mkdir(exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{label}: cannot create folder: {_os_reason(exc)}") from None
+        log.info("created folder %s", folder)
+
+
+def remove_created_folders(folders: Sequence[Path]) -> None:
+    """Remove what :func:`create_folders` made, innermost first, where still empty
+    (a command that fails after creating its output folder leaves nothing behind)."""
+    for folder in reversed(folders):
+        try:
+            folder.rmdir()
+        except FileNotFoundError:
+            continue
+        except OSError as exc:  # not empty (someone else's file) or not ours to remove
+            log.warning("leaving folder %s: %s", folder, _os_reason(exc))
 
 
 def _fresh_name(folder: Path, create: Callable[[Path], None]) -> Path | None:

@@ -4,8 +4,9 @@ IN's attribute A moves from its current value to V in N equal steps, each solved
 the previous one inside the hull of the MERL materials; the N + 1 frames (the start
 first) are rendered headless and laid out in a labelled strip. A step the hull does
 not allow is labelled in red and reported. ``--save-dir`` keeps every frame as a MERL
-binary. Every output is checked before the work starts and written atomically at the
-end; nothing is overwritten without ``--force``.
+binary (the folder, and folders above it, are created when missing). Every output is
+checked before the work starts and written atomically at the end; nothing is
+overwritten without ``--force``.
 """
 
 from __future__ import annotations
@@ -44,7 +45,9 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--to", required=True, type=float, metavar="V", help="target in [0, 1]")
     parser.add_argument("--steps", type=int, default=6, metavar="N", help="steps (default 6)")
     add_output(parser, "strip (PNG/JPEG)", "STRIP.png", "overwrite existing outputs")
-    parser.add_argument("--save-dir", metavar="DIR", help="also save each step as a .binary")
+    parser.add_argument(
+        "--save-dir", metavar="DIR", help="also save each step as a .binary in DIR (created)"
+    )
     _apps.add_render_options(parser)
     add_json(parser)
 
@@ -82,16 +85,19 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--to {args.to}: must be in [0, 1]")
     scene = _apps.scene_from_args(args)
     save_dir = Path(args.save_dir) if args.save_dir else None
-    if save_dir is not None and not save_dir.is_dir():
-        raise InputError(f"--save-dir {save_dir}: folder does not exist")
+    # Checked now, created only when the files are written (a failed run leaves none).
+    new_folders = (
+        fileio.missing_folders(save_dir, option="--save-dir") if save_dir is not None else []
+    )
     (material,) = open_materials([args.input])
     targets: list[Path] = []
     if save_dir is not None:
         targets = [
             save_dir / f"{material.name}-{args.attr}-{k:02d}.binary" for k in range(args.steps + 1)
         ]
-        for path in targets:  # the one overwrite rule, before any work
-            fileio.check_target(path, args.force, inputs=[args.input], option="--save-dir")
+        if not new_folders:  # (files in a folder still to be made cannot exist yet)
+            for path in targets:  # the one overwrite rule, before any work
+                fileio.check_target(path, args.force, inputs=[args.input], option="--save-dir")
     steps = sweep(material, args.attr, args.to, args.steps)
     frames = _apps.render_frames(step_tables(material, [s.lab for s in steps]), scene)
     labels = [
@@ -103,7 +109,12 @@ def run(args: argparse.Namespace) -> int:
     items = [(out, _apps.strip_writer(out, strip))]
     if targets:
         items += [(p, _binary_writer(material, s.lab)) for p, s in zip(targets, steps, strict=True)]
-    write_files(items, overwrite=args.force, inputs=[args.input])
+    fileio.create_folders(new_folders, option="--save-dir")
+    try:
+        write_files(items, overwrite=args.force, inputs=[args.input])
+    except BaseException:
+        fileio.remove_created_folders(new_folders)
+        raise
     stop = hull_stop(steps)
     report = {
         "input": str(args.input),
