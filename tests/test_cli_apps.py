@@ -274,6 +274,15 @@ def test_analysis_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
     assert_one_line_error(capsys, ["analysis", "--cluster", "wood"], "wood")
     assert_one_line_error(capsys, ["analysis", "--attrs", "shiny"], "shiny")
     assert_subprocess_error(["analysis", "--plots", str(tmp_path / "none")], "none")
+    assert_one_line_error(
+        capsys, ["analysis", "--plots", str(tmp_path / "none")], "none: folder does not exist"
+    )
+    # An existing regular file is not a folder (it was said not to exist).
+    (tmp_path / "plots.png").write_bytes(b"not a folder")
+    assert_one_line_error(
+        capsys, ["analysis", "--plots", str(tmp_path / "plots.png")], "is a file, not a folder"
+    )
+    assert [p.name for p in tmp_path.iterdir()] == ["plots.png"]
 
 
 def test_help_of_every_new_command() -> None:

@@ -54,7 +54,8 @@ def register(subparsers: Any) -> None:
 
 
 def _plot_paths(folder: Path, clusters: list[str], force: bool) -> dict[str, Path]:
-    if not folder.is_dir():
+    # A file (or FIFO, ...) in the way is named as such; only a missing one "does not exist".
+    if fileio.missing_folders(folder, option="--plots"):
         raise InputError(f"--plots {folder}: folder does not exist")
     names = {name: folder / name for name in PLOT_FILES}
     for cluster in clusters:
