@@ -81,6 +81,31 @@ def test_compare_self_symmetry_and_file_vs_preset(
     assert "cube-root metric" in text and "ΔE2000" in text and "glossy" in text
 
 
+def test_compare_text_table_shows_whole_names(
+    capsys: pytest.CaptureFixture[str], fabric_file: Path
+) -> None:
+    long_file = fabric_file.with_name("a-rather-long-material-name.binary")
+    long_file.write_bytes(fabric_file.read_bytes())
+    data = main_json(capsys, "compare", str(long_file), METAL)
+    capsys.readouterr()
+    assert cli.main(["compare", str(long_file), METAL]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    header = lines[0].split()
+    assert header[:3] == ["attribute", "a-rather-long-material-name", METAL], lines[0]
+    # Each value ends where its column's name ends (right-aligned under it).
+    a_end = lines[0].index("a-rather-long-material-name") + len("a-rather-long-material-name")
+    b_end = lines[0].index(f" {METAL} ") + 1 + len(METAL)
+    for key, line in zip(data["attribute_distance"], lines[1:15], strict=True):
+        name, a, b, _ = line.split()
+        assert name == key and float(a) == pytest.approx(data["attributes_a"][key], abs=5e-4)
+        assert float(b) == pytest.approx(data["attributes_b"][key], abs=5e-4)
+        assert line[:a_end].endswith(a) and line[:b_end].endswith(b)
+    # Short names keep the narrowest columns; a name of 11 characters is not cut.
+    capsys.readouterr()
+    assert cli.main(["compare", FABRIC, METAL]) == 0
+    assert capsys.readouterr().out.splitlines()[0].split()[1] == FABRIC
+
+
 def test_compare_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     bad = tmp_path / "bad.binary"
     bad.write_bytes(b"short")

@@ -26,14 +26,21 @@ def register(subparsers: Any) -> None:
     add_json(parser, "print JSON")
 
 
+#: Narrowest value column of the text table (characters); a longer name widens it.
+_VALUE_WIDTH = 10
+
+
 def format_comparison(data: dict[str, Any]) -> str:
-    """Human-readable form of :meth:`brdfedit.compare.Comparison.to_dict`."""
-    lines = [f"{'attribute':<10} {data['a'][:10]:>10} {data['b'][:10]:>10}   |Δ|"]
+    """Human-readable form of :meth:`brdfedit.compare.Comparison.to_dict`.
+
+    The two value columns are as wide as the longer material name (at least
+    :data:`_VALUE_WIDTH`), so both names are shown whole.
+    """
+    width = max(_VALUE_WIDTH, len(data["a"]), len(data["b"]))
+    lines = [f"{'attribute':<10} {data['a']:>{width}} {data['b']:>{width}}   |Δ|"]
     for key, dist in data["attribute_distance"].items():
-        lines.append(
-            f"{key:<10} {data['attributes_a'][key]:10.3f} {data['attributes_b'][key]:10.3f}"
-            f"   {dist:.3f}"
-        )
+        a, b = data["attributes_a"][key], data["attributes_b"][key]
+        lines.append(f"{key:<10} {a:{width}.3f} {b:{width}.3f}   {dist:.3f}")
     lines += [
         f"attribute-space distance   {data['attribute_space_distance']:.4f}",
         f"RMSE                       {data['rmse']:.6g}",
