@@ -82,9 +82,9 @@ def test_compare_self_symmetry_and_file_vs_preset(
 
 
 def test_compare_text_table_shows_whole_names(
-    capsys: pytest.CaptureFixture[str], fabric_file: Path
+    capsys: pytest.CaptureFixture[str], fabric_file: Path, tmp_path: Path
 ) -> None:
-    long_file = fabric_file.with_name("a-rather-long-material-name.binary")
+    long_file = tmp_path / "a-rather-long-material-name.binary"  # not in the shared folder
     long_file.write_bytes(fabric_file.read_bytes())
     data = main_json(capsys, "compare", str(long_file), METAL)
     capsys.readouterr()
