@@ -54,9 +54,9 @@ def dumps(data: Any, *, indent: int | None = None, compact: bool = False) -> str
 
     Raises
     ------
-    ValueError
-        Never for a non-finite float (those are replaced first); ``TypeError`` for a value
-        :mod:`json` cannot encode.
+    TypeError
+        For a value :mod:`json` cannot encode (a non-finite float is replaced first, so
+        ``allow_nan=False`` never fires on one).
     """
     separators = (",", ":") if compact else None
     return json.dumps(to_strict(data), indent=indent, separators=separators, allow_nan=False)
