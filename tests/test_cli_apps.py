@@ -81,6 +81,31 @@ def test_compare_self_symmetry_and_file_vs_preset(
     assert "cube-root metric" in text and "ΔE2000" in text and "glossy" in text
 
 
+def test_compare_text_table_shows_whole_names(
+    capsys: pytest.CaptureFixture[str], fabric_file: Path, tmp_path: Path
+) -> None:
+    long_file = tmp_path / "a-rather-long-material-name.binary"  # not in the shared folder
+    long_file.write_bytes(fabric_file.read_bytes())
+    data = main_json(capsys, "compare", str(long_file), METAL)
+    capsys.readouterr()
+    assert cli.main(["compare", str(long_file), METAL]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    header = lines[0].split()
+    assert header[:3] == ["attribute", "a-rather-long-material-name", METAL], lines[0]
+    # Each value ends where its column's name ends (right-aligned under it).
+    a_end = lines[0].index("a-rather-long-material-name") + len("a-rather-long-material-name")
+    b_end = lines[0].index(f" {METAL} ") + 1 + len(METAL)
+    for key, line in zip(data["attribute_distance"], lines[1:15], strict=True):
+        name, a, b, _ = line.split()
+        assert name == key and float(a) == pytest.approx(data["attributes_a"][key], abs=5e-4)
+        assert float(b) == pytest.approx(data["attributes_b"][key], abs=5e-4)
+        assert line[:a_end].endswith(a) and line[:b_end].endswith(b)
+    # Short names keep the narrowest columns; a name of 11 characters is not cut.
+    capsys.readouterr()
+    assert cli.main(["compare", FABRIC, METAL]) == 0
+    assert capsys.readouterr().out.splitlines()[0].split()[1] == FABRIC
+
+
 def test_compare_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     bad = tmp_path / "bad.binary"
     bad.write_bytes(b"short")
@@ -168,12 +193,37 @@ def test_sweep_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> 
     assert_one_line_error(
         capsys, [*base, "--attr", "glossy", "--to", "0.5", "--steps", "0"], "steps"
     )
+    (tmp_path / "x").write_text("a file")  # a missing --save-dir is made; a file is not
     assert_one_line_error(
-        capsys, [*base, "--attr", "glossy", "--to", "0.5", "--save-dir", str(tmp_path / "x")], "x"
+        capsys,
+        [*base, "--attr", "glossy", "--to", "0.5", "--save-dir", str(tmp_path / "x")],
+        "x: is a file, not a folder",
+    )
+    # Checked with the other arguments: a bad one leaves no new folder behind.
+    new_dir = tmp_path / "new" / "steps"
+    assert_one_line_error(
+        capsys, [*base, "--attr", "shiny", "--to", "0.5", "--save-dir", str(new_dir)], "shiny"
     )
     bad_out = ["sweep", FABRIC, "--attr", "glossy", "--to", "0.5", "-o", str(tmp_path / "s.txt")]
     assert_subprocess_error(bad_out, "s.txt")
-    assert list(tmp_path.iterdir()) == []
+    assert [p.name for p in tmp_path.iterdir()] == ["x"]
+
+
+@pytest.mark.gl
+def test_sweep_creates_a_missing_save_dir(
+    gl_ctx: Any, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    save = tmp_path / "new" / "steps"  # neither folder exists
+    args = ["sweep", FABRIC, "--attr", "glossy", "--to", "0.5", "--steps", "1"]
+    out = tmp_path / "strip.png"
+    data = main_json(capsys, *args, "-o", str(out), "--save-dir", str(save), *TINY)
+    names = [f"blue-fabric-glossy-{k:02d}.binary" for k in range(2)]
+    assert sorted(p.name for p in save.iterdir()) == names
+    assert data["saved"] == [str(save / n) for n in names] and out.is_file()
+    assert np.array_equal(merl.read(save / names[0]).stored, nbrdf.preset(FABRIC).stored)
+    # Once made, the folder holds outputs like any other: not overwritten without --force.
+    again = [*args, "-o", str(tmp_path / "other.png"), "--save-dir", str(save), *TINY]
+    assert_one_line_error(capsys, again, "glossy-00.binary: file exists")
 
 
 # ------------------------------------------------------------------------ interpolate
@@ -249,6 +299,15 @@ def test_analysis_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) 
     assert_one_line_error(capsys, ["analysis", "--cluster", "wood"], "wood")
     assert_one_line_error(capsys, ["analysis", "--attrs", "shiny"], "shiny")
     assert_subprocess_error(["analysis", "--plots", str(tmp_path / "none")], "none")
+    assert_one_line_error(
+        capsys, ["analysis", "--plots", str(tmp_path / "none")], "none: folder does not exist"
+    )
+    # An existing regular file is not a folder (it was said not to exist).
+    (tmp_path / "plots.png").write_bytes(b"not a folder")
+    assert_one_line_error(
+        capsys, ["analysis", "--plots", str(tmp_path / "plots.png")], "is a file, not a folder"
+    )
+    assert [p.name for p in tmp_path.iterdir()] == ["plots.png"]
 
 
 def test_help_of_every_new_command() -> None:
