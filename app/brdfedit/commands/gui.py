@@ -4,11 +4,25 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
+from pathlib import Path
 from typing import Any
 
+from .. import fileio
 from ..errors import InputError
 
-__all__ = ["register", "run"]
+__all__ = [
+    "DEFAULT_FRAMES",
+    "DEFAULT_TIMEOUT_S",
+    "register",
+    "run",
+]
+
+#: Frames rendered after the material is shown, before ``--screenshot`` writes.
+DEFAULT_FRAMES = 30
+#: Default of ``--timeout``, seconds (a first start builds the control space).
+DEFAULT_TIMEOUT_S = 600.0
+_SCREENSHOT_SUFFIX = ".png"
 
 
 def register(subparsers: Any) -> None:
@@ -22,21 +36,26 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--screenshot",
         metavar="OUT.png",
-        help="render, write a PNG of the whole window and exit (for docs and checks)",
+        help="render, write a PNG of the whole window and exit (for docs and checks); "
+        "the folder must exist, an existing file is replaced only with --force",
     )
     parser.add_argument(
         "--frames",
         type=int,
-        default=30,
+        default=DEFAULT_FRAMES,
         metavar="N",
-        help="with --screenshot: frames rendered after the material is shown (default 30)",
+        help=f"with --screenshot: frames rendered after the material is shown "
+        f"(default {DEFAULT_FRAMES})",
     )
     parser.add_argument(
         "--timeout",
         type=float,
-        default=600.0,
+        default=DEFAULT_TIMEOUT_S,
         metavar="S",
         help="with --screenshot: give up waiting for the material after S seconds",
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="with --screenshot: overwrite an existing OUT.png"
     )
     parser.add_argument(
         "--fresh",
@@ -46,35 +65,55 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(func=run)
 
 
+def _screenshot_target(screenshot: str, force: bool, source: str | None) -> tuple[Path, str]:
+    """The checked ``--screenshot`` file (absolute) and the input it must not replace.
+
+    Checked before the window opens, with the overwrite rule every command follows
+    (:func:`brdfedit.fileio.check_target`); the PNG itself is written at the end
+    through :func:`brdfedit.fileio.write_file`, which checks again.
+    """
+    if not screenshot.lower().endswith(_SCREENSHOT_SUFFIX):
+        raise InputError(f"--screenshot {screenshot}: must name a .png file")
+    inputs = [source] if source is not None and os.path.exists(source) else []
+    target = fileio.check_target(screenshot, force, inputs=inputs, option="--screenshot")
+    # Absolute: the window may change the working folder before the PNG is written.
+    absolute_input = os.path.abspath(inputs[0]) if inputs else ""
+    return Path(os.path.abspath(target)), absolute_input
+
+
 def run(args: argparse.Namespace) -> int:
     """Open the window; returns the exit status."""
     source = getattr(args, "source", None)
+    screenshot = getattr(args, "screenshot", None)
+    force = bool(getattr(args, "force", False))
+    frames = int(getattr(args, "frames", DEFAULT_FRAMES))
+    if frames < 1:
+        raise InputError(f"--frames must be at least 1, found {frames}")
+    timeout_s = float(getattr(args, "timeout", DEFAULT_TIMEOUT_S))
     if source is not None and not os.path.exists(source):
         from ..gui import backend
 
         if source not in backend.presets():
             raise InputError(f"{source}: no such file or preset")
-    frames = int(getattr(args, "frames", 30))
-    if frames < 1:
-        raise InputError(f"--frames must be at least 1, found {frames}")
-    screenshot = getattr(args, "screenshot", None)
-    if screenshot is not None and not str(screenshot).lower().endswith(".png"):
-        raise InputError(f"--screenshot must name a .png file, found {screenshot}")
+    target: Path | None = None
+    material_input = ""
+    if screenshot is not None:
+        target, material_input = _screenshot_target(str(screenshot), force, source)
     if (
         not os.environ.get("DISPLAY")
         and not os.environ.get("WAYLAND_DISPLAY")
         and os.name == "posix"
+        and sys.platform.startswith("linux")
     ):
-        import sys
-
-        if sys.platform.startswith("linux"):
-            raise InputError("no display (set DISPLAY, or run under xvfb-run)")
+        raise InputError("no display (set DISPLAY, or run under xvfb-run)")
     from ..gui.app import run as run_app
 
     return run_app(
         source,
-        screenshot=screenshot,
+        screenshot=target,
         frames=frames,
-        timeout_s=float(getattr(args, "timeout", 600.0)),
+        timeout_s=timeout_s,
         remember=not getattr(args, "fresh", False),
+        force=force,
+        inputs=(material_input,) if material_input else (),
     )

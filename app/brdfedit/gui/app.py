@@ -9,6 +9,7 @@ the GL context is hello_imgui's, which moderngl attaches to after start-up.
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 import traceback
@@ -17,6 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .. import fileio
+from ..errors import BrdfEditError, InputError
 from . import actions, apps_panels, backend, display, fitted, panels
 from .glstate import egl_released
 from .library import Thumbnails
@@ -34,7 +37,11 @@ __all__ = [
     "run",
 ]
 
+log = logging.getLogger(__name__)
+
 WINDOW_TITLE = "brdfedit"
+#: Exit status of a failed ``--screenshot`` (as the command line gives for bad input).
+INPUT_ERROR_STATUS = 2
 #: Longest a frame waits for the worker's answer to an edit, seconds. An answer that
 #: misses it shows a whole frame later (on llvmpipe a frame takes 100-200 ms), so the
 #: wait covers a solve plus a CPU reconstruction on a busy two-core machine.
@@ -219,25 +226,59 @@ def _automation(state: AppState) -> None:
     """``--screenshot``: count frames once the material is shown, then write and exit."""
     from imgui_bundle import hello_imgui
 
-    if state.auto.screenshot is None:
+    auto = state.auto
+    if auto.screenshot is None:
         return
-    if state.auto.stage is AutoStage.WAITING:
+    if auto.stage is AutoStage.WAITING:
         if state.ready and state.view.uploaded_table_seq > 0:
-            state.auto.stage = AutoStage.COUNTING
-            state.auto.frames_left = state.auto.frames
-        elif state.startup.error is not None or time.perf_counter() > state.auto.deadline:
+            auto.stage = AutoStage.COUNTING
+            auto.frames_left = auto.frames
+        elif state.startup.error is not None or time.perf_counter() > auto.deadline:
             # Not ready in time (or failed): still write what the window shows.
             state.exit_code = 1
-            state.auto.frames_left = 0
-            state.auto.stage = AutoStage.COUNTING
-    if state.auto.stage is AutoStage.COUNTING:
-        if state.auto.frames_left > 0:
-            state.auto.frames_left -= 1
+            auto.frames_left = 0
+            auto.stage = AutoStage.COUNTING
+    if auto.stage is AutoStage.COUNTING:
+        if auto.frames_left > 0:
+            auto.frames_left -= 1
         else:
-            state.auto.screenshot_requests.append((state.auto.screenshot, "window"))
-            state.auto.stage = AutoStage.WRITTEN
-    elif state.auto.stage is AutoStage.WRITTEN and not state.auto.screenshot_requests:
+            auto.shot_due = True
+            auto.stage = AutoStage.WRITTEN
+    elif auto.stage in (AutoStage.WRITTEN, AutoStage.FAILED) and not auto.shot_due:
         hello_imgui.get_runner_params().app_shall_exit = True
+
+
+def _automation_failed(state: AppState, error: str) -> None:
+    # One line for stderr, whatever the worker's message held.
+    state.auto.error = " ".join(error.split()) or "the editor could not start"
+    state.auto.stage = AutoStage.FAILED
+    state.exit_code = INPUT_ERROR_STATUS
+    log.info("--screenshot not written: %s", state.auto.error)
+
+
+def _write_automation_shot(state: AppState) -> None:
+    """Write ``--screenshot``'s PNG of the finished frame through the one file writer
+    (atomic; the overwrite rule and the command's inputs checked again, in case
+    something appeared there while the window ran)."""
+    from PIL import Image
+
+    auto = state.auto
+    auto.shot_due = False
+    if auto.screenshot is None:
+        return
+    pixels = actions._window_pixels(state)
+
+    def writer(tmp: Path) -> None:
+        Image.fromarray(pixels).save(tmp, format="PNG")
+
+    try:
+        fileio.write_file(
+            auto.screenshot, writer, auto.force, inputs=auto.inputs, option="--screenshot"
+        )
+    except (OSError, BrdfEditError) as exc:
+        _automation_failed(state, str(exc))
+        return
+    state.say(f"wrote {auto.screenshot}")
 
 
 def _after_render(state: AppState) -> None:
@@ -257,6 +298,8 @@ def _after_render(state: AppState) -> None:
         probe.armed = False
     state.frame.parts = {}
     state.frame.swap_end = time.perf_counter()
+    if state.auto.shot_due and state.ctx is not None:
+        _write_automation_shot(state)
     if state.auto.screenshot_requests and state.ctx is not None:
         requests, state.auto.screenshot_requests = state.auto.screenshot_requests, []
         for path, kind in requests:
@@ -386,6 +429,8 @@ def run(
     frames: int = 3,
     timeout_s: float = 600.0,
     remember: bool = True,
+    force: bool = False,
+    inputs: tuple[str, ...] = (),
 ) -> int:
     """Open the editor window; returns the exit status.
 
@@ -395,13 +440,24 @@ def run(
         A MERL file or preset name to open (default: the last one, or a default preset).
     screenshot
         Write a PNG of the whole window after ``frames`` frames with the material shown,
-        then exit.
+        then exit. The caller checks the path first (``brdfedit gui`` does, with
+        :func:`brdfedit.fileio.check_target`); it is written through
+        :func:`brdfedit.fileio.write_file`.
     frames
-        Frames to render (after the material is shown) before the screenshot.
+        Frames to render (after the material is shown) before the screenshot, ≥ 1.
     timeout_s
-        With ``screenshot``: give up waiting for the material after this long.
+        With ``screenshot``: give up waiting for the material after this long, seconds.
     remember
         Use and update the saved layout, preferences and autosave.
+    force
+        With ``screenshot``: an existing file may be replaced.
+    inputs
+        Files the screenshot may never replace (the material opened).
+
+    Raises
+    ------
+    InputError
+        With ``screenshot``: the file could not be written.
     """
     from imgui_bundle import immapp
 
@@ -410,7 +466,10 @@ def run(
         state.prefs = Preferences(settings=Settings())
         state.prefs.autosave_enabled = False
     if screenshot is not None:
-        state.auto.screenshot = os.fspath(Path(screenshot).resolve())
+        # Absolute: the path was checked relative to the folder the command ran in.
+        state.auto.screenshot = os.path.abspath(os.fspath(screenshot))
+        state.auto.force = force
+        state.auto.inputs = tuple(os.path.abspath(item) for item in inputs)
         state.auto.frames = max(int(frames), 1)
         state.auto.deadline = time.perf_counter() + timeout_s
         state.prefs.autosave_enabled = False
@@ -418,4 +477,9 @@ def run(
     params, addons = build_runner(state, ini=remember and screenshot is None)
     with egl_released():
         immapp.run(params, addons)
+    if state.auto.error is not None:
+        raise InputError(state.auto.error)
+    if screenshot is not None and state.auto.stage is not AutoStage.WRITTEN:
+        # The window was closed before the picture was taken (e.g. by the user).
+        raise InputError(f"--screenshot {state.auto.screenshot}: not written (window closed)")
     return state.exit_code

@@ -77,11 +77,13 @@ class BSide(enum.Enum):
 
 
 class AutoStage(enum.Enum):
-    """Where ``--screenshot`` is: waiting for the material, counting frames, written."""
+    """Where ``--screenshot`` is: waiting for the material, counting frames, written
+    (or failed: nothing written, :attr:`Automation.error` says why)."""
 
     WAITING = "waiting"
     COUNTING = "counting"
     WRITTEN = "written"
+    FAILED = "failed"
 
 
 class DialogKind(enum.Enum):
@@ -260,10 +262,18 @@ class Automation:
 
     screenshot_requests: list[tuple[str, str]] = field(default_factory=list)
     screenshot: str | None = None
+    #: ``--force``: the screenshot may replace an existing file.
+    force: bool = False
+    #: Files the command reads (its material), which the screenshot never replaces.
+    inputs: tuple[str, ...] = ()
     frames: int = 0
     frames_left: int = 0
     stage: AutoStage = AutoStage.WAITING
     deadline: float = 0.0
+    #: The frame's pixels are to be written after this frame is rendered.
+    shot_due: bool = False
+    #: Why the screenshot was not written (one line), for the command's stderr.
+    error: str | None = None
 
 
 @dataclass

@@ -1,0 +1,122 @@
+"""``brdfedit gui``'s command-line promises (the README's rules for every command).
+
+``--screenshot`` writes through :mod:`brdfedit.fileio` (never over an existing file
+without ``--force``, never over the command's input, a FIFO, a folder, or into a missing
+folder); a start that fails or times out writes nothing and says why in one line; bad
+``--frames`` / ``--timeout`` values are refused. The refusals happen before the window
+opens; the tests that open one need an X display (run them under ``xvfb-run``).
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from brdfedit import merl
+from brdfedit.render import lambertian_table
+from cli_helpers import run_cli
+
+#: PNG files start with these bytes.
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture()
+def folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
+    """A private config/data folder; the working folder is ``tmp_path``."""
+    monkeypatch.setenv("BRDFEDIT_CONFIG", str(tmp_path / "config"))
+    monkeypatch.setenv("BRDFEDIT_DATA", str(tmp_path / "data"))
+    monkeypatch.chdir(tmp_path)
+    yield tmp_path
+
+
+@pytest.fixture()
+def display() -> str:
+    """The X display the window opens on (skips without one)."""
+    name = os.environ.get("DISPLAY")
+    if not name:
+        pytest.skip("needs an X display: run under xvfb-run")
+    return name
+
+
+def _material(path: Path) -> bytes:
+    merl.write(path, merl.MerlBRDF.from_rgb(lambertian_table((0.5, 0.4, 0.3))))
+    return path.read_bytes()
+
+
+def _one_line_error(stderr: str, *words: str) -> None:
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1, stderr
+    assert lines[0].startswith("brdfedit: error: "), stderr
+    assert "Traceback" not in stderr
+    for word in words:
+        assert word in lines[0], (word, stderr)
+
+
+# ------------------------------------------------------------ the overwrite rule
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_screenshot_never_replaces_the_material_it_opens(
+    folder: Path, display: str, force: bool
+) -> None:
+    material = folder / "inp.png"  # a MERL table under a picture's name
+    before = _material(material)
+    args = ["gui", str(material), "--screenshot", "inp.png", "--frames", "2", "--fresh"]
+    proc = run_cli(*args, *(["--force"] if force else []))
+    assert proc.returncode == 2, proc.stderr
+    _one_line_error(proc.stderr, "--screenshot", "inp.png", "input")
+    assert material.read_bytes() == before
+
+
+def test_screenshot_keeps_an_existing_file_and_a_symlinks_target(
+    folder: Path, display: str
+) -> None:
+    existing = folder / "shot.png"
+    existing.write_bytes(b"keep me")
+    victim = folder / "victim.binary"
+    before = _material(victim)
+    (folder / "link.png").symlink_to(victim.name)
+    for name, kept, content in (("shot.png", existing, b"keep me"), ("link.png", victim, before)):
+        proc = run_cli("gui", "blue-fabric", "--screenshot", name, "--frames", "2", "--fresh")
+        assert proc.returncode == 2, proc.stderr
+        _one_line_error(proc.stderr, "--screenshot", name, "--force")
+        assert kept.read_bytes() == content
+    assert (folder / "link.png").is_symlink()
+
+
+def test_screenshot_refuses_a_fifo_a_folder_and_a_missing_folder(
+    folder: Path, display: str
+) -> None:
+    os.mkfifo(folder / "fifo.png")
+    (folder / "dir.png").mkdir()
+    for name, why in (
+        ("fifo.png", "FIFO"),
+        ("dir.png", "folder"),
+        ("nodir/deep/x.png", "does not exist"),
+    ):
+        proc = run_cli("gui", "blue-fabric", "--screenshot", name, "--frames", "2", "--fresh")
+        assert proc.returncode == 2, proc.stderr
+        _one_line_error(proc.stderr, "--screenshot", name, why)
+    assert stat.S_ISFIFO((folder / "fifo.png").lstat().st_mode)
+    assert list((folder / "dir.png").iterdir()) == []
+    assert not (folder / "nodir").exists()  # no folder made on the way
+
+
+def test_screenshot_with_force_replaces_a_file_with_the_window(folder: Path, display: str) -> None:
+    from PIL import Image
+
+    out = folder / "shot.png"
+    out.write_bytes(b"old")
+    proc = run_cli(
+        "gui", "blue-fabric", "--screenshot", "shot.png", "--frames", "2", "--fresh", "--force"
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert out.read_bytes()[: len(PNG_SIGNATURE)] == PNG_SIGNATURE
+    with Image.open(out) as image:
+        assert image.size[0] >= 800 and image.size[1] >= 600
+    # Atomic: no temporary file is left beside it.
+    assert sorted(p.name for p in folder.iterdir() if p.name.startswith(".")) == []
