@@ -14,6 +14,7 @@ import stat
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from brdfedit import merl
@@ -120,3 +121,65 @@ def test_screenshot_with_force_replaces_a_file_with_the_window(folder: Path, dis
         assert image.size[0] >= 800 and image.size[1] >= 600
     # Atomic: no temporary file is left beside it.
     assert sorted(p.name for p in folder.iterdir() if p.name.startswith(".")) == []
+
+
+# ------------------------------------------------------------ a start that fails
+
+
+def _bad_material(folder: Path, kind: str) -> Path:
+    path = folder / f"{kind}.binary"
+    if kind == "empty":
+        path.write_bytes(b"")
+    elif kind == "nan":
+        stored = np.full((3, *merl.SHAPE), 0.1)
+        stored[0, 0, 0, 0] = np.nan
+        header = np.array(merl.SHAPE, "<i4").tobytes()
+        path.write_bytes(header + stored.astype("<f8").tobytes())
+    else:
+        path.mkdir()
+    return path
+
+
+@pytest.mark.parametrize("kind", ["empty", "nan", "folder"])
+def test_screenshot_of_a_material_that_cannot_open_is_an_error(
+    folder: Path, display: str, kind: str
+) -> None:
+    bad = _bad_material(folder, kind)
+    proc = run_cli("gui", bad.name, "--screenshot", "shot.png", "--frames", "2", "--fresh")
+    assert proc.returncode == 2, proc.stderr
+    _one_line_error(proc.stderr, bad.name)
+    assert not (folder / "shot.png").exists()  # no picture of the failed window
+
+
+def test_screenshot_when_the_control_space_cannot_load_is_an_error(
+    folder: Path, display: str
+) -> None:
+    datasets = folder / "datasets"
+    for part in ("merl_nbrdf", "serrano2016"):
+        (datasets / part).mkdir(parents=True)
+    material = folder / "good.binary"
+    _material(material)
+    proc = run_cli(
+        "--datasets", str(datasets), "--cache", str(folder / "cache"),
+        "gui", material.name, "--screenshot", "shot.png", "--frames", "2", "--fresh",
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    _one_line_error(proc.stderr, "merl_nbrdf")
+    assert not (folder / "shot.png").exists()
+
+
+def test_a_start_not_finished_in_time_writes_nothing() -> None:
+    from brdfedit.gui import app
+    from brdfedit.gui.state import AppState, AutoStage
+
+    state = AppState()
+    state.auto.screenshot = "shot.png"
+    state.auto.frames = 2
+    state.auto.timeout_s = 5.0
+    state.auto.deadline = 0.0  # long past: the material is still loading
+    app._automation(state)
+    assert state.auto.stage is AutoStage.FAILED
+    assert state.auto.timed_out and not state.auto.shot_due
+    assert state.auto.error is not None
+    assert "did not finish loading within --timeout 5 s" in state.auto.error
+    assert "shot.png" in state.auto.error

@@ -14,6 +14,7 @@ from ..errors import InputError
 __all__ = [
     "DEFAULT_FRAMES",
     "DEFAULT_TIMEOUT_S",
+    "TIMEOUT_STATUS",
     "register",
     "run",
 ]
@@ -22,6 +23,9 @@ __all__ = [
 DEFAULT_FRAMES = 30
 #: Default of ``--timeout``, seconds (a first start builds the control space).
 DEFAULT_TIMEOUT_S = 600.0
+#: Exit status when the material did not finish loading within ``--timeout``: not the
+#: input's fault (that is 2), the machine was too slow.
+TIMEOUT_STATUS = 1
 _SCREENSHOT_SUFFIX = ".png"
 
 
@@ -30,7 +34,11 @@ def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         "gui",
         help="open the editor window",
-        description="Open the editor on a MERL file or preset (default: the last one).",
+        description="Open the editor on a MERL file or preset (default: the last one). "
+        "With --screenshot: exit status 0 once the PNG is written, 2 for bad input "
+        "(options, a material that cannot be opened, an output that may not be "
+        f"written), {TIMEOUT_STATUS} when the material did not finish loading "
+        "within --timeout; no PNG is written unless the status is 0.",
     )
     parser.add_argument("source", nargs="?", metavar="FILE|PRESET", help="material to open")
     parser.add_argument(
@@ -52,7 +60,8 @@ def register(subparsers: Any) -> None:
         type=float,
         default=DEFAULT_TIMEOUT_S,
         metavar="S",
-        help="with --screenshot: give up waiting for the material after S seconds",
+        help=f"with --screenshot: give up (exit status {TIMEOUT_STATUS}, no PNG) when the "
+        f"material is not shown after S seconds (default {DEFAULT_TIMEOUT_S:g})",
     )
     parser.add_argument(
         "--force", action="store_true", help="with --screenshot: overwrite an existing OUT.png"
@@ -106,14 +115,20 @@ def run(args: argparse.Namespace) -> int:
         and sys.platform.startswith("linux")
     ):
         raise InputError("no display (set DISPLAY, or run under xvfb-run)")
+    from ..gui.app import ScreenshotTimeoutError
     from ..gui.app import run as run_app
 
-    return run_app(
-        source,
-        screenshot=target,
-        frames=frames,
-        timeout_s=timeout_s,
-        remember=not getattr(args, "fresh", False),
-        force=force,
-        inputs=(material_input,) if material_input else (),
-    )
+    try:
+        return run_app(
+            source,
+            screenshot=target,
+            frames=frames,
+            timeout_s=timeout_s,
+            remember=not getattr(args, "fresh", False),
+            force=force,
+            inputs=(material_input,) if material_input else (),
+        )
+    except ScreenshotTimeoutError as exc:
+        # Not an input error (status 2): the material was fine, the machine too slow.
+        print(f"brdfedit: error: {exc}", file=sys.stderr)
+        return TIMEOUT_STATUS

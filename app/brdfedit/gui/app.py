@@ -32,6 +32,7 @@ __all__ = [
     "PANELS",
     "SPLITS",
     "PanelSpec",
+    "ScreenshotTimeoutError",
     "SplitSpec",
     "build_runner",
     "run",
@@ -42,11 +43,21 @@ log = logging.getLogger(__name__)
 WINDOW_TITLE = "brdfedit"
 #: Exit status of a failed ``--screenshot`` (as the command line gives for bad input).
 INPUT_ERROR_STATUS = 2
+#: Panel errors kept (and printed) per run: one bug repeats every frame.
+MAX_PANEL_ERRORS = 20
 #: Longest a frame waits for the worker's answer to an edit, seconds. An answer that
 #: misses it shows a whole frame later (on llvmpipe a frame takes 100-200 ms), so the
 #: wait covers a solve plus a CPU reconstruction on a busy two-core machine.
 WAIT_FOR_EDIT_S = 0.1
 DEFAULT_WINDOW_SIZE = (1600, 1000)
+
+
+class ScreenshotTimeoutError(RuntimeError):
+    """``--screenshot``: the material was not shown within the timeout (no file written).
+
+    Not a :class:`~brdfedit.errors.BrdfEditError`: the input is not at fault, so the
+    command gives its own exit status for it.
+    """
 
 
 @dataclass(frozen=True)
@@ -223,7 +234,13 @@ def _show_edit_now(state: AppState, worker: MaterialWorker, viewport: Viewport) 
 
 
 def _automation(state: AppState) -> None:
-    """``--screenshot``: count frames once the material is shown, then write and exit."""
+    """``--screenshot``: count frames once the material is shown, then write and exit.
+
+    A start that fails (the material cannot be opened, the control space cannot be
+    loaded) or a material not shown within the timeout ends the run with
+    :attr:`~brdfedit.gui.state.Automation.error` set and no file written: a picture of
+    a failed window is not the screenshot that was asked for.
+    """
     from imgui_bundle import hello_imgui
 
     auto = state.auto
@@ -233,11 +250,17 @@ def _automation(state: AppState) -> None:
         if state.ready and state.view.uploaded_table_seq > 0:
             auto.stage = AutoStage.COUNTING
             auto.frames_left = auto.frames
-        elif state.startup.error is not None or time.perf_counter() > auto.deadline:
-            # Not ready in time (or failed): still write what the window shows.
-            state.exit_code = 1
-            auto.frames_left = 0
-            auto.stage = AutoStage.COUNTING
+        elif state.startup.error is not None:
+            _automation_failed(state, state.startup.error)
+            return  # the window closes on the next frame
+        elif time.perf_counter() > auto.deadline:
+            auto.timed_out = True
+            _automation_failed(
+                state,
+                f"--screenshot {auto.screenshot}: not written: the material did not finish "
+                f"loading within --timeout {auto.timeout_s:g} s",
+            )
+            return
     if auto.stage is AutoStage.COUNTING:
         if auto.frames_left > 0:
             auto.frames_left -= 1
@@ -334,8 +357,15 @@ def _guarded(state: AppState, title: str, draw: Callable[[AppState], None]) -> N
     start = time.perf_counter()
     try:
         draw(state)
+    except BrdfEditError as exc:
+        # Bad input met while drawing (e.g. a datasets folder without its files after a
+        # failed start): the user's to fix, so a message, not a traceback.
+        if len(state.panel_errors) < MAX_PANEL_ERRORS:
+            log.info("%s panel: %s", title, exc)
+            state.panel_errors.append(f"{title}: {exc}")
+        state.say(f"{title}: {exc}")
     except Exception as exc:
-        if len(state.panel_errors) < 20:
+        if len(state.panel_errors) < MAX_PANEL_ERRORS:
             traceback.print_exc()
             state.panel_errors.append(f"{title}: {exc!r}")
         state.say(f"internal error in the {title} panel: {exc}")
@@ -457,7 +487,11 @@ def run(
     Raises
     ------
     InputError
-        With ``screenshot``: the file could not be written.
+        With ``screenshot``: the editor could not start (the message the window shows,
+        naming the file) or the file could not be written; nothing was written.
+    ScreenshotTimeoutError
+        With ``screenshot``: the material was not shown within ``timeout_s``; nothing
+        was written.
     """
     from imgui_bundle import immapp
 
@@ -471,6 +505,7 @@ def run(
         state.auto.force = force
         state.auto.inputs = tuple(os.path.abspath(item) for item in inputs)
         state.auto.frames = max(int(frames), 1)
+        state.auto.timeout_s = timeout_s
         state.auto.deadline = time.perf_counter() + timeout_s
         state.prefs.autosave_enabled = False
     state.prefs.remember = remember
@@ -478,6 +513,8 @@ def run(
     with egl_released():
         immapp.run(params, addons)
     if state.auto.error is not None:
+        if state.auto.timed_out:
+            raise ScreenshotTimeoutError(state.auto.error)
         raise InputError(state.auto.error)
     if screenshot is not None and state.auto.stage is not AutoStage.WRITTEN:
         # The window was closed before the picture was taken (e.g. by the user).

@@ -270,10 +270,13 @@ class Automation:
     frames_left: int = 0
     stage: AutoStage = AutoStage.WAITING
     deadline: float = 0.0
+    timeout_s: float = 0.0
     #: The frame's pixels are to be written after this frame is rendered.
     shot_due: bool = False
     #: Why the screenshot was not written (one line), for the command's stderr.
     error: str | None = None
+    #: The error is the material not loading within :attr:`timeout_s`.
+    timed_out: bool = False
 
 
 @dataclass
