@@ -183,3 +183,45 @@ def test_a_start_not_finished_in_time_writes_nothing() -> None:
     assert state.auto.error is not None
     assert "did not finish loading within --timeout 5 s" in state.auto.error
     assert "shot.png" in state.auto.error
+
+
+# ------------------------------------------------------------ option values
+
+
+@pytest.mark.parametrize(
+    ("option", "value"),
+    [
+        ("--timeout", "-1"),
+        ("--timeout", "0.001"),
+        ("--timeout", "nan"),
+        ("--timeout", "inf"),
+        ("--timeout", "0"),
+        ("--frames", "0"),
+        ("--frames", "100000000"),
+    ],
+)
+def test_out_of_range_frames_and_timeout_are_refused(
+    folder: Path, display: str, option: str, value: str
+) -> None:
+    proc = run_cli(
+        "gui", "blue-fabric", "--screenshot", "shot.png", f"{option}={value}", "--fresh",
+        *(["--timeout", "5"] if option == "--frames" else ["--frames", "2"]),
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    _one_line_error(proc.stderr, option, value)
+    assert not (folder / "shot.png").exists()
+
+
+@pytest.mark.parametrize(
+    "options", [["--frames", "3"], ["--timeout", "30"], ["--force"], ["--frames", "3", "--force"]]
+)
+def test_screenshot_options_without_screenshot_are_refused(
+    folder: Path, monkeypatch: pytest.MonkeyPatch, options: list[str]
+) -> None:
+    # Refused before the window would open: no display needed (without one the old
+    # code said only "no display"; with one it opened the window and ignored them).
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    proc = run_cli("gui", "blue-fabric", *options)
+    assert proc.returncode == 2, proc.stderr
+    _one_line_error(proc.stderr, *(o for o in options if o.startswith("--")), "--screenshot")

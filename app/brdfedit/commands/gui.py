@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
@@ -14,6 +15,9 @@ from ..errors import InputError
 __all__ = [
     "DEFAULT_FRAMES",
     "DEFAULT_TIMEOUT_S",
+    "MAX_FRAMES",
+    "MAX_TIMEOUT_S",
+    "MIN_TIMEOUT_S",
     "TIMEOUT_STATUS",
     "register",
     "run",
@@ -21,8 +25,16 @@ __all__ = [
 
 #: Frames rendered after the material is shown, before ``--screenshot`` writes.
 DEFAULT_FRAMES = 30
+#: Most frames ``--frames`` takes: a few minutes of frames on a software renderer
+#: (llvmpipe draws one in 100-200 ms), far more than the picture needs to settle.
+MAX_FRAMES = 1000
 #: Default of ``--timeout``, seconds (a first start builds the control space).
 DEFAULT_TIMEOUT_S = 600.0
+#: Shortest ``--timeout``, seconds: a start (the window, the control space read from
+#: the cache) takes seconds, so a shorter one is a mistake, not a deadline.
+MIN_TIMEOUT_S = 1.0
+#: Longest ``--timeout``, seconds (one day).
+MAX_TIMEOUT_S = 86400.0
 #: Exit status when the material did not finish loading within ``--timeout``: not the
 #: input's fault (that is 2), the machine was too slow.
 TIMEOUT_STATUS = 1
@@ -50,18 +62,19 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--frames",
         type=int,
-        default=DEFAULT_FRAMES,
+        default=None,
         metavar="N",
         help=f"with --screenshot: frames rendered after the material is shown "
-        f"(default {DEFAULT_FRAMES})",
+        f"(1..{MAX_FRAMES}, default {DEFAULT_FRAMES})",
     )
     parser.add_argument(
         "--timeout",
         type=float,
-        default=DEFAULT_TIMEOUT_S,
+        default=None,
         metavar="S",
         help=f"with --screenshot: give up (exit status {TIMEOUT_STATUS}, no PNG) when the "
-        f"material is not shown after S seconds (default {DEFAULT_TIMEOUT_S:g})",
+        f"material is not shown after S seconds ({MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g}, "
+        f"default {DEFAULT_TIMEOUT_S:g})",
     )
     parser.add_argument(
         "--force", action="store_true", help="with --screenshot: overwrite an existing OUT.png"
@@ -72,6 +85,27 @@ def register(subparsers: Any) -> None:
         help="ignore the saved layout, preferences and autosave",
     )
     parser.set_defaults(func=run)
+
+
+def _frames(args: argparse.Namespace) -> int:
+    frames = getattr(args, "frames", None)
+    if frames is None:
+        return DEFAULT_FRAMES
+    if not 1 <= frames <= MAX_FRAMES:
+        raise InputError(f"--frames must be within 1..{MAX_FRAMES}, found {frames}")
+    return int(frames)
+
+
+def _timeout(args: argparse.Namespace) -> float:
+    timeout = getattr(args, "timeout", None)
+    if timeout is None:
+        return DEFAULT_TIMEOUT_S
+    if not math.isfinite(timeout) or not MIN_TIMEOUT_S <= timeout <= MAX_TIMEOUT_S:
+        raise InputError(
+            f"--timeout must be a number of seconds within {MIN_TIMEOUT_S:g}..{MAX_TIMEOUT_S:g}, "
+            f"found {timeout:g}"
+        )
+    return float(timeout)
 
 
 def _screenshot_target(screenshot: str, force: bool, source: str | None) -> tuple[Path, str]:
@@ -95,10 +129,21 @@ def run(args: argparse.Namespace) -> int:
     source = getattr(args, "source", None)
     screenshot = getattr(args, "screenshot", None)
     force = bool(getattr(args, "force", False))
-    frames = int(getattr(args, "frames", DEFAULT_FRAMES))
-    if frames < 1:
-        raise InputError(f"--frames must be at least 1, found {frames}")
-    timeout_s = float(getattr(args, "timeout", DEFAULT_TIMEOUT_S))
+    if screenshot is None:
+        # These only steer --screenshot: accepting them silently would hide a mistake.
+        given = [
+            option
+            for option, value in (
+                ("--frames", getattr(args, "frames", None)),
+                ("--timeout", getattr(args, "timeout", None)),
+                ("--force", force or None),
+            )
+            if value is not None
+        ]
+        if given:
+            raise InputError(f"{', '.join(given)}: only used with --screenshot OUT.png")
+    frames = _frames(args)
+    timeout_s = _timeout(args)
     if source is not None and not os.path.exists(source):
         from ..gui import backend
 
