@@ -73,6 +73,24 @@ def test_screenshot_never_replaces_the_material_it_opens(
     assert material.read_bytes() == before
 
 
+@pytest.mark.parametrize("force", [False, True])
+def test_screenshot_never_replaces_the_recent_material_it_opens(
+    folder: Path, display: str, force: bool
+) -> None:
+    from brdfedit.gui.settings import Settings
+
+    material = folder / "last.png"  # opened without a FILE argument: the most recent one
+    before = _material(material)
+    remembered = Settings()
+    remembered.add_recent(str(material))
+    remembered.save()
+    args = ["gui", "--screenshot", str(material), "--frames", "2"]
+    proc = run_cli(*args, *(["--force"] if force else []))
+    assert proc.returncode == 2, proc.stderr
+    _one_line_error(proc.stderr, "--screenshot", "last.png", "input")
+    assert material.read_bytes() == before
+
+
 def test_screenshot_keeps_an_existing_file_and_a_symlinks_target(
     folder: Path, display: str
 ) -> None:

@@ -108,7 +108,30 @@ def _timeout(args: argparse.Namespace) -> float:
     return float(timeout)
 
 
-def _screenshot_target(screenshot: str, force: bool, source: str | None) -> tuple[Path, str]:
+def _material_file(source: str | None, fresh: bool) -> str | None:
+    """The file the window will open (None for a preset): ``source``, or without one
+    the most recent file or preset (as :func:`brdfedit.gui.actions.start` picks it)."""
+    if source is not None:
+        return source if os.path.exists(source) else None
+    if fresh:
+        return None  # the default preset
+    from ..errors import BrdfEditError
+    from ..gui import backend
+    from ..gui.settings import Settings
+
+    try:
+        names: tuple[str, ...] | None = backend.presets()
+    except BrdfEditError:
+        names = None  # no datasets: the start will say so
+    for item in Settings.load().recent:
+        if os.path.isfile(item):
+            return item
+        if names is not None and item in names:
+            return None
+    return None
+
+
+def _screenshot_target(screenshot: str, force: bool, material: str | None) -> tuple[Path, str]:
     """The checked ``--screenshot`` file (absolute) and the input it must not replace.
 
     Checked before the window opens, with the overwrite rule every command follows
@@ -117,7 +140,7 @@ def _screenshot_target(screenshot: str, force: bool, source: str | None) -> tupl
     """
     if not screenshot.lower().endswith(_SCREENSHOT_SUFFIX):
         raise InputError(f"--screenshot {screenshot}: must name a .png file")
-    inputs = [source] if source is not None and os.path.exists(source) else []
+    inputs = [material] if material is not None else []
     target = fileio.check_target(screenshot, force, inputs=inputs, option="--screenshot")
     # Absolute: the window may change the working folder before the PNG is written.
     absolute_input = os.path.abspath(inputs[0]) if inputs else ""
@@ -152,7 +175,8 @@ def run(args: argparse.Namespace) -> int:
     target: Path | None = None
     material_input = ""
     if screenshot is not None:
-        target, material_input = _screenshot_target(str(screenshot), force, source)
+        material = _material_file(source, bool(getattr(args, "fresh", False)))
+        target, material_input = _screenshot_target(str(screenshot), force, material)
     if (
         not os.environ.get("DISPLAY")
         and not os.environ.get("WAYLAND_DISPLAY")

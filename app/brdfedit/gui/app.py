@@ -290,14 +290,16 @@ def _write_automation_shot(state: AppState) -> None:
     if auto.screenshot is None:
         return
     pixels = actions._window_pixels(state)
+    inputs = list(auto.inputs)
+    opened = state.source_file()
+    if opened is not None and os.path.isfile(opened):
+        inputs.append(os.path.abspath(opened))  # whatever the start picked, never replaced
 
     def writer(tmp: Path) -> None:
         Image.fromarray(pixels).save(tmp, format="PNG")
 
     try:
-        fileio.write_file(
-            auto.screenshot, writer, auto.force, inputs=auto.inputs, option="--screenshot"
-        )
+        fileio.write_file(auto.screenshot, writer, auto.force, inputs=inputs, option="--screenshot")
     except (OSError, BrdfEditError) as exc:
         _automation_failed(state, str(exc))
         return
