@@ -197,11 +197,12 @@ def test_cli_fit_set_edits_the_parameters() -> None:
     ("args", "needle"),
     [
         (("--plots", "{tmp}"), "--plots needs --model"),
-        (("--model", "ggx", "--plots", "{tmp}/missing"), "folder does not exist"),
+        (("--model", "ggx", "--plots", "{tmp}/f/sub"), "is not a folder"),
         (("--model", "phong"), "invalid choice"),
     ],
 )
 def test_report_bad_input(tmp_path: Path, args: tuple[str, ...], needle: str) -> None:
+    (tmp_path / "f").write_text("a file, not a folder")
     argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
     proc = run_cli("functionals", "report", *argv)
     assert proc.returncode == 2 and needle in proc.stderr

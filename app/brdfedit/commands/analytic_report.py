@@ -17,11 +17,18 @@ import numpy as np
 
 from .. import analytic, survey
 from ..errors import InputError
-from ..fileio import write_files
 from ..functionals import DISPLAY_NAMES, RBFNetworks
 from ._common import per_attribute, print_attribute_table, print_json, with_mean
+from ._plots import PlotFolder, check_plots
 
-__all__ = ["PLOT_ATTRIBUTES", "PLOT_MATERIAL", "build_report", "run", "write_plots"]
+__all__ = [
+    "PLOT_ATTRIBUTES",
+    "PLOT_MATERIAL",
+    "build_report",
+    "plot_names",
+    "run",
+    "write_plots",
+]
 
 #: The material of the paper's Fig. 14 and the attributes plotted for it.
 PLOT_MATERIAL = "blue-fabric"
@@ -94,21 +101,12 @@ def _print(report: dict[str, Any]) -> None:
         )
 
 
-def write_plots(
-    model: str,
-    folder: Path,
-    material: str = PLOT_MATERIAL,
-    networks: RBFNetworks | None = None,
-) -> list[Path]:
-    """Fig. 14: PNGs of functionals over (ks, α) at ``material``'s other parameters.
+def plot_names(model: str, material: str = PLOT_MATERIAL) -> list[str]:
+    """The file names :func:`write_plots` writes, one per :data:`PLOT_ATTRIBUTES`."""
+    return [f"fig14-{model}-{material}-{attribute}.png" for attribute in PLOT_ATTRIBUTES]
 
-    ``networks`` are ``analytic.train(model)``'s (trained here when not given).
 
-    Raises
-    ------
-    InputError
-        If matplotlib is missing, the folder does not exist or the material is unknown.
-    """
+def _pyplot() -> Any:
     try:
         import matplotlib
 
@@ -116,8 +114,27 @@ def write_plots(
         import matplotlib.pyplot as plt
     except ImportError:
         raise InputError("matplotlib is not installed: pip install 'brdfedit[plots]'") from None
-    if not folder.is_dir():
-        raise InputError(f"{folder}: folder does not exist")
+    return plt
+
+
+def write_plots(
+    model: str,
+    plots: PlotFolder,
+    material: str = PLOT_MATERIAL,
+    networks: RBFNetworks | None = None,
+) -> list[Path]:
+    """Fig. 14: PNGs of functionals over (ks, α) at ``material``'s other parameters.
+
+    ``plots`` is :func:`brdfedit.commands._plots.check_plots` of :func:`plot_names`;
+    the files are written all or none. ``networks`` are ``analytic.train(model)``'s
+    (trained here when not given).
+
+    Raises
+    ------
+    InputError
+        If matplotlib is missing, the material is unknown or a file cannot be written.
+    """
+    plt = _pyplot()
     by_name = {f.name: f for f in analytic.study_fits(model)}
     if material not in by_name:
         raise InputError(f"{material}: not a preset")
@@ -127,7 +144,7 @@ def write_plots(
     from ..hull import Hull
 
     hull = Hull(np.array([analytic.to_vector(f.fit) for f in by_name.values() if f.in_study]))
-    items: list[tuple[Path, Callable[[Path], None]]] = []
+    writers: list[Callable[[Path], None]] = []
     for attribute in PLOT_ATTRIBUTES:
         ks, alpha, values = analytic.functional_slice(networks, attribute, base)
         fig, ax = plt.subplots(figsize=(4.6, 3.8), dpi=100)
@@ -154,22 +171,23 @@ def write_plots(
         ax.set_title(f"{DISPLAY_NAMES[attribute]} — {material}\n({note})", fontsize=9)
         fig.colorbar(mesh, ax=ax, label="functional (MOS)")
         fig.tight_layout()
-        path = folder / f"fig14-{model}-{material}-{attribute}.png"
 
         def save(tmp: Path, fig: Any = fig) -> None:
             fig.savefig(tmp, format="png")
 
-        items.append((path, save))
-    write_files(items, overwrite=True)
-    plt.close("all")
-    return [path for path, _ in items]
+        writers.append(save)
+    try:
+        return plots.write(writers)
+    finally:
+        plt.close("all")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit functionals report --model MODEL``."""
-    plots = Path(args.plots) if args.plots else None
-    if plots is not None and not plots.is_dir():
-        raise InputError(f"--plots {plots}: folder does not exist")
+    # Every plot target is checked (the one overwrite rule) before the work.
+    plots = check_plots(args.plots, plot_names(args.model), args.force) if args.plots else None
+    if plots is not None:
+        _pyplot()  # fail before the work when matplotlib is missing
     # Trained once (a few seconds) for both the report and the plots.
     networks = analytic.train(args.model)
     report = build_report(args.model, folds=args.folds, seed=args.seed, networks=networks)

@@ -129,6 +129,9 @@ def register(subparsers: Any) -> None:
         help="functionals of this analytic model's fitted parameters, beside the PCA ones",
     )
     report.add_argument(
-        "--plots", metavar="DIR", help="with --model: write the Fig. 14 slices (PNG) to DIR"
+        "--plots",
+        metavar="DIR",
+        help="with --model: write the Fig. 14 slices (PNG) to DIR (created if missing)",
     )
+    report.add_argument("--force", action="store_true", help="overwrite existing plots")
     parser.set_defaults(func=run, action=None, print_help=parser.print_help)
