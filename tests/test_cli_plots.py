@@ -3,11 +3,13 @@ before the work, all-or-nothing writes, and a missing DIR created."""
 
 from __future__ import annotations
 
+import errno
 import subprocess
 from pathlib import Path
 
 import pytest
 
+from brdfedit.commands import analysis as analysis_command
 from brdfedit.commands import analytic_report
 from cli_helpers import run_cli
 
@@ -56,3 +58,43 @@ def test_plots_folder_that_is_a_file(tmp_path: Path, command: tuple[str, ...]) -
     (tmp_path / "figs").write_text("a file")
     _refused(run_cli(*command, "--plots", str(tmp_path / "figs")), "is not a folder")
     _refused(run_cli(*command, "--plots", str(tmp_path / "figs" / "sub")), "is not a folder")
+
+
+def test_analysis_plots_all_or_nothing_on_a_full_disk(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from matplotlib.figure import Figure
+
+    from brdfedit import cli
+
+    real = Figure.savefig
+    calls = []
+
+    def fifth_fails(self: Figure, fname: object, *args: object, **kwargs: object) -> None:
+        calls.append(fname)
+        if len(calls) == 5:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", fifth_fails)
+    assert cli.main(["analysis", "--plots", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and len(err.strip().splitlines()) == 1
+    assert len(calls) == 5
+    assert list(tmp_path.iterdir()) == []  # none of the 9 figures, no temporary file
+
+
+def test_analysis_plots_create_a_missing_folder(tmp_path: Path) -> None:
+    proc = run_cli("analysis", "--plots", "figs/", "--cluster", "acrylic", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    names = sorted(p.name for p in (tmp_path / "figs").iterdir())
+    assert names == sorted(["fig7-acrylic.png", *analysis_command.PLOT_FILES])
+    assert all((tmp_path / "figs" / n).read_bytes()[:8] == PNG for n in names)
+    _refused(
+        run_cli("analysis", "--plots", "figs", "--cluster", "acrylic", cwd=tmp_path), "--force"
+    )
+
+
+def test_analysis_cluster_named_twice(tmp_path: Path) -> None:
+    proc = run_cli("analysis", "--cluster", "acrylic", "--cluster", "acrylic")
+    _refused(proc, "--cluster acrylic: named more than once")

@@ -53,6 +53,7 @@ __all__ = [
     "CLUSTERS",
     "CLUSTER_RULES",
     "DEFAULT_SLICE_ATTRIBUTES",
+    "PLOT_DPI",
     "P_THRESHOLD",
     "STRENGTH_LIMITS",
     "ClusterStats",
@@ -61,11 +62,15 @@ __all__ = [
     "cluster_agreement",
     "cluster_of",
     "correlation",
+    "figure_clusters",
+    "figure_correlation",
+    "figure_slices",
     "functional_population",
     "mos_population",
     "plot_clusters",
     "plot_correlation",
     "plot_slices",
+    "png_writer",
     "shading_class",
     "slices",
 ]
@@ -475,11 +480,20 @@ def _pyplot() -> Any:
     return plt
 
 
+#: Resolution of the PNG figures (dots per inch).
+PLOT_DPI = 100
+
+
+def png_writer(fig: Any) -> fileio.Writer:
+    """A :mod:`brdfedit.fileio` writer that saves ``fig`` as PNG at :data:`PLOT_DPI`."""
+    return lambda tmp: fig.savefig(tmp, format="png", dpi=PLOT_DPI)
+
+
 def _save(fig: Any, path: Path) -> Path:
     # Atomic: a temporary file in the same folder, renamed into place.
     plt = _pyplot()
     try:
-        fileio.write_file(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100), True)
+        fileio.write_file(path, png_writer(fig), True)
     finally:
         plt.close(fig)
     return path
@@ -491,8 +505,8 @@ _BLUES = ("#c6dbef", "#6baed6", "#08519c")
 _ORANGES = ("#fdd0a2", "#fd8d3c", "#d94801")
 
 
-def plot_correlation(result: Correlation, path: str | os.PathLike[str]) -> Path:
-    """Draw Fig. 8 (shaded matrix with the coefficients) to a PNG."""
+def figure_correlation(result: Correlation) -> Any:
+    """Fig. 8 (shaded matrix with the coefficients) as a matplotlib figure, not saved."""
     plt = _pyplot()
     n = len(ATTRIBUTES)
     rgb = np.zeros((n, n, 3))
@@ -527,11 +541,16 @@ def plot_correlation(result: Correlation, path: str | os.PathLike[str]) -> Path:
         fontsize=9,
     )
     fig.tight_layout()
-    return _save(fig, Path(path))
+    return fig
 
 
-def plot_clusters(stats: ClusterStats, path: str | os.PathLike[str]) -> Path:
-    """Draw Fig. 7 (box plots of mean scores and agreement over a cluster) to a PNG."""
+def plot_correlation(result: Correlation, path: str | os.PathLike[str]) -> Path:
+    """Draw Fig. 8 (shaded matrix with the coefficients) to a PNG."""
+    return _save(figure_correlation(result), Path(path))
+
+
+def figure_clusters(stats: ClusterStats) -> Any:
+    """Fig. 7 (box plots of mean scores and agreement over a cluster), not saved."""
     plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     labels = [DISPLAY_NAMES[k] for k in ATTRIBUTES]
@@ -545,11 +564,16 @@ def plot_clusters(stats: ClusterStats, path: str | os.PathLike[str]) -> Path:
     axes[0].set_ylim(0, 1)
     axes[1].set_ylim(0, 0.25)
     fig.tight_layout()
-    return _save(fig, Path(path))
+    return fig
 
 
-def plot_slices(result: Slices, path: str | os.PathLike[str]) -> Path:
-    """Draw Fig. 9 (one row per attribute, low and high α3..α5) to a PNG."""
+def plot_clusters(stats: ClusterStats, path: str | os.PathLike[str]) -> Path:
+    """Draw Fig. 7 (box plots of mean scores and agreement over a cluster) to a PNG."""
+    return _save(figure_clusters(stats), Path(path))
+
+
+def figure_slices(result: Slices) -> Any:
+    """Fig. 9 (one row per attribute, low and high α3..α5) as a figure, not saved."""
     plt = _pyplot()
     rows = len(result.attributes)
     fig, axes = plt.subplots(rows, 2, figsize=(7, 3.0 * rows), squeeze=False)
@@ -572,4 +596,9 @@ def plot_slices(result: Slices, path: str | os.PathLike[str]) -> Path:
             ax.set_ylabel("x2 = L2/100", fontsize=8)
             fig.colorbar(im, ax=ax, fraction=0.046)
     fig.tight_layout()
-    return _save(fig, Path(path))
+    return fig
+
+
+def plot_slices(result: Slices, path: str | os.PathLike[str]) -> Path:
+    """Draw Fig. 9 (one row per attribute, low and high α3..α5) to a PNG."""
+    return _save(figure_slices(result), Path(path))

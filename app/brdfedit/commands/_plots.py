@@ -76,7 +76,8 @@ class PlotFolder:
                 folder.rmdir()
 
     def write(self, writers: Sequence[fileio.Writer]) -> list[Path]:
-        """Write every file (``writers`` in the order of :attr:`names`), all or none.
+        """Write every file (``writers`` in the order of :attr:`names`), all or none;
+        return :attr:`paths` (as named: a symlink to a regular file writes that file).
 
         Raises
         ------
@@ -86,12 +87,13 @@ class PlotFolder:
         """
         created = self._make_folders()
         try:
-            return fileio.write_files(
+            fileio.write_files(
                 list(zip(self.paths, writers, strict=True)), self.force, option=self.option
             )
         except BaseException:
             self._remove(created)
             raise
+        return self.paths
 
 
 def check_plots(

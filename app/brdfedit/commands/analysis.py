@@ -11,12 +11,11 @@ population of each figure; ``--plots DIR`` draws them as PNG files (needs matplo
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
-from .. import fileio
 from ..errors import InputError
 from ._common import add_command, add_json, print_json
+from ._plots import PlotFolder, check_plots
 
 __all__ = ["register", "run"]
 
@@ -48,20 +47,19 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--resolution", type=int, default=41, metavar="N", help="Fig. 9 grid size (default 41)"
     )
-    parser.add_argument("--plots", metavar="DIR", help="write the figures as PNG files into DIR")
+    parser.add_argument(
+        "--plots",
+        metavar="DIR",
+        help="write the figures as PNG files into DIR (created if missing)",
+    )
     parser.add_argument("--force", action="store_true", help="overwrite existing plots")
     add_json(parser, "print JSON")
 
 
-def _plot_paths(folder: Path, clusters: list[str], force: bool) -> dict[str, Path]:
-    if not folder.is_dir():
-        raise InputError(f"--plots {folder}: folder does not exist")
-    names = {name: folder / name for name in PLOT_FILES}
-    for cluster in clusters:
-        names[f"fig7-{cluster}"] = folder / f"fig7-{cluster}.png"
-    for path in names.values():  # the one overwrite rule, before any work
-        fileio.check_target(path, force, option="--plots")
-    return names
+def _plot_folder(text: str, clusters: list[str], force: bool) -> PlotFolder:
+    # The one overwrite rule for every figure, before any work.
+    names = [*PLOT_FILES, *(f"fig7-{cluster}.png" for cluster in clusters)]
+    return check_plots(text, names, force)
 
 
 def _summary(corr: dict[str, Any]) -> list[str]:
@@ -89,6 +87,9 @@ def run(args: argparse.Namespace) -> int:
     from ..compare import parse_attributes
 
     clusters = list(args.cluster) or list(analysis.CLUSTERS)
+    repeated = sorted({c for c in clusters if clusters.count(c) > 1})
+    if repeated:
+        raise InputError(f"--cluster {', '.join(repeated)}: named more than once")
     for cluster in clusters:
         if cluster not in analysis.CLUSTERS:
             raise InputError(
@@ -97,8 +98,8 @@ def run(args: argparse.Namespace) -> int:
     attrs = parse_attributes(args.attrs.split(",")) if args.attrs else None
     if not 2 <= args.resolution <= 512:
         raise InputError(f"--resolution {args.resolution}: must be within 2..512")
-    paths = _plot_paths(Path(args.plots), clusters, args.force) if args.plots else None
-    if paths is not None:
+    plots = _plot_folder(args.plots, clusters, args.force) if args.plots else None
+    if plots is not None:
         analysis._pyplot()  # fail before the work when matplotlib is missing
     corr = {p: analysis.correlation(p) for p in ("mos", "functionals")}
     stats = analysis.cluster_agreement(clusters)
@@ -112,13 +113,19 @@ def run(args: argparse.Namespace) -> int:
         },
         "fig9": slices.to_dict(),
     }
-    if paths is not None:
-        analysis.plot_correlation(corr["mos"], paths["fig8-correlation-mos.png"])
-        analysis.plot_correlation(corr["functionals"], paths["fig8-correlation-functionals.png"])
-        analysis.plot_slices(slices, paths["fig9-slices.png"])
-        for name, st in stats.items():
-            analysis.plot_clusters(st, paths[f"fig7-{name}"])
-        report["plots"] = [str(p) for p in paths.values()]
+    if plots is not None:
+        # Drawn first, then written together: all the figures or none (a full disk).
+        figures = [
+            analysis.figure_correlation(corr["mos"]),
+            analysis.figure_correlation(corr["functionals"]),
+            analysis.figure_slices(slices),
+            *(analysis.figure_clusters(stats[cluster]) for cluster in clusters),
+        ]
+        try:
+            written = plots.write([analysis.png_writer(fig) for fig in figures])
+        finally:
+            analysis._pyplot().close("all")
+        report["plots"] = [str(p) for p in written]
     if args.json:
         print_json(report)
     else:
