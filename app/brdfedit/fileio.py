@@ -38,6 +38,7 @@ __all__ = [
     "STALE_AGE_S",
     "TEMP_PREFIX",
     "TargetExistsError",
+    "check_folder_writable",
     "check_target",
     "read_mat",
     "remove_stale_temps",
@@ -181,6 +182,40 @@ def check_target(
         if not force:
             raise TargetExistsError(f"{label}: file exists (use --force to overwrite)")
     return target
+
+
+def check_folder_writable(path: PathLike, option: str = "", named: PathLike | None = None) -> None:
+    """Refuse, before the work, an output whose folder cannot be written to.
+
+    A check to pair with :func:`check_target` (whose result ``path`` is) in commands
+    that work a while before writing: a read-only file system or a folder without
+    write permission is named at once instead of after the work.
+
+    Parameters
+    ----------
+    path
+        The file to write (what :func:`check_target` returned).
+    option
+        The option that named the output (e.g. ``"-o"``), for the message.
+    named
+        The output as the user named it (default ``path``), for the message.
+
+    Raises
+    ------
+    InputError
+        One line naming the option, the output and why its folder cannot be written.
+    """
+    text = os.fspath(named if named is not None else path)
+    label = f"{option} {text}" if option else text
+    folder = Path(path).parent
+    if os.access(folder, os.W_OK | os.X_OK):
+        return
+    try:
+        read_only = bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except (OSError, AttributeError):  # no statvfs (Windows): say what access() said
+        read_only = False
+    why = "is on a read-only file system" if read_only else "is not writable"
+    raise InputError(f"{label}: cannot write there: folder {folder} {why}")
 
 
 def _fresh_name(folder: Path, create: Callable[[Path], None]) -> Path | None:

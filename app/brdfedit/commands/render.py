@@ -131,7 +131,10 @@ def _check_output(
     path = Path(path_text)
     if path.suffix.lower() not in suffixes and not path_text.endswith(("/", os.sep)):
         raise InputError(f"{option} {path}: expected one of {', '.join(sorted(suffixes))}")
-    return fileio.check_target(path_text, force, inputs=inputs, option=option)
+    target = fileio.check_target(path_text, force, inputs=inputs, option=option)
+    # Rendering takes seconds: a folder that cannot be written is named before it.
+    fileio.check_folder_writable(target, option, named=path_text)
+    return target
 
 
 def _load_input(text: str) -> Any:
