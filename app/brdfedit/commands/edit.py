@@ -46,10 +46,18 @@ def register(subparsers: Any) -> None:
         hold_help="keep ATTR as it is",
     )
     parser.add_argument(
-        "--ab", metavar="DA,DB", help="move the colour (CIELab a*, b* of the albedo) by DA, DB"
+        "--ab",
+        metavar="DA,DB",
+        action="append",
+        help="move the colour (CIELab a*, b* of the albedo) by DA, DB (once; with --chroma, "
+        "after the chroma scale: --chroma 0 --ab 10,10 is grey tinted by 10, 10)",
     )
     parser.add_argument(
-        "--chroma", metavar="SCALE", type=_chroma, help="multiply a* and b* (0 = grey, 1 = same)"
+        "--chroma",
+        metavar="SCALE",
+        type=_chroma,
+        action="append",
+        help="multiply a* and b* (0 = grey, 1 = same; once)",
     )
     add_gamut(parser)
     add_json(parser)
@@ -126,10 +134,24 @@ def _targets(
     return targets
 
 
+def _once(option: str, values: list[Any] | None) -> Any:
+    """The one value of a colour option given at most once (``None`` when not given)."""
+    if not values:
+        return None
+    if len(values) > 1:
+        given = " and ".join(
+            f"{option} {v:g}" if isinstance(v, float) else f"{option} {v}" for v in values
+        )
+        raise InputError(f"{option} given {len(values)} times ({given}): give it once")
+    return values[0]
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit edit``."""
     out = Path(args.output)
     fileio.check_target(args.output, args.force, inputs=[args.input], option="-o")
+    args.ab = _once("--ab", args.ab)
+    args.chroma = _once("--chroma", args.chroma)
     ab = parse_ab(args.ab) if args.ab else None
     if args.chroma is not None and (not math.isfinite(args.chroma) or args.chroma < 0):
         raise InputError(f"--chroma {args.chroma}: must be a finite number >= 0")
@@ -139,16 +161,18 @@ def run(args: argparse.Namespace) -> int:
         args, before["attributes"], lambda name: material.solver(args.gamut).target_range(name)
     )
     result = material.edit(targets, hold=args.hold, gamut=args.gamut) if targets else None
-    if ab is not None:
-        try:
-            material.shift_ab(*ab)
-        except InputError as exc:
-            raise InputError(f"--ab {args.ab}: {exc}") from None
+    # The scale first, then the shift: so neither undoes the other (a --chroma 0 after
+    # the shift would make the --ab grey again).
     if args.chroma is not None:
         try:
             material.set_chroma(args.chroma)
         except InputError as exc:
             raise InputError(f"--chroma {args.chroma:g}: {exc}") from None
+    if ab is not None:
+        try:
+            material.shift_ab(*ab)
+        except InputError as exc:
+            raise InputError(f"--ab {args.ab}: {exc}") from None
     # save() checks that the file reads back as the state reported below.
     material.save(out, overwrite=args.force)
     after = material.info()

@@ -68,6 +68,10 @@ def run(args: argparse.Namespace) -> int:
     if args.all:
         if args.input:
             raise InputError("fit --all takes no IN")
+        if args.sets or args.hold:
+            # The batch is never edited: an edit of it would be silently dropped.
+            option = "--set" if args.sets else "--hold"
+            raise InputError(f"fit --all takes no {option} (edit one material: fit IN --set)")
         from ..analytic import batch_report
 
         report = batch_report(args.model, use_cache=not args.no_cache)
@@ -92,9 +96,10 @@ def run(args: argparse.Namespace) -> int:
     if not args.input:
         raise InputError("fit: give IN (a .binary file or a preset name) or --all")
     t0 = time.perf_counter()
+    parsed = _parse_targets(args)  # bad --set/--hold fail before the fit
     table, name = open_source(args.input)
     result = fit_module.fit(table, args.model, use_cache=not args.no_cache, source=name)
-    edit = _edit(args, result) if args.sets or args.hold else None
+    edit = _edit(args, result, parsed) if args.sets or args.hold else None
     if args.json:
         out = result.to_dict()
         out["input"] = str(args.input)
@@ -119,21 +124,41 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _edit(args: argparse.Namespace, result: fit_module.FitResult) -> dict[str, Any]:
-    """Edit the fit's parameters with the analytic functionals (``--set``/``--hold``)."""
-    from ..analytic import editor
+def _parse_targets(args: argparse.Namespace) -> list[tuple[str, float, bool]]:
+    """``--set`` parsed (:func:`brdfedit.commands.edit.parse_set`) and ``--hold`` checked:
+    known attributes, each set once, none both set and held."""
     from ..functionals import ATTRIBUTES
     from .edit import parse_set
 
     parsed = [parse_set(text) for text in args.sets]  # bad syntax fails before the set-up
+    seen: set[str] = set()
     for text, (key, _, _) in zip(args.sets, parsed, strict=True):
         if key not in ATTRIBUTES:
             raise InputError(f"--set {text!r}: unknown attribute {key!r}")
-    for key in args.hold:
+        if key in seen:  # as in edit: the first would be dropped
+            raise InputError(f"--set {text!r}: attribute {key!r} is set twice")
+        seen.add(key)
+    for i, key in enumerate(args.hold):
         if key not in ATTRIBUTES:
             raise InputError(f"--hold {key!r}: unknown attribute")
-    if not parsed:
+        if key in seen:
+            raise InputError(f"--hold {key!r}: attribute is also set with --set")
+        if key in args.hold[:i]:
+            raise InputError(f"--hold {key!r}: given twice")
+    if args.hold and not parsed:
         raise InputError("--hold needs --set (an attribute to change)")
+    return parsed
+
+
+def _edit(
+    args: argparse.Namespace,
+    result: fit_module.FitResult,
+    parsed: list[tuple[str, float, bool]],
+) -> dict[str, Any]:
+    """Edit the fit's parameters with the analytic functionals (``--set``/``--hold``;
+    ``parsed`` is :func:`_parse_targets`'s)."""
+    from ..analytic import editor
+
     tool = editor(result.model)
     before = tool.attributes(result)
     targets: dict[str, float] = {}

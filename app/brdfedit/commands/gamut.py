@@ -39,13 +39,33 @@ def register(subparsers: Any) -> None:
     parser.add_argument(
         "--keep",
         metavar="ATTR[,ATTR...]",
-        help="attributes to keep (comma-separated), 'all' (nearest in attribute space) "
-        "or 'none' (nearest point)",
+        action="append",
+        help="attributes to keep (comma-separated, or --keep repeated: all of them kept), "
+        "'all' (nearest in attribute space) or 'none' (nearest point)",
     )
     parser.add_argument(
         "--nearest", action="store_true", help="the geometrically nearest point (= --keep none)"
     )
     add_json(parser)
+
+
+def _keep_text(values: list[str]) -> str:
+    """Every ``--keep`` as one comma-separated list (their union, each name once).
+
+    Raises
+    ------
+    InputError
+        An attribute named twice, or ``all``/``none`` beside other names.
+    """
+    given = " ".join(f"--keep {v}" for v in values)
+    items = [p.strip() for value in values for p in value.split(",") if p.strip()]
+    for special in ("all", "none"):
+        if special in items and len(items) > 1:
+            raise InputError(f"{given}: '{special}' cannot be combined with other attributes")
+    repeated = sorted({name for name in items if items.count(name) > 1})
+    if repeated:
+        raise InputError(f"{given}: attribute {', '.join(map(repr, repeated))} given twice")
+    return ",".join(items)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--nearest and --keep exclude each other (--nearest = --keep none)")
     if not args.nearest and args.keep is None:
         raise InputError("say what to keep: --keep ATTR[,ATTR...], --keep all, or --nearest")
-    keep = None if args.nearest else args.keep
+    keep = None if args.nearest else _keep_text(args.keep)
     keys = parse_keep(keep, tuple(ATTRIBUTES))  # bad names fail before the space loads
     (material,) = open_materials([args.input])
     distance_before = material.gamut_distance
