@@ -248,7 +248,9 @@ def test_analysis_json_and_plots(capsys: pytest.CaptureFixture[str], tmp_path: P
 def test_analysis_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     assert_one_line_error(capsys, ["analysis", "--cluster", "wood"], "wood")
     assert_one_line_error(capsys, ["analysis", "--attrs", "shiny"], "shiny")
-    assert_subprocess_error(["analysis", "--plots", str(tmp_path / "none")], "none")
+    # A missing --plots folder is created; one that is a file is refused.
+    (tmp_path / "none").write_text("a file, not a folder")
+    assert_subprocess_error(["analysis", "--plots", str(tmp_path / "none")], "is not a folder")
 
 
 def test_help_of_every_new_command() -> None:
