@@ -141,3 +141,91 @@ def test_edit_chroma_then_ab_both_applied(paint: Path, tmp_path: Path) -> None:
         # Grey (a* = b* = 0 for equal channels) tinted by (10, 10), read back from the file.
         _, a, b = material.colour()
         assert a == pytest.approx(10.0, abs=1.0) and b == pytest.approx(10.0, abs=1.0)
+
+
+# ------------------------------------------------------- messages that say what is wrong
+
+_PLY_HEAD = (
+    "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+    "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n"
+)
+_TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\n"
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "needles"),
+    [
+        ("cut.ply", "ply\n", ("bad PLY header", "end_header", "found 1 lines")),
+        ("noy.ply", "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n",
+         ("expected vertex properties x, y, z, found x",)),
+        ("junk.ply", "garbage\n", ("expected 'ply' on the first line, found 'garbage'",)),
+        ("far.ply", _PLY_HEAD + "0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n",
+         ("expected faces with vertex indices 0..2 (3 vertices), found 7",)),
+        ("far.obj", _TRIANGLE + "f 1 2 9\n", ("line 4", "expected vertex numbers 1..3", "found 9")),
+        ("back.obj", _TRIANGLE + "f 1 2 -9\n", ("line 4", "-3..-1", "found -9")),
+        ("word.obj", _TRIANGLE + "f 1 2 x\n", ("line 4", "found 'x'")),
+    ],
+)  # fmt: skip
+def test_bad_mesh_files_say_what_is_wrong(
+    tmp_path: Path, name: str, text: str, needles: tuple[str, ...]
+) -> None:
+    from brdfedit.errors import InputError
+    from brdfedit.render.meshes import load_mesh
+
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(InputError) as info:
+        load_mesh(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: ") and "\n" not in message
+    assert "IndexError" not in message and "KeyError" not in message
+    for needle in needles:
+        assert needle in message, message
+
+
+def test_good_obj_with_negative_indices_still_loads(tmp_path: Path) -> None:
+    from brdfedit.render.meshes import load_mesh
+
+    path = tmp_path / "ok.obj"
+    path.write_text(_TRIANGLE + "f -3 -2 -1\n")
+    assert load_mesh(path).triangles.shape == (1, 3)
+
+
+def test_inputs_that_are_not_regular_files(tmp_path: Path) -> None:
+    fifo = tmp_path / "pipe.binary"
+    os.mkfifo(fifo)
+    (tmp_path / "dangling.binary").symlink_to(tmp_path / "gone.binary")
+    (tmp_path / "loop.binary").symlink_to(tmp_path / "loop.binary")
+    cases = {
+        str(fifo): "found a FIFO",
+        "/dev/zero": "found a device",
+        str(tmp_path): "found a folder",
+        str(tmp_path / "dangling.binary"): "found a dangling symlink (to ",
+        str(tmp_path / "loop.binary"): "found a symlink loop",
+    }
+    for spec, needle in cases.items():
+        for command in (("info", spec), ("fit", spec), ("render", spec, "-o", "x.png")):
+            status, out, err = run_main(*command)
+            line = one_line(
+                status, err, f"{spec}: ", "expected a regular MERL .binary file", needle
+            )
+            assert "0 bytes" not in line and "neither" not in line and out == ""
+
+
+def test_fov_names_the_option(tmp_path: Path) -> None:
+    for fov in ("0", "170", "-5"):
+        status, _, err = run_main("render", "chrome", "-o", str(tmp_path / "x.png"), "--fov", fov)
+        one_line(status, err, f"--fov {fov}: field of view must be in (0, 170) degrees")
+
+
+def test_functionals_without_action_is_one_line() -> None:
+    status, out, err = run_main("functionals")
+    one_line(status, err, "required", "ACTION")
+    assert out == ""
+
+
+@pytest.mark.parametrize("steps", ["0", "1", "65"])
+def test_interpolate_steps_one_range(tmp_path: Path, steps: str) -> None:
+    argv = ("interpolate", "chrome", "gold-paint", "--steps", steps, "-o", str(tmp_path / "s.png"))
+    status, _, err = run_main(*argv)
+    one_line(status, err, f"--steps {steps}: must be within 2..64")

@@ -71,14 +71,18 @@ def check_image_output(text: str, force: bool, inputs: Sequence[str] = ()) -> Pa
     return _check_output(text, "-o", IMAGE_SUFFIXES, force, list(inputs))
 
 
-def check_strip_args(args: argparse.Namespace, inputs: Sequence[str]) -> Path:
+def check_strip_args(
+    args: argparse.Namespace, inputs: Sequence[str], min_steps: int = 1, why: str = ""
+) -> Path:
     """The checks both strip commands make first: ``-o`` (see :func:`check_image_output`)
-    and ``--steps`` within 1..``MAX_STEPS``; returns the strip's path."""
+    and ``--steps`` within ``min_steps``..``MAX_STEPS`` (``why``: the reason for a
+    ``min_steps`` above 1, for the message); returns the strip's path."""
     from ..sweep import MAX_STEPS
 
     out = check_image_output(args.output, args.force, inputs)
-    if not 1 <= args.steps <= MAX_STEPS:
-        raise InputError(f"--steps {args.steps}: must be within 1..{MAX_STEPS}")
+    if not min_steps <= args.steps <= MAX_STEPS:
+        reason = f" ({why})" if why else ""
+        raise InputError(f"--steps {args.steps}: must be within {min_steps}..{MAX_STEPS}{reason}")
     return out
 
 

@@ -14,7 +14,14 @@ from .. import export, export_files
 from .. import fit as fit_module
 from ..errors import InputError
 from ..material import open_source
-from ._common import add_command, add_json, add_materials, add_output, print_json
+from ._common import (
+    add_command,
+    add_json,
+    add_materials,
+    add_output,
+    check_material_path,
+    print_json,
+)
 
 __all__ = ["register", "run"]
 
@@ -54,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
     out = export_files.check_output(
         args.output, args.to, args.force, with_table=args.table, inputs=[args.input]
     )
+    check_material_path(args.input)
     table, name = open_source(args.input)
     written = export_files.write_export(
         table,

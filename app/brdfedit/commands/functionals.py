@@ -109,7 +109,8 @@ def register(subparsers: Any) -> None:
         help="check the perceptual functionals against the study data",
         description=__doc__.splitlines()[0] if __doc__ else None,
     )
-    actions = parser.add_subparsers(dest="action", metavar="ACTION")
+    # Required, as in `space` and `datasets`: no ACTION is a one-line error, not the help.
+    actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
     report = actions.add_parser(
         "report",
         help="MOS reproduction, released training MSE and cross-validated MSE",

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..errors import InputError
 from . import _apps
 from ._common import (
     add_command,
@@ -60,9 +59,10 @@ def run(args: argparse.Namespace) -> int:
     from ..fileio import write_files
     from ..sweep import frame_differences, interpolate, plain_tables, uniformity
 
-    out = _apps.check_strip_args(args, [args.a, args.b])
-    if args.steps < 2:
-        raise InputError("--steps must be >= 2 to measure uniformity (two differences at least)")
+    # One range in every --steps message: uniformity needs two differences at least.
+    out = _apps.check_strip_args(
+        args, [args.a, args.b], min_steps=2, why="two differences at least, to measure uniformity"
+    )
     scene = _apps.scene_from_args(args)
     a, b = open_materials([args.a, args.b])
     result = interpolate(a, b, args.steps, pc_row=args.pc_row)

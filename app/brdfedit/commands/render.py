@@ -24,7 +24,7 @@ import numpy.typing as npt
 
 from .. import fileio
 from ..errors import InputError
-from ._common import NUMBER
+from ._common import NUMBER, check_material_path
 
 __all__ = ["parse_light", "parse_size", "register", "run"]
 
@@ -140,6 +140,7 @@ def _check_output(
 def _load_input(text: str) -> Any:
     from .. import merl, nbrdf
 
+    check_material_path(text)
     path = Path(text)
     looks_like_path = path.suffix != "" or os.sep in text or (os.altsep or "/") in text
     if os.path.exists(path) or looks_like_path:
@@ -190,6 +191,7 @@ def _linear_writer(path: Path, linear: npt.NDArray[np.float32]) -> Callable[[Pat
 def run(args: argparse.Namespace) -> int:
     """Validate everything, render, then write the outputs atomically."""
     from ..render import Camera, DirectionalLight, environment_from_spec, mesh_from_spec
+    from ..render.camera import MAX_FOV
     from ..render.context import create_headless_context
     from ..render.renderer import MAX_LIGHTS, Renderer
 
@@ -205,6 +207,8 @@ def run(args: argparse.Namespace) -> int:
     size = parse_size(args.size)
     if not 1 <= args.spp <= 1 << 20:
         raise InputError(f"--spp must be within 1..{1 << 20}, got {args.spp}")
+    if np.isfinite(args.fov) and not 0.0 < args.fov < MAX_FOV:
+        raise InputError(f"--fov {args.fov:g}: field of view must be in (0, {MAX_FOV:g}) degrees")
     for name, value in (
         ("--exposure", args.exposure),
         ("--env-rotation", args.env_rotation),

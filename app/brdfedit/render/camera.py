@@ -19,9 +19,11 @@ import numpy.typing as npt
 
 from ..errors import InputError
 
-__all__ = ["PROJECTIONS", "Camera"]
+__all__ = ["MAX_FOV", "PROJECTIONS", "Camera"]
 
 PROJECTIONS: tuple[str, ...] = ("perspective", "ortho")
+#: The perspective field of view is in (0, MAX_FOV) degrees.
+MAX_FOV = 170.0
 
 Matrix = npt.NDArray[np.float64]
 
@@ -57,8 +59,8 @@ class Camera:
     def __post_init__(self) -> None:
         if self.projection not in PROJECTIONS:
             raise InputError(f"projection must be one of {PROJECTIONS}, got {self.projection!r}")
-        if not 0.0 < self.fov < 170.0:
-            raise InputError(f"field of view must be in (0, 170) degrees, got {self.fov}")
+        if not 0.0 < self.fov < MAX_FOV:
+            raise InputError(f"field of view must be in (0, {MAX_FOV:g}) degrees, got {self.fov}")
         if not self.extent > 0.0:
             raise InputError(f"orthographic extent must be > 0, got {self.extent}")
         if self.distance is not None and not self.distance > 0.0:

@@ -9,7 +9,9 @@ tell from ``gl_FrontFacing`` which side it sees and shade both sides.
 from __future__ import annotations
 
 import functools
+import logging
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +22,8 @@ from ..errors import InputError
 from . import teapot_data
 
 __all__ = ["MESH_NAMES", "Mesh", "load_mesh", "mesh_from_spec", "teapot", "uv_sphere"]
+
+log = logging.getLogger(__name__)
 
 #: Names accepted by :func:`mesh_from_spec` besides a file path.
 MESH_NAMES: tuple[str, ...] = ("sphere", "teapot")
@@ -203,6 +207,104 @@ def teapot(subdivisions: int = 14, *, normalize: bool = True) -> Mesh:
     return _finish(positions, normals, tris, "teapot", normalize=normalize)
 
 
+#: Bytes read from the start of a PLY file to find its header.
+_PLY_HEADER_BYTES = 1 << 16
+#: numpy's message for a face that names a vertex the file does not have.
+_INDEX_RE = re.compile(r"index (-?\d+) is out of bounds for axis 0 with size (\d+)")
+
+
+def _obj_face_problem(p: Path) -> str | None:
+    """The first OBJ face corner that names no vertex, described; None if all do."""
+    n = 0
+    try:
+        with p.open(encoding="utf-8", errors="replace") as fh:
+            for lineno, line in enumerate(fh, 1):
+                parts = line.split()
+                if parts and parts[0] == "v":
+                    n += 1
+                if not parts or parts[0] != "f":
+                    continue
+                for corner in parts[1:]:
+                    text = corner.split("/")[0]
+                    try:
+                        index = int(text)
+                    except ValueError:
+                        return (
+                            f"bad OBJ face on line {lineno}: expected vertex numbers, "
+                            f"found {corner!r}"
+                        )
+                    # OBJ counts from 1; a negative index counts back from the last vertex.
+                    resolved = index if index > 0 else n + index + 1
+                    if not 1 <= resolved <= n:
+                        return (
+                            f"bad OBJ face on line {lineno}: expected vertex numbers 1..{n} (or "
+                            f"-{n}..-1: {n} vertices come before it), found {index}"
+                        )
+    except OSError as exc:
+        log.debug("%s not scanned for bad faces: %s", p, exc)
+    return None
+
+
+def _ply_header_problem(p: Path) -> str | None:
+    """What is wrong with a PLY file's header (magic, end, vertex x/y/z); None if fine."""
+    try:
+        with p.open("rb") as fh:
+            head = fh.read(_PLY_HEADER_BYTES)
+    except OSError as exc:
+        log.debug("%s: PLY header not read: %s", p, exc)
+        return None
+    first = head.split(b"\n", 1)[0].strip().decode("ascii", "replace")
+    if first != "ply":
+        return f"bad PLY header: expected 'ply' on the first line, found {first[:40]!r}"
+    end = head.find(b"end_header")
+    lines = head[: end if end >= 0 else len(head)].decode("ascii", "replace").splitlines()
+    if end < 0:
+        return (
+            f"bad PLY header: expected a header ending in 'end_header', found {len(lines)} "
+            "lines without it (truncated?)"
+        )
+    element, props = "", []
+    for line in lines:
+        words = line.split()
+        if words[:1] == ["element"] and len(words) >= 2:
+            if element == "vertex":
+                break
+            element = words[1]
+        elif words[:1] == ["property"] and element == "vertex":
+            props.append(words[-1])
+    if element != "vertex":
+        return "bad PLY header: expected an 'element vertex N' line, found none"
+    missing = [axis for axis in ("x", "y", "z") if axis not in props]
+    if missing:
+        return (
+            f"bad PLY header: expected vertex properties x, y, z, found "
+            f"{', '.join(props) or 'none'}"
+        )
+    return None
+
+
+def _why_unreadable(p: Path, exc: Exception) -> str:
+    """One line saying what is wrong with a mesh file trimesh could not read."""
+    suffix = p.suffix.lower()
+    problem = None
+    if suffix == ".obj":
+        problem = _obj_face_problem(p)
+    elif suffix == ".ply":
+        problem = _ply_header_problem(p)
+    if problem is not None:
+        return problem
+    found = _INDEX_RE.search(str(exc))
+    if found is not None:
+        n = int(found.group(2))
+        return (
+            f"bad mesh: expected faces with vertex indices 0..{n - 1} ({n} vertices), "
+            f"found {found.group(1)}"
+        )
+    text = str(exc).strip().splitlines()
+    detail = f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+    return f"cannot read mesh ({detail})"
+
+
 def load_mesh(path: str | os.PathLike[str], *, normalize: bool = True) -> Mesh:
     """Read a user mesh (OBJ, PLY, STL, glTF/GLB, OFF, …) through trimesh.
 
@@ -226,7 +328,7 @@ def load_mesh(path: str | os.PathLike[str], *, normalize: bool = True) -> Mesh:
     try:
         loaded = trimesh.load(p, force="mesh", process=True)
     except Exception as exc:  # trimesh raises many exception types for bad files
-        raise InputError(f"{p}: cannot read mesh ({type(exc).__name__}: {exc})") from None
+        raise InputError(f"{p}: {_why_unreadable(p, exc)}") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise InputError(f"{p}: no triangles found in the mesh file")
     positions = np.asarray(loaded.vertices, dtype=np.float64)
