@@ -229,3 +229,51 @@ def test_interpolate_steps_one_range(tmp_path: Path, steps: str) -> None:
     argv = ("interpolate", "chrome", "gold-paint", "--steps", steps, "-o", str(tmp_path / "s.png"))
     status, _, err = run_main(*argv)
     one_line(status, err, f"--steps {steps}: must be within 2..64")
+
+
+# ------------------------------------------------------------- values beyond the metrics
+
+
+def test_global_metrics_of_huge_values_are_finite() -> None:
+    import numpy as np
+
+    from brdfedit.compare import global_metrics
+
+    n = 1000
+    a = np.full((3, n), 1e300)
+    b = np.zeros((3, n))
+    b[1] = 0.5e300
+    w = np.linspace(0.1, 1.0, n)
+    with np.errstate(all="raise"):  # no overflow inside either
+        out = global_metrics(a, b, w)
+    # A constant difference d has RMS d, weighted or not; cbrt(1e300) = 1e100.
+    assert out["rmse"] == pytest.approx([1e300, 0.5e300, 1e300], rel=1e-12)
+    assert out["cosine_weighted_rmse"] == pytest.approx([1e300, 0.5e300, 1e300], rel=1e-12)
+    cube = [1e100, 1e100 - np.cbrt(0.5e300), 1e100]
+    assert out["cube_root"] == pytest.approx(cube, rel=1e-12)
+    small = global_metrics(a * 1e-300, b * 1e-300, w)  # the scaling changes nothing
+    assert small["rmse"] == pytest.approx([1.0, 0.5, 1.0], rel=1e-12)
+
+
+def test_compare_huge_values_no_warning(tmp_path: Path) -> None:
+    import json
+    import warnings
+
+    import numpy as np
+
+    huge = tmp_path / "huge.binary"
+    with huge.open("wb") as fh:
+        np.array([90, 90, 180], dtype="<i4").tofile(fh)
+        np.full(3 * 90 * 90 * 180, 1e300, dtype="<f8").tofile(fh)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        status, out, err = run_main("compare", str(huge), "chrome", "--json")
+    assert status == 0, err
+    assert [str(w.message) for w in caught] == [] and "Warning" not in err
+    assert "Infinity" not in out and "NaN" not in out
+    data = json.loads(out)
+    for key in ("rmse", "cosine_weighted_rmse", "cube_root"):
+        assert np.isfinite(data[key]) and data[key] > 1e90
+    assert data["delta_e2000"] is None and "overflows" in data["delta_e2000_undefined"]
+    status, text, err = run_main("compare", str(huge), "chrome")
+    assert status == 0 and err == "" and "ΔE2000 of albedo colours   undefined:" in text

@@ -82,7 +82,8 @@ class Comparison:
     per_channel
         Metric → its three per-channel values (R, G, B).
     delta_e2000
-        CIE ΔE2000 of the albedo colours.
+        CIE ΔE2000 of the albedo colours; NaN where it is undefined (albedos so large
+        that the formula overflows: :meth:`to_dict` gives ``None`` and says why).
     colour_a, colour_b
         CIELab (D65) of the albedos.
     n_entries
@@ -104,6 +105,9 @@ class Comparison:
     n_entries: int
     per_channel: dict[str, list[float]] = field(default_factory=dict)
 
+    def _peak_l(self) -> float:
+        return max(abs(self.colour_a[0]), abs(self.colour_b[0]))
+
     def to_dict(self) -> dict[str, Any]:
         """Plain data (for JSON), with the exact metric forms stated."""
         return {
@@ -117,7 +121,12 @@ class Comparison:
             "cosine_weighted_rmse": self.cosine_weighted_rmse,
             "cube_root": self.cube_root,
             "per_channel": {k: list(v) for k, v in self.per_channel.items()},
-            "delta_e2000": self.delta_e2000,
+            "delta_e2000": self.delta_e2000 if np.isfinite(self.delta_e2000) else None,
+            **(
+                {}
+                if np.isfinite(self.delta_e2000)
+                else {"delta_e2000_undefined": _DELTA_E_UNDEFINED.format(self._peak_l())}
+            ),
             "colour_a_lab": list(self.colour_a),
             "colour_b_lab": list(self.colour_b),
             "n_entries": self.n_entries,
@@ -133,6 +142,25 @@ class Comparison:
 
 
 # ------------------------------------------------------------------------ metrics
+
+#: Why ``delta_e2000`` is null in a report (formatted with the larger |L*|).
+_DELTA_E_UNDEFINED = (
+    "the albedo colours are far outside CIELab's range (L* up to {:.3g}): "
+    "the CIE 2000 formula overflows"
+)
+
+
+def _rms(diff: npt.NDArray[np.float64], w: npt.NDArray[np.float64] | None = None) -> list[float]:
+    """Per-row root mean square of ``diff`` (weights ``w`` summing to > 0, else equal).
+
+    Each row is scaled by its largest magnitude first, so values up to the float64 limit
+    (a table of 1e300s) give their finite RMS instead of overflowing in the square.
+    """
+    scale = np.max(np.abs(diff), axis=1) if diff.size else np.zeros(diff.shape[0])
+    unit = diff / np.where(scale > 0, scale, 1.0)[:, None]
+    square = unit**2
+    mean = square.mean(axis=1) if w is None else square @ w / float(w.sum())
+    return [float(v) for v in scale * np.sqrt(mean)]
 
 
 def global_metrics(
@@ -175,11 +203,10 @@ def global_metrics(
     a, b, w = a[:, keep], b[:, keep], w[keep]
     diff = a - b
     cube = np.cbrt(np.maximum(a, 0.0)) - np.cbrt(np.maximum(b, 0.0))
-    total = float(w.sum())
     return {
-        "rmse": [float(v) for v in np.sqrt(np.mean(diff**2, axis=1))],
-        "cosine_weighted_rmse": [float(v) for v in np.sqrt((diff**2) @ w / total)],
-        "cube_root": [float(v) for v in np.sqrt((cube**2) @ w / total)],
+        "rmse": _rms(diff),
+        "cosine_weighted_rmse": _rms(diff, w),
+        "cube_root": _rms(cube, w),
     }
 
 
@@ -230,7 +257,12 @@ def compare(a: Material, b: Material) -> Comparison:
     valid = valid_a & valid_b
     per_channel = global_metrics(rho_a, rho_b, a.space.weights, valid)
     lab_a, lab_b = a.colour(), b.colour()
-    delta_e = float(delta_e2000(lab_a, lab_b))
+    # Huge albedos (L* ~ 1e100) overflow inside the CIE 2000 formula: NaN, said in to_dict.
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        delta_e = float(delta_e2000(lab_a, lab_b))
+    if not np.isfinite(delta_e):
+        _LOG.info("ΔE2000 undefined for %s vs %s: %s, %s", a.name, b.name, lab_a, lab_b)
+        delta_e = float("nan")
     return Comparison(
         name_a=a.name,
         name_b=b.name,

@@ -39,7 +39,12 @@ def format_comparison(data: dict[str, Any]) -> str:
         f"RMSE                       {data['rmse']:.6g}",
         f"cosine-weighted RMSE       {data['cosine_weighted_rmse']:.6g}",
         f"cube-root metric           {data['cube_root']:.6g}",
-        f"ΔE2000 of albedo colours   {data['delta_e2000']:.3f}",
+        "ΔE2000 of albedo colours   "
+        + (
+            f"{data['delta_e2000']:.3f}"
+            if data["delta_e2000"] is not None
+            else f"undefined: {data['delta_e2000_undefined']}"
+        ),
     ]
     return "\n".join(lines)
 
