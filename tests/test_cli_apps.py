@@ -298,12 +298,9 @@ def test_analysis_json_and_plots(capsys: pytest.CaptureFixture[str], tmp_path: P
 def test_analysis_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     assert_one_line_error(capsys, ["analysis", "--cluster", "wood"], "wood")
     assert_one_line_error(capsys, ["analysis", "--attrs", "shiny"], "shiny")
-    assert_subprocess_error(["analysis", "--plots", str(tmp_path / "none")], "none")
-    assert_one_line_error(
-        capsys, ["analysis", "--plots", str(tmp_path / "none")], "none: folder does not exist"
-    )
-    # An existing regular file is not a folder (it was said not to exist).
+    # A missing --plots folder is created; one that is a file is refused.
     (tmp_path / "plots.png").write_bytes(b"not a folder")
+    assert_subprocess_error(["analysis", "--plots", str(tmp_path / "plots.png")], "not a folder")
     assert_one_line_error(
         capsys, ["analysis", "--plots", str(tmp_path / "plots.png")], "is a file, not a folder"
     )

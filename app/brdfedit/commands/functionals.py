@@ -108,7 +108,8 @@ def register(subparsers: Any) -> None:
         help="check the perceptual functionals against the study data",
         description=__doc__.splitlines()[0] if __doc__ else None,
     )
-    actions = parser.add_subparsers(dest="action", metavar="ACTION")
+    # Required, as in `space` and `datasets`: no ACTION is a one-line error, not the help.
+    actions = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
     report = actions.add_parser(
         "report",
         help="MOS reproduction, released training MSE and cross-validated MSE",
@@ -128,6 +129,9 @@ def register(subparsers: Any) -> None:
         help="functionals of this analytic model's fitted parameters, beside the PCA ones",
     )
     report.add_argument(
-        "--plots", metavar="DIR", help="with --model: write the Fig. 14 slices (PNG) to DIR"
+        "--plots",
+        metavar="DIR",
+        help="with --model: write the Fig. 14 slices (PNG) to DIR (created if missing)",
     )
+    report.add_argument("--force", action="store_true", help="overwrite existing plots")
     parser.set_defaults(func=run, action=None, print_help=parser.print_help)
