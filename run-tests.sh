@@ -7,6 +7,7 @@ bash scripts/bootstrap.sh
 # Without a GL context the rendering tests fail instead of skipping quietly.
 export BRDFEDIT_REQUIRE_GL=1
 .venv/bin/ruff check app tests benchmarks
+.venv/bin/ruff format --check app tests benchmarks scripts
 .venv/bin/mypy
 if [ -z "${DISPLAY:-}" ] && command -v xvfb-run >/dev/null; then
   exec xvfb-run -a -s "-screen 0 1600x1000x24" .venv/bin/python -m pytest "$@"

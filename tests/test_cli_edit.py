@@ -385,9 +385,7 @@ def test_several_attributes_held_at_once(
 def test_edited_file_with_unmeasured_entries(masked_file: Path, folder: Path) -> None:
     out = folder / "masked-edited.binary"
     start = info(masked_file)["attributes"]["glossy"]
-    report = main_json(
-        "edit", str(masked_file), "-o", str(out), "--set", f"glossy={start - 0.1}"
-    )
+    report = main_json("edit", str(masked_file), "-o", str(out), "--set", f"glossy={start - 0.1}")
     src, dst = stored_of(masked_file), stored_of(out)
     measured = np.all(src >= 0, axis=0)
     # Unmeasured entries stay unmeasured; measured ones are edited, never made negative.

@@ -211,8 +211,12 @@ def test_several_files_all_or_nothing(tmp_path: Path) -> None:
 
 
 def test_stale_temps_of_dead_processes_removed(tmp_path: Path) -> None:
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
-                          capture_output=True, text=True, check=True)
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     dead_pid = int(dead.stdout)
     stale = tmp_path / f"{fileio.TEMP_PREFIX}{dead_pid}-0123abcd"
     stale.write_bytes(b"left by a killed run")

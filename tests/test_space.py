@@ -229,9 +229,7 @@ def test_cache_key_follows_the_inputs(tmp_path: os.PathLike[str]) -> None:
         config.set_datasets_dir(None)
 
 
-def test_cached_space_is_loaded_not_rebuilt(
-    built: Space, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_cached_space_is_loaded_not_rebuilt(built: Space, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(space, "_LOADED", {})
     key = space.space_cache_key()
     # The key hashes build_space's source, so pin it before replacing the function.

@@ -118,12 +118,7 @@ def write_manifest(folder: Path, out: Path) -> int:
     """Write the manifest of ``folder`` to ``out`` atomically; returns the file count."""
     manifest = make_manifest(folder)
     lines = ",\n".join("    " + json.dumps(entry) for entry in manifest["files"])
-    text = (
-        "{\n"
-        f'  "sources": {json.dumps(manifest["sources"])},\n'
-        f'  "files": [\n{lines}\n  ]\n'
-        "}\n"
-    )
+    text = f'{{\n  "sources": {json.dumps(manifest["sources"])},\n  "files": [\n{lines}\n  ]\n}}\n'
     fileio.write_text(out, text)
     return len(manifest["files"])
 
