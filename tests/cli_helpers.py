@@ -1,13 +1,17 @@
-"""Running the ``brdfedit`` command as a subprocess, for the CLI tests."""
+"""Running the ``brdfedit`` command, as a subprocess or in process, for the CLI tests."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import subprocess
 import sys
 from pathlib import Path
 
-__all__ = ["brdfedit_command", "run_cli"]
+from brdfedit import cli
+
+__all__ = ["brdfedit_command", "one_line", "run_cli", "run_main"]
 
 
 def brdfedit_command() -> list[str]:
@@ -29,3 +33,25 @@ def run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[
         timeout=600,
         check=False,
     )
+
+
+def run_main(*args: str) -> tuple[int, str, str]:
+    """``brdfedit ARGS`` in process: status, stdout, stderr (argparse's exit counts)."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            status = cli.main(list(args))
+        except SystemExit as exc:
+            status = int(exc.code or 0)
+    return status, out.getvalue(), err.getvalue()
+
+
+def one_line(status: int, err: str, *needles: str) -> str:
+    """The one line of a refusal (exit 2, no traceback or warning) holding ``needles``."""
+    assert status == 2, (status, err)
+    assert "Traceback" not in err and "Warning" not in err, err
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    return lines[0]

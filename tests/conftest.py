@@ -2,5 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
+import pytest
+
+from brdfedit import config
+
 # GL context, GL error check and golden images of the rendering tests.
 pytest_plugins = ["render_fixtures"]
+
+
+@pytest.fixture
+def reset_overrides() -> Iterator[None]:
+    """--datasets/--cache set process-wide overrides: the test ends with none (CLI tests
+    that run ``cli.main`` in process use it for every test, through ``pytestmark``)."""
+    yield
+    config.set_datasets_dir(None)
+    config.set_cache_dir(None)

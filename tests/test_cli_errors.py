@@ -18,7 +18,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import h5py
@@ -27,36 +26,9 @@ import pytest
 
 from brdfedit import cli, config, merl, space
 from brdfedit.render import lambertian_table
-from cli_helpers import brdfedit_command, run_cli
+from cli_helpers import brdfedit_command, one_line, run_cli, run_main
 
-
-def run_main(*args: str) -> tuple[int, str, str]:
-    """``brdfedit ARGS`` in process: status, stdout, stderr (argparse's exit counts)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            status = cli.main(list(args))
-        except SystemExit as exc:
-            status = int(exc.code or 0)
-    return status, out.getvalue(), err.getvalue()
-
-
-def one_line(status: int, err: str, *needles: str) -> str:
-    assert status == 2, (status, err)
-    assert "Traceback" not in err
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
-
-
-@pytest.fixture(autouse=True)
-def _reset_overrides() -> Iterator[None]:
-    # --datasets/--cache set process-wide overrides; every test starts and ends clean.
-    yield
-    config.set_datasets_dir(None)
-    config.set_cache_dir(None)
+pytestmark = pytest.mark.usefixtures("reset_overrides")
 
 
 @pytest.fixture(scope="module")

@@ -3,43 +3,14 @@ conflicting options refused instead of dropped, one-line errors that say what is
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from brdfedit import cli, config
+from cli_helpers import one_line, run_main
 
-
-def run_main(*args: str) -> tuple[int, str, str]:
-    """``brdfedit ARGS`` in process: status, stdout, stderr (argparse's exit counts)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            status = cli.main(list(args))
-        except SystemExit as exc:
-            status = int(exc.code or 0)
-    return status, out.getvalue(), err.getvalue()
-
-
-def one_line(status: int, err: str, *needles: str) -> str:
-    assert status == 2, (status, err)
-    assert "Traceback" not in err and "Warning" not in err, err
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    for needle in needles:
-        assert needle in lines[0], lines[0]
-    return lines[0]
-
-
-@pytest.fixture(autouse=True)
-def _reset_overrides() -> Iterator[None]:
-    yield
-    config.set_datasets_dir(None)
-    config.set_cache_dir(None)
+pytestmark = pytest.mark.usefixtures("reset_overrides")
 
 
 # ------------------------------------------------------------ outputs before the work

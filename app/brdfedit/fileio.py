@@ -41,6 +41,7 @@ __all__ = [
     "check_folder_writable",
     "check_target",
     "create_folders",
+    "kind_of",
     "missing_folders",
     "read_mat",
     "remove_created_folders",
@@ -72,7 +73,9 @@ class TargetExistsError(InputError):
     """The output exists and overwriting was not allowed (the GUI asks instead)."""
 
 
-def _kind(mode: int) -> str:
+def kind_of(mode: int) -> str:
+    """What a file of ``st_mode`` ``mode`` is, for a message: "a folder", "a FIFO",
+    "a socket", "a device" or "not a regular file"."""
     if stat.S_ISDIR(mode):
         return "a folder"
     if stat.S_ISFIFO(mode):
@@ -165,11 +168,11 @@ def check_target(
                 raise InputError(f"{label}: is {why}; refusing to write through it") from None
             if not stat.S_ISREG(st.st_mode):
                 raise InputError(
-                    f"{label}: is a symlink to {_kind(st.st_mode)}; refusing to write it"
+                    f"{label}: is a symlink to {kind_of(st.st_mode)}; refusing to write it"
                 )
             target = p.resolve()
         elif not stat.S_ISREG(lst.st_mode):
-            raise InputError(f"{label}: is {_kind(lst.st_mode)}; refusing to write it")
+            raise InputError(f"{label}: is {kind_of(lst.st_mode)}; refusing to write it")
     if st is not None:
         for item in inputs:
             if item is None:
@@ -234,7 +237,7 @@ def missing_folders(path: PathLike, option: str = "") -> list[Path]:
         except OSError as exc:
             raise InputError(f"{label}: {current}: {_os_reason(exc)}") from None
         if not stat.S_ISDIR(st.st_mode):
-            what = "a file" if stat.S_ISREG(st.st_mode) else _kind(st.st_mode)
+            what = "a file" if stat.S_ISREG(st.st_mode) else kind_of(st.st_mode)
             where = "is" if current == Path(text) else f"{current} is"
             raise InputError(f"{label}: {where} {what}, not a folder")
         if missing and not os.access(current, os.W_OK | os.X_OK):

@@ -14,7 +14,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from .. import strictjson
+from .. import fileio, strictjson
 
 __all__ = [
     "MATERIAL_HELP",
@@ -205,18 +205,6 @@ def stage_progress(enabled: bool = True) -> Iterator[Callable[[str, float], None
             bar.close()
 
 
-def _kind(mode: int) -> str:
-    if stat.S_ISDIR(mode):
-        return "a folder"
-    if stat.S_ISFIFO(mode):
-        return "a FIFO (named pipe)"
-    if stat.S_ISSOCK(mode):
-        return "a socket"
-    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
-        return "a device"
-    return "not a regular file"
-
-
 def check_material_path(spec: str) -> None:
     """Refuse a material argument that names something other than a regular file.
 
@@ -248,7 +236,7 @@ def check_material_path(spec: str) -> None:
                 found = f"a dangling symlink (to {os.readlink(spec)}, which does not exist)"
             raise MerlFormatError(spec, "file", expected, found) from None
     if not stat.S_ISREG(mode):
-        raise MerlFormatError(spec, "file", expected, _kind(mode))
+        raise MerlFormatError(spec, "file", expected, fileio.kind_of(mode))
 
 
 def open_materials(specs: Sequence[str]) -> list[Any]:
