@@ -7,6 +7,7 @@ is *not* replaced (its mode is compared before and after).
 
 from __future__ import annotations
 
+import errno
 import os
 import signal
 import stat
@@ -297,12 +298,51 @@ def test_missing_folders_lists_what_to_make_and_makes_nothing(tmp_path: Path) ->
     missing = fileio.missing_folders(nested, option="--save-dir")
     assert missing == [tmp_path / "a", tmp_path / "a" / "b", nested]
     assert _listing(tmp_path) == []  # only checked
-    fileio.create_folders(missing, option="--save-dir")
+    created = fileio.create_folders(missing, option="--save-dir")
+    assert created == missing
     assert nested.is_dir() and fileio.missing_folders(nested) == []
     # A failed command removes what it made; a folder someone filled meanwhile stays.
     (tmp_path / "a" / "keep.txt").write_text("x")
-    fileio.remove_created_folders(missing)
+    fileio.remove_created_folders(created)
     assert _listing(tmp_path) == ["a"] and _listing(tmp_path / "a") == ["keep.txt"]
+
+
+def test_folders_someone_else_made_are_used_and_never_removed(tmp_path: Path) -> None:
+    nested = tmp_path / "a" / "b"
+    missing = fileio.missing_folders(nested)
+    (tmp_path / "a").mkdir()  # another process, between the check and the write
+    created = fileio.create_folders(missing)
+    assert created == [nested]
+    fileio.remove_created_folders(created)
+    assert _listing(tmp_path) == ["a"] and _listing(tmp_path / "a") == []
+
+
+def test_write_files_makes_its_folders_and_removes_them_when_it_fails(tmp_path: Path) -> None:
+    nested = tmp_path / "x" / "y"
+    missing = fileio.missing_folders(nested, option="--save-dir")
+
+    def broken(tmp: Path) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with pytest.raises(InputError, match="No space left"):
+        fileio.write_files(
+            [(nested / "a.bin", _payload), (nested / "b.bin", broken)],
+            overwrite=False,
+            folders=missing,
+        )
+    assert _listing(tmp_path) == []
+    # A file in the way of a deeper folder: refused; the folder someone else made stays.
+    (tmp_path / "p").mkdir()
+    missing = fileio.missing_folders(tmp_path / "p" / "q" / "r")
+    (tmp_path / "p" / "q").mkdir()
+    (tmp_path / "p" / "q" / "r").write_text("in the way")
+    with pytest.raises(InputError, match="a file is in the way"):
+        fileio.write_files([(tmp_path / "p" / "q" / "r" / "f", _payload)], False, folders=missing)
+    assert _listing(tmp_path / "p") == ["q"]
+    written = fileio.write_files(
+        [(nested / "a.bin", _payload)], False, folders=[tmp_path / "x", nested]
+    )
+    assert written == [nested / "a.bin"] and nested.is_dir()
 
 
 def test_missing_folders_refuses_files_in_the_way(tmp_path: Path) -> None:
@@ -318,3 +358,19 @@ def test_missing_folders_refuses_files_in_the_way(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="is a FIFO, not a folder"):
         fileio.missing_folders(tmp_path / "fifo")
     assert _listing(tmp_path) == ["dangling", "fifo", "file"]
+
+
+def test_missing_folders_refuses_an_existing_folder_it_cannot_write(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # Tests may run as root, where a 0o555 folder is still writable: access() is faked.
+    real = os.access
+    monkeypatch.setattr(
+        os, "access", lambda p, mode, **kw: False if Path(p) == tmp_path else real(p, mode, **kw)
+    )
+    with pytest.raises(
+        InputError, match=r"^--plots .*: cannot write there: folder .* not writable$"
+    ):
+        fileio.missing_folders(tmp_path, option="--plots")
+    with pytest.raises(InputError, match=r"cannot create it in .* \(permission denied\)$"):
+        fileio.missing_folders(tmp_path / "new", option="--plots")

@@ -240,28 +240,47 @@ def missing_folders(path: PathLike, option: str = "") -> list[Path]:
             what = "a file" if stat.S_ISREG(st.st_mode) else kind_of(st.st_mode)
             where = "is" if current == Path(text) else f"{current} is"
             raise InputError(f"{label}: {where} {what}, not a folder")
-        if missing and not os.access(current, os.W_OK | os.X_OK):
-            raise InputError(f"{label}: cannot create it in {current} (permission denied)")
+        if not os.access(current, os.W_OK | os.X_OK):
+            if missing:
+                raise InputError(f"{label}: cannot create it in {current} (permission denied)")
+            raise InputError(f"{label}: cannot write there: folder {current} is not writable")
         break
     missing.reverse()
     return missing
 
 
-def create_folders(folders: Sequence[Path], option: str = "") -> None:
+def create_folders(folders: Sequence[Path], option: str = "") -> list[Path]:
     """Create ``folders`` (from :func:`missing_folders`, outermost first).
+
+    A folder that appeared meanwhile (made by someone else) is used, not counted as
+    ours. On a failure the folders this call made are removed again.
+
+    Returns
+    -------
+    list of Path
+        The folders this call made (for :func:`remove_created_folders`).
 
     Raises
     ------
     InputError
         A folder cannot be created (one line naming it).
     """
+    created: list[Path] = []
     for folder in folders:
         label = f"{option} {folder}" if option else os.fspath(folder)
         try:
-            folder.mkdir(exist_ok=True)
+            folder.mkdir()
+        except FileExistsError:
+            if folder.is_dir():
+                continue  # someone else's: used, and never removed by us
+            remove_created_folders(created)
+            raise InputError(f"{label}: cannot create folder: a file is in the way") from None
         except OSError as exc:
+            remove_created_folders(created)
             raise InputError(f"{label}: cannot create folder: {_os_reason(exc)}") from None
+        created.append(folder)
         log.info("created folder %s", folder)
+    return created
 
 
 def check_folder_writable(path: PathLike, option: str = "", named: PathLike | None = None) -> None:
@@ -299,8 +318,9 @@ def check_folder_writable(path: PathLike, option: str = "", named: PathLike | No
 
 
 def remove_created_folders(folders: Sequence[Path]) -> None:
-    """Remove what :func:`create_folders` made, innermost first, where still empty
-    (a command that fails after creating its output folder leaves nothing behind)."""
+    """Remove what :func:`create_folders` made (its return value), innermost first,
+    where still empty (a command that fails after creating its output folder leaves
+    nothing behind)."""
     for folder in reversed(folders):
         try:
             folder.rmdir()
@@ -417,6 +437,7 @@ def write_files(
     overwrite: bool,
     inputs: Iterable[PathLike | None] = (),
     option: str = "",
+    folders: Sequence[Path] = (),
 ) -> list[Path]:
     """Write several files atomically: all temporaries first, then all renames.
 
@@ -431,6 +452,9 @@ def write_files(
         Files the command reads, never replaced.
     option
         Option name for messages.
+    folders
+        Folders to create first (:func:`missing_folders`, outermost first); those
+        made here are removed again if the write fails.
 
     Returns
     -------
@@ -443,6 +467,20 @@ def write_files(
         Target refused (see :func:`check_target`) or an OS error while writing (one
         line naming the file); nothing is left behind.
     """
+    created = create_folders(folders, option)
+    try:
+        return _write_files(items, overwrite, inputs, option)
+    except BaseException:
+        remove_created_folders(created)
+        raise
+
+
+def _write_files(
+    items: Sequence[tuple[PathLike, Writer]],
+    overwrite: bool,
+    inputs: Iterable[PathLike | None],
+    option: str,
+) -> list[Path]:
     input_list = list(inputs)
     targets = [check_target(p, overwrite, input_list, option) for p, _ in items]
     if len({os.path.abspath(t) for t in targets}) != len(targets):

@@ -64,14 +64,12 @@ class PlotFolder:
             A file cannot be written (nothing is left behind, not even a folder this
             call created).
         """
-        try:
-            fileio.create_folders(self.missing, self.option)
-            fileio.write_files(
-                list(zip(self.paths, writers, strict=True)), self.force, option=self.option
-            )
-        except BaseException:
-            fileio.remove_created_folders(self.missing)
-            raise
+        fileio.write_files(
+            list(zip(self.paths, writers, strict=True)),
+            self.force,
+            option=self.option,
+            folders=self.missing,
+        )
         return self.paths
 
 

@@ -111,12 +111,7 @@ def run(args: argparse.Namespace) -> int:
     items = [(out, _apps.strip_writer(out, strip))]
     if targets:
         items += [(p, _binary_writer(material, s.lab)) for p, s in zip(targets, steps, strict=True)]
-    fileio.create_folders(new_folders, option="--save-dir")
-    try:
-        write_files(items, overwrite=args.force, inputs=[args.input])
-    except BaseException:
-        fileio.remove_created_folders(new_folders)
-        raise
+    write_files(items, overwrite=args.force, inputs=[args.input], folders=new_folders)
     stop = hull_stop(steps)
     report = {
         "input": str(args.input),
