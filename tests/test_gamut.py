@@ -633,6 +633,13 @@ def test_cli_info_and_gamut_keep(outside_file: Path, tmp_path: Path) -> None:
         assert abs(again["attributes"][key] - info["attributes"][key]) <= 0.03
 
 
+def test_cli_gamut_of_a_preset_reports_where_its_file_lies(tmp_path: Path) -> None:
+    report = _main_json("gamut", "gray-plastic", "-o", str(tmp_path / "g.binary"), "--nearest")
+    assert report["moved"] is False
+    assert report["gamut_distance_after"] == 0.0 and report["gamut_distance"] == 0.0
+    assert report["outside_merl_gamut"] is report["input_outside_merl_gamut"] is False
+
+
 def test_cli_edit_gamut_choice(outside_file: Path, tmp_path: Path) -> None:
     own = _main_json(
         "edit", str(outside_file), "-o", str(tmp_path / "a.binary"), "--set", "glossy=+0.05"

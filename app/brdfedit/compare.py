@@ -151,7 +151,8 @@ _DELTA_E_UNDEFINED = (
 
 
 def _rms(diff: npt.NDArray[np.float64], w: npt.NDArray[np.float64] | None = None) -> list[float]:
-    """Per-row root mean square of ``diff`` (weights ``w`` summing to > 0, else equal).
+    """Per-row root mean square of ``diff``, weighted by ``w`` (None: equal weights;
+    weights summing to 0 give NaN).
 
     Each row is scaled by its largest magnitude first, so values up to the float64 limit
     (a table of 1e300s) give their finite RMS instead of overflowing in the square.

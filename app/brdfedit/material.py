@@ -571,6 +571,9 @@ class Material:
             )
             what = "all" if len(kept) == len(result.before) else (", ".join(kept) or "nearest")
             self._push(f"into the MERL gamut (keeping {what})", lab)
+        else:
+            # Inside already: the saved file reads back where the source was read.
+            result = replace(result, readback_distance=self.distance_to_merl_gamut())
         return result
 
     def _aim_inside(

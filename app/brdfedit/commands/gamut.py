@@ -87,7 +87,10 @@ def run(args: argparse.Namespace) -> int:
         "input": str(args.input),
         "output": str(out),
         "keep": list(keys),
-        # The input's standing; the saved file's is gamut_distance_after.
+        # The input's standing (as in edit --json), under both names; the saved file's
+        # is gamut_distance_after.
+        "outside_merl_gamut": material.outside_merl_gamut,
+        "gamut_distance": distance_before,
         "input_outside_merl_gamut": material.outside_merl_gamut,
         "input_gamut_distance": distance_before,
         **result.to_dict(),
