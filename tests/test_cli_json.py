@@ -10,14 +10,13 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
-from brdfedit import cli, config, fit, merl, strictjson
+from brdfedit import cli, fit, merl, strictjson
 
 
 def _reject(token: str) -> Any:
@@ -33,12 +32,6 @@ def main_strict_json(capsys: pytest.CaptureFixture[str], *args: str) -> Any:
     capsys.readouterr()
     assert cli.main([*args, "--json"]) == 0
     return strict_loads(capsys.readouterr().out)
-
-
-@pytest.fixture()
-def _clean_overrides() -> Iterator[None]:
-    yield
-    config.set_cache_dir(None)
 
 
 @pytest.fixture()
@@ -83,7 +76,7 @@ def test_edited_fit_json_has_null_errors(capsys: pytest.CaptureFixture[str]) -> 
     assert "nan" not in text.lower() and "error" not in edited
 
 
-@pytest.mark.usefixtures("_clean_overrides")
+@pytest.mark.usefixtures("reset_overrides")
 def test_black_fit_json_report_and_cache_file_are_strict(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, black_file: Path
 ) -> None:

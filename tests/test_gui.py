@@ -941,3 +941,35 @@ def test_colour_controls_move_a_and_b_keeping_the_attributes(
     assert np.hypot(grey[1], grey[2]) < 0.5
     r, g, b = seen["swatch"]
     assert max(r, g, b) - min(r, g, b) < 0.02  # a grey swatch
+
+
+@gui
+def test_two_prompts_at_once_are_answered_one_after_the_other(
+    x_display: str, user_dirs: Path
+) -> None:
+    # E.g. quitting while "Replace exported file?" is open: both are wanted at once.
+    from brdfedit.gui.state import Prompt
+
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        _wait(ctx, lambda: _settled(state), 120.0, "the material")
+        dialogs = state.dialogs
+        dialogs.confirm_export = ("gltf", str(user_dirs / "x.gltf"))
+        dialogs.quit_prompt = True
+        ctx.yield_(3)
+        # Each Cancel must be reachable (with both modals opened at once, neither was:
+        # the test engine could not hover either button).
+        ctx.set_ref(f"//{Prompt.UNSAVED.value}")
+        ctx.item_click("Cancel")
+        ctx.set_ref("")
+        _wait(ctx, lambda: not dialogs.quit_prompt, 5.0, "the first answer")
+        ctx.yield_(3)
+        ctx.set_ref(f"//{Prompt.REPLACE_EXPORT.value}")
+        ctx.item_click("Cancel")
+        ctx.set_ref("")
+        _wait(ctx, lambda: dialogs.confirm_export is None, 5.0, "the second answer")
+        seen["left"] = state.prompts()
+
+    run_gui(body)
+    assert seen["left"] == []

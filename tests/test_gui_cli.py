@@ -169,6 +169,18 @@ def test_screenshot_of_a_material_that_cannot_open_is_an_error(
     assert not (folder / "shot.png").exists()  # no picture of the failed window
 
 
+def test_a_screenshot_run_leaves_the_preferences_alone(folder: Path, display: str) -> None:
+    # Without --fresh the editor reads the preferences; a --screenshot run must not
+    # write them (nor add its material to the recent files), whether it fails or not.
+    bad = _bad_material(folder, "empty")
+    failed = run_cli("gui", bad.name, "--screenshot", "bad.png", "--frames", "2")
+    assert failed.returncode == 2, failed.stderr
+    done = run_cli("gui", "blue-fabric", "--screenshot", "shot.png", "--frames", "2")
+    assert done.returncode == 0, done.stderr
+    config = folder / "config"
+    assert not config.exists() or list(config.rglob("settings*")) == []
+
+
 def test_screenshot_when_the_control_space_cannot_load_is_an_error(
     folder: Path, display: str
 ) -> None:

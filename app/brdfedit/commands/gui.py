@@ -50,7 +50,8 @@ def register(subparsers: Any) -> None:
         "With --screenshot: exit status 0 once the PNG is written, 2 for bad input "
         "(options, a material that cannot be opened, an output that may not be "
         f"written), {TIMEOUT_STATUS} when the material did not finish loading "
-        "within --timeout; no PNG is written unless the status is 0.",
+        "within --timeout or the window was closed first; no PNG is written unless the "
+        "status is 0.",
     )
     parser.add_argument("source", nargs="?", metavar="FILE|PRESET", help="material to open")
     parser.add_argument(

@@ -142,7 +142,8 @@ def shutdown(state: AppState) -> None:
     """Stop the worker, save preferences, remove the autosave after a clean exit."""
     if state.worker is not None:
         state.worker.stop()
-    if state.prefs.remember:
+    # A --screenshot run leaves no file but its picture: not even the preferences.
+    if state.prefs.remember and state.auto.screenshot is None:
         try:
             state.settings.save()
         except (OSError, BrdfEditError) as exc:

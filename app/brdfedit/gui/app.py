@@ -41,8 +41,6 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 WINDOW_TITLE = "brdfedit"
-#: Exit status of a failed ``--screenshot`` (as the command line gives for bad input).
-INPUT_ERROR_STATUS = 2
 #: Panel errors kept (and printed) per run: one bug repeats every frame.
 MAX_PANEL_ERRORS = 20
 #: Longest a frame waits for the worker's answer to an edit, seconds. An answer that
@@ -275,7 +273,6 @@ def _automation_failed(state: AppState, error: str) -> None:
     # One line for stderr, whatever the worker's message held.
     state.auto.error = " ".join(error.split()) or "the editor could not start"
     state.auto.stage = AutoStage.FAILED
-    state.exit_code = INPUT_ERROR_STATUS
     log.info("--screenshot not written: %s", state.auto.error)
 
 
@@ -519,6 +516,9 @@ def run(
             raise ScreenshotTimeoutError(state.auto.error)
         raise InputError(state.auto.error)
     if screenshot is not None and state.auto.stage is not AutoStage.WRITTEN:
-        # The window was closed before the picture was taken (e.g. by the user).
-        raise InputError(f"--screenshot {state.auto.screenshot}: not written (window closed)")
+        # The window was closed before the picture was taken (e.g. by the user): not
+        # bad input, the picture just was not ready (status 1, as for a timeout).
+        raise ScreenshotTimeoutError(
+            f"--screenshot {state.auto.screenshot}: not written (window closed)"
+        )
     return state.exit_code

@@ -792,7 +792,9 @@ def modals(state: AppState) -> None:
         return
     if state.dialogs.dialog is not None and state.dialogs.dialog.native is None:
         _path_dialog(state)
-    for prompt in state.prompts():
+    # One prompt at a time: two modals opened in one frame close each other, and
+    # neither could be answered. The next one opens once the first is answered.
+    for prompt in state.prompts()[:1]:
         draw = _PROMPTS[prompt]
         _centered_popup(prompt.value, lambda draw=draw: draw(state))
 
