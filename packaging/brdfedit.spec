@@ -47,8 +47,9 @@ hiddenimports += ["glfw"]
 hiddenimports += collect_submodules("glcontext") + ["moderngl"]
 datas += collect_data_files("trimesh")
 
-# Heavy optional packages the app does not import.
-excludes = ["tkinter", "matplotlib", "mitsuba", "drjit", "IPython", "colour", "pytest"]
+# Heavy optional packages the app does not import. colour-science is not one: the
+# albedo's CIELab (the colour panel, a*/b* edits) needs it.
+excludes = ["tkinter", "matplotlib", "mitsuba", "drjit", "IPython", "pytest"]
 
 a = Analysis(
     [str(HERE / "brdfedit_main.py")],

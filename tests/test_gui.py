@@ -272,6 +272,33 @@ def test_worker_reports_input_errors_without_dying() -> None:
         worker.stop()
 
 
+def test_worker_survives_a_failing_description() -> None:
+    # A state that cannot be described (here: a module missing, as in a frozen app
+    # built without it) is reported as the job's error; the worker goes on.
+    calls = {"n": 0}
+
+    def describe(material: Any) -> dict[str, Any]:
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise ModuleNotFoundError("No module named 'colour'")
+        return _describe(material)
+
+    worker = MaterialWorker(describe, _table)
+    try:
+        worker.submit(Job("open", lambda m, w: w.replace_material(_Counter())))
+        assert worker.wait_idle(10.0)
+        worker.submit(Job("edit", lambda m, w: "changed"))
+        assert worker.wait_idle(10.0)
+        snap = worker.latest()
+        assert snap is not None and snap.error is not None and "colour" in snap.error
+        worker.submit(Job("edit", lambda m, w: "fine"))
+        assert worker.wait_idle(10.0)
+        snap = worker.latest()
+        assert snap is not None and snap.error is None and snap.message == "fine"
+    finally:
+        worker.stop()
+
+
 @pytest.mark.gl
 def test_thumbnails_are_rendered_once_and_cached(tmp_path: Path) -> None:
     from brdfedit.gui.library import THUMBNAIL_SIZE, Thumbnails

@@ -16,6 +16,7 @@ Stale work is dropped in two places:
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 import traceback
@@ -36,6 +37,8 @@ __all__ = [
     "MaterialWorker",
     "Snapshot",
 ]
+
+log = logging.getLogger(__name__)
 
 #: Longest time a drag may go without a new reconstruction, seconds.
 MAX_PICTURE_AGE_S = 0.12
@@ -392,7 +395,14 @@ class MaterialWorker:
                     self._on_error(job, exc)
                 else:
                     traceback.print_exc()
-            self._publish(job, extra, error)
+            try:
+                self._publish(job, extra, error)
+            except Exception as exc:
+                # Describing the state failed (a bug, a missing module): say so rather
+                # than let the worker thread die and the window wait for it forever.
+                log.exception("%s: publishing its result failed", job.kind)
+                error = f"{job.kind} failed: {exc}"
+                self._set_error_only(job, error)
             if error is None and self.after_job is not None:
                 try:
                     self.after_job(self.material)
