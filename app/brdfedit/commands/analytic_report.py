@@ -106,17 +106,6 @@ def plot_names(model: str, material: str = PLOT_MATERIAL) -> list[str]:
     return [f"fig14-{model}-{material}-{attribute}.png" for attribute in PLOT_ATTRIBUTES]
 
 
-def _pyplot() -> Any:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        raise InputError("matplotlib is not installed: pip install 'brdfedit[plots]'") from None
-    return plt
-
-
 def write_plots(
     model: str,
     plots: PlotFolder,
@@ -134,6 +123,8 @@ def write_plots(
     InputError
         If matplotlib is missing, the material is unknown or a file cannot be written.
     """
+    from ..analysis import _pyplot
+
     plt = _pyplot()
     by_name = {f.name: f for f in analytic.study_fits(model)}
     if material not in by_name:
@@ -187,6 +178,8 @@ def run(args: argparse.Namespace) -> int:
     # Every plot target is checked (the one overwrite rule) before the work.
     plots = check_plots(args.plots, plot_names(args.model), args.force) if args.plots else None
     if plots is not None:
+        from ..analysis import _pyplot
+
         _pyplot()  # fail before the work when matplotlib is missing
     # Trained once (a few seconds) for both the report and the plots.
     networks = analytic.train(args.model)
