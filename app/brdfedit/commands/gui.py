@@ -111,25 +111,17 @@ def _timeout(args: argparse.Namespace) -> float:
 
 def _material_file(source: str | None, fresh: bool) -> str | None:
     """The file the window will open (None for a preset): ``source``, or without one
-    the most recent file or preset (as :func:`brdfedit.gui.actions.start` picks it)."""
+    the most recent file or preset (:func:`brdfedit.gui.actions.recent_source`, as the
+    window picks it)."""
     if source is not None:
         return source if os.path.exists(source) else None
     if fresh:
         return None  # the default preset
-    from ..errors import BrdfEditError
-    from ..gui import backend
+    from ..gui.actions import recent_source
     from ..gui.settings import Settings
 
-    try:
-        names: tuple[str, ...] | None = backend.presets()
-    except BrdfEditError:
-        names = None  # no datasets: the start will say so
-    for item in Settings.load().recent:
-        if os.path.isfile(item):
-            return item
-        if names is not None and item in names:
-            return None
-    return None
+    item = recent_source(Settings.load().recent)
+    return item if item is not None and os.path.isfile(item) else None
 
 
 def _screenshot_target(screenshot: str, force: bool, material: str | None) -> tuple[Path, str]:

@@ -46,6 +46,7 @@ __all__ = [
     "native_dialogs_available",
     "open_source",
     "poll_dialogs",
+    "recent_source",
     "recover",
     "redo",
     "request_open",
@@ -90,7 +91,7 @@ def start(state: AppState) -> None:
         settings.load_autosave() if (state.prefs.autosave_enabled and source is None) else None
     )
     if source is None:
-        source = next((r for r in state.settings.recent if _exists(r)), None)
+        source = recent_source(state.settings.recent)
     if source is None:
         source = backend.default_material()
 
@@ -128,8 +129,23 @@ def _start_failed(state: AppState, error: str) -> None:
     state.startup.loading = False
 
 
-def _exists(source: str) -> bool:
-    return os.path.isfile(source) or source in backend.presets()
+def recent_source(recent: Sequence[str]) -> str | None:
+    """The material the window opens without a FILE: the first of the ``recent`` files
+    and presets still there (None: none is). Without the datasets no preset is there;
+    the files still count (the start then reports the datasets)."""
+    names: tuple[str, ...] | None = None
+    for item in recent:
+        if os.path.isfile(item):
+            return item
+        if names is None:
+            try:
+                names = tuple(backend.presets())
+            except BrdfEditError as exc:
+                log.info("recent presets skipped: %s", exc)
+                names = ()
+        if item in names:
+            return item
+    return None
 
 
 def _open_into(worker: MaterialWorker, source: str) -> str:
