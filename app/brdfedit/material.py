@@ -20,8 +20,10 @@ is a history entry that :meth:`Material.undo` and :meth:`Material.redo` walk.
 
 from __future__ import annotations
 
+import errno
 import logging
 import os
+import stat
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -50,6 +52,7 @@ __all__ = [
     "GamutResult",
     "HistoryEntry",
     "Material",
+    "check_material_path",
     "open_source",
     "residual_fade",
     "residual_weight_for",
@@ -156,6 +159,38 @@ def residual_weight_for(x: npt.ArrayLike, x_source: npt.ArrayLike) -> float:
     return residual_fade(rms, RESIDUAL_ATTRIBUTE_RANGE)
 
 
+def check_material_path(spec: str) -> None:
+    """Refuse a material argument that names something other than a regular file.
+
+    A FIFO, a device (``/dev/zero``, ``/dev/stdin``), a folder, a dangling symlink or a
+    symlink loop is named as such (reading it would say "bad file size … 0 bytes", or
+    "neither a file nor a preset"). A name that is not there is left to the preset
+    lookup.
+
+    Raises
+    ------
+    MerlFormatError
+        One line: the path, what was expected and what was found.
+    """
+    expected = "a regular MERL .binary file"
+    try:
+        lst = os.lstat(spec)
+    except (OSError, ValueError):
+        return  # not there (a preset name?), or a name too long: the opener says so
+    mode = lst.st_mode
+    if stat.S_ISLNK(mode):
+        try:
+            mode = os.stat(spec).st_mode
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                found = "a symlink loop"
+            else:
+                found = f"a dangling symlink (to {os.readlink(spec)}, which does not exist)"
+            raise MerlFormatError(spec, "file", expected, found) from None
+    if not stat.S_ISREG(mode):
+        raise MerlFormatError(spec, "file", expected, fileio.kind_of(mode))
+
+
 def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
     """Read a MERL file, or evaluate a preset when ``spec`` names one.
 
@@ -167,8 +202,10 @@ def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
     Raises
     ------
     MerlFormatError
-        For a malformed file, or a name that is neither a file nor a preset.
+        For a malformed file, a path to something other than a regular file (see
+        :func:`check_material_path`), or a name that is neither a file nor a preset.
     """
+    check_material_path(os.fspath(spec))
     path = Path(spec)
     longest = max((len(os.fsencode(part)) for part in path.parts), default=0)
     if longest > fileio.MAX_NAME_BYTES:

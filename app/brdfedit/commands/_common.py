@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import errno
-import os
 import re
-import stat
 import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -14,7 +11,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from .. import fileio, strictjson
+from .. import strictjson
 
 __all__ = [
     "MATERIAL_HELP",
@@ -25,7 +22,6 @@ __all__ = [
     "add_materials",
     "add_output",
     "add_targets",
-    "check_material_path",
     "open_materials",
     "parse_number",
     "per_attribute",
@@ -205,40 +201,6 @@ def stage_progress(enabled: bool = True) -> Iterator[Callable[[str, float], None
             bar.close()
 
 
-def check_material_path(spec: str) -> None:
-    """Refuse a material argument that names something other than a regular file.
-
-    A FIFO, a device (``/dev/zero``, ``/dev/stdin``), a folder, a dangling symlink or a
-    symlink loop is named as such (reading it would say "bad file size … 0 bytes", or
-    "neither a file nor a preset"). A name that is not there is left to the preset
-    lookup.
-
-    Raises
-    ------
-    MerlFormatError
-        One line: the path, what was expected and what was found.
-    """
-    from ..errors import MerlFormatError
-
-    expected = "a regular MERL .binary file"
-    try:
-        lst = os.lstat(spec)
-    except (OSError, ValueError):
-        return  # not there (a preset name?), or a name too long: the opener says so
-    mode = lst.st_mode
-    if stat.S_ISLNK(mode):
-        try:
-            mode = os.stat(spec).st_mode
-        except OSError as exc:
-            if exc.errno == errno.ELOOP:
-                found = "a symlink loop"
-            else:
-                found = f"a dangling symlink (to {os.readlink(spec)}, which does not exist)"
-            raise MerlFormatError(spec, "file", expected, found) from None
-    if not stat.S_ISREG(mode):
-        raise MerlFormatError(spec, "file", expected, fileio.kind_of(mode))
-
-
 def open_materials(specs: Sequence[str]) -> list[Any]:
     """Open files or presets as :class:`brdfedit.material.Material` in the cached space.
 
@@ -247,8 +209,6 @@ def open_materials(specs: Sequence[str]) -> list[Any]:
     from ..material import Material, open_source
     from ..space import load_space
 
-    for spec in specs:
-        check_material_path(spec)
     sources = [open_source(spec) for spec in specs]
     with stage_progress() as progress:
         space = load_space(progress)

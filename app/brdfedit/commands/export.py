@@ -19,7 +19,6 @@ from ._common import (
     add_json,
     add_materials,
     add_output,
-    check_material_path,
     print_json,
 )
 
@@ -61,7 +60,6 @@ def run(args: argparse.Namespace) -> int:
     out = export_files.check_output(
         args.output, args.to, args.force, with_table=args.table, inputs=[args.input]
     )
-    check_material_path(args.input)
     table, name = open_source(args.input)
     written = export_files.write_export(
         table,

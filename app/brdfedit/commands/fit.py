@@ -15,7 +15,6 @@ from ._common import (
     add_json,
     add_materials,
     add_targets,
-    check_material_path,
     print_json,
 )
 
@@ -110,7 +109,6 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("fit: give IN (a .binary file or a preset name) or --all")
     t0 = time.perf_counter()
     parsed = _parse_targets(args)  # bad --set/--hold fail before the fit
-    check_material_path(args.input)
     table, name = open_source(args.input)
     result = fit_module.fit(table, args.model, use_cache=not args.no_cache, source=name)
     edit = _edit(args, result, parsed) if args.sets or args.hold else None

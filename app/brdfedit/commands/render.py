@@ -24,7 +24,7 @@ import numpy.typing as npt
 
 from .. import fileio
 from ..errors import InputError
-from ._common import NUMBER, check_material_path
+from ._common import NUMBER
 
 __all__ = ["parse_light", "parse_size", "register", "run"]
 
@@ -139,6 +139,7 @@ def _check_output(
 
 def _load_input(text: str) -> Any:
     from .. import merl, nbrdf
+    from ..material import check_material_path
 
     check_material_path(text)
     path = Path(text)
