@@ -3,7 +3,7 @@
 # included (under a virtual screen when there is no display). Extra arguments go to pytest.
 set -euo pipefail
 cd "$(dirname "$0")"
-bash scripts/bootstrap.sh
+bash scripts/bootstrap.sh --test
 # Without a GL context the rendering tests fail instead of skipping quietly.
 export BRDFEDIT_REQUIRE_GL=1
 .venv/bin/ruff check app tests benchmarks

@@ -145,7 +145,8 @@ class _Tier:
 
     @property
     def size(self) -> tuple[int, int]:
-        return tuple(getattr(self.renderer, "size", (0, 0)))
+        width, height = getattr(self.renderer, "size", (0, 0))
+        return int(width), int(height)
 
 
 class Viewport:

@@ -380,8 +380,10 @@ class Renderer:
         ``viewport`` = (x, y, width, height) in that framebuffer's pixels, default all.
         """
         self._ensure_environment()
-        vp = viewport if viewport is not None else (0, 0, *framebuffer.size)
-        self.gpu.resolve(self.scene, framebuffer, vp, linear=False)
+        if viewport is None:
+            width, height = framebuffer.size
+            viewport = (0, 0, int(width), int(height))
+        self.gpu.resolve(self.scene, framebuffer, viewport, linear=False)
 
     def copy_picture(self, framebuffer: Any) -> None:
         """Copy the picture (:attr:`display_texture`) over all of ``framebuffer``,
