@@ -4,10 +4,12 @@ Registered from ``tests/conftest.py`` (``pytest_plugins``). Options:
 
 ``--regen-golden``
     Rewrite the golden images under ``tests/golden/`` from the current renderer
-    (only on Mesa llvmpipe, where they are compared) instead of comparing.
+    (only on Mesa llvmpipe, where they are compared) instead of comparing. Each
+    rewritten image's test fails, so the run exits non-zero.
 
 Without a usable OpenGL 3.3 context the GL tests are skipped, unless the environment
-variable ``BRDFEDIT_REQUIRE_GL=1`` asks for them to fail instead.
+variable ``BRDFEDIT_REQUIRE_GL=1`` asks for them to fail instead (``BRDFEDIT_REQUIRE_ALL=1``,
+in ``conftest.py``, turns every skip into a failure).
 """
 
 from __future__ import annotations
@@ -43,7 +45,8 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         "--regen-golden",
         action="store_true",
         default=False,
-        help="rewrite tests/golden/*.png from the current renderer (llvmpipe only)",
+        help="rewrite tests/golden/*.png from the current renderer (llvmpipe only); "
+        "each rewritten image's test fails",
     )
 
 
@@ -145,7 +148,7 @@ def compare_golden(
 
     Only on llvmpipe (other rasterisers differ in the last bits and in sampling);
     elsewhere the test is skipped. With ``regen`` the golden file is rewritten and the
-    test reported as skipped (nothing was compared). On a
+    test fails (nothing was compared). On a
     mismatch the image, the golden one and an amplified difference are written to
     ``tests/_artifacts/``.
 
@@ -162,8 +165,12 @@ def compare_golden(
     if regen:
         GOLDEN.mkdir(exist_ok=True)
         Image.fromarray(image).save(path)
-        # Not a pass: nothing was compared. Reported as skipped, naming the file.
-        pytest.skip(f"golden image {path.name} regenerated (--regen-golden), not compared")
+        # Not a pass: nothing was compared. A failure, so that a run that rewrote images
+        # never ends green; the next run without the option compares them.
+        pytest.fail(
+            f"golden image {path.name} rewritten (--regen-golden), not compared: "
+            "review it, then run again without --regen-golden"
+        )
     if not path.exists():
         pytest.fail(f"golden image {path} missing (run pytest with --regen-golden)")
     with Image.open(path) as im:

@@ -41,6 +41,7 @@ def test_render_read_only_folder_named_before_the_work(
     assert out == "" and list(folder.iterdir()) == []
 
 
+@pytest.mark.skip_allowed(reason="root-only: root writes into any folder")
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a 0o555 folder")
 def test_render_chmod_555_folder(tmp_path: Path) -> None:
     folder = tmp_path / "ro"

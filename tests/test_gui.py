@@ -1,21 +1,19 @@
 """Tests of the editor: its plain logic (no window) and, marked ``gui``, the real window.
 
 The ``gui`` tests drive the editor through the ImGui Test Engine (imgui-bundle's
-``immapp.testing``) inside an X display: the current ``DISPLAY`` if there is one,
-otherwise an ``Xvfb`` started for the session. Without either they are skipped with
-the reason.
+``immapp.testing``) inside an X display: ``x_display`` in ``conftest.py`` (a private
+Xvfb for each xdist worker).
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -335,48 +333,6 @@ def test_thumbnails_are_rendered_once_and_cached(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------------- gui tests
-
-
-def _free_display() -> int:
-    for number in range(90, 140):
-        if (
-            not Path(f"/tmp/.X11-unix/X{number}").exists()
-            and not Path(f"/tmp/.X{number}-lock").exists()
-        ):
-            return number
-    raise RuntimeError("no free X display number")
-
-
-@pytest.fixture(scope="session")
-def x_display() -> Iterator[str]:
-    """An X display: the current one, or a private Xvfb; skips without either."""
-    if os.environ.get("DISPLAY"):
-        yield os.environ["DISPLAY"]
-        return
-    binary = shutil.which("Xvfb")
-    if binary is None:
-        pytest.skip(
-            "GUI tests need an X display: set DISPLAY or install Xvfb (apt-get install xvfb)"
-        )
-    number = _free_display()
-    proc = subprocess.Popen(
-        [binary, f":{number}", "-screen", "0", "1600x1000x24", "-nolisten", "tcp"],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    deadline = time.time() + 10.0
-    while not Path(f"/tmp/.X11-unix/X{number}").exists():
-        if proc.poll() is not None or time.time() > deadline:
-            proc.kill()
-            pytest.skip(f"Xvfb did not start on :{number}")
-        time.sleep(0.05)
-    os.environ["DISPLAY"] = f":{number}"
-    try:
-        yield f":{number}"
-    finally:
-        del os.environ["DISPLAY"]
-        proc.terminate()
-        proc.wait(timeout=10)
 
 
 READY_TIMEOUT_S = 900.0  # the first launch may build the space

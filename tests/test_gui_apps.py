@@ -13,7 +13,6 @@ from brdfedit.gui.settings import Settings
 from brdfedit.gui.state import ABMode
 from test_gui import _picture, _settled, _wait, run_gui
 from test_gui import user_dirs as user_dirs  # fixtures, re-exported for this module
-from test_gui import x_display as x_display
 
 gui = pytest.mark.gui
 

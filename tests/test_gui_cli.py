@@ -35,12 +35,9 @@ def folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
 
 
 @pytest.fixture()
-def display() -> str:
-    """The X display the window opens on (skips without one)."""
-    name = os.environ.get("DISPLAY")
-    if not name:
-        pytest.skip("needs an X display: run under xvfb-run")
-    return name
+def display(x_display: str) -> str:
+    """The X display the window opens on (``conftest.x_display``)."""
+    return x_display
 
 
 def _material(path: Path) -> bytes:

@@ -21,7 +21,6 @@ from brdfedit.gui.display import DisplayTable
 from brdfedit.gui.state import ABMode, BSide, Prompt
 from test_gui import _settled, _wait, gui, run_gui
 from test_gui import user_dirs as user_dirs  # fixtures, re-exported for this module
-from test_gui import x_display as x_display
 
 FIT_TIMEOUT_S = 300.0  # a fit plus its tabulation, on a busy 2-core machine
 #: Cells of the MERL grid the checks compare.

@@ -14,9 +14,9 @@ import pytest
 from brdfedit import merl, synthetic
 from brdfedit.gui import gamut_ui, slicing
 from brdfedit.gui.state import GamutKeep
-from test_gui import _settled, _slider, _wait, gui, run_gui, user_dirs, x_display
+from test_gui import _settled, _slider, _wait, gui, run_gui, user_dirs
 
-__all__ = ["user_dirs", "x_display"]  # fixtures used from test_gui
+__all__ = ["user_dirs"]  # a fixture used from test_gui
 
 #: The test material: a preset pushed 0.03 past a facet of the hull.
 MATERIAL = "pushed-gold-metallic-paint"

@@ -20,9 +20,9 @@ from typing import Any
 
 import pytest
 
-from test_gui import _settled, _wait, gui, run_gui, user_dirs, x_display
+from test_gui import _settled, _wait, gui, run_gui, user_dirs
 
-__all__ = ["user_dirs", "x_display"]  # fixtures used from test_gui
+__all__ = ["user_dirs"]  # a fixture used from test_gui
 
 #: The edit the killed window makes: attribute → normalised value.
 EDITS = {"glossy": 0.8, "bright": 0.6}

@@ -34,7 +34,9 @@ from render_reference import (
 )
 
 mi_mod = pytest.importorskip("mitsuba", reason="Mitsuba 3 is not installed (the 'export' extra)")
-bm = pytest.importorskip("brdfedit.mitsuba")
+# Imported plainly: an ImportError inside brdfedit's own plugin is a failure, not a skip.
+import brdfedit.mitsuba as bm  # noqa: E402
+
 mi: Any = bm.mi
 
 LIGHT = np.array([0.4, 0.5, 1.0]) / np.linalg.norm([0.4, 0.5, 1.0])
@@ -50,10 +52,11 @@ def _write(tmp_path: Path, name: str, rgb: npt.ArrayLike, valid: Any = None) -> 
 
 def _preset_file(tmp_path: Path, name: str) -> Path:
     from brdfedit import nbrdf
+    from brdfedit.errors import DatasetError
 
     try:
         brdf = nbrdf.preset(name)
-    except Exception as exc:  # no datasets folder: the analytic tables still run
+    except DatasetError as exc:  # no datasets folder: the analytic tables still run
         pytest.skip(f"preset {name} unavailable: {exc}")
     path = tmp_path / f"{name}.binary"
     merl.write(path, brdf)

@@ -69,7 +69,7 @@ def _run(cmd: list[str], cwd: Path, env: dict[str, str], timeout: float = RUN_TI
 
 
 @pytest.mark.packaging
-def test_wheel_installs_into_a_fresh_venv_and_runs(tmp_path: Path) -> None:
+def test_wheel_installs_into_a_fresh_venv_and_runs(tmp_path: Path, x_display: str) -> None:
     pytest.importorskip("build", reason="needs the test extra (python -m build)")
     dist = tmp_path / "dist"
     _run(
@@ -139,8 +139,6 @@ def test_wheel_installs_into_a_fresh_venv_and_runs(tmp_path: Path) -> None:
     assert centre[2] > centre[0]  # a blue fabric looks blue where the sphere is
     assert not np.allclose(centre, corner)
 
-    if not os.environ.get("DISPLAY"):
-        pytest.skip("gui --screenshot needs a display (run-tests.sh provides Xvfb)")
     shot = work / "window.png"
     _run(
         [str(exe), "gui", "blue-fabric", "--fresh", "--screenshot", str(shot), "--frames", "3"],

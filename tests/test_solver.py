@@ -27,8 +27,10 @@ except Exception:  # pragma: no cover - depends on the machine
 pytestmark = pytest.mark.skipif(not HAVE_DATA, reason="serrano2016 dataset not available")
 
 TOL = 0.01
-N_EDITS = 10_000  # property test: hypothesis examples + seeded loop together
-N_HYPOTHESIS = 400
+N_HYPOTHESIS = 400  # property test: random edits from random hull points
+N_RANDOM_EDITS = 400  # the seeded loop's random edits, beside one edit per hull facet
+#: Step of the central difference that finds the attribute pushing out of a facet.
+GRADIENT_STEP = 1e-4
 #: Vertices of the MERL hull of our own projections of the 100 presets (issue 8); the
 #: hypothesis strategy needs the number before the fixtures run.
 N_VERTICES = 72
@@ -372,12 +374,35 @@ def test_property_random_edits_stay_inside_hypothesis(
     _check_edit(solver, facets, x0, k, y, hold)
 
 
-@pytest.mark.slow
-def test_property_random_edits_stay_inside_seeded(
+def _outward_edit(
+    solver: Solver, normal: NDArray[np.float64], x0: NDArray[np.float64]
+) -> tuple[int, float]:
+    """The attribute whose change at ``x0`` points most out through the facet of unit
+    normal ``normal``, and the target (1 or 0) that pushes it that way."""
+    plus = solver.values(x0 + GRADIENT_STEP * normal)
+    minus = solver.values(x0 - GRADIENT_STEP * normal)
+    slope = (plus - minus) / (2.0 * GRADIENT_STEP)
+    k = int(np.argmax(np.abs(slope)))
+    return k, 1.0 if slope[k] > 0 else 0.0
+
+
+def test_property_edits_against_every_facet_stay_inside(
     solver: Solver, facets: NDArray[np.float64]
 ) -> None:
+    """One edit against each face of the hull: it starts just inside the face's
+    centroid and pushes the attribute that leads out through it as far as it goes
+    (every tenth holds another attribute). The hull's every face is met by an edit
+    that tries to cross it; the random loop after it covers the inside."""
+    qhull = ConvexHull(solver.hull.points)
+    inner = solver.hull.points.mean(axis=0)
+    for index, simplex in enumerate(qhull.simplices):
+        centroid = solver.hull.points[simplex].mean(axis=0)
+        x0 = 0.99 * centroid + 0.01 * inner
+        k, y = _outward_edit(solver, qhull.equations[index, :5], x0)
+        hold = ((k + 1 + index % 13) % 14,) if index % 10 == 0 else ()
+        _check_edit(solver, facets, x0, k, y, hold)
     rng = np.random.default_rng(20160701)
-    for _ in range(N_EDITS - N_HYPOTHESIS):
+    for _ in range(N_RANDOM_EDITS):
         x0 = _random_start(solver, rng)
         k = int(rng.integers(14))
         if rng.random() < 0.5:
