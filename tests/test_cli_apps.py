@@ -226,6 +226,42 @@ def test_sweep_creates_a_missing_save_dir(
     assert_one_line_error(capsys, again, "glossy-00.binary: file exists")
 
 
+@pytest.mark.gl
+def test_sweep_gamut_option_decides_where_an_outside_material_moves(
+    gl_ctx: Any, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    # A material from outside the MERL gamut (made here, never stored): "--gamut own"
+    # sweeps it in its own edit hull, staying outside and near it; "--gamut merl" moves
+    # every step into the MERL hull. Judged against the hull's half-spaces A·x <= b.
+    from brdfedit import hull, synthetic
+    from brdfedit.material import Material
+
+    source = tmp_path / "silver.binary"
+    merl.write(source, synthetic.outside_material("ggx-rough-silver"))
+    opened = Material.open(str(source))
+    x0 = np.asarray(opened.x, dtype=np.float64)
+    merl_hull = hull.load_hull()
+    assert np.max(merl_hull.A @ x0 - merl_hull.b) > 0.01  # the file lies outside
+    goal = min(1.0, opened.attributes()["fabric"] + 0.4)
+    base = ["sweep", str(source), "--attr", "fabric", "--to", f"{goal:.3f}", "--steps", "2"]
+    runs = {
+        gamut: main_json(
+            capsys, *base, "-o", str(tmp_path / f"{gamut}.png"), "--gamut", gamut, *TINY
+        )
+        for gamut in ("own", "merl")
+    }
+    assert {g: r["gamut"] for g, r in runs.items()} == {"own": "own", "merl": "merl"}
+    for gamut, run in runs.items():
+        np.testing.assert_allclose(run["steps"][0]["x"], x0, atol=1e-9, err_msg=gamut)
+    own = [np.asarray(s["x"]) for s in runs["own"]["steps"][1:]]
+    clamped = [np.asarray(s["x"]) for s in runs["merl"]["steps"][1:]]
+    # merl: every step inside the MERL hull (the solver's tolerance).
+    assert max(float(np.max(merl_hull.A @ x - merl_hull.b)) for x in clamped) <= 1e-6
+    # own: the first step moves locally and is still outside the MERL hull.
+    assert float(np.max(merl_hull.A @ own[0] - merl_hull.b)) > 1e-3
+    assert np.linalg.norm(own[0] - x0) < np.linalg.norm(clamped[0] - x0)
+
+
 # ------------------------------------------------------------------------ interpolate
 
 
