@@ -111,11 +111,40 @@ def test_write_export_checks_format_and_suffix(table_file: Path, tmp_path: Path)
 
 
 def test_write_export_of_given_parameters(table_file: Path, tmp_path: Path) -> None:
-    from brdfedit import export
+    # The written file is read back with MaterialX and judged against what the given
+    # parameters mean in the metal/rough model (not against the exporter's own text):
+    # grey diffuse ρd = 0.2 and specular ks·F0 = 0.5·0.9 = 0.45, α = 0.3.
+    mx = pytest.importorskip("MaterialX", reason="MaterialX is not installed (the 'export' extra)")
     from brdfedit.fit import FitResult
 
     params = FitResult("beckmann", np.full(3, 0.2), np.full(3, 0.5), 0.3, 0.9, source="edited")
     out = tmp_path / "edited.mtlx"
     written = export_files.write_export(merl.read(table_file), out, "mtlx", result=params)
     assert written.fit is params and written.paths == (out,)
-    assert out.read_text(encoding="utf-8") == export.mtlx_document(params)
+    doc = mx.createDocument()
+    mx.readFromXmlFile(doc, str(out))
+    libraries = mx.createDocument()
+    assert mx.loadLibraries(
+        mx.getDefaultDataLibraryFolders(), mx.getDefaultDataSearchPath(), libraries
+    )
+    checked = doc.copy()
+    checked.importLibrary(libraries)
+    valid, why = checked.validate()
+    assert valid, why
+    (material,) = doc.getMaterialNodes()
+    (shader,) = mx.getShaderNodes(material)
+    assert shader.getCategory() == "standard_surface"
+
+    def value(name: str) -> Any:
+        read = shader.getInputValue(name)
+        return np.array(read.asTuple()) if hasattr(read, "asTuple") else float(read)
+
+    base, metal = value("base_color"), value("metalness")
+    # Diffuse (1 − m)·base and normal-incidence specular 0.04·(1 − m) + m·base (glTF).
+    np.testing.assert_allclose((1.0 - metal) * base * value("base"), 0.2, rtol=1e-4)
+    np.testing.assert_allclose(0.04 * (1.0 - metal) + metal * base, 0.45, rtol=1e-4)
+    assert value("specular_roughness") ** 2 == pytest.approx(0.3, rel=1e-5)  # α = r²
+    eta = value("specular_IOR")
+    assert ((eta - 1.0) / (eta + 1.0)) ** 2 == pytest.approx(0.04, rel=1e-4)
+    np.testing.assert_allclose(value("specular_color"), 1.0)
+    assert value("specular") == 1.0
