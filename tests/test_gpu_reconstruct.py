@@ -123,18 +123,78 @@ def test_unedited_source_comes_back(compute_gl: Any) -> None:
         texture.release()
 
 
-def test_choice_is_measured_and_logged(
-    compute_gl: Any, edited: Material, caplog: pytest.LogCaptureFixture
+class _Wrapped:
+    """A real context whose compute shaders fail to build (a driver whose compiler
+    rejects them) or that reports an older OpenGL; everything else is the context's."""
+
+    def __init__(self, ctx: Any, *, version_code: int | None = None) -> None:
+        self._ctx = ctx
+        self._version_code = version_code
+        self.compute_attempts = 0
+
+    @property
+    def version_code(self) -> int:
+        return int(self._ctx.version_code if self._version_code is None else self._version_code)
+
+    def compute_shader(self, source: str) -> Any:
+        import moderngl
+
+        self.compute_attempts += 1
+        raise moderngl.Error("GLSL Compiler failed (compute shaders broken by the test)")
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._ctx, name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        # The context's settings (viewport, blend_func, …) are the real context's.
+        if name.startswith("_") or name == "compute_attempts":
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self._ctx, name, value)
+
+
+def test_choice_follows_the_measured_times(
+    compute_gl: Any,
+    edited: Material,
+    monkeypatch: pytest.MonkeyPatch,
+    caplog: pytest.LogCaptureFixture,
 ) -> None:
+    # Each path in turn is made slower than the other by far more than both take: the
+    # choice must follow (a rule fixed to one path, or to the wrong sign, fails once).
+    import time
+
+    fast, lab, weight = edited._fast(), edited.lab, edited.residual_weight
     with caplog.at_level(logging.INFO, logger="brdfedit.render.gpu_reconstruct"):
-        choice = choose_path(compute_gl, edited._fast(), edited.lab, edited.residual_weight, 1)
-    assert choice.cpu_ms > 0 and choice.gpu_ms > 0
-    assert choice.gpu == (choice.gpu_ms < choice.cpu_ms)
+        plain = choose_path(compute_gl, fast, lab, weight, 1)
+    assert plain.cpu_ms > 0 and plain.gpu_ms > 0
     assert any("display reconstruction on the" in r.getMessage() for r in caplog.records)
+    delay_s = 3.0 * (plain.cpu_ms + plain.gpu_ms) / 1000.0 + 0.2
+
+    real_write = GpuReconstructor.write
+
+    def slow_write(self: GpuReconstructor, *args: Any, **kwargs: Any) -> Any:
+        time.sleep(delay_s)
+        return real_write(self, *args, **kwargs)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(GpuReconstructor, "write", slow_write)
+        slow_gpu = choose_path(compute_gl, fast, lab, weight, 2)
+    assert not slow_gpu.gpu and slow_gpu.gpu_ms >= delay_s * 1000.0 > slow_gpu.cpu_ms
+
+    class SlowCpu:  # the material's reconstructor, its CPU table made slow
+        def __getattr__(self, name: str) -> Any:
+            return getattr(fast, name)
+
+        def table_rgba(self, *args: Any, **kwargs: Any) -> Any:
+            time.sleep(delay_s)
+            return fast.table_rgba(*args, **kwargs)
+
+    slow_cpu = choose_path(compute_gl, SlowCpu(), lab, weight, 2)
+    assert slow_cpu.gpu and slow_cpu.cpu_ms >= delay_s * 1000.0 > slow_cpu.gpu_ms
 
 
-def test_no_compute_falls_back_to_cpu(edited: Material) -> None:
-    class OldContext:  # an OpenGL 3.3 driver: the choice must not even try compute
+def test_gpu_reconstructor_refuses_a_context_without_compute(edited: Material) -> None:
+    class OldContext:  # an OpenGL 3.3 driver: the constructor must not even try compute
         version_code = 330
 
         def __getattr__(self, name: str) -> Any:
@@ -143,6 +203,55 @@ def test_no_compute_falls_back_to_cpu(edited: Material) -> None:
     assert not compute_available(OldContext())
     with pytest.raises(Exception, match="compute shaders"):
         GpuReconstructor(OldContext())
+
+
+def test_display_falls_back_to_cpu_when_compute_shaders_fail(
+    compute_gl: Any,
+    edited: Material,
+    monkeypatch: pytest.MonkeyPatch,
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    # The editor's start-up choice on a driver whose compute shaders do not build: it
+    # tries them, says why it stays on the CPU, and the viewport then shows the
+    # material from the CPU's table, the same picture as the GPU path gives.
+    from brdfedit.gui import display
+    from brdfedit.gui.display import DisplayMode, DisplayTable
+    from brdfedit.gui.viewport import Viewport
+
+    monkeypatch.delenv(display.RECONSTRUCT_ENV, raising=False)
+    broken = _Wrapped(compute_gl)
+    assert compute_available(broken)  # the driver claims OpenGL >= 4.3
+    mode = DisplayMode()
+    fast, lab, weight = edited._fast(), edited.lab, edited.residual_weight
+    first = DisplayTable(fast=fast, lab=lab, weight=weight, rgba=None)
+    with caplog.at_level(logging.INFO):
+        display.choose(broken, first, mode)
+    assert broken.compute_attempts >= 1  # it did try
+    assert mode.chosen and not mode.gpu and "compute failed" in mode.reason
+    assert any("GPU reconstruction unavailable" in r.getMessage() for r in caplog.records)
+    # An older driver: compute is never tried, the CPU is chosen and the reason given.
+    old = _Wrapped(compute_gl, version_code=330)
+    old_mode = DisplayMode()
+    display.choose(old, first, old_mode)
+    assert old.compute_attempts == 0 and not old_mode.gpu
+    assert "no compute shaders" in old_mode.reason
+
+    table = display.display_table(edited, mode)  # what the worker publishes then
+    assert table.rgba is not None  # the texture data, reconstructed on the CPU
+    np.testing.assert_array_equal(table.rgba, fast.table_rgba(lab, weight))
+    pictures = []
+    for ctx, shown in ((broken, table), (compute_gl, first)):
+        viewport = Viewport(ctx, (96, 96))
+        viewport.set_material(shown, 1)
+        viewport.update(ab=False)
+        assert viewport.displayed_version == 1
+        viewport.renderer.reset()
+        viewport.renderer.render_samples(2)
+        pictures.append(viewport.read_display().astype(np.int16))
+    assert broken.compute_attempts == 1  # the viewport did not try again
+    fallback, gpu_picture = pictures
+    assert fallback.std() > 1.0  # a lit object, not a blank frame
+    assert np.abs(fallback - gpu_picture).max() <= 1
 
 
 def test_viewport_shows_the_same_picture_on_both_paths(compute_gl: Any, edited: Material) -> None:
