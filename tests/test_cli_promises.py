@@ -184,9 +184,11 @@ def test_inputs_that_are_not_regular_files(tmp_path: Path) -> None:
 
 
 def test_fov_names_the_option(tmp_path: Path) -> None:
-    for fov in ("0", "170", "-5"):
+    # 179.9999 and 1e-300 are shown as given (":g" showed "180", and 1e-300 divided
+    # by zero in the camera); 5e-324 is named, not a NaN camera distance.
+    for fov in ("0", "170", "-5", "179.9999", "1e-300", "5e-324", "0.00999"):
         status, _, err = run_main("render", "chrome", "-o", str(tmp_path / "x.png"), "--fov", fov)
-        one_line(status, err, f"--fov {fov}: field of view must be in (0, 170) degrees")
+        one_line(status, err, f"--fov {fov}: field of view must be in [0.01, 170) degrees")
 
 
 def test_functionals_without_action_is_one_line() -> None:

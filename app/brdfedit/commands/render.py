@@ -125,6 +125,12 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=run)
 
 
+def _shortest(value: float) -> str:
+    """``value`` in the fewest digits that give it back exactly (179.9999, not 180)."""
+    text = repr(float(value))
+    return text[:-2] if text.endswith(".0") else text
+
+
 def _check_output(
     path_text: str, option: str, suffixes: set[str], force: bool, inputs: list[str]
 ) -> Path:
@@ -192,7 +198,7 @@ def _linear_writer(path: Path, linear: npt.NDArray[np.float32]) -> Callable[[Pat
 def run(args: argparse.Namespace) -> int:
     """Validate everything, render, then write the outputs atomically."""
     from ..render import Camera, DirectionalLight, environment_from_spec, mesh_from_spec
-    from ..render.camera import MAX_FOV
+    from ..render.camera import MAX_FOV, MIN_FOV
     from ..render.context import create_headless_context
     from ..render.renderer import MAX_LIGHTS, Renderer
 
@@ -208,8 +214,11 @@ def run(args: argparse.Namespace) -> int:
     size = parse_size(args.size)
     if not 1 <= args.spp <= 1 << 20:
         raise InputError(f"--spp must be within 1..{1 << 20}, got {args.spp}")
-    if np.isfinite(args.fov) and not 0.0 < args.fov < MAX_FOV:
-        raise InputError(f"--fov {args.fov:g}: field of view must be in (0, {MAX_FOV:g}) degrees")
+    if np.isfinite(args.fov) and not MIN_FOV <= args.fov < MAX_FOV:
+        raise InputError(
+            f"--fov {_shortest(args.fov)}: field of view must be in "
+            f"[{MIN_FOV:g}, {MAX_FOV:g}) degrees"
+        )
     for name, value in (
         ("--exposure", args.exposure),
         ("--env-rotation", args.env_rotation),

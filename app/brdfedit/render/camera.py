@@ -19,11 +19,15 @@ import numpy.typing as npt
 
 from ..errors import InputError
 
-__all__ = ["MAX_FOV", "PROJECTIONS", "Camera"]
+__all__ = ["MAX_FOV", "MIN_FOV", "PROJECTIONS", "Camera"]
 
 PROJECTIONS: tuple[str, ...] = ("perspective", "ortho")
-#: The perspective field of view is in (0, MAX_FOV) degrees.
+#: The perspective field of view is in [MIN_FOV, MAX_FOV) degrees.
 MAX_FOV = 170.0
+#: Narrowest perspective field of view, degrees: the eye then stands about 13,500
+#: scene radii away, where float32 depth and positions still resolve the scene. A
+#: narrower one (1e-300) made near == far (a division by zero) or a NaN distance.
+MIN_FOV = 0.01
 
 Matrix = npt.NDArray[np.float64]
 
@@ -41,7 +45,7 @@ class Camera:
     distance
         Eye–target distance in scene units; ``None`` frames the scene automatically.
     fov
-        Field of view of the smaller image side, degrees (perspective), in (0, 170).
+        Field of view of the smaller image side, degrees (perspective), in [0.01, 170).
     extent
         Half-size of the smaller image side (orthographic), scene units.
     target
@@ -59,8 +63,10 @@ class Camera:
     def __post_init__(self) -> None:
         if self.projection not in PROJECTIONS:
             raise InputError(f"projection must be one of {PROJECTIONS}, got {self.projection!r}")
-        if not 0.0 < self.fov < MAX_FOV:
-            raise InputError(f"field of view must be in (0, {MAX_FOV:g}) degrees, got {self.fov}")
+        if not MIN_FOV <= self.fov < MAX_FOV:
+            raise InputError(
+                f"field of view must be in [{MIN_FOV:g}, {MAX_FOV:g}) degrees, got {self.fov!r}"
+            )
         if not self.extent > 0.0:
             raise InputError(f"orthographic extent must be > 0, got {self.extent}")
         if self.distance is not None and not self.distance > 0.0:
