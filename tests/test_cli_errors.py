@@ -332,3 +332,111 @@ def test_info_json_still_works_after_all_this(lambert_file: Path) -> None:
 def test_run_cli_helper_sees_the_same(tmp_path: Path) -> None:
     proc = run_cli("info", str(tmp_path / "missing.binary"))
     one_line(proc.returncode, proc.stderr, "missing.binary")
+
+
+# ------------------------------------------------- signals once the output is in place
+
+
+def _run_script(code: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=cwd, timeout=300, check=False)  # fmt: skip
+
+
+def test_sigterm_right_after_the_rename_is_success(tmp_path: Path) -> None:
+    # The signal is sent the moment the output is renamed into place: the output is
+    # whole, so the command succeeded (the old code said "terminated", exit 143, and a
+    # rerun without --force was refused).
+    code = (
+        "import os, signal, sys\n"
+        "from brdfedit import cli, fileio\n"
+        "commit = fileio._commit_all\n"
+        "def commit_then_signal(*args, **kwargs):\n"
+        "    commit(*args, **kwargs)\n"
+        "    os.kill(os.getpid(), signal.SIGTERM)\n"
+        "fileio._commit_all = commit_then_signal\n"
+        "sys.exit(cli.main(['preset', 'gray-plastic', '-o', 'out.binary', '--quiet']))\n"
+    )
+    proc = _run_script(code, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    assert merl.read(tmp_path / "out.binary").n_valid == merl.N_ENTRIES
+
+
+def test_sigterm_before_the_rename_is_terminated(tmp_path: Path) -> None:
+    # The control: the same signal while the temporary file is written: 143, one line,
+    # nothing left behind.
+    code = (
+        "import os, signal, sys\n"
+        "from brdfedit import cli, merl\n"
+        "writer = merl.writer\n"
+        "def writer_then_signal(*args, **kwargs):\n"
+        "    inner = writer(*args, **kwargs)\n"
+        "    def write(tmp):\n"
+        "        inner(tmp)\n"
+        "        os.kill(os.getpid(), signal.SIGTERM)\n"
+        "    return write\n"
+        "merl.writer = writer_then_signal\n"
+        "sys.exit(cli.main(['preset', 'gray-plastic', '-o', 'out.binary', '--quiet']))\n"
+    )
+    proc = _run_script(code, tmp_path)
+    assert proc.returncode == 143, proc.stderr
+    assert proc.stderr.splitlines() == ["brdfedit: terminated"]
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_sigterm_at_exit_of_the_program_keeps_its_status(tmp_path: Path) -> None:
+    # Run as the program (argv from sys.argv), a signal after main() returned used to
+    # meet the default handler main() had put back: killed, 143, no message at all.
+    code = (
+        "import os, signal, sys\n"
+        "from brdfedit import cli\n"
+        "sys.argv = ['brdfedit', 'preset', 'gray-plastic', '-o', 'out.binary', '--quiet']\n"
+        "status = cli.main()\n"
+        "os.kill(os.getpid(), signal.SIGTERM)\n"
+        "sys.exit(status)\n"
+    )
+    proc = _run_script(code, tmp_path)
+    assert (proc.returncode, proc.stderr) == (0, "")
+    assert (tmp_path / "out.binary").is_file()
+
+
+def test_signal_inside_an_extension_import_is_terminated(tmp_path: Path) -> None:
+    # SIGTERM while a C extension initialises (OpenEXR, imported inside the EXR writer)
+    # comes out as "ImportError: initialization failed" chained to the signal; it was a
+    # traceback (exit 1). A finder that fails the same way stands in for the timing.
+    code = (
+        "import importlib.abc, importlib.machinery, os, signal, sys, time\n"
+        "from brdfedit import cli\n"
+        "class Loader(importlib.abc.Loader):\n"
+        "    def create_module(self, spec): return None\n"
+        "    def exec_module(self, module):\n"
+        "        try:\n"
+        "            os.kill(os.getpid(), signal.SIGTERM); time.sleep(5)\n"
+        "        except BaseException:\n"
+        "            raise ImportError('initialization failed')\n"
+        "class Finder(importlib.abc.MetaPathFinder):\n"
+        "    def find_spec(self, name, path, target=None):\n"
+        "        if name != 'OpenEXR': return None\n"
+        "        return importlib.machinery.ModuleSpec(name, Loader())\n"
+        "sys.modules.pop('OpenEXR', None)\n"
+        "sys.meta_path.insert(0, Finder())\n"
+        "sys.exit(cli.main(['render', 'gray-plastic', '-o', 'out.png', '--linear-out',\n"
+        "                   'out.exr', '--size', '4', '--spp', '1', '--env', 'none']))\n"
+    )
+    proc = _run_script(code, tmp_path)
+    assert proc.returncode == 143, proc.stderr
+    assert proc.stderr.splitlines() == ["brdfedit: terminated"]
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args", [("--help",), ("edit", "--help"), ("--version",)])
+def test_help_and_version_into_a_full_stdout(args: tuple[str, ...]) -> None:
+    # argparse swallowed the failed write: exit 0 with nothing written.
+    err = io.StringIO()
+    full = io.TextIOWrapper(io.BufferedWriter(_FullDisk()), encoding="utf-8")
+    with contextlib.redirect_stdout(full), contextlib.redirect_stderr(err):
+        try:
+            status = cli.main(list(args))
+        except SystemExit as exc:
+            status = int(exc.code or 0)
+    one_line(status, err.getvalue(), "standard output", "No space left")

@@ -20,6 +20,7 @@ TYPE_CHECKING = False  # not `typing.TYPE_CHECKING`: importing typing costs star
 if TYPE_CHECKING:
     import argparse
     from collections.abc import Sequence
+    from pathlib import Path
     from types import FrameType
     from typing import Any
 
@@ -55,6 +56,14 @@ def _parser_class() -> type[argparse.ArgumentParser]:
 
         def error(self, message: str) -> NoReturn:
             self.exit(2, f"{self.prog}: error: {message}\n")
+
+        def _print_message(self, message: str, file: Any = None) -> None:
+            # argparse swallows a failed write: --help or --version into a full disk
+            # would exit 0 having written nothing. The OSError reaches main() instead.
+            if message:
+                stream = file if file is not None else sys.stderr
+                stream.write(message)
+                stream.flush()
 
     return _Parser
 
@@ -106,13 +115,36 @@ def _join_signed_values(argv: Sequence[str]) -> list[str]:
 
 #: Exit status after SIGTERM (128 + 15, as a shell reports a process killed by it).
 _SIGTERM_STATUS = 143
+#: Exit status after Ctrl-C (128 + 2).
+_SIGINT_STATUS = 130
 
 
 class Terminated(BaseException):
     """Raised in the main thread on SIGTERM, so that cleanup (temporary files) runs."""
 
 
-def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+#: The first SIGINT/SIGTERM received during the current :func:`main` (None: none yet).
+#: Whatever exception follows it is its consequence: a signal landing inside a C
+#: extension's import (OpenEXR in a writer) comes out as an ImportError chained to it.
+_received: int | None = None
+
+
+def _on_signal(signum: int, frame: FrameType | None) -> None:
+    global _received
+    if _received is None:
+        _received = signum
+    fileio = sys.modules.get(f"{__package__}.fileio")
+    # Renames into place finish first: then the outputs are all there or none is.
+    if fileio is not None and fileio.defer_while_held(lambda: _raise_for(signum)):
+        return
+    _raise_for(signum)
+
+
+def _raise_for(signum: int) -> None:
+    import signal
+
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
     raise Terminated(signum)
 
 
@@ -121,12 +153,9 @@ def _install_handlers() -> list[tuple[int, Any]]:
     import signal
 
     installed: list[tuple[int, Any]] = []
-    for signum, handler in (
-        (signal.SIGINT, signal.default_int_handler),
-        (signal.SIGTERM, _on_sigterm),
-    ):
+    for signum in (signal.SIGINT, signal.SIGTERM):
         try:
-            installed.append((signum, signal.signal(signum, handler)))
+            installed.append((signum, signal.signal(signum, _on_signal)))
         except ValueError:
             break  # not the main thread (e.g. main() called from a worker): leave them
     return installed
@@ -137,6 +166,47 @@ def _restore_handlers(previous: list[tuple[int, Any]]) -> None:
 
     for signum, handler in previous:
         signal.signal(signum, handler)
+
+
+def _ignore_signals(installed: list[tuple[int, Any]]) -> None:
+    """Ignore SIGINT/SIGTERM from now on (only where :func:`_install_handlers` could
+    install handlers): the outcome is decided, a late signal must not change it."""
+    import signal
+
+    for signum, _ in installed:
+        signal.signal(signum, signal.SIG_IGN)
+
+
+def _named_outputs(args: argparse.Namespace | None) -> tuple[list[str], list[str]]:
+    """The files and folders the command's options name as its outputs."""
+    if args is None:
+        return [], []
+    files = [getattr(args, name, None) for name in ("output", "linear_out", "screenshot")]
+    folders = [getattr(args, name, None) for name in ("save_dir", "plots")]
+    return (
+        [f for f in files if isinstance(f, str) and f],
+        [f for f in folders if isinstance(f, str) and f],
+    )
+
+
+def _outputs_in_place(args: argparse.Namespace | None, placed: Sequence[Path]) -> bool:
+    """Whether every output the command names is among the files this run put in
+    place (``placed``, from :func:`brdfedit.fileio.placed_files`); a folder output
+    counts when a file was placed in it."""
+    files, folders = _named_outputs(args)
+    if not files and not folders:
+        return False  # a command with no output of its own (info, similar...) was cut short
+
+    def key(path: str | Path) -> tuple[int, int]:
+        st = os.stat(path)
+        return st.st_dev, st.st_ino
+
+    try:
+        done = {key(p) for p in placed}
+        parents = {key(p.parent) for p in placed}
+        return all(key(f) in done for f in files) and all(key(d) in parents for d in folders)
+    except (OSError, ValueError):
+        return False
 
 
 def _silence_stdout() -> None:
@@ -173,41 +243,84 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Input errors print one line and give 2; Ctrl-C gives 130 and SIGTERM 143, after
     any temporary file was removed; a failing standard output (full disk, closed
-    pipe) is reported in one line.
+    pipe) is reported in one line. A signal that arrives once every output the
+    command names is in place changes nothing: the command succeeded (status 0).
+    Run as the program (``argv`` None), the signals are ignored once the outcome is
+    decided, so that the exit status is the one reported; called with ``argv``, the
+    caller's handlers are put back.
     """
-    previous: list[tuple[int, Any]] = []
+    global _received
+    _received = None
+    installed: list[tuple[int, Any]] = []
+    state: dict[str, Any] = {}
+    first_placed = 0
     try:
-        previous = _install_handlers()
+        installed = _install_handlers()
+        from . import fileio
+
+        first_placed = len(fileio.placed_files())
         _tolerant_output()
-        status = _run(argv)
+        status = _run(argv, state)
         sys.stdout.flush()
         return status
-    except KeyboardInterrupt:
+    except SystemExit:
+        raise  # argparse: --help, --version, usage errors
+    except BaseException as exc:
+        _ignore_signals(installed)
+        return _failure(exc, state.get("args"), _placed_since(first_placed))
+    finally:
+        if argv is None:
+            _ignore_signals(installed)
+        else:
+            _restore_handlers(installed)
+
+
+def _failure(exc: BaseException, args: argparse.Namespace | None, placed: Sequence[Path]) -> int:
+    """Report ``exc`` (what ended the command) in one line; return the exit status."""
+    import logging
+
+    signalled = _received is not None or isinstance(exc, KeyboardInterrupt | Terminated)
+    if signalled:
+        if _outputs_in_place(args, placed):
+            logging.getLogger(__name__).info(
+                "a signal arrived once the outputs were in place: the command succeeded"
+            )
+            return 0
+        if isinstance(exc, Terminated) or (_received is not None and _received != _sigint()):
+            _say("terminated")
+            return _SIGTERM_STATUS
         _say("interrupted")
-        return 130
-    except Terminated:
-        _say("terminated")
-        return _SIGTERM_STATUS
-    except BrokenPipeError:
+        return _SIGINT_STATUS
+    if isinstance(exc, BrokenPipeError):
         # The reader went away (e.g. `| head`); silence the flush at exit too.
         _silence_stdout()
         return 0
-    except BrdfEditError as exc:
+    if isinstance(exc, BrdfEditError):
         _say(f"error: {exc}")
         return 2
-    except OSError as exc:
+    if isinstance(exc, OSError):
         # Whatever the OS refused that no command anticipated: one line, not a traceback.
-        name = f"{exc.filename}: " if exc.filename else ""
-        stdout_failed = exc.filename is None
-        if stdout_failed:
+        name = f"{exc.filename}: " if exc.filename else "standard output: "
+        if exc.filename is None:  # standard output failed
             _silence_stdout()
         _say(f"error: {name}{exc.strerror or exc}")
         return 2
-    finally:
-        _restore_handlers(previous)
+    raise exc
 
 
-def _run(argv: Sequence[str] | None) -> int:
+def _placed_since(first: int) -> list[Path]:
+    from . import fileio
+
+    return fileio.placed_files()[first:]
+
+
+def _sigint() -> int:
+    import signal
+
+    return int(signal.SIGINT)
+
+
+def _run(argv: Sequence[str] | None, state: dict[str, Any]) -> int:
     import logging
 
     from . import config
@@ -215,6 +328,7 @@ def _run(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     argv = _join_signed_values(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    state["args"] = args
     if args.verbose:
         logging.basicConfig(level=logging.INFO, format="brdfedit: %(name)s: %(message)s")
     if args.datasets:
@@ -226,6 +340,7 @@ def _run(argv: Sequence[str] | None) -> int:
         config.cache_dir()
     if args.command is None:
         args = parser.parse_args(["gui", *argv]) if "gui" in _commands(parser) else args
+        state["args"] = args
         if args.command is None:
             parser.print_help()
             return 0

@@ -27,7 +27,7 @@ import re
 import secrets
 import stat
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +41,10 @@ __all__ = [
     "check_folder_writable",
     "check_target",
     "create_folders",
+    "defer_while_held",
     "kind_of",
     "missing_folders",
+    "placed_files",
     "read_mat",
     "remove_created_folders",
     "remove_stale_temps",
@@ -67,6 +69,55 @@ MAX_NAME_BYTES = 255
 
 Writer = Callable[[Path], None]
 PathLike = str | os.PathLike[str]
+
+
+#: Every file this process put in place, in order (the CLI checks against it whether
+#: a command's outputs were all written when a signal arrives).
+_placed: list[Path] = []
+
+
+def placed_files() -> list[Path]:
+    """The files :func:`write_files` has put in place in this process, oldest first
+    (absolute paths; a symlink's target where the output was a symlink)."""
+    return list(_placed)
+
+
+#: Depth of :func:`_signals_held` sections of the main thread, and what a signal
+#: handler asked to do once the outermost one ends (see :func:`defer_while_held`).
+_held = 0
+_deferred: list[Callable[[], None]] = []
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """A section of the main thread in which a signal handler that asks
+    (:func:`defer_while_held`) acts only once the section is over: a set of files is
+    renamed into place and recorded in :func:`placed_files` as a whole or not at all.
+    (Masking the signals would not do: another thread would take them.)"""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield  # handlers run in the main thread only: nothing to hold here
+        return
+    global _held
+    _held += 1
+    try:
+        yield
+    finally:
+        _held -= 1
+        if _held == 0 and _deferred:
+            action = _deferred[0]
+            _deferred.clear()
+            action()
+
+
+def defer_while_held(action: Callable[[], None]) -> bool:
+    """For a signal handler: run ``action`` at the end of the current commit section
+    (return True), or return False when none is in progress (act now)."""
+    if _held == 0:
+        return False
+    _deferred.append(action)
+    return True
 
 
 class TargetExistsError(InputError):
@@ -495,7 +546,9 @@ def _write_files(
             temps.append(_make_temp(folder))
             writer(temps[-1])
             _fsync_path(temps[-1])
-        _commit_all(targets, temps, overwrite, option)
+        with _signals_held():
+            _commit_all(targets, temps, overwrite, option)
+            _placed.extend(Path(os.path.abspath(t)) for t in targets)
         for folder in {t.parent for t in targets}:
             _fsync_path(folder, directory=True)
     except OSError as exc:

@@ -68,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
     if args.name is None:
         raise InputError("preset: give a material NAME (or --list to see them)")
     out = Path(args.output) if args.output is not None else Path(f"{args.name}.binary")
+    args.output = str(out)  # the CLI's signal handling asks which output is the command's
     fileio.check_target(args.output or out, args.force, option="-o")
     # Loading first makes an unknown name fail before any work or output.
     nbrdf.load(args.name)
