@@ -9,7 +9,8 @@ ridge model, on the same folds).
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -17,7 +18,11 @@ from .. import functionals, survey
 from ..errors import DatasetError, InputError
 from ._common import per_attribute, print_attribute_table, print_json, with_mean
 
-__all__ = ["build_report", "register", "run"]
+__all__ = ["MAX_SEED", "build_report", "register", "run"]
+
+#: Largest ``--seed`` (numpy's and scikit-learn's seeds are 32-bit).
+MAX_SEED = 2**32 - 1
+_T = TypeVar("_T")
 
 
 def build_report(folds: int = survey.DEFAULT_FOLDS, seed: int = 0) -> dict[str, Any]:
@@ -89,16 +94,33 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if getattr(args, "plots", None) and not getattr(args, "model", None):
         raise InputError("--plots needs --model (the Fig. 14 slices are of analytic models)")
+    # Checked before the work and named: numpy's seed rule and the folds' lower bound
+    # were a ValueError traceback and an unnamed "folds must be..." after it.
+    if args.folds < 2:
+        raise InputError(f"--folds {args.folds}: need at least 2 folds")
+    if not 0 <= args.seed <= MAX_SEED:
+        raise InputError(f"--seed {args.seed}: must be within 0..{MAX_SEED}")
     if getattr(args, "model", None):  # functionals of an analytic model's parameters
         from . import analytic_report
 
-        return analytic_report.run(args)
-    report = build_report(folds=args.folds, seed=args.seed)
+        return _naming_folds(args, lambda: analytic_report.run(args))
+    report = _naming_folds(args, lambda: build_report(folds=args.folds, seed=args.seed))
     if args.json:
         print_json(report)
     else:
         _print_table(report)
     return 0
+
+
+def _naming_folds(args: argparse.Namespace, work: Callable[[], _T]) -> _T:
+    """``work()``, with survey's "folds must be in 2..N" (more folds than stimuli, known
+    once the data are read) naming ``--folds``."""
+    try:
+        return work()
+    except InputError as exc:
+        if str(exc).startswith("folds must be"):
+            raise InputError(f"--folds {args.folds}: {exc}") from None
+        raise
 
 
 def register(subparsers: Any) -> None:
