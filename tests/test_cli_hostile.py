@@ -6,10 +6,13 @@ exit 2, before any work and without a partial output.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from brdfedit import config, space
 from cli_helpers import one_line, run_main
 
 pytestmark = pytest.mark.usefixtures("reset_overrides")
@@ -37,3 +40,75 @@ def test_functionals_report_options_named(args: tuple[str, ...], needle: str) ->
 def test_functionals_report_too_many_folds_named() -> None:
     status, _, err = run_main("functionals", "report", "--folds", "100000")
     one_line(status, err, "--folds 100000", "folds must be in 2..")
+
+
+# ------------------------------------------------------------ tampered space caches
+
+
+@pytest.fixture(scope="module")
+def saved_space() -> dict[str, np.ndarray]:
+    """The arrays of the cached space, as :meth:`brdfedit.space.Space.save` wrote them."""
+    space.load_space()
+    path = config.cache_dir() / f"space-{space.space_cache_key()}.npz"
+    with np.load(path) as data:
+        return {name: np.array(data[name]) for name in data.files}
+
+
+def _tamper(arrays: dict[str, np.ndarray], kind: str) -> dict[str, np.ndarray]:
+    out = dict(arrays)
+    if kind == "align_matrix 4x4":
+        out["align_matrix"] = np.eye(4)
+    elif kind == "NaN in basis":
+        out["basis"] = out["basis"].copy()
+        out["basis"][123, 2] = np.nan
+    elif kind == "Inf in median":
+        out["median"] = out["median"].copy()
+        out["median"][7] = np.inf
+    elif kind == "integer weights":
+        out["weights"] = out["weights"].astype(np.int64)
+    elif kind == "zero weights":
+        out["weights"] = np.zeros_like(out["weights"])
+    elif kind == "short mean":
+        out["mean"] = out["mean"][:-1]
+    elif kind == "mask too short":
+        out["mask"] = out["mask"][:100]
+    elif kind == "basis 1-d":
+        out["basis"] = out["basis"][:, 0]
+    elif kind == "meta not JSON":
+        out["meta"] = np.frombuffer(b"\xff\xfe{", np.uint8)
+    elif kind == "meta a list":
+        out["meta"] = np.frombuffer(b"[1, 2]", np.uint8)
+    elif kind == "names do not match":
+        meta = json.loads(bytes(out["meta"]).decode())
+        meta["names"] = meta["names"][:3]
+        out["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+    elif kind == "singular align_matrix":
+        out["align_matrix"] = np.zeros_like(out["align_matrix"])
+    else:
+        raise AssertionError(kind)
+    return out
+
+
+TAMPERS = ["align_matrix 4x4", "NaN in basis", "Inf in median", "integer weights",
+           "zero weights", "short mean", "mask too short", "basis 1-d", "meta not JSON",
+           "meta a list", "names do not match", "singular align_matrix"]  # fmt: skip
+
+
+def test_intact_space_cache_loads(saved_space: dict[str, np.ndarray], tmp_path: Path) -> None:
+    # The control: the same arrays, saved again untouched, are a space.
+    path = tmp_path / "space.npz"
+    np.savez(path, **saved_space)
+    loaded = space._load_cached_file(path)
+    assert loaded is not None
+    assert loaded.basis.shape == saved_space["basis"].shape
+
+
+@pytest.mark.parametrize("kind", TAMPERS)
+def test_tampered_space_cache_is_rebuilt_not_used(
+    saved_space: dict[str, np.ndarray], tmp_path: Path, kind: str
+) -> None:
+    # It loaded before: a 4x4 align_matrix was a ValueError traceback at the first
+    # projection, a NaN in the basis made `info --json` print null everywhere, exit 0.
+    path = tmp_path / "space.npz"
+    np.savez(path, **_tamper(saved_space, kind))
+    assert space._load_cached_file(path) is None

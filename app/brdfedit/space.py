@@ -787,24 +787,89 @@ class Space:
 
     @classmethod
     def load(cls, path: Path) -> Space:
-        """Load a space saved by :meth:`save`."""
-        with np.load(path) as data:
-            meta = json.loads(bytes(data["meta"]).decode())
-            mask = np.unpackbits(data["mask"])[: merl.N_ENTRIES].astype(bool).reshape(merl.SHAPE)
-            return cls(
-                mask=mask,
-                weights=data["weights"],
-                median=data["median"],
-                mean=data["mean"],
-                basis=data["basis"],
-                singular_values=data["singular_values"],
-                align_matrix=data["align_matrix"],
-                align_offset=data["align_offset"],
-                training_names=list(meta["names"]),
-                training_alpha=data["training_alpha"],
-                report=dict(meta["report"]),
-                key=str(meta["key"]),
-            )
+        """Load a space saved by :meth:`save`.
+
+        Raises
+        ------
+        ValueError
+            The file loads but is not a space: an array of the wrong shape or dtype,
+            a NaN/Inf value, a zero weight, or malformed metadata (the cache is then
+            rebuilt, never used: a tampered basis made every value NaN).
+        """
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(bytes(_array(data, "meta", np.uint8, 1)).decode())
+            packed = _array(data, "mask", np.uint8, 1)
+            if packed.shape != ((merl.N_ENTRIES + 7) // 8,):
+                raise ValueError(f"mask has shape {packed.shape}")
+            mask = np.unpackbits(packed)[: merl.N_ENTRIES].astype(bool).reshape(merl.SHAPE)
+            n = int(mask.sum())
+            arrays = {name: _array(data, name, np.floating, ndim) for name, ndim in _SAVED_FLOATS}
+        basis = arrays["basis"]
+        k = basis.shape[1]
+        n_names = arrays["training_alpha"].shape[0]
+        expected = {
+            "weights": (n,),
+            "median": (n,),
+            "mean": (n,),
+            "basis": (n, k),
+            "align_matrix": (k, k),
+            "align_offset": (k,),
+            "training_alpha": (n_names, 3, k),
+        }
+        for name, shape in expected.items():
+            if arrays[name].shape != shape:
+                raise ValueError(f"{name} has shape {arrays[name].shape}, expected {shape}")
+        if k < 1 or arrays["singular_values"].shape[0] < k:
+            raise ValueError(f"{k} components for {arrays['singular_values'].shape[0]} values")
+        if not np.all(arrays["weights"] > 0):
+            raise ValueError("weights must be > 0")
+        if abs(np.linalg.det(arrays["align_matrix"])) == 0.0:
+            raise ValueError("align_matrix is singular")
+        names, report, key = meta["names"], meta["report"], meta["key"]
+        if not (isinstance(names, list) and all(isinstance(x, str) for x in names)):
+            raise ValueError("meta names must be a list of strings")
+        if len(names) != n_names or not isinstance(report, dict) or not isinstance(key, str):
+            raise ValueError("meta does not match the arrays")
+        return cls(
+            mask=mask,
+            weights=arrays["weights"],
+            median=arrays["median"],
+            mean=arrays["mean"],
+            basis=basis,
+            singular_values=arrays["singular_values"],
+            align_matrix=arrays["align_matrix"],
+            align_offset=arrays["align_offset"],
+            training_names=list(names),
+            training_alpha=arrays["training_alpha"],
+            report=dict(report),
+            key=key,
+        )
+
+
+#: The float arrays of a saved space and their number of dimensions.
+_SAVED_FLOATS: tuple[tuple[str, int], ...] = (
+    ("weights", 1),
+    ("median", 1),
+    ("mean", 1),
+    ("basis", 2),
+    ("singular_values", 1),
+    ("align_matrix", 2),
+    ("align_offset", 1),
+    ("training_alpha", 3),
+)
+
+
+def _array(data: Any, name: str, kind: Any, ndim: int) -> npt.NDArray[Any]:
+    """``data[name]`` checked: dtype of ``kind``, ``ndim`` dimensions, finite values
+    (floats, returned as float64). ValueError (or KeyError) otherwise."""
+    value = np.asarray(data[name])
+    if not np.issubdtype(value.dtype, kind) or value.ndim != ndim:
+        raise ValueError(f"{name} is {value.dtype} of {value.ndim} dimensions")
+    if kind is np.floating:
+        value = value.astype(np.float64, copy=False)
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"{name} holds NaN or Inf")
+    return value
 
 
 class FastReconstructor:
@@ -1223,7 +1288,7 @@ def _load_cached_file(path: Path) -> Space | None:
         return None
     try:
         return Space.load(path)
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         log.info("damaged space cache %s is rebuilt (%s)", path, exc)
         return None
 
