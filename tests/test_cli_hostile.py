@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from brdfedit import config, space
+from brdfedit.commands import _apps
 from cli_helpers import one_line, run_main
 
 pytestmark = pytest.mark.usefixtures("reset_overrides")
@@ -112,3 +113,36 @@ def test_tampered_space_cache_is_rebuilt_not_used(
     path = tmp_path / "space.npz"
     np.savez(path, **_tamper(saved_space, kind))
     assert space._load_cached_file(path) is None
+
+
+# ------------------------------------------------------------------ strip sizes
+
+
+def test_strip_shape_is_what_compose_strip_makes() -> None:
+    frames = [[np.zeros((9, 7, 3), np.uint8)] * 4] * 2
+    labels = [["a"] * 4] * 2
+    for titles in (None, ["x", "y"]):
+        strip = _apps.compose_strip(frames, labels, titles)
+        width, height = _apps.strip_shape((7, 9), 4, rows=2, titles=titles is not None)
+        assert strip.shape[:2] == (height, width)
+
+
+@pytest.mark.parametrize(
+    ("command", "size", "steps", "suffix", "needle"),
+    [
+        ("sweep", "8192", "64", ".png", "more than 268,435,456"),
+        ("sweep", "1008", "64", ".jpg", "a JPEG side is at most 65500"),
+        ("interpolate", "4096x8192", "8", ".png", "more than 268,435,456"),
+    ],
+)
+def test_oversized_strip_refused_before_the_work(
+    tmp_path: Path, command: str, size: str, steps: str, suffix: str, needle: str
+) -> None:
+    # Both ran: 7.8 GB after 60 s for the first, a JPEG error after 42 s for the second.
+    out = tmp_path / f"strip{suffix}"
+    inputs = ["gray-plastic"] if command == "sweep" else ["gray-plastic", "chrome"]
+    extra = ["--attr", "glossy", "--to", "0.5"] if command == "sweep" else []
+    status, _, err = run_main(command, *inputs, *extra, "--size", size, "--steps", steps,
+                              "--env", "none", "-o", str(out))  # fmt: skip
+    one_line(status, err, f"-o {out}", needle)
+    assert list(tmp_path.iterdir()) == []

@@ -25,11 +25,15 @@ from .render import _accumulate, _check_output, _png_writer, parse_size
 __all__ = [
     "IMAGE_SUFFIXES",
     "add_render_options",
+    "MAX_JPEG_SIDE",
+    "MAX_STRIP_PIXELS",
     "check_image_output",
     "check_strip_args",
+    "check_strip_size",
     "compose_strip",
     "render_frames",
     "scene_from_args",
+    "strip_shape",
     "strip_writer",
 ]
 
@@ -45,6 +49,12 @@ _TITLE_WIDTH = 150
 _BACKGROUND = (255, 255, 255)
 _TEXT = (20, 20, 20)
 _WARN = (190, 30, 30)
+#: Largest strip, pixels: about 800 MB as RGB, and as much again in its frames. The
+#: strip is checked against it before any work (64 steps of 8192 px frames asked for
+#: 4.4 gigapixels and grew past 7.8 GB before it was stopped).
+MAX_STRIP_PIXELS = 1 << 28
+#: Longest side a JPEG file takes (libjpeg's JPEG_MAX_DIMENSION), pixels.
+MAX_JPEG_SIDE = 65500
 
 
 def add_render_options(parser: argparse.ArgumentParser) -> None:
@@ -84,6 +94,38 @@ def check_strip_args(
         reason = f" ({why})" if why else ""
         raise InputError(f"--steps {args.steps}: must be within {min_steps}..{MAX_STEPS}{reason}")
     return out
+
+
+def strip_shape(
+    size: tuple[int, int], columns: int, rows: int = 1, titles: bool = True
+) -> tuple[int, int]:
+    """(width, height) in pixels of the strip :func:`compose_strip` makes of ``rows``
+    rows of ``columns`` frames of ``size`` (width, height), with or without titles."""
+    w, h = size
+    return (_TITLE_WIDTH if titles else 0) + columns * w, rows * (h + _LABEL_HEIGHT)
+
+
+def check_strip_size(
+    out: Path, size: tuple[int, int], columns: int, rows: int = 1, titles: bool = True
+) -> None:
+    """Refuse, before the work, a strip too large to hold or to write to ``out``.
+
+    Raises
+    ------
+    InputError
+        The strip (:func:`strip_shape`) has more than :data:`MAX_STRIP_PIXELS` pixels,
+        or a side beyond :data:`MAX_JPEG_SIDE` for a JPEG ``out``.
+    """
+    width, height = strip_shape(size, columns, rows, titles)
+    what = f"-o {out}: a strip of {rows * columns} frames of {size[0]}x{size[1]} is {width}x{height}"
+    hint = "fewer --steps or a smaller --size"
+    if width * height > MAX_STRIP_PIXELS:
+        raise InputError(f"{what} pixels, more than {MAX_STRIP_PIXELS:,} ({hint})")
+    jpeg = out.suffix.lower() in (".jpg", ".jpeg")
+    if jpeg and max(width, height) > MAX_JPEG_SIDE:
+        raise InputError(
+            f"{what} pixels; a JPEG side is at most {MAX_JPEG_SIDE} ({hint}, or a .png)"
+        )
 
 
 def scene_from_args(args: argparse.Namespace) -> dict[str, Any]:

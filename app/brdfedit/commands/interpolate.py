@@ -64,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
         args, [args.a, args.b], min_steps=2, why="two differences at least, to measure uniformity"
     )
     scene = _apps.scene_from_args(args)
+    _apps.check_strip_size(out, scene["size"], args.steps + 1, rows=3 if args.pc_row else 2)
     a, b = open_materials([args.a, args.b])
     result = interpolate(a, b, args.steps, pc_row=args.pc_row)
     named = result.rows()

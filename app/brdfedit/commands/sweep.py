@@ -86,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
     if not (0.0 <= args.to <= 1.0):
         raise InputError(f"--to {args.to}: must be in [0, 1]")
     scene = _apps.scene_from_args(args)
+    _apps.check_strip_size(out, scene["size"], args.steps + 1)
     save_dir = Path(args.save_dir) if args.save_dir else None
     # Checked now, created only when the files are written (a failed run leaves none).
     new_folders = (
