@@ -24,9 +24,9 @@ from .render import _accumulate, _check_output, _png_writer, parse_size
 
 __all__ = [
     "IMAGE_SUFFIXES",
-    "add_render_options",
     "MAX_JPEG_SIDE",
     "MAX_STRIP_PIXELS",
+    "add_render_options",
     "check_image_output",
     "check_strip_args",
     "check_strip_size",
@@ -117,7 +117,8 @@ def check_strip_size(
         or a side beyond :data:`MAX_JPEG_SIDE` for a JPEG ``out``.
     """
     width, height = strip_shape(size, columns, rows, titles)
-    what = f"-o {out}: a strip of {rows * columns} frames of {size[0]}x{size[1]} is {width}x{height}"
+    frames = f"{rows * columns} frames of {size[0]}x{size[1]}"
+    what = f"-o {out}: a strip of {frames} is {width}x{height}"
     hint = "fewer --steps or a smaller --size"
     if width * height > MAX_STRIP_PIXELS:
         raise InputError(f"{what} pixels, more than {MAX_STRIP_PIXELS:,} ({hint})")
