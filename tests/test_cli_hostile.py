@@ -7,13 +7,15 @@ exit 2, before any work and without a partial output.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from brdfedit import config, space
+from brdfedit import config, merl, space
 from brdfedit.commands import _apps
+from brdfedit.render import lambertian_table
 from cli_helpers import one_line, run_main
 
 pytestmark = pytest.mark.usefixtures("reset_overrides")
@@ -146,3 +148,82 @@ def test_oversized_strip_refused_before_the_work(
                               "--env", "none", "-o", str(out))  # fmt: skip
     one_line(status, err, f"-o {out}", needle)
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------ empty values
+
+
+@pytest.fixture(scope="module")
+def lambert_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("in") / "lambert.binary"
+    merl.write(path, merl.MerlBRDF.from_rgb(lambertian_table((0.5, 0.4, 0.3))))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (("edit", "IN", "--ab", "", "-o", "OUT"), "--ab: empty value"),
+        (("similar", "IN", "--by", ""), "--by: empty value"),
+        (("similar", "IN", "--by", ","), "--by ','"),
+        (("similar", "IN", "--by", "glossy,"), "--by 'glossy,'"),
+        (("analysis", "--attrs", ""), "--attrs: empty value"),
+        (("analysis", "--attrs", ",,"), "--attrs ',,'"),
+        (("gamut", "IN", "--keep", "", "-o", "OUT"), "--keep: empty value"),
+        (("gamut", "IN", "--keep", ",,", "-o", "OUT"), "--keep ,,"),
+        (("gamut", "IN", "--keep", "glossy", "--keep", ",", "-o", "OUT"), "--keep ,"),
+        (("info", ""), "FILE: empty value"),
+        (("render", "IN", "-o", "OUT.png", "--env", ""), "--env: empty value"),
+        (("render", "IN", "-o", "OUT.png", "--mesh", ""), "--mesh: empty value"),
+        (("--datasets", "", "info", "IN"), "--datasets: empty value"),
+        (("--cache", "", "info", "IN"), "--cache: empty value"),
+    ],
+)
+def test_empty_values_are_refused(
+    tmp_path: Path, lambert_file: Path, args: tuple[str, ...], needle: str
+) -> None:
+    # Each passed silently: no shift, every attribute compared or kept, "." as a file.
+    out = tmp_path / "out.binary"
+    argv = [
+        str(lambert_file) if a == "IN" else str(out) if a == "OUT" else
+        str(tmp_path / "out.png") if a == "OUT.png" else a
+        for a in args
+    ]  # fmt: skip
+    status, stdout, err = run_main(*argv)
+    one_line(status, err, needle)
+    assert stdout == "" and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("option", "value"), [("--by", "shiny"), ("--attrs", "shiny"), ("--by", "glossy,glossy")]
+)
+def test_attribute_lists_name_the_option(lambert_file: Path, option: str, value: str) -> None:
+    args = ("similar", str(lambert_file)) if option == "--by" else ("analysis",)
+    status, _, err = run_main(*args, option, value)
+    one_line(status, err, f"{option} {value!r}: ")
+
+
+# ---------------------------------------------- outputs checked before the work
+
+
+@pytest.mark.parametrize("command", ["edit", "gamut", "preset"])
+def test_unwritable_output_folder_refused_before_the_work(
+    tmp_path: Path, lambert_file: Path, monkeypatch: pytest.MonkeyPatch, command: str
+) -> None:
+    # Tests may run as root, where only a read-only mount refuses a write: access() is
+    # faked for the folder. They did the work first (and, as root, wrote the file).
+    folder = tmp_path / "locked"
+    folder.mkdir()
+    real = os.access
+    monkeypatch.setattr(
+        os, "access", lambda p, m, **kw: False if Path(p) == folder else real(p, m, **kw)
+    )
+    out = folder / "out.binary"
+    argv = {
+        "edit": ["edit", str(lambert_file), "--set", "glossy=0.5", "-o", str(out)],
+        "gamut": ["gamut", str(lambert_file), "--nearest", "-o", str(out)],
+        "preset": ["preset", "gray-plastic", "-o", str(out), "--quiet"],
+    }[command]
+    status, _, err = run_main(*argv)
+    one_line(status, err, f"-o {out}: cannot write there: folder {folder} is not writable")
+    assert list(folder.iterdir()) == []

@@ -372,5 +372,25 @@ def test_missing_folders_refuses_an_existing_folder_it_cannot_write(
         InputError, match=r"^--plots .*: cannot write there: folder .* not writable$"
     ):
         fileio.missing_folders(tmp_path, option="--plots")
-    with pytest.raises(InputError, match=r"cannot create it in .* \(permission denied\)$"):
+    with pytest.raises(InputError, match=r"cannot create it: folder .* is not writable$"):
         fileio.missing_folders(tmp_path / "new", option="--plots")
+
+
+def test_missing_folders_names_a_read_only_file_system(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # --plots on a read-only file system said "permission denied" (issue 23).
+    real_access, real_statvfs = os.access, os.statvfs
+
+    class ReadOnly:
+        f_flag = os.ST_RDONLY
+
+    monkeypatch.setattr(
+        os, "access", lambda p, m, **kw: False if Path(p) == tmp_path else real_access(p, m, **kw)
+    )
+    monkeypatch.setattr(
+        os, "statvfs", lambda p: ReadOnly() if Path(p) == tmp_path else real_statvfs(p)
+    )
+    for folder in (tmp_path, tmp_path / "new" / "deeper"):
+        with pytest.raises(InputError, match=r"folder .* is on a read-only file system$"):
+            fileio.missing_folders(folder, option="--plots")

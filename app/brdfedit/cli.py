@@ -329,6 +329,7 @@ def _run(argv: Sequence[str] | None, state: dict[str, Any]) -> int:
     argv = _join_signed_values(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     state["args"] = args
+    _refuse_empty_values(parser, args)
     if args.verbose:
         logging.basicConfig(level=logging.INFO, format="brdfedit: %(name)s: %(message)s")
     if args.datasets:
@@ -345,6 +346,28 @@ def _run(argv: Sequence[str] | None, state: dict[str, Any]) -> int:
             parser.print_help()
             return 0
     return int(args.func(args) or 0)
+
+
+def _refuse_empty_values(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Refuse an empty value ("") of any option or argument of the chosen command.
+
+    No option means anything by an empty value; several read it as "not given" (``edit
+    --ab ""`` made no shift, ``similar --by ""`` compared on every attribute) and file
+    arguments as the current folder (``info ""`` spoke of ".").
+    """
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            chosen = getattr(args, action.dest, None) if action.dest else None
+            if isinstance(chosen, str) and chosen in action.choices:
+                _refuse_empty_values(action.choices[chosen], args)
+            continue
+        value = getattr(args, action.dest, None)
+        values = value if isinstance(value, list) else [value]
+        if any(isinstance(item, str) and item == "" for item in values):
+            name = "/".join(action.option_strings) or str(action.metavar or action.dest)
+            raise BrdfEditError(f"{name}: empty value")
 
 
 def _commands(parser: argparse.ArgumentParser) -> set[str]:

@@ -292,9 +292,10 @@ def missing_folders(path: PathLike, option: str = "") -> list[Path]:
             where = "is" if current == Path(text) else f"{current} is"
             raise InputError(f"{label}: {where} {what}, not a folder")
         if not os.access(current, os.W_OK | os.X_OK):
+            why = _unwritable(current)
             if missing:
-                raise InputError(f"{label}: cannot create it in {current} (permission denied)")
-            raise InputError(f"{label}: cannot write there: folder {current} is not writable")
+                raise InputError(f"{label}: cannot create it: folder {current} {why}")
+            raise InputError(f"{label}: cannot write there: folder {current} {why}")
         break
     missing.reverse()
     return missing
@@ -360,12 +361,17 @@ def check_folder_writable(path: PathLike, option: str = "", named: PathLike | No
     folder = Path(path).parent
     if os.access(folder, os.W_OK | os.X_OK):
         return
+    raise InputError(f"{label}: cannot write there: folder {folder} {_unwritable(folder)}")
+
+
+def _unwritable(folder: Path) -> str:
+    """Why ``folder``, which :func:`os.access` says cannot be written, cannot be: "is on
+    a read-only file system" or "is not writable" (permissions)."""
     try:
         read_only = bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
     except (OSError, AttributeError):  # no statvfs (Windows): say what access() said
         read_only = False
-    why = "is on a read-only file system" if read_only else "is not writable"
-    raise InputError(f"{label}: cannot write there: folder {folder} {why}")
+    return "is on a read-only file system" if read_only else "is not writable"
 
 
 def remove_created_folders(folders: Sequence[Path]) -> None:

@@ -22,6 +22,7 @@ __all__ = [
     "add_materials",
     "add_output",
     "add_targets",
+    "attribute_list",
     "open_materials",
     "parse_number",
     "per_attribute",
@@ -83,6 +84,31 @@ def add_materials(parser: argparse.ArgumentParser, *metavars: str, optional: boo
         dest = "input" if metavar == "IN" else metavar.lower()
         extra: dict[str, Any] = {"nargs": "?"} if optional else {}
         parser.add_argument(dest, metavar=metavar, help=MATERIAL_HELP, **extra)
+
+
+def attribute_list(option: str, text: str | None) -> list[str] | None:
+    """A comma-separated attribute option (``--by``, ``--attrs``) checked and named.
+
+    Returns None where the option was not given.
+
+    Raises
+    ------
+    InputError
+        An empty name in the list (``""``, ``",,"``), an unknown or a repeated name; the
+        message names ``option`` and its value.
+    """
+    from ..compare import parse_attributes
+    from ..errors import InputError
+
+    if text is None:
+        return None
+    names = [name.strip() for name in text.split(",")]
+    if not all(names):
+        raise InputError(f"{option} {text!r}: expected attribute names separated by commas")
+    try:
+        return parse_attributes(names)
+    except InputError as exc:
+        raise InputError(f"{option} {text!r}: {exc}") from None
 
 
 def add_output(

@@ -84,7 +84,7 @@ def _summary(corr: dict[str, Any]) -> list[str]:
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit analysis``."""
     from .. import analysis
-    from ..compare import parse_attributes
+    from ._common import attribute_list
 
     clusters = list(args.cluster) or list(analysis.CLUSTERS)
     repeated = sorted({c for c in clusters if clusters.count(c) > 1})
@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(
                 f"--cluster {cluster!r}: unknown (choose from {', '.join(analysis.CLUSTERS)})"
             )
-    attrs = parse_attributes(args.attrs.split(",")) if args.attrs else None
+    attrs = attribute_list("--attrs", args.attrs)
     if not 2 <= args.resolution <= 512:
         raise InputError(f"--resolution {args.resolution}: must be within 2..512")
     plots = _plot_folder(args.plots, clusters, args.force) if args.plots else None

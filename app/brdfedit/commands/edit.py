@@ -149,10 +149,12 @@ def _once(option: str, values: list[Any] | None) -> Any:
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit edit``."""
     out = Path(args.output)
-    fileio.check_target(args.output, args.force, inputs=[args.input], option="-o")
+    target = fileio.check_target(args.output, args.force, inputs=[args.input], option="-o")
+    # The work takes seconds: a folder that cannot be written is named before it.
+    fileio.check_folder_writable(target, "-o", named=args.output)
     args.ab = _once("--ab", args.ab)
     args.chroma = _once("--chroma", args.chroma)
-    ab = parse_ab(args.ab) if args.ab else None
+    ab = parse_ab(args.ab) if args.ab is not None else None  # "" is refused there
     if args.chroma is not None and (not math.isfinite(args.chroma) or args.chroma < 0):
         raise InputError(f"--chroma {args.chroma}: must be a finite number >= 0")
     (material,) = open_materials([args.input])

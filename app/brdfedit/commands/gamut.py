@@ -58,7 +58,9 @@ def _keep_text(values: list[str]) -> str:
         An attribute named twice, or ``all``/``none`` beside other names.
     """
     given = " ".join(f"--keep {v}" for v in values)
-    items = [p.strip() for value in values for p in value.split(",") if p.strip()]
+    items = [p.strip() for value in values for p in value.split(",")]
+    if not all(items):  # "", ",," or "glossy,": nothing would be kept, silently
+        raise InputError(f"{given}: expected attribute names separated by commas")
     for special in ("all", "none"):
         if special in items and len(items) > 1:
             raise InputError(f"{given}: '{special}' cannot be combined with other attributes")
@@ -72,7 +74,9 @@ def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit gamut``."""
     out = Path(args.output)
     # The one overwrite rule (fileio): checked before the work, applied again on save.
-    fileio.check_target(args.output, args.force, inputs=[args.input], option="-o")
+    target = fileio.check_target(args.output, args.force, inputs=[args.input], option="-o")
+    # The work takes seconds: a folder that cannot be written is named before it.
+    fileio.check_folder_writable(target, "-o", named=args.output)
     if args.nearest and args.keep is not None:
         raise InputError("--nearest and --keep exclude each other (--nearest = --keep none)")
     if not args.nearest and args.keep is None:

@@ -69,7 +69,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("preset: give a material NAME (or --list to see them)")
     out = Path(args.output) if args.output is not None else Path(f"{args.name}.binary")
     args.output = str(out)  # the CLI's signal handling asks which output is the command's
-    fileio.check_target(args.output or out, args.force, option="-o")
+    target = fileio.check_target(args.output or out, args.force, option="-o")
+    # The work takes seconds: a folder that cannot be written is named before it.
+    fileio.check_folder_writable(target, "-o", named=args.output)
     # Loading first makes an unknown name fail before any work or output.
     nbrdf.load(args.name)
 

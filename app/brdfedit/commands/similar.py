@@ -34,12 +34,12 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit similar``."""
-    from ..compare import folder_coordinates, parse_attributes, similar
-    from ._common import open_materials
+    from ..compare import folder_coordinates, similar
+    from ._common import attribute_list, open_materials
 
     if args.top < 1:
         raise InputError(f"--top must be >= 1, got {args.top}")
-    by = parse_attributes(args.by.split(",")) if args.by else None
+    by = attribute_list("--by", args.by)
     if args.folder is not None:
         from pathlib import Path
 
