@@ -227,3 +227,81 @@ def test_unwritable_output_folder_refused_before_the_work(
     status, _, err = run_main(*argv)
     one_line(status, err, f"-o {out}: cannot write there: folder {folder} is not writable")
     assert list(folder.iterdir()) == []
+
+
+# ------------------------------------------------------------------------ meshes
+
+
+def _binary_stl(header: bytes) -> bytes:
+    triangle = np.zeros(12, "<f4")
+    triangle[3:] = [0, 0, 0, 1, 0, 0, 0, 1, 0]
+    return header.ljust(80, b"\0") + np.array([1], "<u4").tobytes() + triangle.tobytes() + b"\0\0"
+
+
+def test_binary_stl_with_a_non_utf8_header_loads(tmp_path: Path) -> None:
+    # The control of the next test: a well-formed binary STL whose free-text header is
+    # not UTF-8 loads (the retry with a blank header must not break what trimesh reads).
+    from brdfedit.render.meshes import load_mesh
+
+    path = tmp_path / "tri.stl"
+    path.write_bytes(_binary_stl(b"\xff\xfe made by a tool in latin-1 \xe9"))
+    mesh = load_mesh(path)
+    assert mesh.triangles.shape == (1, 3)
+    assert sorted(map(tuple, mesh.positions.round(6).tolist())) == sorted(
+        map(tuple, load_mesh_reference(path).tolist())
+    )
+
+
+def load_mesh_reference(path: Path) -> np.ndarray:
+    """The triangle's corners read straight from the file, centred and scaled as
+    :func:`brdfedit.render.meshes.load_mesh` documents (bounding box centre, radius 1)."""
+    corners = np.frombuffer(path.read_bytes()[84 + 12 : 84 + 48], "<f4").reshape(3, 3)
+    centred = corners - 0.5 * (corners.min(axis=0) + corners.max(axis=0))
+    return np.round(centred / np.sqrt((centred**2).sum(axis=1)).max(), 6)
+
+
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        (b"solid x\nfacet garbage\n", "no triangles"),
+        (b"\xff" * 84, "cannot read mesh"),
+    ],
+)
+def test_malformed_stl_is_one_line(
+    tmp_path: Path, lambert_file: Path, content: bytes, needle: str
+) -> None:
+    # trimesh guesses the encoding of text that is not UTF-8 with charset_normalizer,
+    # not a dependency: "cannot read mesh (ModuleNotFoundError: No module named ...)".
+    path = tmp_path / "bad.stl"
+    path.write_bytes(content)
+    status, _, err = run_main("render", str(lambert_file), "-o", str(tmp_path / "x.png"),
+                              "--mesh", str(path), "--env", "none")  # fmt: skip
+    line = one_line(status, err, f"{path}: ", needle)
+    assert "ModuleNotFoundError" not in line
+
+
+def test_mesh_beyond_float_range_is_refused_without_warnings(
+    tmp_path: Path, lambert_file: Path
+) -> None:
+    # Eight RuntimeWarnings, exit 0, and no object in the picture.
+    path = tmp_path / "huge.obj"
+    path.write_text("v 1e308 1e308 1e308\nv -1e308 1e308 0\nv 0 -1e308 1e308\nf 1 2 3\n")
+    status, _, err = run_main("render", str(lambert_file), "-o", str(tmp_path / "x.png"),
+                              "--mesh", str(path), "--env", "none")  # fmt: skip
+    one_line(status, err, f"{path}: vertex coordinates up to 1e+308", "at most 1e+30")
+    assert not (tmp_path / "x.png").exists()
+
+
+@pytest.mark.parametrize("kind", ["folder", "fifo", "device"])
+def test_mesh_that_is_not_a_file_is_named(tmp_path: Path, lambert_file: Path, kind: str) -> None:
+    # "mesh file not found", although something is there.
+    path = {"folder": tmp_path / "m.obj", "fifo": tmp_path / "m.obj", "device": Path(os.devnull)}
+    target = path[kind]
+    if kind == "folder":
+        target.mkdir()
+    elif kind == "fifo":
+        os.mkfifo(target)
+    status, _, err = run_main("render", str(lambert_file), "-o", str(tmp_path / "x.png"),
+                              "--mesh", str(target), "--env", "none")  # fmt: skip
+    expected = {"folder": "a folder", "fifo": "a FIFO", "device": "a device"}[kind]
+    one_line(status, err, f"{target}: expected a mesh file, found {expected}")

@@ -9,24 +9,41 @@ tell from ``gl_FrontFacing`` which side it sees and shade both sides.
 from __future__ import annotations
 
 import functools
+import io
 import logging
 import os
 import re
+import stat
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from .. import fileio
 from ..errors import InputError
 from . import teapot_data
 
-__all__ = ["MESH_NAMES", "Mesh", "load_mesh", "mesh_from_spec", "teapot", "uv_sphere"]
+__all__ = [
+    "MAX_COORDINATE",
+    "MESH_NAMES",
+    "Mesh",
+    "load_mesh",
+    "mesh_from_spec",
+    "teapot",
+    "uv_sphere",
+]
 
 log = logging.getLogger(__name__)
 
 #: Names accepted by :func:`mesh_from_spec` besides a file path.
 MESH_NAMES: tuple[str, ...] = ("sphere", "teapot")
+#: Largest vertex coordinate a mesh file may hold (any unit): the float32 range of the
+#: GPU and of most mesh formats, with room for the centring and scaling that follow
+#: (1e308 overflowed them into NaN, with eight RuntimeWarnings and no object drawn).
+MAX_COORDINATE = 1e30
 
 
 @dataclass(frozen=True, eq=False)
@@ -323,10 +340,22 @@ def load_mesh(path: str | os.PathLike[str], *, normalize: bool = True) -> Mesh:
     import trimesh  # imported lazily: loading it costs a noticeable fraction of a second
 
     p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: mesh file not found")
+    if not os.fspath(path):
+        raise InputError("mesh: empty file name")
     try:
-        loaded = trimesh.load(p, force="mesh", process=True)
+        mode = p.stat().st_mode
+    except FileNotFoundError:
+        raise InputError(f"{p}: mesh file not found") from None
+    except OSError as exc:
+        raise InputError(f"{p}: cannot read mesh ({exc.strerror or exc})") from None
+    if not stat.S_ISREG(mode):
+        # A folder, FIFO or /dev/zero is there, not missing: say what it is.
+        raise InputError(f"{p}: expected a mesh file, found {fileio.kind_of(mode)}")
+    try:
+        # Extreme coordinates overflow in trimesh's vertex merging: refused below, once.
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)
+            loaded = _trimesh_load(p)
     except Exception as exc:  # trimesh raises many exception types for bad files
         raise InputError(f"{p}: {_why_unreadable(p, exc)}") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
@@ -335,10 +364,38 @@ def load_mesh(path: str | os.PathLike[str], *, normalize: bool = True) -> Mesh:
     tris = np.asarray(loaded.faces, dtype=np.int64)
     if not np.all(np.isfinite(positions)):
         raise InputError(f"{p}: mesh has non-finite vertex positions")
+    peak = float(np.max(np.abs(positions))) if positions.size else 0.0
+    if peak > MAX_COORDINATE:
+        raise InputError(
+            f"{p}: vertex coordinates up to {peak:.3g}, beyond what can be drawn "
+            f"(at most {MAX_COORDINATE:g} in magnitude)"
+        )
     normals = np.array(loaded.vertex_normals, dtype=np.float64)  # a writable copy
     bad = ~np.all(np.isfinite(normals), axis=1) | (np.linalg.norm(normals, axis=1) < 1e-12)
     normals[bad] = (0.0, 1.0, 0.0)
     return _finish(positions, normals, tris, p.name, normalize=normalize)
+
+
+def _trimesh_load(p: Path) -> Any:
+    """``trimesh.load`` of ``p``; a binary STL whose 80-byte free-text header is not
+    UTF-8 is read again with a blank header (trimesh would guess its encoding with
+    charset_normalizer, which is not a dependency: "No module named ...")."""
+    import trimesh
+
+    try:
+        return trimesh.load(p, force="mesh", process=True)
+    except ModuleNotFoundError as exc:
+        data = bytearray(p.read_bytes())
+        if exc.name != "charset_normalizer" or p.suffix.lower() != ".stl" or len(data) < 84:
+            raise ValueError("the file's text is not UTF-8") from None
+        log.info("%s: STL header is not UTF-8; read with a blank header", p)
+        data[:80] = b" " * 80
+        try:
+            return trimesh.load(
+                io.BytesIO(bytes(data)), file_type="stl", force="mesh", process=True
+            )
+        except ModuleNotFoundError:
+            raise ValueError("the file's text is not UTF-8") from None
 
 
 @functools.lru_cache(maxsize=4)
