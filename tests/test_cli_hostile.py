@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from brdfedit import config, merl, space
 from brdfedit.commands import _apps
@@ -305,3 +307,30 @@ def test_mesh_that_is_not_a_file_is_named(tmp_path: Path, lambert_file: Path, ki
                               "--mesh", str(target), "--env", "none")  # fmt: skip
     expected = {"folder": "a folder", "fifo": "a FIFO", "device": "a device"}[kind]
     one_line(status, err, f"{target}: expected a mesh file, found {expected}")
+
+
+# ------------------------------------------------------------------------ lights
+
+
+def test_huge_light_direction_is_a_direction() -> None:
+    # (1e308, 1e308, 1e308) overflowed the norm: a RuntimeWarning, then a refusal as a
+    # zero vector that did not name --light.
+    from brdfedit.render.scene import DirectionalLight
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for d in [(1e308, 1e308, 1e308), (-1.7e308, 0.0, 1.7e308), (5e-324, 0.0, 0.0)]:
+            unit = DirectionalLight(d).unit_direction()
+            expected = np.sign(d) * (np.abs(d) > 0) / np.sqrt(np.count_nonzero(d))
+            np.testing.assert_allclose(unit, expected, rtol=1e-15)
+
+
+def test_huge_light_renders_as_its_direction(tmp_path: Path, lambert_file: Path) -> None:
+    images = []
+    for light in ("1e308,1e308,1e308", "1,1,1"):
+        out = tmp_path / f"{light[:3]}.png"
+        status, _, err = run_main("render", str(lambert_file), "-o", str(out), "--size", "8",
+                                  "--spp", "1", "--env", "none", "--light", light)  # fmt: skip
+        assert (status, err) == (0, "")
+        images.append(np.asarray(Image.open(out)))
+    np.testing.assert_array_equal(images[0], images[1])

@@ -56,7 +56,7 @@ def parse_light(text: str) -> tuple[tuple[float, float, float], float]:
         raise InputError(f"--light: expected X,Y,Z or X,Y,Z:INTENSITY, got {text!r}")
     direction = (float(m.group(1)), float(m.group(2)), float(m.group(3)))
     intensity = float(m.group(4)) if m.group(4) is not None else 1.0
-    if not all(np.isfinite(direction)) or float(np.linalg.norm(direction)) == 0.0:
+    if not all(np.isfinite(direction)) or max(abs(c) for c in direction) == 0.0:
         raise InputError(f"--light: direction must be a finite non-zero vector, got {text!r}")
     from ..render.scene import DirectionalLight
 

@@ -59,7 +59,11 @@ class DirectionalLight:
     def unit_direction(self) -> npt.NDArray[np.float64]:
         """The direction towards the light, unit length."""
         d = np.asarray(self.direction, dtype=np.float64)
-        norm = float(np.linalg.norm(d))
+        # Scaled by the largest component first: (1e308, 1e308, 1e308) overflowed the
+        # norm (a RuntimeWarning, then "must be a non-zero vector").
+        peak = float(np.max(np.abs(d))) if d.size and np.all(np.isfinite(d)) else 0.0
+        d = d / peak if peak > 0 else d
+        norm = float(np.linalg.norm(d)) if peak > 0 else 0.0
         if not np.isfinite(norm) or norm <= 0:
             raise InputError(f"light direction must be a non-zero vector, got {self.direction}")
         return d / norm
