@@ -56,7 +56,7 @@ def parse_light(text: str) -> tuple[tuple[float, float, float], float]:
         raise InputError(f"--light: expected X,Y,Z or X,Y,Z:INTENSITY, got {text!r}")
     direction = (float(m.group(1)), float(m.group(2)), float(m.group(3)))
     intensity = float(m.group(4)) if m.group(4) is not None else 1.0
-    if not all(np.isfinite(direction)) or float(np.linalg.norm(direction)) == 0.0:
+    if not all(np.isfinite(direction)) or max(abs(c) for c in direction) == 0.0:
         raise InputError(f"--light: direction must be a finite non-zero vector, got {text!r}")
     from ..render.scene import DirectionalLight
 
@@ -123,6 +123,12 @@ def register(subparsers: Any) -> None:
         "--quiet", action="store_true", help="no progress bar (drawn only on a terminal)"
     )
     p.set_defaults(func=run)
+
+
+def _shortest(value: float) -> str:
+    """``value`` in the fewest digits that give it back exactly (179.9999, not 180)."""
+    text = repr(float(value))
+    return text[:-2] if text.endswith(".0") else text
 
 
 def _check_output(
@@ -192,7 +198,7 @@ def _linear_writer(path: Path, linear: npt.NDArray[np.float32]) -> Callable[[Pat
 def run(args: argparse.Namespace) -> int:
     """Validate everything, render, then write the outputs atomically."""
     from ..render import Camera, DirectionalLight, environment_from_spec, mesh_from_spec
-    from ..render.camera import MAX_FOV
+    from ..render.camera import MAX_FOV, MIN_FOV
     from ..render.context import create_headless_context
     from ..render.renderer import MAX_LIGHTS, Renderer
 
@@ -208,8 +214,11 @@ def run(args: argparse.Namespace) -> int:
     size = parse_size(args.size)
     if not 1 <= args.spp <= 1 << 20:
         raise InputError(f"--spp must be within 1..{1 << 20}, got {args.spp}")
-    if np.isfinite(args.fov) and not 0.0 < args.fov < MAX_FOV:
-        raise InputError(f"--fov {args.fov:g}: field of view must be in (0, {MAX_FOV:g}) degrees")
+    if np.isfinite(args.fov) and not MIN_FOV <= args.fov < MAX_FOV:
+        raise InputError(
+            f"--fov {_shortest(args.fov)}: field of view must be in "
+            f"[{MIN_FOV:g}, {MAX_FOV:g}) degrees"
+        )
     for name, value in (
         ("--exposure", args.exposure),
         ("--env-rotation", args.env_rotation),
