@@ -29,6 +29,11 @@ if command -v dpkg-query >/dev/null 2>&1; then
     dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")
   done
 fi
+PY=${PYTHON:-python3}
+# Debian's Python makes venvs only with python3-venv (ensurepip) installed.
+if ! "$PY" -c "import ensurepip, venv" >/dev/null 2>&1; then
+  missing+=(python3-venv)
+fi
 if [ "$want_test" = 1 ] && ! command -v npm >/dev/null 2>&1; then
   missing+=(nodejs npm)
 fi
@@ -44,7 +49,6 @@ if [ ${#missing[@]} -gt 0 ]; then
   fi
 fi
 
-PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
   echo "bootstrap: creating .venv" >&2
   "$PY" -m venv .venv
