@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import os
 import stat
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -255,3 +257,33 @@ def test_screenshot_options_without_screenshot_are_refused(
     proc = run_cli("gui", "blue-fabric", *options)
     assert proc.returncode == 2, proc.stderr
     _one_line_error(proc.stderr, *(o for o in options if o.startswith("--")), "--screenshot")
+
+
+def test_screenshot_of_a_window_whose_material_cannot_be_shown_is_an_error(
+    folder: Path, display: str
+) -> None:
+    # The standalone app once shipped without colour-science: the start job opened the
+    # material but describing it failed, and --screenshot still wrote the window (with
+    # no material in it) and exited 0, so packaging/smoke.sh passed. Here colour-science
+    # is made unimportable in the command's process.
+    script = (
+        "import sys; sys.modules['colour'] = None\n"
+        "from brdfedit import cli\n"
+        "sys.exit(cli.main(sys.argv[1:]))\n"
+    )
+    args = ["gui", "blue-fabric", "--fresh", "--screenshot", "shot.png", "--frames", "2"]
+    proc = subprocess.run(
+        [sys.executable, "-c", script, *args],
+        capture_output=True,
+        text=True,
+        cwd=folder,
+        env=dict(os.environ),
+        timeout=600,
+        check=False,
+    )
+    assert proc.returncode == 2, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("brdfedit: error: --screenshot "), proc.stderr
+    assert "shot.png: not written" in last, proc.stderr
+    assert "colour" in last
+    assert not (folder / "shot.png").exists()

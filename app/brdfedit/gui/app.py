@@ -245,6 +245,12 @@ def _automation(state: AppState) -> None:
     if auto.screenshot is None:
         return
     if auto.stage is AutoStage.WAITING:
+        snap = state.snap
+        if snap is not None and snap.error is not None and state.startup.error is None:
+            # The start opened the material but could not show it (its description
+            # failed, e.g. colour-science missing): the window holds no material.
+            _automation_failed(state, f"--screenshot {auto.screenshot}: not written: {snap.error}")
+            return
         if state.ready and state.view.uploaded_table_seq > 0:
             auto.stage = AutoStage.COUNTING
             auto.frames_left = auto.frames
