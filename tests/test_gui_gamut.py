@@ -1,6 +1,9 @@
 """The editor on a material from outside the MERL gamut (issue 8), in the real window.
 
-Uses the window helpers and the X display of ``test_gui`` (ImGui Test Engine).
+Uses the window helpers and the X display of ``test_gui`` (ImGui Test Engine). The
+sliders' display is read from the window's own pixels (issue 17): an off-scale value in
+the warning colour, ticks at the MERL scale's 0 and 1 on a slider that spans more, the
+grab at the value on that scale, and the reachable band under it.
 """
 
 from __future__ import annotations
@@ -130,3 +133,156 @@ def test_bring_into_gamut_keeping_a_chosen_attribute(
     # outside, with glossy well inside 0..1): it is kept within the gamut tolerance.
     assert abs(after["glossy"] - before["glossy"]) <= 0.01, seen["message"]
     assert "glossy" in seen["label"]
+
+
+# ---------------------------------------------------------------- the sliders' display
+
+#: A material whose "plastic" lies beyond the MERL scale (about 1.04) but short of what
+#: it can reach (about 1.06); "fabric" is on the scale (about 0.28) with a reach below 0
+#: (about -0.04); "rubber" is on the scale with a reach of exactly 0..1.
+OFF_SCALE_MATERIAL = "ggx-saturated-red-plastic"
+#: The warning colour of an off-scale value (gui.panels.WARN), as bytes.
+WARN_RGB = np.array([255.0, 184.0, 77.0])
+#: Columns at each end of a slider's frame that its rounded border takes (the scale
+#: itself starts 8 pixels in: half the grab and half the frame padding).
+EDGE = 4
+
+
+@pytest.fixture(scope="module")
+def off_scale_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("gamut") / f"{OFF_SCALE_MATERIAL}.binary"
+    merl.write(path, synthetic.outside_material(OFF_SCALE_MATERIAL))
+    return path
+
+
+def _groups(columns: np.ndarray, weight: np.ndarray) -> list[float]:
+    """Weighted centres of the runs of adjacent columns."""
+    centres: list[float] = []
+    run: list[int] = []
+    for c in [*columns.tolist(), None]:
+        if c is not None and (not run or c == run[-1] + 1):
+            run.append(c)
+            continue
+        if run:
+            w = weight[run]
+            centres.append(float(np.sum(np.array(run) * w) / np.sum(w)))
+        run = [c] if c is not None else []
+    return centres
+
+
+def _read_slider(pixels: np.ndarray, frame: tuple[int, int, int, int]) -> dict[str, Any]:
+    """What a slider's frame shows, from the window's pixels: the x of the MERL scale's
+    ticks and of the grab's centre, the reachable band's extent (first and last column)
+    and how many pixels have the warning colour.
+
+    ``frame`` is (x0, y0, x1, y1) in pixels, x1 and y1 excluded. Its rows, top down: a
+    border, one row of frame only, then the grab (2 rows in) and the text (3 rows in);
+    the band fills the last three rows, the border included. The ticks run the full
+    height, drawn over everything.
+    """
+    x0, y0, x1, y1 = frame
+    # The item's rectangle holds the label too: the frame ends where its top border does.
+    # (The ticks cross the border: a gap of a few columns does not end it.)
+    border = pixels[y0, x0:x1].astype(np.float64)
+    end = EDGE
+    for c in np.flatnonzero(np.abs(border - border[EDGE]).max(axis=1) <= 8.0).tolist():
+        if end < c <= end + 3:
+            end = c
+    x1 = x0 + end + EDGE
+    rgb = pixels[y0:y1, x0:x1].astype(np.float64)
+
+    def lifted(row: np.ndarray) -> np.ndarray:
+        """How far each pixel's darkest channel lies above the row's usual one."""
+        low = row.min(axis=1)
+        return low - np.median(low)
+
+    def neutral(row: np.ndarray) -> np.ndarray:
+        return np.asarray(row.max(axis=1) - row.min(axis=1) < 40.0)
+
+    above = rgb[1]  # the frame alone: only the ticks stand out
+    tick_lift = lifted(above)
+    inner = np.zeros(x1 - x0, dtype=bool)
+    inner[EDGE:-EDGE] = True  # not the frame's rounded corners
+    tick_cols = np.flatnonzero((tick_lift > 30.0) & neutral(above) & inner)
+    ticks = [x0 + c for c in _groups(tick_cols, tick_lift)]
+    # The grab: the widest run of grey in a row above the text (ticks taken out).
+    grab_row = rgb[3]
+    grey = (lifted(grab_row) > 30.0) & neutral(grab_row)
+    grey[tick_cols] = False
+    runs: list[list[int]] = []
+    for c in np.flatnonzero(grey).tolist():
+        if runs and c <= runs[-1][-1] + 2:  # (a tick's column may cut it)
+            runs[-1].append(c)
+        else:
+            runs.append([c])
+    widest = max(runs, key=lambda r: r[-1] - r[0]) if runs else []
+    grab_x = x0 + 0.5 * (widest[0] + widest[-1]) if widest else float("nan")
+    # The band: blue in the row above the bottom border.
+    band_row = rgb[-2]
+    band_cols = np.flatnonzero(band_row[:, 2] - band_row[:, 0] > 60.0)
+    band = (x0 + int(band_cols.min()), x0 + int(band_cols.max())) if band_cols.size else None
+    warn = int(np.count_nonzero(np.abs(rgb - WARN_RGB).max(axis=2) < 45.0))
+    return {"ticks": ticks, "grab": grab_x, "band": band, "warn": warn, "right": x1}
+
+
+@gui
+def test_off_scale_values_show_in_the_warning_colour_on_a_widened_slider(
+    x_display: str, user_dirs: Path, off_scale_file: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from PIL import Image
+
+    from brdfedit.gui import actions
+
+    folder = user_dirs / "pictures"
+    monkeypatch.setenv("BRDFEDIT_PICTURES", str(folder))
+    seen: dict[str, Any] = {}
+
+    def body(ctx: Any, state: Any) -> None:
+        seen["frames"] = {}
+        ctx.yield_(3)
+        for key in ("plastic", "fabric", "rubber"):
+            info = ctx.item_info(_slider(key))
+            rect = info.rect_full
+            seen["frames"][key] = tuple(
+                round(v) for v in (rect.min.x, rect.min.y, rect.max.x, rect.max.y)
+            )
+        seen["attributes"] = dict(state.snap.attributes)
+        seen["reachable"] = dict(state.snap.reachable)
+        path = actions.take_screenshot(state, "window")
+        _wait(ctx, lambda: Path(path).is_file(), 30.0, "the window's picture")
+        seen["picture"] = path
+
+    run_gui(body, source=str(off_scale_file))
+    with Image.open(seen["picture"]) as image:
+        pixels = np.asarray(image.convert("RGB"))
+    values, reach = seen["attributes"], seen["reachable"]
+    # The material is as described (else the test would prove nothing).
+    assert values["plastic"] > 1.01 and reach["plastic"][1] > values["plastic"] + 0.01
+    assert reach["fabric"][0] < -0.01 and 0.0 < values["fabric"] < 1.0
+    assert reach["rubber"] == pytest.approx((0.0, 1.0), abs=1e-3)
+    shown = {k: _read_slider(pixels, f) for k, f in seen["frames"].items()}
+    debug = {k: {**v, "frame": seen["frames"][k]} for k, v in shown.items()}
+    # Off the scale: the value in the warning colour; on it, never.
+    assert shown["plastic"]["warn"] >= 8, debug
+    assert shown["fabric"]["warn"] == 0 and shown["rubber"]["warn"] == 0, debug
+    # A slider spanning more than 0..1 marks the scale's 0 and 1; one spanning 0..1 not.
+    assert len(shown["rubber"]["ticks"]) == 0, debug
+    for key in ("plastic", "fabric"):
+        s = shown[key]
+        assert len(s["ticks"]) == 2, (key, debug)
+        zero, one = s["ticks"]
+        unit = one - zero  # pixels per unit of the MERL scale
+        frame = seen["frames"][key]
+        assert unit > 50.0 and unit < s["right"] - frame[0], (key, debug)
+
+        def scale(x: float, zero: float = zero, unit: float = unit) -> float:
+            return (x - zero) / unit
+
+        tolerance = 3.0 / unit  # three pixels
+        # The grab sits at the value, read on the scale the ticks give.
+        assert scale(s["grab"]) == pytest.approx(values[key], abs=tolerance), (key, debug)
+        # The band spans what the material can reach.
+        assert s["band"] is not None, (key, debug)
+        low, high = reach[key]
+        assert scale(s["band"][0]) == pytest.approx(low, abs=tolerance), (key, debug)
+        assert scale(s["band"][1] + 1) == pytest.approx(high, abs=tolerance), (key, debug)
