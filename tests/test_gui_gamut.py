@@ -248,6 +248,7 @@ def test_off_scale_values_show_in_the_warning_colour_on_a_widened_slider(
             )
         seen["attributes"] = dict(state.snap.attributes)
         seen["reachable"] = dict(state.snap.reachable)
+        seen["plot"] = state.view.space_cache.get("plot_rect")
         path = actions.take_screenshot(state, "window")
         _wait(ctx, lambda: Path(path).is_file(), 30.0, "the window's picture")
         seen["picture"] = path
@@ -286,3 +287,12 @@ def test_off_scale_values_show_in_the_warning_colour_on_a_widened_slider(
         low, high = reach[key]
         assert scale(s["band"][0]) == pytest.approx(low, abs=tolerance), (key, debug)
         assert scale(s["band"][1] + 1) == pytest.approx(high, abs=tolerance), (key, debug)
+    # The space view outlines the edit hull (MERL + this material) in light blue
+    # (0.55, 0.75, 1.0) at 0.7 over the heat map: bluer than any viridis colour, and
+    # than the cyan iso-contour and the white and grey hull outlines.
+    assert seen["plot"] is not None
+    (px0, py0), (px1, py1) = seen["plot"]
+    plot = pixels[round(py0) : round(py1), round(px0) : round(px1)].astype(int)
+    r, g, b = plot[..., 0], plot[..., 1], plot[..., 2]
+    outline = int(np.count_nonzero((b >= 190) & (b - g >= 25) & (b - r >= 40)))
+    assert outline >= 100, outline
