@@ -7,6 +7,7 @@ exit 2, before any work and without a partial output.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import warnings
 from pathlib import Path
@@ -334,3 +335,46 @@ def test_huge_light_renders_as_its_direction(tmp_path: Path, lambert_file: Path)
         assert (status, err) == (0, "")
         images.append(np.asarray(Image.open(out)))
     np.testing.assert_array_equal(images[0], images[1])
+
+
+# ------------------------------------------------------------- extreme tables
+
+
+def _table_file(path: Path, value: float) -> Path:
+    header = np.array(merl.SHAPE, "<i4").tobytes()
+    path.write_bytes(header + np.full(3 * merl.N_ENTRIES, value, "<f8").tobytes())
+    return path
+
+
+@pytest.mark.parametrize("value", [np.finfo(float).max, -1e300, 2e15])
+def test_values_beyond_a_physical_bound_are_refused(tmp_path: Path, value: float) -> None:
+    # DBL_MAX everywhere read as L -46,449 and attributes near +-28,411, exit 0; fit
+    # printed scipy warnings and returned its starting guess.
+    path = _table_file(tmp_path / "huge.binary", value)
+    peak = abs(value) * float(np.max(merl.SCALE))
+    for command in (("info", "--json"), ("fit",)):
+        status, out, err = run_main(command[0], str(path), *command[1:])
+        one_line(status, err, f"{path}: bad values", "within ±1e+12 sr^-1", f"{peak:.3g}")
+        assert out == ""
+
+
+def test_values_within_the_bound_are_read(tmp_path: Path) -> None:
+    # The control: 1e14 stored is 6.7e10..1.1e11 sr^-1, inside the bound.
+    table = merl.read(_table_file(tmp_path / "bright.binary", 1e14))
+    assert float(np.max(table.rgb)) == pytest.approx(1e14 * float(np.max(merl.SCALE)))
+
+
+def test_display_clamp_is_said_once(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    # interpolate printed the one "clamped" line once per frame (three times).
+    from brdfedit.render import texture
+
+    monkeypatch.setattr(texture, "_CLAMP_SAID", [])
+    table = np.full((3, *merl.SHAPE), 5e13, np.float32)
+    with caplog.at_level(logging.INFO, logger=texture.__name__):
+        for _ in range(3):
+            peak = np.max(texture.prepare_table(table)[..., :3])
+            assert peak == np.float32(texture.MAX_RENDER_VALUE)
+    levels = [r.levelno for r in caplog.records if "clamped" in r.getMessage()]
+    assert levels == [logging.WARNING, logging.INFO, logging.INFO]

@@ -64,6 +64,11 @@ def parse(data: bytes) -> npt.NDArray[np.float64] | None:
     values = np.frombuffer(data, dtype="<f8", offset=12)
     if not np.all(np.isfinite(values)):
         return None
+    # Physical values (MERL's channel scales 1/1500, 1.15/1500, 1.66/1500) beyond
+    # 1e12 sr^-1 are refused too (issue 23).
+    scale = np.array([1.0, 1.15, 1.66])[:, None] / 1500.0
+    if np.any(np.abs(values.reshape(3, -1)) * scale > 1e12):
+        return None
     return values.reshape(3, *dims)
 
 
@@ -218,10 +223,12 @@ def test_read_360_fold_prefers_the_measured_half(tmp_path: Path) -> None:
 
 def test_read_360_fold_of_large_finite_values_stays_finite(tmp_path: Path) -> None:
     table = np.full((3, N_H, N_D, 2 * N_P), 1e308)
+    # The fold itself (read now refuses values beyond merl.MAX_VALUE, issue 23).
+    assert np.all(merl._fold_phi360(table) == 1e308)
     path = tmp_path / "wide.binary"
     path.write_bytes(file_bytes(table, (90, 90, 360)))
-    brdf = merl.read(path)
-    assert np.all(brdf.stored == 1e308)
+    with pytest.raises(MerlFormatError, match=r"physical values within"):
+        merl.read(path)
 
 
 # --- rejections ----------------------------------------------------------------------

@@ -148,7 +148,7 @@ def test_dbl_max_table_refused_without_warnings(tmp_path: Path) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         status, _, err = run(str(path), "-o", str(tmp_path / "a.png"), *FAST)
-    one_line_error(status, err, "max.binary", "BRDF values")
+    one_line_error(status, err, "max.binary", "bad values", "within ±1e+12 sr^-1")
 
 
 def test_dbl_max_table_uploads_finite_without_warnings() -> None:

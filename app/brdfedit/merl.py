@@ -31,6 +31,7 @@ from .errors import InputError, MerlFormatError
 
 __all__ = [
     "HEADER_BYTES",
+    "MAX_VALUE",
     "N_ENTRIES",
     "N_PHI_D",
     "N_THETA_D",
@@ -295,17 +296,33 @@ def read(path: str | os.PathLike[str]) -> MerlBRDF:
     ------
     MerlFormatError
         If the file is missing, empty, truncated, oversized, has other dimensions,
-        or holds NaN/Inf values.
+        or holds NaN/Inf values or values beyond :data:`MAX_VALUE`.
     """
     p = Path(path)
     fh, dims = open_checked(p)
     with fh:
         stored = np.empty((3, dims[0] * dims[1] * dims[2]))
         read_blocks(p, fh, stored)
+    _check_magnitude(p, stored)
     table = stored.reshape(3, *dims)
     if dims[2] == 2 * N_PHI_D:
         table = _fold_phi360(table)
     return MerlBRDF(stored=table, path=p)
+
+
+#: Largest magnitude of a physical value (sr⁻¹) a file may hold: far beyond any
+#: measured BRDF (MERL's sharpest peaks are some 1e4), and what the renderer takes.
+#: A file of DBL_MAX everywhere read as L −46,449 with attributes near ±28,411.
+MAX_VALUE = 1e12
+
+
+def _check_magnitude(p: Path, stored: npt.NDArray[np.float64]) -> None:
+    """Refuse values beyond :data:`MAX_VALUE` sr⁻¹ (as physical values), naming ``p``."""
+    peak = max(float(np.max(np.abs(stored[c]), initial=0.0)) * SCALE[c] for c in range(3))
+    if peak > MAX_VALUE:
+        raise MerlFormatError(
+            p, "values", f"physical values within ±{MAX_VALUE:g} sr^-1", f"{peak:.3g}"
+        )
 
 
 def write(

@@ -47,6 +47,8 @@ LOBE_THETA_D_BINS = 10
 #: float32 (3.4e38), so a picture never overflows to Inf (or black). Larger BRDF values
 #: are clamped for display; lights and environments beyond it are refused.
 MAX_RENDER_VALUE = 1e12
+#: Peaks clamped so far in this process (the warning is given for the first only).
+_CLAMP_SAID: list[float] = []
 
 log = logging.getLogger(__name__)
 
@@ -172,8 +174,11 @@ def prepare_table(
         table = fill_invalid(table, mask)
     peak = float(np.max(table))
     if peak > MAX_RENDER_VALUE:
-        # A float32 texture would hold Inf (and the picture turn black): clamp, say so.
-        log.warning("BRDF values up to %.3g clamped to %.3g for display", peak, MAX_RENDER_VALUE)
+        # A float32 texture would hold Inf (and the picture turn black): clamp, say so,
+        # once per process (every frame of a strip said it again: one line three times).
+        level = logging.INFO if _CLAMP_SAID else logging.WARNING
+        _CLAMP_SAID.append(peak)
+        log.log(level, "BRDF values up to %.3g clamped to %.3g for display", peak, MAX_RENDER_VALUE)
     out = np.empty((*merl.SHAPE, 4), dtype=np.float32)
     for c in range(3):
         out[..., c] = np.minimum(table[c], MAX_RENDER_VALUE)
