@@ -378,3 +378,71 @@ def test_display_clamp_is_said_once(
             assert peak == np.float32(texture.MAX_RENDER_VALUE)
     levels = [r.levelno for r in caplog.records if "clamped" in r.getMessage()]
     assert levels == [logging.WARNING, logging.INFO, logging.INFO]
+
+
+# -------------------------------------------------- datasets and cache folders
+
+
+def _datasets_without_chrome(tmp_path: Path) -> Path:
+    """A datasets folder of links to the real files, chrome's left for the test to make."""
+    real = config.datasets_dir()
+    root = tmp_path / "datasets"
+    (root / "merl_nbrdf").mkdir(parents=True)
+    (root / "serrano2016").symlink_to(real / "serrano2016")
+    for h5 in (real / "merl_nbrdf").glob("*.h5"):
+        if h5.stem != "chrome":
+            (root / "merl_nbrdf" / h5.name).symlink_to(h5)
+    return root
+
+
+@pytest.mark.parametrize("kind", ["dangling", "folder"])
+def test_broken_preset_file_is_named(tmp_path: Path, kind: str) -> None:
+    # "chrome: unknown preset; did you mean chrome, chrome-steel".
+    root = _datasets_without_chrome(tmp_path)
+    chrome = root / "merl_nbrdf" / "chrome.h5"
+    if kind == "dangling":
+        chrome.symlink_to(tmp_path / "gone.h5")
+    else:
+        chrome.mkdir()
+    status, _, err = run_main("--datasets", str(root), "info", "chrome")
+    what = "a dangling symlink" if kind == "dangling" else "a folder"
+    line = one_line(status, err, f"{chrome}: the chrome preset's file is {what}")
+    assert "unknown preset" not in line
+
+
+def test_cache_env_dangling_symlink_is_named(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # "cache folder is a file".
+    link = tmp_path / "cache"
+    link.symlink_to(tmp_path / "gone")
+    monkeypatch.setenv("BRDFEDIT_CACHE", str(link))
+    monkeypatch.setattr(config, "_cache_override", None)
+    with pytest.raises(config.CacheError, match=r"cache folder is a dangling symlink"):
+        config.cache_dir()
+
+
+def test_datasets_env_file_is_named(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # "datasets folder not found", although a file is there.
+    path = tmp_path / "datasets"
+    path.write_text("not a folder")
+    monkeypatch.setenv("BRDFEDIT_DATASETS", str(path))
+    monkeypatch.setattr(config, "_datasets_override", None)
+    with pytest.raises(config.DatasetError, match=r"datasets folder is a file, not a folder"):
+        config.datasets_dir()
+
+
+def test_fit_runs_without_a_fits_cache_folder(tmp_path: Path, lambert_file: Path) -> None:
+    # <cache>/fits a file: "c/fits: File exists", exit 2, instead of a fit.
+    from brdfedit import fit
+
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / "fits").write_text("in the way")
+    config.set_cache_dir(cache)
+    table = merl.read(lambert_file)
+    result = fit.fit(table, "ggx", use_cache=True)
+    again = fit.fit(table, "ggx", use_cache=False)
+    timeless = [{k: v for k, v in r.to_dict().items() if k != "seconds"} for r in (result, again)]
+    assert timeless[0] == timeless[1]
+    assert (cache / "fits").read_text() == "in the way"

@@ -108,6 +108,10 @@ def datasets_dir() -> Path:
             f"set {DATASETS_ENV} to the folder holding merl_nbrdf/ and serrano2016/ "
             "(see `brdfedit datasets check`)"
         )
+    if not chosen.is_dir() and os.path.lexists(chosen):
+        raise DatasetError(
+            f"{chosen}: datasets folder is {_what_is(chosen)}, not a folder (given by {how})"
+        )
     if not chosen.is_dir():
         raise DatasetError(
             f"{chosen}: datasets folder not found (given by {how}; "
@@ -138,6 +142,27 @@ def serrano_dir(datasets: str | os.PathLike[str] | None = None) -> Path:
     return path
 
 
+def _what_is(path: Path) -> str:
+    """What is at ``path`` where a folder was wanted: "a file", "a dangling symlink",
+    "a symlink loop", "a FIFO", ... (a dangling link was called "a file")."""
+    import errno
+    import stat
+
+    try:
+        mode = path.stat().st_mode
+    except OSError as exc:
+        return "a symlink loop" if exc.errno == errno.ELOOP else "a dangling symlink"
+    if stat.S_ISREG(mode):
+        return "a file"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "not a folder"
+
+
 def cache_dir() -> Path:
     """The cache folder for derived artefacts (created if missing).
 
@@ -156,7 +181,7 @@ def cache_dir() -> Path:
         path.mkdir(parents=True, exist_ok=True)
     except FileExistsError:
         raise CacheError(
-            f"{path}: cache folder is a file (set BRDFEDIT_CACHE or --cache)"
+            f"{path}: cache folder is {_what_is(path)} (set BRDFEDIT_CACHE or --cache)"
         ) from None
     except NotADirectoryError:
         raise CacheError(

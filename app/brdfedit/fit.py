@@ -577,16 +577,22 @@ def fit_key(table: merl.MerlBRDF, model: str, n_entries: int = FIT_ENTRIES) -> s
     return digest.hexdigest()[:24]
 
 
-def _cache_path(key: str) -> Path:
+def _cache_path(key: str) -> Path | None:
+    """The cache file of ``key``; None where ``<cache>/fits`` cannot be a folder (a file
+    is in the way, a read-only cache): the fit then runs without the cache."""
     folder = config.cache_dir() / "fits"
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        _LOG.info("fitting without the fit cache: %s: %s", folder, exc.strerror or exc)
+        return None
     return folder / f"fit-{key}.json"
 
 
 def load_cached_fit(key: str) -> FitResult | None:
     """The cached fit under ``key``, or None (a damaged entry counts as missing)."""
     path = _cache_path(key)
-    if not path.is_file():
+    if path is None or not path.is_file():
         return None
     try:
         return FitResult.from_dict(json.loads(path.read_text()))
@@ -597,6 +603,8 @@ def load_cached_fit(key: str) -> FitResult | None:
 
 def _write_cache(key: str, result: FitResult) -> None:
     path = _cache_path(key)
+    if path is None:
+        return
     try:
         fileio.write_text(path, strictjson.dumps(result.to_dict()))
     except InputError as exc:  # a cache that cannot be written only costs time

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import difflib
 import functools
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +21,7 @@ import h5py
 import numpy as np
 import numpy.typing as npt
 
-from . import config, merl
+from . import config, fileio, merl
 from ._blas import with_single_threaded_blas
 from .errors import DatasetError, InputError
 
@@ -96,6 +97,14 @@ def list_materials() -> list[str]:
 
 def _path_of(name: str) -> Path:
     path = config.merl_nbrdf_dir() / f"{name}.h5"
+    if not path.is_file() and os.path.lexists(path):
+        # The dataset's file is there but broken: name it ("unknown preset; did you mean
+        # chrome" for chrome's own dangling link or folder named the wrong thing).
+        try:
+            what = fileio.kind_of(path.stat().st_mode)
+        except OSError:
+            what = "a dangling symlink"
+        raise DatasetError(f"{path}: the {name} preset's file is {what}, not a file")
     if not path.is_file():
         known = list_materials()
         close = [n for n in known if name.lower() in n.lower()][:5]
