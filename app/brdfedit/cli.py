@@ -29,6 +29,7 @@ __all__ = ["COMMAND_MODULES", "Terminated", "build_parser", "main"]
 COMMAND_MODULES: tuple[str, ...] = (
     "brdfedit.commands.info",
     "brdfedit.commands.preset",
+    "brdfedit.commands.convert",
     "brdfedit.commands.space",
     "brdfedit.commands.functionals",
     "brdfedit.commands.edit",

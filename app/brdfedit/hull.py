@@ -508,7 +508,7 @@ def _merl_points_path(space: Any, space_key: str) -> Path:
     from . import nbrdf
 
     digest = hashlib.sha256(f"{MERL_POINTS_VERSION}\n{space_key}".encode())
-    for obj in (type(space).project, nbrdf.preset):
+    for obj in (type(space).project, nbrdf.preset, nbrdf._table_of):
         digest.update(inspect.getsource(obj).encode())
     return config.cache_dir() / f"merl-points-{space_key}-{digest.hexdigest()[:12]}.json"
 

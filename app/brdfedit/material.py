@@ -192,7 +192,8 @@ def check_material_path(spec: str) -> None:
 
 
 def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
-    """Read a MERL file, or evaluate a preset when ``spec`` names one.
+    """Read a MERL file or a neural BRDF (``.h5`` with its ``.json``, decoded to the MERL
+    grid by :func:`brdfedit.nbrdf.decode`), or evaluate a preset when ``spec`` names one.
 
     Returns
     -------
@@ -204,6 +205,8 @@ def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
     MerlFormatError
         For a malformed file, a path to something other than a regular file (see
         :func:`check_material_path`), or a name that is neither a file nor a preset.
+    InputError
+        For a bad neural-BRDF pair (see :func:`brdfedit.nbrdf.open_file`).
     """
     check_material_path(os.fspath(spec))
     path = Path(spec)
@@ -214,10 +217,19 @@ def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
         )
     # os.path.exists, not Path.exists: an over-long name is "not there", not a traceback.
     if os.path.exists(path):
+        if nbrdf.is_neural_file(path):
+            # Decoded once per file version, by the presets' decoder (nbrdf.decode).
+            log.debug("opening %s as a neural BRDF", path)
+            return nbrdf.decode(path), path.stem
         log.debug("opening %s as a MERL file", path)
         return merl.read(path), path.stem
     text = os.fspath(spec)
-    looks_like_name = os.sep not in text and "/" not in text and not text.endswith(".binary")
+    looks_like_name = (
+        os.sep not in text
+        and "/" not in text
+        and not text.endswith(".binary")
+        and not text.lower().endswith(nbrdf.NEURAL_SUFFIXES)
+    )
     if looks_like_name:
         try:
             names = nbrdf.list_materials()
@@ -227,7 +239,8 @@ def open_source(spec: str | os.PathLike[str]) -> tuple[merl.MerlBRDF, str]:
         if text in names:
             log.debug("opening %s as a preset (no file of that name)", text)
             return nbrdf.preset(text), text
-    raise MerlFormatError(path, "file", "an existing MERL .binary file or a preset name", "neither")
+    expected = "an existing MERL .binary or neural-BRDF .h5 file, or a preset name"
+    raise MerlFormatError(path, "file", expected, "neither")
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ __all__ = [
 ]
 
 #: What a material argument accepts, in every command that reads one.
-MATERIAL_HELP = "MERL .binary file or preset name"
+MATERIAL_HELP = "MERL .binary file, neural-BRDF .h5 (with its .json) or preset name"
 
 #: A plain decimal number (no underscores, hex or words): what options accept.
 NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"

@@ -76,7 +76,7 @@ def register(subparsers: Any) -> None:
         description=__doc__.split("\n\n")[0] if __doc__ else None,
         epilog=(__doc__.split("\n\n", 1)[1] if __doc__ else None),
     )
-    p.add_argument("input", metavar="IN", help="MERL .binary file or preset name")
+    p.add_argument("input", metavar="IN", help="MERL .binary, neural-BRDF .h5 or preset name")
     p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="picture (PNG)")
     p.add_argument(
         "--mesh", default="sphere", help="sphere, teapot, or a mesh file (OBJ, PLY, glTF, …)"
@@ -144,6 +144,8 @@ def _load_input(text: str) -> Any:
     check_material_path(text)
     path = Path(text)
     looks_like_path = path.suffix != "" or os.sep in text or (os.altsep or "/") in text
+    if os.path.exists(path) and nbrdf.is_neural_file(path):
+        return nbrdf.decode(path)
     if os.path.exists(path) or looks_like_path:
         return merl.read(path)
     return nbrdf.preset(text)

@@ -63,6 +63,19 @@ __all__ = [
 ]
 
 MERL_FILTERS = ["MERL BRDF (*.binary)", "*.binary", "All files", "*"]
+#: What File ▸ Open (and a drop) reads: MERL files and neural BRDFs (.h5 + .json).
+OPEN_FILTERS = [
+    "Measured BRDFs (*.binary *.h5)",
+    "*.binary *.h5 *.hdf5",
+    "MERL BRDF (*.binary)",
+    "*.binary",
+    "Neural BRDF (*.h5, with its .json)",
+    "*.h5 *.hdf5",
+    "All files",
+    "*",
+]
+#: File name endings a drop opens (any case).
+OPEN_SUFFIXES = (".binary", ".h5", ".hdf5")
 #: The viewport's options and the remembered settings they come from.
 VIEW_OPTIONS: tuple[tuple[str, str], ...] = (
     ("mesh", "mesh"),
@@ -385,7 +398,7 @@ def request_open(state: AppState) -> None:
     if state.prefs.native_dialogs:
         from imgui_bundle import portable_file_dialogs as pfd
 
-        native = pfd.open_file("Open a MERL BRDF", start_dir, MERL_FILTERS)
+        native = pfd.open_file("Open a MERL BRDF or a neural BRDF", start_dir, OPEN_FILTERS)
         state.dialogs.dialog = FileDialog(DialogKind.OPEN, native)
     else:
         state.dialogs.dialog = FileDialog(DialogKind.OPEN, path=start_dir)
@@ -551,13 +564,13 @@ def install_drop_callback(state: AppState) -> None:
 
 
 def handle_drops(state: AppState) -> None:
-    """Open a dropped ``.binary`` (the first one)."""
+    """Open a dropped ``.binary`` or neural-BRDF ``.h5`` (the first one)."""
     if not state.dialogs.dropped:
         return
     paths, state.dialogs.dropped = state.dialogs.dropped, []
-    binaries = [p for p in paths if p.lower().endswith(".binary")]
+    binaries = [p for p in paths if p.lower().endswith(OPEN_SUFFIXES)]
     if not binaries:
-        state.say("drop a MERL .binary file to open it")
+        state.say("drop a MERL .binary or a neural-BRDF .h5 file to open it")
         return
     request_open_source(state, binaries[0])
 
