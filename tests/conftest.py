@@ -12,6 +12,16 @@ from brdfedit import config
 pytest_plugins = ["render_fixtures"]
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _empty_collection(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """No test sees the user's own collection (its points would join every edit's
+    feasible set); tests of the collection point BRDFEDIT_COLLECTION at their own."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("BRDFEDIT_COLLECTION", str(tmp_path_factory.mktemp("no-collection")))
+    yield
+    mp.undo()
+
+
 @pytest.fixture
 def reset_overrides() -> Iterator[None]:
     """--datasets/--cache set process-wide overrides: the test ends with none (CLI tests

@@ -30,6 +30,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "brdfedit.commands.info",
     "brdfedit.commands.preset",
     "brdfedit.commands.convert",
+    "brdfedit.commands.collection",
     "brdfedit.commands.space",
     "brdfedit.commands.functionals",
     "brdfedit.commands.edit",

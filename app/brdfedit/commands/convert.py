@@ -12,8 +12,6 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from .. import fileio, merl
-from ..material import open_source
 from ._common import add_command, add_output
 
 __all__ = ["register", "run"]
@@ -47,6 +45,9 @@ def register(subparsers: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit convert``; returns the exit status."""
+    from .. import fileio, merl
+    from ..material import open_source
+
     # The target is checked before the decode (a second or so), the input before any write.
     fileio.check_target(args.output, args.force, inputs=[args.input], option="-o")
     table, name = open_source(args.input)
