@@ -31,6 +31,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "brdfedit.commands.preset",
     "brdfedit.commands.convert",
     "brdfedit.commands.collection",
+    "brdfedit.commands.batch",
     "brdfedit.commands.space",
     "brdfedit.commands.functionals",
     "brdfedit.commands.edit",
