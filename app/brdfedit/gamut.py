@@ -3,8 +3,10 @@
 DESIGN §5.1. A measured material is plausible because it was measured, so the set an
 edit of it may move in is its *edit hull*, ``conv(MERL points ∪ {x_source})``
 (:func:`edit_hull_for`): the MERL hull itself for a material inside it, one more
-vertex otherwise. Such a material can stay where it is, and its edits move locally
-(towards or along the MERL set) instead of first jumping to the MERL boundary.
+vertex otherwise; the points of the user's collection (:mod:`brdfedit.collection`)
+that lie outside the MERL hull join it too. Such a material can stay where it is, and
+its edits move locally (towards or along the MERL set) instead of first jumping to the
+MERL boundary.
 
 Attribute values stay normalised on the MERL scale (min/max over the MERL hull), so
 values outside [0, 1] are real and reported as such; :func:`reachable_ranges` gives
@@ -32,6 +34,7 @@ from .hull import Hull, local_extreme
 from .solver import Solver
 
 __all__ = [
+    "COLLECTION_PREFIX",
     "DEFAULT_GAMUT",
     "GAMUTS",
     "GAMUT_LAMBDA",
@@ -39,8 +42,10 @@ __all__ = [
     "KEEP_TOL",
     "OUTSIDE_TOL",
     "GamutResult",
+    "collection_points",
     "distance_to_hull",
     "edit_hull_for",
+    "feasible_set_report",
     "map_into_gamut",
     "parse_keep",
     "reachable_ranges",
@@ -70,6 +75,8 @@ GAMUT_LAMBDA = 1e-4
 KEEP_TOL = 0.01
 #: Name of the extra vertex of an edit hull.
 SOURCE_NAME = "source"
+#: Prefix of the names of the collection's points in an edit hull (then the path).
+COLLECTION_PREFIX = "collection:"
 #: Fractions along the segments source → MERL vertex sampled to seed the range search.
 _SEGMENT_FRACTIONS = (0.05, 0.2, 0.5)
 #: Up to this many kept attributes, the gamut mapping also starts near their extremes.
@@ -130,27 +137,91 @@ def distance_to_hull(hull: Hull, x: ArrayLike) -> float:
     return float(np.linalg.norm(hull.project(point) - point))
 
 
-def edit_hull_for(x_source: ArrayLike, merl_hull: Hull) -> Hull:
-    """The hull a material's edits move in: ``conv(MERL points ∪ {x_source})``.
+def collection_points() -> tuple[tuple[str, ...], NDArray[np.float64]]:
+    """The user's collection's usable points (paths, ``(n, 5)``), none if it cannot be
+    read (logged): :func:`brdfedit.collection.feasible_points`."""
+    from .collection import feasible_points
+    from .errors import BrdfEditError
 
-    A source inside the MERL hull (within :data:`INSIDE_TOL`) gets ``merl_hull`` itself
-    (same object). Otherwise Qhull runs on the MERL points plus the source, which is
-    then a vertex; if Qhull fails (degenerate input) the MERL hull is returned and the
-    failure logged, so edits fall back to clamping.
+    try:
+        return feasible_points()
+    except (BrdfEditError, OSError) as exc:
+        _log.warning("the collection's points are not used: %s", exc)
+        return (), np.zeros((0, N_COMPONENTS))
+
+
+def edit_hull_for(
+    x_source: ArrayLike,
+    merl_hull: Hull,
+    extra: tuple[Sequence[str], ArrayLike] | None = None,
+) -> Hull:
+    """The hull a material's edits move in: ``conv(MERL ∪ collection ∪ {x_source})``.
+
+    DESIGN §5.1: the MERL points, the user's own collection (``extra``: names and
+    ``(n, 5)`` points; default :func:`collection_points`) and the source. Points of
+    the collection inside the MERL hull add nothing and are left out; a collection
+    point is named :data:`COLLECTION_PREFIX` + its path. With no point outside the MERL
+    hull (within :data:`INSIDE_TOL`) the result is ``merl_hull`` itself (same object).
+    Otherwise Qhull runs on the MERL points, the collection's outside points and the
+    source (always last); if Qhull fails (degenerate input) the MERL hull is returned
+    and the failure logged, so edits fall back to clamping.
     """
     point = np.asarray(x_source, dtype=np.float64).reshape(N_COMPONENTS)
     if not np.all(np.isfinite(point)):
         raise InputError(f"source point must be finite, found {point}")
-    if float(merl_hull.violation(point)) <= INSIDE_TOL:
+    names, raw = collection_points() if extra is None else extra
+    points = np.asarray(raw, dtype=np.float64).reshape(-1, N_COMPONENTS)
+    keep = [
+        i
+        for i in range(points.shape[0])
+        if np.all(np.isfinite(points[i])) and float(merl_hull.violation(points[i])) > INSIDE_TOL
+    ]
+    if float(merl_hull.violation(point)) <= INSIDE_TOL and not keep:
         return merl_hull
     try:
         return Hull(
-            np.vstack([merl_hull.points, point[None, :]]),
-            (*merl_hull.names, SOURCE_NAME),
+            np.vstack([merl_hull.points, points[keep], point[None, :]]),
+            (
+                *merl_hull.names,
+                *(f"{COLLECTION_PREFIX}{names[i]}" for i in keep),
+                SOURCE_NAME,
+            ),
         )
     except (QhullError, InputError) as exc:
         _log.warning("edit hull with the source point failed (%s); using the MERL hull", exc)
         return merl_hull
+
+
+def feasible_set_report(edit_hull: Hull, merl_hull: Hull) -> dict[str, Any]:
+    """Which points span an edit hull, for ``info --json``.
+
+    Returns
+    -------
+    dict
+        ``merl``: number of MERL points; ``collection``: paths of the collection's
+        points in it (those outside the MERL hull); ``source``: whether the source is
+        one of its points (it lies outside the MERL hull, or collection points are in
+        use); ``vertices``: how many points of each kind are vertices of it.
+    """
+    n_merl = merl_hull.points.shape[0]
+    names = edit_hull.names
+    extra = list(names[n_merl:]) if edit_hull is not merl_hull else []
+    collection = [n.removeprefix(COLLECTION_PREFIX) for n in extra if n != SOURCE_NAME]
+    vertex_names = [names[i] for i in edit_hull.vertex_indices] if names else []
+    return {
+        "merl": int(n_merl),
+        "collection": collection,
+        "source": SOURCE_NAME in extra,
+        "vertices": {
+            "merl": sum(1 for i in edit_hull.vertex_indices if i < n_merl),
+            "collection": [
+                n.removeprefix(COLLECTION_PREFIX)
+                for n in vertex_names
+                if n.startswith(COLLECTION_PREFIX)
+            ],
+            "source": SOURCE_NAME in vertex_names,
+        },
+    }
 
 
 def reachable_ranges(
@@ -179,9 +250,11 @@ def reachable_ranges(
     if edit_hull is merl_hull:
         return {k: (0.0, 1.0) for k in names}
     source = edit_hull.points[-1]
-    vertices = merl_hull.vertices
+    # The collection's points (between the MERL points and the source) span the rest.
+    extra = edit_hull.points[merl_hull.points.shape[0] : -1]
+    vertices = np.vstack([merl_hull.vertices, extra])
     along = [source + t * (vertices - source) for t in _SEGMENT_FRACTIONS]
-    candidates = np.concatenate([source[None, :], *along])
+    candidates = np.concatenate([source[None, :], extra, *along])
     values = solver.values(candidates)
     norm = solver.normalisation
     out: dict[str, tuple[float, float]] = {}

@@ -58,6 +58,11 @@ def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit info``."""
     (material,) = open_materials([args.file])
     info = material.info()
+    # Which points span the feasible set of an edit (DESIGN §5.1): MERL, source, collection.
+    from ..gamut import feasible_set_report
+    from ..hull import load_hull
+
+    info["feasible_set"] = feasible_set_report(material.edit_hull, load_hull())
     if args.json:
         print_json(info)
     else:
