@@ -563,11 +563,35 @@ def install_drop_callback(state: AppState) -> None:
         state.say(f"drag and drop unavailable: {exc}")
 
 
+def _over_library(state: AppState) -> bool:
+    """Whether the mouse (where a drop lands) is over the Library panel."""
+    rect = state.view.library_rect
+    if rect is None:
+        return False
+    try:
+        from imgui_bundle import imgui
+
+        pos = imgui.get_mouse_pos()
+    except Exception as exc:  # no ImGui frame (tests of the logic)
+        log.debug("no mouse position for a drop: %s", exc)
+        return False
+    return rect[0] <= pos.x <= rect[2] and rect[1] <= pos.y <= rect[3]
+
+
 def handle_drops(state: AppState) -> None:
     """Open a dropped ``.binary`` or neural-BRDF ``.h5`` (the first one)."""
     if not state.dialogs.dropped:
         return
     paths, state.dialogs.dropped = state.dialogs.dropped, []
+    if _over_library(state):
+        # Dropped onto the Library: the files (or folders) join "My materials".
+        from .library import CollectionView
+
+        if state.collection is None:
+            state.collection = CollectionView()
+        state.collection.add(paths)
+        state.say(state.collection.message)
+        return
     binaries = [p for p in paths if p.lower().endswith(OPEN_SUFFIXES)]
     if not binaries:
         state.say("drop a MERL .binary or a neural-BRDF .h5 file to open it")

@@ -1,10 +1,13 @@
-"""Thumbnails of the 100 presets for the library panel, rendered once and cached.
+"""Thumbnails of the presets and of the user's collection for the Library panel,
+rendered once and cached; the collection's side of the panel (:class:`CollectionView`).
 
 A background thread tabulates the presets' neural BRDFs (the slow part, ~0.4 s each);
 the UI thread renders each table once with a small renderer in the window's GL
 context, writes the PNG to the cache folder and shows it as a texture. Cached PNGs are
 keyed by a hash of the preset's weights file and of the thumbnail recipe, so they are
-re-rendered only when either changes.
+re-rendered only when either changes. A collection entry's thumbnail is cached in the
+collection folder (:meth:`brdfedit.collection.Collection.thumbnail_path`), keyed by the
+version of its file; only entries whose file is unchanged get one.
 
 :class:`ThumbnailRenderer` is the rendering part, shared with the sweep strip's
 thumbnails of arbitrary tables (:class:`brdfedit.gui.apps_state.TableThumbnails`).
@@ -26,14 +29,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import config, fileio, nbrdf
+from ..collection import Collection, Entry, collection_dir
 from ..errors import BrdfEditError
 from . import backend
 
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "COLLECTION_KEY",
     "THUMBNAIL_SIZE",
     "THUMBNAIL_VERSION",
+    "CollectionView",
     "ThumbnailRenderer",
     "Thumbnails",
     "filter_names",
@@ -44,6 +50,10 @@ THUMBNAIL_SIZE = 96
 #: Bump when the thumbnail recipe changes (part of the cache key).
 THUMBNAIL_VERSION = "thumb-v1"
 _SAMPLES = 48
+#: Thumbnail keys of collection entries: this prefix, then the file's path.
+COLLECTION_KEY = "collection:"
+#: Seconds between checks of the collection's files (a stat each) while it is shown.
+_STATUS_EVERY = 2.0
 
 
 def filter_names(names: tuple[str, ...] | list[str], query: str) -> list[str]:
@@ -222,9 +232,25 @@ class Thumbnails(ThumbnailRenderer):
         self._stop = threading.Event()
         self._paused = threading.Event()
         self._thread: threading.Thread | None = None
+        self._entries: dict[str, tuple[Entry, Path]] = {}
+
+    def add_entry(self, entry: Entry, collection: Collection) -> str:
+        """Make a collection entry thumbnailable; returns its key (:data:`COLLECTION_KEY`
+        + path). Register only entries whose file is unchanged."""
+        key = f"{COLLECTION_KEY}{entry.path}"
+        known = self._entries.get(key)
+        if known is None or known[0] != entry:
+            with self._lock:
+                self._broken.discard(key)
+                self._requested.discard(key)
+            self._entries[key] = (entry, collection.thumbnail_path(entry))
+        return key
 
     def path(self, name: str) -> Path:
-        """The cached PNG of a preset."""
+        """The cached PNG of a preset or of a collection entry."""
+        entry = self._entries.get(name)
+        if entry is not None:
+            return entry[1]
         return self.folder / f"{name}-{_weights_hash(name)}.png"
 
     def texture_id(self, name: Hashable) -> int | None:
@@ -290,7 +316,9 @@ class Thumbnails(ThumbnailRenderer):
 
     def _on_finished(self, key: Hashable, image: NDArray[np.uint8]) -> None:
         try:
-            _write_png(self.path(str(key)), image)
+            path = self.path(str(key))
+            path.parent.mkdir(parents=True, exist_ok=True)
+            _write_png(path, image)
         except BrdfEditError as exc:
             log.warning("thumbnail not cached: %s", exc)  # still shown
 
@@ -313,7 +341,7 @@ class Thumbnails(ThumbnailRenderer):
                 time.sleep(0.1)
                 continue
             try:
-                rgb = np.asarray(nbrdf.preset(name).rgb, dtype=np.float32)
+                rgb = np.asarray(self._table(name).rgb, dtype=np.float32)
             except Exception:
                 log.warning("thumbnail of %s failed", name, exc_info=True)
                 self._broken.add(name)
@@ -324,6 +352,106 @@ class Thumbnails(ThumbnailRenderer):
                     break
                 except queue.Full:
                     continue
+
+    def _table(self, name: str) -> Any:
+        entry = self._entries.get(name)
+        if entry is None:
+            return nbrdf.preset(name)
+        from ..material import open_source
+
+        return open_source(entry[0].path)[0]
+
+
+class CollectionView:
+    """The "My materials" side of the Library: the user's collection, searchable.
+
+    The list is read again when its file changes, the files' statuses (a stat each) at
+    most every :data:`_STATUS_EVERY` seconds; :meth:`add` registers files in a
+    background thread (computing coordinates takes a second or two per file).
+
+    Parameters
+    ----------
+    folder
+        The collection folder (default: :func:`brdfedit.collection.collection_dir`).
+    """
+
+    def __init__(self, folder: Path | None = None) -> None:
+        self.folder = folder
+        self.message = ""
+        self._coll = Collection(folder)
+        self._list_stamp: tuple[int, int] | None = None
+        self._statuses: dict[str, str] = {}
+        self._checked = 0.0
+        self._adding: threading.Thread | None = None
+
+    @property
+    def busy(self) -> bool:
+        """Whether an :meth:`add` is running."""
+        return self._adding is not None and self._adding.is_alive()
+
+    def collection(self) -> Collection:
+        """The collection as its list file now says (an unreadable list: empty, with
+        :attr:`message` saying why)."""
+        where = self.folder or collection_dir()
+        try:
+            st = (where / "collection.json").stat()
+            stamp: tuple[int, int] | None = (st.st_size, st.st_mtime_ns)
+        except OSError:
+            stamp = None
+        if stamp != self._list_stamp:
+            self._list_stamp = stamp
+            self._checked = 0.0
+            try:
+                self._coll = Collection.load(where)
+            except BrdfEditError as exc:
+                log.warning("collection not shown: %s", exc)
+                self.message = str(exc)
+                self._coll = Collection(where)
+        return self._coll
+
+    def items(self, query: str = "") -> list[tuple[Entry, str]]:
+        """Entries matching ``query`` (every word, in the name or path) and their status
+        (``"ok"``, ``"missing"``, ``"changed"``; see :meth:`Entry.status`)."""
+        coll = self.collection()
+        now = time.monotonic()
+        if now - self._checked >= _STATUS_EVERY:
+            self._statuses = {e.path: e.status() for e in coll.entries}
+            self._checked = now
+        entries = coll.search(query) if query.strip() else coll.entries
+        return [(e, self._statuses.get(e.path) or e.status()) for e in entries]
+
+    def add(self, paths: list[str]) -> bool:
+        """Register files and folders in the background; False while another add runs."""
+        if self.busy:
+            self.message = "still adding the previous files"
+            return False
+        self.message = f"adding {len(paths)} item{'s' * (len(paths) > 1)}…"
+
+        def work() -> None:
+            try:
+                report = Collection.load(self.folder).add(paths)
+            except BrdfEditError as exc:
+                self.message = f"not added: {exc}"
+                return
+            except Exception as exc:  # a thread must not die silently
+                log.warning("adding to the collection failed", exc_info=True)
+                self.message = f"not added: {exc}"
+                return
+            skipped = f", {len(report.skipped)} skipped" if report.skipped else ""
+            self.message = (
+                f"{len(report.added)} added, {len(report.refreshed)} refreshed, "
+                f"{len(report.unchanged)} already there{skipped}"
+            )
+            self._list_stamp = None  # read again on the next frame
+
+        self._adding = threading.Thread(target=work, name="brdfedit-collection", daemon=True)
+        self._adding.start()
+        return True
+
+    def wait(self, timeout: float | None = None) -> None:
+        """Wait for a running :meth:`add` (tests, closing the window)."""
+        if self._adding is not None:
+            self._adding.join(timeout)
 
 
 class _FakeTexture:

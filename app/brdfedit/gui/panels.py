@@ -6,6 +6,7 @@ Each panel function draws from :class:`~brdfedit.gui.app.AppState` and calls
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import time
@@ -17,7 +18,7 @@ from numpy.typing import NDArray
 
 from ..constants import N_COMPONENTS
 from . import actions, apps_panels, backend, fitted, gamut_ui, reach, slicing
-from .library import THUMBNAIL_SIZE, filter_names
+from .library import COLLECTION_KEY, THUMBNAIL_SIZE, CollectionView, filter_names
 from .state import ABMode, DialogKind, FileDialog, Prompt
 from .widgets import attribute_combo, material_or_notice
 
@@ -662,7 +663,72 @@ def history_panel(state: AppState) -> None:
 
 
 def library_panel(state: AppState) -> None:
-    """The presets as a searchable grid of thumbnails; a click opens one."""
+    """Presets and the user's own materials as searchable grids of thumbnails; a click
+    opens one, files dropped onto the panel join "My materials"."""
+    pos, size = imgui.get_window_pos(), imgui.get_window_size()
+    state.view.library_rect = (pos.x, pos.y, pos.x + size.x, pos.y + size.y)
+    # Two radio buttons, not a tab bar: the cells keep their IDs under the window.
+    if imgui.radio_button("Presets", state.view.library_tab == 0):
+        state.view.library_tab = 0
+    imgui.same_line()
+    if imgui.radio_button("My materials", state.view.library_tab == 1):
+        state.view.library_tab = 1
+    imgui.same_line()
+    if state.view.library_tab == 1:
+        _collection_tab(state)
+    else:
+        _presets_tab(state)
+
+
+def _step_thumbnails(state: AppState) -> None:
+    thumbs = state.thumbnails
+    if thumbs is not None:
+        busy = state.view.active_attr is not None or (
+            state.worker is not None and state.worker.busy
+        )
+        thumbs.pause(busy)
+        if not busy:
+            thumbs.step(15.0)
+
+
+def _thumbnail_grid(
+    state: AppState, items: list[tuple[str, str, str, str, str | None]], current: str, prefix: str
+) -> None:
+    """Cells of (thumbnail key, id, label, tooltip, source to open or None: not usable);
+    the button of a cell is ``##<prefix>-<id>`` (no "/": the test engine's separator)."""
+    thumbs = state.thumbnails
+    cell = THUMBNAIL_SIZE + 12.0
+    columns = max(1, int(imgui.get_content_region_avail().x // (cell + 8.0)))
+    for n, (key, ident, label, tip, source) in enumerate(items):
+        if n % columns:
+            imgui.same_line()
+        imgui.begin_group()
+        visible = imgui.is_rect_visible(imgui.ImVec2(cell, cell + 20.0))
+        usable = source is not None
+        texture = thumbs.texture_id(key) if thumbs is not None and visible and usable else None
+        if texture is None and thumbs is not None:
+            texture = thumbs.placeholder_id()
+        size = imgui.ImVec2(THUMBNAIL_SIZE, THUMBNAIL_SIZE)
+        chosen = usable and source == current
+        if chosen:
+            imgui.push_style_color(imgui.Col_.button, imgui.ImVec4(0.9, 0.5, 0.2, 1.0))
+        # Always an image button (a placeholder until the thumbnail exists): one ID.
+        button = f"##{prefix}-{ident}"
+        clicked = imgui.image_button(button, imgui.ImTextureRef(texture or 0), size)
+        if chosen:
+            imgui.pop_style_color()
+        imgui.set_item_tooltip(tip)
+        shown = label if len(label) <= 15 else label[:14] + "…"
+        if usable:
+            imgui.text(shown)
+        else:
+            imgui.text_disabled(shown)
+        imgui.end_group()
+        if clicked and source is not None:
+            actions.request_open_source(state, source)
+
+
+def _presets_tab(state: AppState) -> None:
     imgui.set_next_item_width(240.0)
     _, state.view.library_filter = imgui.input_text_with_hint(
         "##search", "search presets", state.view.library_filter
@@ -674,37 +740,45 @@ def library_panel(state: AppState) -> None:
     imgui.text_disabled(
         f"{len(names)} presets" + (f" · {pending} thumbnails to make" if pending else "")
     )
-    if thumbs is not None:
-        busy = state.view.active_attr is not None or (
-            state.worker is not None and state.worker.busy
-        )
-        thumbs.pause(busy)
-        if not busy:
-            thumbs.step(15.0)
-    cell = THUMBNAIL_SIZE + 12.0
-    columns = max(1, int(imgui.get_content_region_avail().x // (cell + 8.0)))
+    _step_thumbnails(state)
     current = state.snap.source if state.snap is not None else ""
-    for n, name in enumerate(names):
-        if n % columns:
-            imgui.same_line()
-        imgui.begin_group()
-        visible = imgui.is_rect_visible(imgui.ImVec2(cell, cell + 20.0))
-        texture = thumbs.texture_id(name) if thumbs is not None and visible else None
-        if texture is None and thumbs is not None:
-            texture = thumbs.placeholder_id()
-        size = imgui.ImVec2(THUMBNAIL_SIZE, THUMBNAIL_SIZE)
-        if name == current:
-            imgui.push_style_color(imgui.Col_.button, imgui.ImVec4(0.9, 0.5, 0.2, 1.0))
-        # Always an image button (a placeholder until the thumbnail exists): one ID.
-        clicked = imgui.image_button(f"##preset-{name}", imgui.ImTextureRef(texture or 0), size)
-        if name == current:
-            imgui.pop_style_color()
-        imgui.set_item_tooltip(name)
-        label = name if len(name) <= 15 else name[:14] + "…"
-        imgui.text(label)
-        imgui.end_group()
-        if clicked:
-            actions.request_open_source(state, name)
+    _thumbnail_grid(state, [(n, n, n, n, n) for n in names], current, "preset")
+
+
+def _collection_tab(state: AppState) -> None:
+    if state.collection is None:
+        state.collection = CollectionView()
+    view = state.collection
+    imgui.set_next_item_width(240.0)
+    _, state.view.collection_filter = imgui.input_text_with_hint(
+        "##search-mine", "search my materials", state.view.collection_filter
+    )
+    rows = view.items(state.view.collection_filter)
+    imgui.same_line()
+    note = f" · {view.message}" if view.message else ""
+    imgui.text_disabled(f"{len(rows)} of {len(view.collection().entries)} materials{note}")
+    if not view.collection().entries:
+        imgui.text_disabled(
+            "Drop .binary or .h5 files (or folders) here, or run `brdfedit collection add`."
+        )
+    _step_thumbnails(state)
+    thumbs = state.thumbnails
+    coll = view.collection()
+    items: list[tuple[str, str, str, str, str | None]] = []
+    for entry, status in rows:
+        if status == "ok" and thumbs is not None:
+            key = thumbs.add_entry(entry, coll)
+        else:
+            key = f"{COLLECTION_KEY}{entry.path}"
+        # A file that disappeared or changed is marked and not opened from here.
+        usable = status in ("ok", "stale")
+        label = entry.name if usable else f"{entry.name} ({status})"
+        tip = entry.path if usable else f"{entry.path}: {status} (brdfedit collection refresh)"
+        # The id: the entry's hash of its path (a path holds "/").
+        ident = hashlib.sha256(entry.path.encode()).hexdigest()[:12]
+        items.append((key, ident, label, tip, entry.path if usable else None))
+    current = state.snap.source if state.snap is not None else ""
+    _thumbnail_grid(state, items, current, "mine")
 
 
 # ------------------------------------------------------------------------ menus

@@ -34,7 +34,7 @@ from numpy.typing import NDArray
 
 from . import backend, display
 from .apps_state import AppsState
-from .library import Thumbnails
+from .library import CollectionView, Thumbnails
 from .settings import Autosave, Settings
 from .viewport import Viewport
 from .worker import MaterialWorker, Snapshot
@@ -177,6 +177,12 @@ class ViewState:
     last_pixels_change: float = 0.0
     space_cache: dict[str, Any] = field(default_factory=dict)
     library_filter: str = ""
+    #: The Library's "My materials" search, and the panel's screen rectangle
+    #: (x0, y0, x1, y1) last frame: a drop inside it adds to the collection.
+    collection_filter: str = ""
+    #: The Library's list: 0 presets, 1 "My materials".
+    library_tab: int = 0
+    library_rect: tuple[float, float, float, float] | None = None
     #: An edit was submitted this frame: wait briefly for its table before rendering.
     awaiting_edit: bool = False
     #: Scripts and tests ask for the viewport's picture; the UI thread reads it.
@@ -318,6 +324,8 @@ class AppState:
     ctx: Any = None
     viewport: Viewport | None = None
     thumbnails: Thumbnails | None = None
+    #: The Library's view of the user's collection (made on first show).
+    collection: CollectionView | None = None
     #: The display reconstruction path, shared with the worker: the UI thread decides it
     #: once (``display.choose``) and the worker's table function reuses its buffers.
     display_mode: display.DisplayMode = field(default_factory=display.DisplayMode)
