@@ -249,6 +249,11 @@ def run_task(task: Task) -> dict[str, Any]:
     try:
         with _captured() as (out, err):
             status = cli.main(_argv(task))
+        # Ctrl-C or SIGTERM during the task stops the batch, not just this file.
+        if status == 130:
+            raise KeyboardInterrupt
+        if status == 143:
+            raise cli.Terminated(15)
         text = out.getvalue()
         if status == 0 and task["command"] in STDOUT_COMMANDS:
             fileio.write_text(task["output"], text, overwrite=bool(task["force"]))
@@ -261,7 +266,7 @@ def run_task(task: Task) -> dict[str, Any]:
             line = lines[-1] if lines else f"exit status {status}"
             record["error"] = line.removeprefix("brdfedit: ").removeprefix("error: ")
     except BaseException as exc:  # one bad file never stops the rest
-        if isinstance(exc, KeyboardInterrupt):
+        if isinstance(exc, KeyboardInterrupt | cli.Terminated | SystemExit):
             raise
         log.warning("batch task %s failed", task["input"], exc_info=True)
         record["error"] = f"{type(exc).__name__}: {exc}"
