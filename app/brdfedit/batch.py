@@ -279,6 +279,9 @@ def _init_worker(threads: int) -> None:
     from . import _blas
 
     _blas.N_THREADS = max(1, threads)
+    # A forked child has none of the parent's threads: a block pool made before the fork
+    # would take work and never run it.
+    _blas._pool.cache_clear()
     with contextlib.suppress(Exception):  # threadpoolctl may find no BLAS to limit
         from threadpoolctl import threadpool_limits
 
@@ -316,9 +319,11 @@ def run_local(
         return
     workers = min(workers, len(tasks))
     methods = multiprocessing.get_all_start_methods()
+    # Forking is safe only from a process with no other thread (one could hold a lock).
     forking = "fork" in methods and threading.active_count() == 1
     if forking:
         _warm_up()
+        forking = threading.active_count() == 1
     context: Any = multiprocessing.get_context("fork" if forking else "spawn")
     log.info("batch: %d %s workers for %d tasks", workers, context.get_start_method(), len(tasks))
     threads = max(1, default_workers() // workers)

@@ -254,6 +254,8 @@ def run(args: argparse.Namespace) -> int:
         last_write[0] = time.perf_counter()
 
     show = not own.get("quiet") and sys.stderr.isatty()
+    # No monitor thread: the pool forks only from a process without other threads.
+    tqdm.monitor_interval = 0
     with tqdm(
         total=len(the_plan.todo),
         desc=f"batch {command}",
