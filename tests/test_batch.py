@@ -205,3 +205,32 @@ def test_expand_folders_and_globs(tmp_path: Path) -> None:
         "top.binary",
         "gold-paint",
     ]
+
+
+def test_interrupt_inside_a_task_stops_the_batch(monkeypatch: pytest.MonkeyPatch) -> None:
+    from brdfedit import cli
+
+    task = batch.plan("info", [], ["alum-bronze"], "out").todo[0]
+    for status, raised in ((130, KeyboardInterrupt), (143, cli.Terminated)):
+        monkeypatch.setattr(cli, "main", lambda argv, s=status: s)
+        with pytest.raises(raised):
+            batch.run_task(task)
+    # An ordinary failure is a record, not an exception.
+    monkeypatch.setattr(cli, "main", lambda argv: 2)
+    assert batch.run_task(task)["status"] == "failed"
+
+
+def test_forked_worker_makes_its_own_block_pool() -> None:
+    from brdfedit import _blas
+
+    threads = _blas.N_THREADS
+    inherited = _blas._pool()
+    try:
+        batch._init_worker(1)
+        assert _blas.N_THREADS == 1
+        assert _blas._pool() is not inherited
+    finally:
+        _blas.N_THREADS = threads
+        _blas._pool().shutdown(wait=False)
+        _blas._pool.cache_clear()
+        inherited.shutdown(wait=False)
