@@ -10,10 +10,13 @@ from typing import Any
 
 import pytest
 
+import test_gui
 from brdfedit import collection, merl, nbrdf
-from test_gui import _settled, _wait, gui, run_gui, user_dirs, x_display
+from test_gui import _settled, _wait, gui, run_gui
 
-__all__ = ["user_dirs", "x_display"]  # fixtures, imported for pytest
+# The display and folder fixtures of test_gui (None where a conftest provides them).
+x_display = getattr(test_gui, "x_display", None)
+user_dirs = getattr(test_gui, "user_dirs", None)
 
 
 @gui
