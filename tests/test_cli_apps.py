@@ -118,15 +118,22 @@ def test_compare_bad_input(capsys: pytest.CaptureFixture[str], tmp_path: Path) -
 
 
 def test_similar_presets_and_folder(capsys: pytest.CaptureFixture[str], fabric_file: Path) -> None:
-    data = main_json(capsys, "similar", FABRIC, "--top", "4")
+    data = main_json(capsys, "similar", FABRIC, "--top", "4", "--include-self")
     names = [r["name"] for r in data["results"]]
     assert names[0] == FABRIC and data["results"][0]["distance"] == 0.0 and len(names) == 4
     assert all("fabric" in n or "felt" in n for n in names[:3])
     dists = [r["distance"] for r in data["results"]]
     assert dists == sorted(dists)
+    # Without --include-self, A itself is left out (issue 19: it ranked first at 0).
+    plain = main_json(capsys, "similar", FABRIC, "--top", "3")
+    assert [r["name"] for r in plain["results"]] == names[1:]
     by = main_json(capsys, "similar", METAL, "--by", "glossy,refstrng", "--top", "3")
-    assert by["by"] == ["glossy", "refstrng"] and by["results"][0]["name"] == METAL
+    assert by["by"] == ["glossy", "refstrng"] and METAL not in [r["name"] for r in by["results"]]
     folder = main_json(capsys, "similar", str(fabric_file), "--in", str(fabric_file.parent))
+    assert [r["name"] for r in folder["results"]] == ["metal"]
+    folder = main_json(
+        capsys, "similar", str(fabric_file), "--in", str(fabric_file.parent), "--include-self"
+    )
     assert [r["name"] for r in folder["results"]] == ["fabric", "metal"]
     assert folder["results"][0]["distance"] == 0.0
     assert list(folder["skipped"]) == ["broken.binary"]

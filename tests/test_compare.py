@@ -119,13 +119,16 @@ def test_similar_ranks_a_first_and_respects_by(materials: dict[str, Material]) -
     space = load_space()
     names = (FABRIC, METAL, PAINT, "red-fabric", "steel")
     pool = {n: space.project(nbrdf.preset(n)).lab for n in names}
-    ranked = C.similar(materials[FABRIC], pool, top=5)
+    ranked = C.similar(materials[FABRIC], pool, top=5, include_self=True)
     assert ranked[0] == (FABRIC, pytest.approx(0.0, abs=1e-12))
+    # By default the material itself is left out: the other fabric comes first.
+    without = C.similar(materials[FABRIC], pool, top=5)
+    assert FABRIC not in dict(without) and without == ranked[1:]
     assert [d for _, d in ranked] == sorted(d for _, d in ranked)
     assert ranked[1][0] == "red-fabric"  # the other fabric
     # Distances are the Euclidean norms over the chosen attributes.
     by = ["glossy", "refstrng"]
-    top2 = C.similar(materials[METAL], pool, by=by, top=2)
+    top2 = C.similar(materials[METAL], pool, by=by, top=2, include_self=True)
     assert top2[0][0] == METAL and len(top2) == 2
     att = C.attributes_at(pool["steel"][:, 0] / 100.0)
     mine = C.attributes_at(materials[METAL].x)
@@ -146,7 +149,7 @@ def test_preset_coordinates_are_cached_projections(materials: dict[str, Material
     # The same points as the MERL hull's (one projection of the presets, one cache).
     names, x = hull.merl_coordinates()
     assert np.array_equal(x[names.index(METAL)], materials[METAL].x)
-    ranked = C.similar(materials[METAL], top=3)
+    ranked = C.similar(materials[METAL], top=3, include_self=True)
     assert ranked[0] == (METAL, pytest.approx(0.0, abs=1e-12))
 
 

@@ -362,6 +362,7 @@ def similar(
     candidates: Mapping[str, npt.ArrayLike] | None = None,
     by: Sequence[str] | None = None,
     top: int = DEFAULT_TOP,
+    include_self: bool = False,
 ) -> list[tuple[str, float]]:
     """The candidates nearest to ``a`` in attribute space.
 
@@ -376,12 +377,17 @@ def similar(
         Attribute keys to compare on (default all 14).
     top
         Number of results (≥ 1).
+    include_self
+        Keep the candidate named as ``a`` (``a.name``: the preset, or the file's stem
+        among a folder's files). Left out by default: a material is trivially nearest
+        to itself, at 0, and that answer says nothing.
 
     Returns
     -------
     list of (name, distance)
         Nearest first; distance is the Euclidean norm of the differences of the chosen
-        normalised attributes. ``a`` itself, if among the candidates, comes first at 0.
+        normalised attributes. With ``include_self``, ``a`` itself, if among the
+        candidates, comes first at 0.
     """
     if isinstance(top, bool) or not isinstance(top, (int, np.integer)) or top < 1:
         raise InputError(f"top must be an integer >= 1, got {top!r}")
@@ -390,7 +396,9 @@ def similar(
     pool = preset_coordinates() if candidates is None else candidates
     if not pool:
         raise InputError("no candidates to compare with")
-    names = list(pool)
+    names = [n for n in pool if include_self or n != a.name]
+    if not names:
+        raise InputError(f"no candidates to compare with besides {a.name} itself")
     xs = []
     for name in names:
         c = np.asarray(pool[name], dtype=np.float64)

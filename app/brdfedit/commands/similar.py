@@ -21,7 +21,8 @@ def register(subparsers: Any) -> None:
         help="find the materials nearest to one in attribute space",
         description="Rank the 100 presets (or the .binary files of a folder, --in) by the "
         "Euclidean distance of their normalised attributes to A's, over all 14 attributes "
-        "or only those given with --by. A itself, if among them, comes first at 0.",
+        "or only those given with --by. A itself (the candidate of its name) is left out "
+        "unless --include-self is given.",
     )
     add_materials(parser, "A")
     parser.add_argument("--by", metavar="ATTR,...", help="compare on these attributes only")
@@ -29,6 +30,11 @@ def register(subparsers: Any) -> None:
         "--top", type=int, default=DEFAULT_TOP, metavar="K", help=f"results (default {DEFAULT_TOP})"
     )
     parser.add_argument("--in", dest="folder", metavar="DIR", help="rank the .binary files of DIR")
+    parser.add_argument(
+        "--include-self",
+        action="store_true",
+        help="keep A itself among the results (it comes first, at distance 0)",
+    )
     add_json(parser, "print JSON")
 
 
@@ -56,11 +62,12 @@ def run(args: argparse.Namespace) -> int:
         # The first call projects the 100 presets (about a minute); later ones read the cache.
         with stage_progress() as progress:
             candidates = preset_coordinates(lambda f: progress("projecting the presets", f))
-    ranked = similar(material, candidates, by=by, top=args.top)
+    ranked = similar(material, candidates, by=by, top=args.top, include_self=args.include_self)
     data = {
         "a": material.name,
         "by": by or "all",
         "among": args.folder or "presets",
+        "include_self": bool(args.include_self),
         "results": [{"name": name, "distance": dist} for name, dist in ranked],
         "skipped": skipped,
     }

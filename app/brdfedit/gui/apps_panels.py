@@ -746,7 +746,9 @@ def _schedule_similar(state: AppState) -> None:
     def task() -> list[tuple[str, float]]:
         from ..compare import similar
 
-        return similar(tasks.mirror(worker, generation, lab), None, by, SIMILAR_TOP)
+        # The panel lists the material itself first (its row shows where it stands).
+        mirror = tasks.mirror(worker, generation, lab)
+        return similar(mirror, None, by, SIMILAR_TOP, include_self=True)
 
     apps.similar_pending_key = key
     apps.similar_pending = tasks.submit(task)
