@@ -329,8 +329,10 @@ def test_ab_saved_file_keeps_l_and_attributes(ab_edit: tuple[Path, dict[str, Any
 def test_chroma_zero_makes_grey(preset_file: Path, folder: Path) -> None:
     out = folder / "grey.binary"
     report = main_json("edit", str(preset_file), "-o", str(out), "--chroma", "0")
-    assert report["after"]["a"] == [0.0] * 5 and report["after"]["b"] == [0.0] * 5
-    assert report["after"]["L"] == report["before"]["L"]
+    # The report is the file's read-back (issue 19): a and b near 0, not the state's 0.
+    saved = info(out)
+    for key in ("L", "a", "b"):
+        np.testing.assert_allclose(report["after"][key], saved[key], rtol=0, atol=1e-6)
     lab_in = albedo_lab(stored_of(preset_file))
     assert math.hypot(lab_in[1], lab_in[2]) > 5.0  # a blue paint: there is colour to remove
     lab_out = albedo_lab(stored_of(out))

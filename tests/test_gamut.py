@@ -23,7 +23,7 @@ from scipy.spatial import ConvexHull
 from brdfedit import cli, config, hull, merl, nbrdf, synthetic
 from brdfedit.errors import InputError
 from brdfedit.gamut import KEEP_TOL, OUTSIDE_TOL, parse_keep
-from brdfedit.material import READBACK_ATTRIBUTE_TOL, Material
+from brdfedit.material import Material
 from brdfedit.solver import LARGE_MOVE, TRUST_PER_UNIT, TRUST_RADIUS_MIN, Solver, default_solver
 from cli_helpers import run_cli
 
@@ -534,7 +534,8 @@ def test_keep_one_attribute_within_tolerance_when_possible(outside: dict[str, Ma
             before = material.attributes()[key]
             result = material.bring_into_gamut([key])
             assert bool(merl_hull.contains(material.x, 1e-9))
-            assert result.after == pytest.approx(material.attributes(), abs=1e-12)
+            # The result is the saved file's read-back (result.x), not the state.
+            assert result.after == pytest.approx(material.attributes(result.x), abs=1e-12)
             # The MERL hull is connected and spans [0, 1] for each attribute, so the
             # source's value can be kept exactly when it lies in [0, 1].
             if 0.0 <= before <= 1.0:
@@ -584,11 +585,11 @@ def test_a_mapped_material_reopens_inside_the_merl_gamut(name: str, keep: str) -
     assert reopened.gamut_distance <= OUTSIDE_TOL, reopened.gamut_distance
     assert _distance_scipy(merl_points, reopened.x) <= OUTSIDE_TOL
     assert result.readback_distance == pytest.approx(reopened.gamut_distance, abs=1e-6)
-    # The state is inside the MERL hull too, and the file reads back as the state
-    # (the truthful-save rule: every attribute within READBACK_ATTRIBUTE_TOL).
+    # The state is inside the MERL hull too, and the result is the file's read-back
+    # (issue 19: the report equals what re-opening the file reads).
     assert _distance_scipy(merl_points, material.x) <= OUTSIDE_TOL
-    state, back = material.attributes(), reopened.attributes()
-    assert max(abs(back[k] - state[k]) for k in state) <= READBACK_ATTRIBUTE_TOL + 1e-6
+    back = reopened.attributes()
+    assert max(abs(back[k] - result.after[k]) for k in back) <= 1e-6
     for key, kept in result.kept.items():
         assert kept == (abs(result.after[key] - result.before[key]) <= KEEP_TOL)
 

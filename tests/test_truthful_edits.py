@@ -1,9 +1,10 @@
-"""Truthful edits (issue 11, point 3 of its list and "What to build" 2).
+"""Truthful edits (issue 11, point 3 of its list and "What to build" 2; issue 19 part 3).
 
 What ``edit --json`` reports as the after-state must be what ``info`` reads from the
-saved file; colour requests the table cannot take are refused with a message naming the
-option, and nothing is written. The independent check is ``brdfedit info`` on the
-written file (a fresh projection of the bytes on disk).
+saved file (to 1e-6: the report is the file's read-back); colour requests the table
+cannot take are refused with a message naming the option, and nothing is written. The
+independent check is ``brdfedit info`` on the written file (a fresh projection of the
+bytes on disk).
 """
 
 from __future__ import annotations
@@ -21,11 +22,10 @@ from hypothesis import strategies as st
 
 from brdfedit import cli, hull, space
 from brdfedit.functionals import ATTRIBUTES
-from brdfedit.material import READBACK_L_TOL
 
 NAME = "gray-plastic"
-TOL = 0.01  # the issue's bound on every attribute
-L_TOL = READBACK_L_TOL  # L units: a guard; the attributes are the issue's bound
+TOL = 0.01  # what a colour edit may move an attribute (the solver's tolerance)
+EXACT = 1e-6  # issue 19: a report equals the saved file's read-back
 
 
 def run_main(*args: str) -> tuple[int, str, str]:
@@ -54,8 +54,8 @@ def source(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def assert_report_matches_file(report: dict[str, Any], out: Path) -> dict[str, Any]:
     saved = info(out)
     for key, value in report["after"]["attributes"].items():
-        assert abs(saved["attributes"][key] - value) <= TOL, (key, saved["attributes"][key], value)
-    np.testing.assert_allclose(saved["L"], report["after"]["L"], atol=L_TOL)
+        assert abs(saved["attributes"][key] - value) <= EXACT, (key, saved["attributes"][key])
+    np.testing.assert_allclose(saved["L"], report["after"]["L"], rtol=0, atol=EXACT)
     return saved
 
 
@@ -83,19 +83,20 @@ def test_colour_requests_the_table_cannot_take_are_refused(
     assert list(tmp_path.iterdir()) == []
 
 
-def test_an_attribute_edit_the_table_cannot_carry_names_its_request(tmp_path: Path) -> None:
-    # blue-acrylic's table, made glossier by 0.3, would read back with plastic-like
-    # 0.012 off what the edit reports (more than READBACK_ATTRIBUTE_TOL): refused, with
-    # the --set it is about, and nothing written.
+def test_an_attribute_edit_reports_the_others_as_the_file_reads_them(tmp_path: Path) -> None:
+    # blue-acrylic's table, made glossier by 0.3, reads back with plastic-like 0.012
+    # off the state's. It used to be refused ("would read plastic"); plastic-like was
+    # not asked for, so the edit now goes through and reports the file's value (issue
+    # 19: report the read-back), with glossy carried.
     out = tmp_path / "glossier.binary"
     status, stdout, stderr = run_main(
-        "edit", "blue-acrylic", "-o", str(out), "--set", "glossy=+0.3"
+        "edit", "blue-acrylic", "-o", str(out), "--set", "glossy=+0.3", "--json"
     )
-    assert status == 2 and stdout == ""
-    lines = stderr.splitlines()
-    assert len(lines) == 1, stderr
-    assert "--set glossy=+0.3" in lines[0] and "would read plastic" in lines[0]
-    assert list(tmp_path.iterdir()) == []
+    assert status == 0, stderr
+    report = json.loads(stdout)
+    saved = assert_report_matches_file(report, out)
+    goal = report["targets"]["glossy"]
+    assert report["reached"]["glossy"] and abs(saved["attributes"]["glossy"] - goal) <= TOL
 
 
 def test_refused_colour_requests_print_no_warnings(source: Path, tmp_path: Path) -> None:
@@ -151,6 +152,5 @@ def test_reported_after_state_is_the_saved_file(
             assert abs(saved["attributes"][key] - value) <= TOL, key
     else:
         name, goal = target
-        if report["reached"][name]:
-            assert abs(saved["attributes"][name] - goal) <= TOL + 1e-3
+        assert report["reached"][name] == (abs(saved["attributes"][name] - goal) <= TOL)
     out.unlink()

@@ -43,15 +43,16 @@ if TYPE_CHECKING:
     from .hull import Hull
 
 __all__ = [
+    "CARRY_TOL",
     "MAX_AB_SHIFT",
     "READBACK_ATTRIBUTE_TOL",
-    "READBACK_L_TOL",
     "RESIDUAL_ATTRIBUTE_RANGE",
     "RESIDUAL_DISTANCE",
     "EditResult",
     "GamutResult",
     "HistoryEntry",
     "Material",
+    "SavedState",
     "check_material_path",
     "open_source",
     "residual_fade",
@@ -74,34 +75,35 @@ RESIDUAL_DISTANCE = 0.43
 _COLOUR_PENALTY = 1e-5
 #: Below this chroma C* a material counts as without colour: scaling it does nothing.
 _MIN_CHROMA = 1e-6
-#: :meth:`Material.set_chroma` scales C* by its factor within this share of it.
-CHROMA_TOL = 0.002
-#: Further off than this share of the factor, :meth:`Material.set_chroma` refuses.
-CHROMA_REFUSE = 0.01
-#: Most secant steps :meth:`Material.set_chroma` takes (each computes one albedo).
-CHROMA_STEPS = 6
 
 log = logging.getLogger(__name__)
 
 #: Largest colour shift |Δa*|, |Δb*| a colour edit accepts (CIELab units; the colours of
 #: real surfaces span about ±128).
 MAX_AB_SHIFT = 500.0
-#: A colour edit is refused when the file it would write reads back with any attribute
-#: off by more than this (normalised units, the solver's tolerance) …
+#: A state is refused when the file it would write does not carry what it promises:
+#: an attribute the state asks for (a target, or for a colour edit every attribute)
+#: reads back further than this from it (normalised units, the solver's tolerance).
+#: What a save *reports* is the read-back itself, with no tolerance (:meth:`Material.save`).
 READBACK_ATTRIBUTE_TOL = 0.01
-#: … or with a component's L off by more than this (L units, x = L/100): a guard
-#: against gross failures only. The projection's damping (η) lets the L of a weak
-#: component of an attribute edit read back a unit or two off (e.g. 1.6 for
-#: blue-fabric, metallic = 0.7) while every attribute stays within 0.005.
-READBACK_L_TOL = 5.0
+#: A target counts as carried by the saved file within this (the solver's tolerance).
+CARRY_TOL = READBACK_ATTRIBUTE_TOL
+#: Edits :meth:`Material.edit_carried` may re-aim so that the saved file carries its
+#: targets (each costs one solve and one read-back, about 1 s).
+CARRY_TRIES = 4
 #: A state brought into the MERL gamut must read back at most this far outside it
 #: (units of x): half the distance at which a file is reported outside.
 GAMUT_READBACK_MARGIN = 0.5 * OUTSIDE_TOL
-#: Read-backs :meth:`Material.bring_into_gamut` may spend aiming its saved table inside.
+#: Read-backs :meth:`Material.bring_into_gamut` spends aiming its saved table inside by
+#: correcting the aim with the read-back's drift, before it moves further in instead.
 GAMUT_READBACK_TRIES = 6
 #: Share of the way to the hull's centre the aim moves inwards per read-back that
 #: lands outside (beyond the read-back's own distance outside): about 5e-4 in x.
 GAMUT_INWARD_NUDGE = 1e-3
+#: After :data:`GAMUT_READBACK_TRIES`, the aim moves this share of the way to the hull's
+#: centre, doubled per further read-back, until the read-back lies inside (the centre
+#: itself is reached after at most 10 more).
+GAMUT_INWARD_STEP = 0.002
 
 
 def residual_fade(distance: float, scale: float) -> float:
@@ -239,6 +241,33 @@ class HistoryEntry:
 
 
 @dataclass(frozen=True)
+class SavedState:
+    """What the last :meth:`Material.save` wrote, and what re-opening it reads.
+
+    Attributes
+    ----------
+    path
+        The file written.
+    index
+        The history index that was saved.
+    lab
+        (5, 3) the state's coordinates.
+    readback
+        (5, 3) the coordinates the written table projects to: :meth:`Space.project` of
+        the very table written, the computation re-opening the file does (it is
+        deterministic), so ``brdfedit info FILE`` reads exactly these.
+    valid_entries
+        Measured entries of the written table.
+    """
+
+    path: Path
+    index: int
+    lab: npt.NDArray[np.float64]
+    readback: npt.NDArray[np.float64]
+    valid_entries: int
+
+
+@dataclass(frozen=True)
 class EditResult:
     """Outcome of an attribute edit.
 
@@ -320,6 +349,11 @@ class Material:
     _checked_memo: tuple[object, npt.NDArray[np.float64]] | None = field(
         init=False, default=None, repr=False
     )
+    #: Coordinates (with residual weight) whose promise is narrower than "every
+    #: attribute as the state's": an edit's targets, or nothing for a gamut mapping
+    #: (whose report is its read-back) → the attribute values the saved file must carry.
+    _promises: dict[object, dict[str, float]] = field(init=False, default_factory=dict, repr=False)
+    _last_save: SavedState | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self) -> None:
         self.projection = self.space.project(self.source)
@@ -468,6 +502,90 @@ class Material:
             stopped_local=bool(getattr(result, "stopped_local", False)),
         )
 
+    def edit_carried(
+        self,
+        targets: Mapping[str, float],
+        hold: Sequence[str] = (),
+        gamut: str = DEFAULT_GAMUT,
+        what: str = "this edit",
+        tries: int = CARRY_TRIES,
+        tol: float = CARRY_TOL,
+    ) -> EditResult:
+        """:meth:`edit` to absolute ``targets``, such that the saved file carries them.
+
+        The table a state saves reads back a little away from the state (values
+        clamped at 0, the residual kept, the projection's damping), so a target the
+        state reaches can read back off it. Each target the solver reaches is checked
+        on the read-back (:meth:`readback_lab`); one off by more than :data:`CARRY_TOL`
+        is aimed again by its miss (the edit re-solved from the same start), up to
+        ``tries`` solves (default :data:`CARRY_TRIES`; ``tol`` default
+        :data:`CARRY_TOL`). The state then promises those targets (:meth:`check_readback`
+        holds the save to them, not to the state's own values).
+
+        Returns
+        -------
+        EditResult
+            ``achieved`` and ``reached`` as read back from the table the state saves
+            (``reached``: within :data:`CARRY_TOL` of the target); the rest as
+            :meth:`edit`'s.
+
+        Raises
+        ------
+        InputError
+            As :meth:`edit`; and when the saved file cannot carry a target the solver
+            reached (the edit is then taken back): the message names the nearest value
+            of it a saved file was seen to carry.
+        """
+        goal = {k: float(v) for k, v in targets.items()}
+        result = self.edit(goal, hold=hold, gamut=gamut)
+        asked = [k for k in goal if result.reached.get(k)]
+        aim = dict(goal)
+        best: dict[str, float] = {}
+        got: dict[str, float] = {}
+        solver = self.solver(gamut)
+        for attempt in range(max(int(tries), 1)):
+            back = self.readback_lab()
+            if not np.all(np.isfinite(back)):
+                self._drop_current()
+                raise InputError(f"{what}: too much for this material (its table would overflow)")
+            got = self.attributes(back[:, 0] / 100.0)
+            for k in asked:
+                if k not in best or abs(got[k] - goal[k]) < abs(best[k] - goal[k]):
+                    best[k] = got[k]
+            misses = {k: goal[k] - got[k] for k in asked if abs(got[k] - goal[k]) > tol}
+            if not misses:
+                self.check_readback(self.lab, what, want={k: goal[k] for k in asked})
+                return replace(
+                    result,
+                    achieved={k: got[k] for k in result.achieved},
+                    reached={k: abs(got[k] - goal[k]) <= tol for k in goal},
+                )
+            if attempt == max(int(tries), 1) - 1:
+                break
+            for k, miss in misses.items():
+                new = aim[k] + miss
+                lo, hi = (0.0, 1.0) if 0.0 <= new <= 1.0 else solver.target_range(k)
+                aim[k] = min(max(new, lo), hi)
+            log.info("%s: the saved file would miss %s; aiming at %s", what, misses, aim)
+            self._drop_current()
+            result = self.edit(aim, hold=hold, gamut=gamut)
+            if not all(result.reached.get(k) for k in asked):
+                break  # the aim left what the hull allows: no closer carried value
+        self._drop_current()
+        worst = max(asked, key=lambda k: abs(best[k] - goal[k]))
+        raise InputError(
+            f"{what}: the saved file cannot carry {worst} = {goal[worst]:.3f} (this material's "
+            f"table reads it back as {got.get(worst, best[worst]):.3f}); the nearest value it "
+            f"can carry here is {worst} = {best[worst]:.3f}"
+        )
+
+    def _drop_current(self) -> None:
+        """Take back the current (last) history entry: an edit that is refused."""
+        del self._history[self._index :]
+        self._index -= 1
+        if self._saved_index > self._index:
+            self._saved_index = -1
+
     # ----------------------------------------------------------------- gamut
     def solver(self, gamut: str = DEFAULT_GAMUT) -> Any:
         """The :class:`brdfedit.solver.Solver` edits in ``gamut`` use (cached).
@@ -601,13 +719,29 @@ class Material:
         result = gamut.map_into_gamut(start, keep, merl_hull, default)
         if result.moved:
             kept = gamut.parse_keep(keep, tuple(result.before))
-            lab, back = self._aim_inside(result.x, merl_hull)
+            lab, _ = self._aim_inside(result.x, merl_hull)
+            # The result describes what the saved file reads (the exact projection of
+            # the table save() writes), not the state: the state promises nothing but a
+            # finite table, and its report is that read-back.
+            rho = self.check_readback(lab, "the mapped state", want={})
+            table = self.space.table_from_entries(rho, self.projection, carry=self.source)
+            back = self.space.project(table).lab[:, 0] / 100.0
             result = replace(
-                gamut.result_at(lab[:, 0] / 100.0, start, result.before, kept, default),
+                gamut.result_at(back, start, result.before, kept, default),
                 readback_distance=gamut.distance_to_hull(merl_hull, back),
             )
-            what = "all" if len(kept) == len(result.before) else (", ".join(kept) or "nearest")
-            self._push(f"into the MERL gamut (keeping {what})", lab)
+            held = [k for k in kept if result.kept[k]]
+            missed = [k for k in kept if not result.kept[k]]
+            if not kept:
+                label = "into the MERL gamut (nearest point)"
+            elif not missed:
+                label = f"into the MERL gamut (kept {'all' if len(kept) > 3 else ', '.join(held)})"
+            else:
+                label = (
+                    f"into the MERL gamut (kept {', '.join(held) or 'none'}; "
+                    f"not kept {', '.join(missed)})"
+                )
+            self._push(label, lab)
         else:
             # Inside already: the saved file reads back where the source was read.
             result = replace(result, readback_distance=self.distance_to_merl_gamut())
@@ -632,19 +766,21 @@ class Material:
         aim = np.array(x, dtype=np.float64)
         lab[:, 0] = 100.0 * aim
         back = aim
-        for _ in range(GAMUT_READBACK_TRIES):
+        # First the correction the read-back needs, applied to the aim (the drift
+        # varies slowly with it); then, should that not do, further in towards the
+        # hull's centre in doubling steps, which ends inside (at the centre at worst).
+        for attempt in range(GAMUT_READBACK_TRIES + 12):
             back = self.readback_lab(lab)[:, 0] / 100.0
-            if not np.all(np.isfinite(back)):
-                return lab, aim  # the save refuses such a table and says why
-            if gamut.distance_to_hull(merl_hull, back) <= GAMUT_READBACK_MARGIN:
+            finite = bool(np.all(np.isfinite(back)))
+            if finite and gamut.distance_to_hull(merl_hull, back) <= GAMUT_READBACK_MARGIN:
                 break
-            # The correction the read-back needs, applied to the aim (the drift varies
-            # slowly with it); the aim, inside the convex hull, moves further in.
-            aim = merl_hull.project(aim + (merl_hull.project(back) - back))
-            aim = merl_hull.nudge(aim, GAMUT_INWARD_NUDGE)
+            if finite and attempt < GAMUT_READBACK_TRIES:
+                aim = merl_hull.project(aim + (merl_hull.project(back) - back))
+                aim = merl_hull.nudge(aim, GAMUT_INWARD_NUDGE)
+            else:
+                step = GAMUT_INWARD_STEP * 2.0 ** max(attempt - GAMUT_READBACK_TRIES, 0)
+                aim = merl_hull.nudge(aim, min(step, 1.0))
             lab[:, 0] = 100.0 * aim
-        else:
-            back = self.readback_lab(lab)[:, 0] / 100.0
         shift = float(np.linalg.norm(aim - x))
         outside = gamut.distance_to_hull(merl_hull, back) if np.all(np.isfinite(back)) else 0.0
         if outside > gamut.OUTSIDE_TOL:
@@ -787,11 +923,16 @@ class Material:
 
         0 makes the material grey: every component's a and b are 0, so the table's
         channels are equal. 1 leaves it. Otherwise the a and b of every component are
-        multiplied by one factor t, found by a few secant steps so that C* scales by
-        ``scale`` within :data:`CHROMA_TOL` (t = ``scale`` alone scales C* by another
-        factor: the table is exponential in the coordinates). L (and so every attribute)
-        is untouched; the hue and the albedo's L* can move a little (a few degrees and
-        units at 2×).
+        multiplied by one factor t, found by a bracketed root search (Brent) of
+        t ↦ C*(t)/C*(1) − ``scale`` (t = ``scale`` alone scales C* by another factor:
+        the table is exponential in the coordinates): on [0, 1] for a scale below 1,
+        above 1 on a bracket found by doubling t. C* at t = 0 is not quite 0: the
+        source's residual, which colour edits keep, has a little colour of its own
+        (about 1 % of C* on the presets); scales below the greyest C* found on [0, 1]
+        move t on to 0 along a straight path, so the result reaches a = b = 0
+        continuously, and the factor returned says what C* became. L (and so every
+        attribute) is untouched; the hue and the albedo's L* can move a little (a few
+        degrees and units at 2×).
 
         Returns
         -------
@@ -801,8 +942,9 @@ class Material:
         Raises
         ------
         InputError
-            If the scale is negative or not finite, or the table cannot take it (see
-            :meth:`check_readback`).
+            If the scale is negative or not finite, or beyond what the material's
+            colour reaches or its saved file carries (:meth:`check_readback`); the
+            message names that maximum, found by search. The material is then unchanged.
         """
         if not np.isfinite(scale) or scale < 0:
             raise InputError(f"chroma scale must be a finite number >= 0, found {scale}")
@@ -821,29 +963,102 @@ class Material:
             value = float(np.hypot(c[1], c[2])) / chroma
             return value if np.isfinite(value) else float("inf")
 
+        what = f"chroma scale {scale:g}"
         t = float(scale)
-        if scale not in (0.0, 1.0) and chroma > _MIN_CHROMA:
-            # Secant steps on t ↦ factor(t) − scale from t = 1 (factor 1) and t = scale.
-            t_prev, f_prev = 1.0, 1.0 - scale
-            f_t = factor(t) - scale
-            for _ in range(CHROMA_STEPS):
-                if abs(f_t) <= CHROMA_TOL * scale or not np.isfinite(f_t) or f_t == f_prev:
-                    break
-                t_next = t - f_t * (t - t_prev) / (f_t - f_prev)
-                if not np.isfinite(t_next) or t_next <= 0.0:
-                    break
-                t_prev, f_prev, t = t, f_t, t_next
-                f_t = factor(t) - scale
-            log.info("chroma x%g: a and b scaled by %.4g (C* x%.4g)", scale, t, f_t + scale)
-            if not abs(f_t) <= CHROMA_REFUSE * scale:
-                raise InputError(
-                    f"chroma scale {scale:g}: too much for this material: its colour "
-                    f"reaches C* x{f_t + scale:.3g} at most here; try a smaller change"
-                )
+        coloured = chroma > _MIN_CHROMA
+        if coloured and scale not in (0.0, 1.0):
+            t = self._chroma_factor(scale, factor, what)
+            log.info("chroma x%g: a and b scaled by %.6g (C* x%.6g)", scale, t, factor(t))
+        elif coloured and scale == 0.0:
+            t = 0.0
         lab = scaled(t)
-        self.check_readback(lab, f"chroma scale {scale:g}")
+        try:
+            self.check_readback(lab, what)
+        except InputError as exc:
+            if not coloured:
+                raise
+            carried = self._chroma_carried(t, scaled)
+            raise InputError(
+                f"{exc}; the nearest scale this material's saved file carries here is "
+                f"C* x{factor(carried):.4g}"
+            ) from None
         self._push(f"chroma x{scale:.2f}", lab)
-        return 1.0 if chroma <= _MIN_CHROMA else factor(t)
+        return 1.0 if not coloured else factor(t)
+
+    @staticmethod
+    def _chroma_factor(scale: float, factor: Callable[[float], float], what: str) -> float:
+        """The a, b factor t with ``factor(t) == scale`` (relative 1e-10), by Brent's
+        method on a bracket; refuses a scale beyond the largest factor, which a
+        bounded search finds (the peak of t ↦ factor(t), or where it overflows)."""
+        from scipy.optimize import brentq, minimize_scalar
+
+        if scale < 1.0:
+            lo, hi = 0.0, 1.0
+            f_zero = factor(0.0)
+            if scale < f_zero:
+                # a = b = 0 leaves the colour of the source's residual (its detail
+                # beyond the 5 components, kept by colour edits): C*(0) is a little
+                # above 0. Below it, the greyest t in [0, 1] (by a bounded search),
+                # and below that's factor a straight path from there to t = 0, so
+                # that the result moves continuously to a = b = 0 as the scale does.
+                found = minimize_scalar(
+                    factor, bounds=(0.0, 1.0), method="bounded", options={"xatol": 1e-9}
+                )
+                t_min, f_min = float(found.x), float(found.fun)
+                if f_min >= f_zero:
+                    t_min, f_min = 0.0, f_zero
+                if scale <= f_min:
+                    log.info(
+                        "%s: C* x%.4g is as grey as this material gets (its residual's "
+                        "own colour); a and b scaled by %.4g",
+                        what,
+                        f_min,
+                        t_min * scale / f_min,
+                    )
+                    return t_min * scale / f_min
+                lo = t_min
+        else:
+            lo, hi, f_lo = 1.0, 2.0, 1.0
+            while True:
+                f_hi = factor(hi)
+                if np.isfinite(f_hi) and f_hi >= scale:
+                    break
+                if not np.isfinite(f_hi) or f_hi <= f_lo or hi > 2.0**60:
+                    # Past the peak (or the float range): the largest factor lies in
+                    # [lo / 2, hi]; search it there.
+                    found = minimize_scalar(
+                        lambda v: -factor(v) if np.isfinite(factor(v)) else 0.0,
+                        bounds=(max(lo / 2.0, 1.0), hi),
+                        method="bounded",
+                        options={"xatol": 1e-6 * hi},
+                    )
+                    peak = max(f_lo, -float(found.fun))
+                    raise InputError(
+                        f"{what}: too much for this material: its colour reaches C* "
+                        f"x{peak:.4g} at most (the largest found by search)"
+                    )
+                lo, f_lo, hi = hi, f_hi, 2.0 * hi
+        return float(
+            brentq(lambda v: factor(v) - scale, lo, hi, xtol=1e-14, rtol=1e-12, maxiter=200)
+        )
+
+    def _chroma_carried(
+        self, t_bad: float, scaled: Callable[[float], npt.NDArray[np.float64]]
+    ) -> float:
+        """The a, b factor nearest ``t_bad`` whose saved file carries the state (by
+        bisection towards t = 1, the current state), to 1e-3 relative."""
+        good, bad = 1.0, float(t_bad)
+        for _ in range(12):
+            if abs(bad - good) <= 1e-3 * max(abs(good), 1e-3):
+                break
+            mid = 0.5 * (good + bad)
+            try:
+                self.check_readback(scaled(mid), "chroma search")
+            except InputError:
+                bad = mid
+            else:
+                good = mid
+        return good
 
     def _entries(self, coords: npt.NDArray[np.float64]) -> tuple[object, npt.NDArray[np.float64]]:
         """(key, ρ): the physical values (3, n) the saved table holds on the space's
@@ -877,11 +1092,18 @@ class Material:
         coords = self._history[self._index].lab if lab is None else np.asarray(lab, float)
         return self._readback_of(coords, self._entries(coords)[1])
 
-    def check_readback(self, lab: npt.ArrayLike, what: str) -> npt.NDArray[np.float64]:
-        """Refuse coordinates whose saved table would not read back as them.
+    def check_readback(
+        self, lab: npt.ArrayLike, what: str, want: Mapping[str, float] | None = None
+    ) -> npt.NDArray[np.float64]:
+        """Refuse coordinates whose saved table would not carry what they promise.
 
         Colour coordinates far from the source push table values past 0 (clamped) or
-        past the float range; the file would then describe another material.
+        past the float range; the file would then describe another material. By default
+        a state promises every attribute as its own (a colour edit changes none);
+        ``want`` narrows the promise to those attribute values (an edit's targets, see
+        :meth:`edit_carried`; ``{}``: only a finite table, for a gamut mapping whose
+        report is its read-back), remembered for these coordinates so that
+        :meth:`save` holds them to the same promise.
 
         Returns
         -------
@@ -893,39 +1115,35 @@ class Material:
         Raises
         ------
         InputError
-            If the read-back L of a component differs by more than
-            :data:`READBACK_L_TOL` or an attribute by more than
-            :data:`READBACK_ATTRIBUTE_TOL`, or the table would overflow.
+            If an attribute of the promise reads back further than
+            :data:`READBACK_ATTRIBUTE_TOL` from it, or the table would overflow.
         """
         coords = np.asarray(lab, dtype=np.float64)
         key, rho = self._entries(coords)
+        promise = self._promises.get(key) if want is None else dict(want)
         memo = self._checked_memo
-        if memo is not None and memo[0] == key:
+        if memo is not None and memo[0] == key and promise == self._promises.get(key):
             return rho  # these very coordinates and weight passed already
         back = self._readback_of(coords, rho)
         log.info("%s: the saved table would read back with L %s", what, np.round(back[:, 0], 3))
         if not np.all(np.isfinite(back)):
             raise InputError(f"{what}: too much for this material (its table would overflow)")
-        d_l = float(np.max(np.abs(back[:, 0] - coords[:, 0])))
         try:
-            want = self.attributes(coords[:, 0] / 100.0)
-            got = self.attributes(back[:, 0] / 100.0)
+            expected = self.attributes(coords[:, 0] / 100.0) if promise is None else promise
+            got = self.attributes(back[:, 0] / 100.0) if expected else {}
         except (ImportError, AttributeError) as exc:
-            log.info("read-back check of %s on L only: %s", what, exc)
-            want = got = {}
-        worst = max(want, key=lambda k: abs(got[k] - want[k]), default=None)
-        if worst is not None and abs(got[worst] - want[worst]) > READBACK_ATTRIBUTE_TOL:
+            log.info("read-back check of %s on finiteness only: %s", what, exc)
+            expected = got = {}
+        worst = max(expected, key=lambda k: abs(got[k] - expected[k]), default=None)
+        if worst is not None and abs(got[worst] - expected[worst]) > READBACK_ATTRIBUTE_TOL:
             raise InputError(
                 f"{what}: too much for this material: the saved file would read {worst} "
-                f"{got[worst]:.3f} instead of {want[worst]:.3f}; try a smaller change"
-            )
-        if d_l > READBACK_L_TOL:
-            raise InputError(
-                f"{what}: too much for this material: the saved file's lightness would "
-                f"move by {d_l:.2f}; try a smaller change"
+                f"{got[worst]:.3f} instead of {expected[worst]:.3f}"
             )
         rho.setflags(write=False)  # kept and shared: the saved table is built from it
         self._checked_memo = (key, rho)
+        if promise is not None:
+            self._promises[key] = promise
         return rho
 
     def reset(self) -> None:
@@ -1045,8 +1263,10 @@ class Material:
     ) -> Path:
         """Write the current material as a MERL binary (atomically).
 
-        An edited state is first checked to read back as itself (:meth:`check_readback`),
-        so that what :meth:`info` reports is what ``brdfedit info`` reads from the file.
+        An edited state is first checked to carry what it promises
+        (:meth:`check_readback`). What re-opening the file reads is then
+        :attr:`last_save` (the written table's own projection, exactly what ``brdfedit
+        info FILE`` reads); :meth:`saved_info` reports it.
 
         Raises
         ------
@@ -1055,25 +1275,68 @@ class Material:
             source file, or cannot be written (see :func:`brdfedit.fileio.check_target`).
         """
         target = fileio.check_target(path, overwrite, inputs=[self.source.path])
-        if self.edited:
-            # The checked values are the table's: reconstructed once (or not at all
-            # when a colour edit already checked this state).
-            rho = self.check_readback(self._history[self._index].lab, "this state")
-            table = self.space.table_from_entries(rho, self.projection, carry=self.source)
-        else:
-            table = self.to_merl()
+        table = self.saved_table()
         if progress is not None:
-            progress(0.5)
+            progress(0.4)
         written = merl.write(target, table, overwrite=overwrite, inputs=[self.source.path])
+        if progress is not None:
+            progress(0.7)
+        # An unedited state writes the source's own values: they project as the source
+        # did (the projection is deterministic); an edited one is projected here.
+        back = self.space.project(table).lab if self.edited else self.projection.lab.copy()
+        self._last_save = SavedState(Path(written), self._index, self.lab, back, int(table.n_valid))
         if progress is not None:
             progress(1.0)
         self._saved_index = self._index
         self.path = Path(path)
         return written
 
+    def saved_table(self) -> merl.MerlBRDF:
+        """The table :meth:`save` writes for the current state (float64).
+
+        An edited state is checked first (:meth:`check_readback`); the checked values
+        are the table's, reconstructed once (or not at all when an edit already checked
+        this state). An unedited one is the source's values.
+
+        Raises
+        ------
+        InputError
+            If the state's table cannot carry what the state promises.
+        """
+        if not self.edited:
+            return self.to_merl()
+        rho = self.check_readback(self._history[self._index].lab, "this state")
+        return self.space.table_from_entries(rho, self.projection, carry=self.source)
+
+    @property
+    def last_save(self) -> SavedState | None:
+        """What the last :meth:`save` wrote and what re-opening it reads (None before)."""
+        return self._last_save
+
+    def saved_info(self) -> dict[str, Any]:
+        """:meth:`info` of the file the last :meth:`save` wrote, as re-opening it reads
+        it: coordinates, attributes and gamut distance of the written table's projection
+        (equal to ``brdfedit info FILE --json``'s, to rounding of the last digit).
+
+        Raises
+        ------
+        InputError
+            If nothing was saved yet.
+        """
+        if self._last_save is None:
+            raise InputError(f"{self.name}: not saved yet")
+        out = self.info_at(self._last_save.readback)
+        out["valid_entries"] = self._last_save.valid_entries
+        return out
+
     def info(self) -> dict[str, Any]:
         """Summary of the current state, as printed by ``brdfedit info --json``."""
-        lab = self._history[self._index].lab
+        return self.info_at(self._history[self._index].lab)
+
+    def info_at(self, lab: npt.ArrayLike) -> dict[str, Any]:
+        """:meth:`info` at coordinates ``lab`` (5, 3): L, a, b, attributes, gamut distance."""
+        lab = np.asarray(lab, dtype=np.float64).reshape(N_COMPONENTS, 3)
+        x = lab[:, 0] / 100.0
         out: dict[str, Any] = {
             "name": self.name,
             "dimensions": list(merl.SHAPE),
@@ -1083,14 +1346,13 @@ class Material:
             "b": [float(v) for v in lab[:, 2]],
         }
         try:
-            out["attributes"] = self.attributes()
-            out["attributes_raw"] = self.attributes_raw()
+            out["attributes"] = self.attributes(x)
+            out["attributes_raw"] = self.attributes_raw(x)
         except (ImportError, AttributeError) as exc:
             log.info("attributes left out of the info: %s", exc)  # models not available
             return out
-        # Of the current state (what a saved file would show); the source's own
-        # distance is the property gamut_distance.
-        distance = self.distance_to_merl_gamut()
+        # Of these coordinates; the source's own distance is the property gamut_distance.
+        distance = self.distance_to_merl_gamut(x)
         out["outside_merl_gamut"] = bool(distance > OUTSIDE_TOL)
         out["gamut_distance"] = float(distance)
         return out

@@ -34,7 +34,7 @@ import itertools
 import logging
 import math
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from numbers import Real
 from typing import Any
 
@@ -49,18 +49,25 @@ from .material import Material, residual_weight_for
 from .space import Space
 
 __all__ = [
+    "FLIP_EXTRA",
     "MAX_STEPS",
     "Interpolation",
     "InterpolationStep",
     "SweepStep",
+    "flip_differences",
     "frame_differences",
     "hull_stop",
     "interpolate",
     "plain_tables",
+    "read_back",
     "step_tables",
     "sweep",
     "uniformity",
+    "uniformity_of",
 ]
+
+#: The extra that brings NVIDIA's ꟻLIP (PyPI ``flip-evaluator``).
+FLIP_EXTRA = "export"
 
 _LOG = logging.getLogger(__name__)
 
@@ -205,6 +212,25 @@ def sweep(
             SweepStep(k, target, achieved, reached, x.copy(), lab, _as_dict(values), result.message)
         )
     return out
+
+
+def read_back(step: SweepStep, lab: npt.ArrayLike, attr: str) -> SweepStep:
+    """``step`` as the file saved from it reads: coordinates ``lab`` (5, 3) (its
+    table's projection), their attributes, and ``achieved``/``reached`` of ``attr``
+    judged on them."""
+    coords = np.array(lab, dtype=np.float64).reshape(step.lab.shape)
+    x = coords[:, 0] / 100.0
+    values = _values(x)
+    achieved = float(values[ATTRIBUTES.index(_attribute_key(attr))])
+    reached = step.index == 0 or abs(achieved - step.target) <= _TOL
+    return replace(
+        step,
+        achieved=achieved,
+        reached=reached,
+        x=x,
+        lab=coords,
+        attributes=_as_dict(values),
+    )
 
 
 def hull_stop(steps: Sequence[SweepStep]) -> int | None:
@@ -470,3 +496,47 @@ def uniformity(images: Sequence[npt.ArrayLike]) -> float:
     0 for perfectly even steps; larger is less even. 0 too when no frame changes.
     """
     return _cv(frame_differences(images))
+
+
+def uniformity_of(steps: Sequence[float]) -> float:
+    """Coefficient of variation (population std / mean) of per-step differences; 0 when
+    none changes. The measure :func:`uniformity` takes of ΔE2000 steps, for any metric."""
+    return _cv(steps)
+
+
+def flip_differences(images: Sequence[npt.ArrayLike]) -> list[float]:
+    """Mean ꟻLIP between successive sRGB frames (uint8 0..255 or float 0..1).
+
+    NVIDIA's ꟻLIP (Andersson et al. 2020, PyPI ``flip-evaluator``) is a difference
+    metric made for alternating rendered images: 0 = identical, 1 = most different.
+    It is taken in its LDR mode on the sRGB frames with its default viewing conditions
+    (67 pixels per degree), each frame against the one before as the reference.
+
+    Raises
+    ------
+    InputError
+        Fewer than two frames, frames of different sizes, or flip-evaluator missing.
+    """
+    try:
+        import flip_evaluator
+    except ImportError:
+        raise InputError(
+            f"ꟻLIP needs flip-evaluator (pip install 'brdfedit[{FLIP_EXTRA}]')"
+        ) from None
+    if len(images) < 2:
+        raise InputError(f"need at least two frames, got {len(images)}")
+    frames = []
+    for image in images:
+        arr = np.asarray(image)
+        if arr.ndim != 3 or arr.shape[2] not in (3, 4):
+            raise InputError(f"an image must be (H, W, 3) or (H, W, 4), got {arr.shape}")
+        arr = arr[..., :3]
+        scaled = arr / 255.0 if arr.dtype == np.uint8 else arr
+        frames.append(np.ascontiguousarray(np.clip(scaled, 0.0, 1.0), dtype=np.float32))
+    if any(f.shape != frames[0].shape for f in frames):
+        raise InputError("all frames must have the same size")
+    out = []
+    for reference, test in itertools.pairwise(frames):
+        _, mean, _ = flip_evaluator.evaluate(reference, test, "LDR", applyMagma=False)
+        out.append(float(mean))
+    return out

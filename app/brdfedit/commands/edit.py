@@ -10,6 +10,7 @@ from typing import Any
 
 from .. import fileio
 from ..errors import InputError
+from ..material import CARRY_TOL
 from ._common import (
     add_command,
     add_gamut,
@@ -160,15 +161,12 @@ def run(args: argparse.Namespace) -> int:
     targets = _targets(
         args, before["attributes"], lambda name: material.solver(args.gamut).target_range(name)
     )
-    result = material.edit(targets, hold=args.hold, gamut=args.gamut) if targets else None
-    if result is not None:
-        # The saved file must read back as the edit (save() checks it too; the check is
-        # remembered): a refusal here names the request it is about.
-        try:
-            material.check_readback(material.lab, "this edit")
-        except InputError as exc:
-            asked = " ".join(f"--set {item}" for item in args.sets)
-            raise InputError(f"{asked}: {exc}") from None
+    result = None
+    if targets:
+        # The saved file must carry the targets the edit reaches (re-aimed when its
+        # read-back misses one); a refusal names the request and the nearest value.
+        asked = " ".join(f"--set {item}" for item in args.sets)
+        result = material.edit_carried(targets, hold=args.hold, gamut=args.gamut, what=asked)
     # The scale first, then the shift: so neither undoes the other (a --chroma 0 after
     # the shift would make the --ab grey again).
     if args.chroma is not None:
@@ -181,9 +179,14 @@ def run(args: argparse.Namespace) -> int:
             material.shift_ab(*ab)
         except InputError as exc:
             raise InputError(f"--ab {args.ab}: {exc}") from None
-    # save() checks that the file reads back as the state reported below.
     material.save(out, overwrite=args.force)
-    after = material.info()
+    # The report is what re-opening the saved file reads: the written table's own
+    # projection (issue 19), not the state it was made from.
+    after = material.saved_info()
+    reached = {k: abs(after["attributes"][k] - goal) <= CARRY_TOL for k, goal in targets.items()}
+    held = {
+        k: abs(after["attributes"][k] - before["attributes"][k]) <= CARRY_TOL for k in args.hold
+    }
     report: dict[str, Any] = {
         "input": str(args.input),
         "output": str(out),
@@ -192,7 +195,8 @@ def run(args: argparse.Namespace) -> int:
         "targets": targets,
         "hold": list(args.hold),
         "inside_hull": result.inside_hull if result else True,
-        "reached": result.reached if result else {},
+        "reached": reached,
+        "held": held,
         "solve_ms": result.solve_ms if result else 0.0,
         "residual_weight": material.residual_weight,
         "message": result.message if result else "",
@@ -206,14 +210,14 @@ def run(args: argparse.Namespace) -> int:
         print_json(report)
     else:
         for name, goal in targets.items():
-            flag = "reached" if report["reached"].get(name) else "NOT reached"
+            flag = "reached" if reached[name] else "NOT reached"
             print(
                 f"{name:<10} {before['attributes'][name]:.3f} -> {after['attributes'][name]:.3f} "
                 f"(target {goal:.3f}, {flag})"
             )
         for name in args.hold:
             old, new = before["attributes"][name], after["attributes"][name]
-            print(f"{name:<10} {old:.3f} -> {new:.3f} (held)")
+            print(f"{name:<10} {old:.3f} -> {new:.3f} ({'held' if held[name] else 'NOT held'})")
         if report["message"]:
             print(report["message"])
         print(f"wrote {out}")

@@ -4,8 +4,9 @@ IN's attribute A moves from its current value to V in N equal steps, each solved
 the previous one as ``edit`` solves it (``--gamut``); the N + 1 frames (the start
 first) are rendered headless and laid out in a labelled strip. A step the hull does
 not allow is labelled in red and reported. ``--save-dir`` keeps every frame as a MERL
-binary (the folder, and folders above it, are created when missing). Every output is
-checked before the work starts and written atomically at the end; nothing is
+binary (the folder, and folders above it, are created when missing); a saved step's
+report (coordinates, attributes, reached) is then what re-opening its file reads. Every
+output is checked before the work starts and written atomically at the end; nothing is
 overwritten without ``--force``.
 """
 
@@ -54,7 +55,9 @@ def register(subparsers: Any) -> None:
     add_json(parser)
 
 
-def _binary_writer(material: Any, lab: Any) -> Callable[[Path], None]:
+def _binary_writer(material: Any, lab: Any, readback: list[Any]) -> Callable[[Path], None]:
+    """Write the step at ``lab``; append what re-opening the file reads (its table's
+    own projection, :meth:`Space.project`) to ``readback``."""
     from .. import merl
     from ..material import residual_weight_for
 
@@ -68,6 +71,7 @@ def _binary_writer(material: Any, lab: Any) -> Callable[[Path], None]:
             lab, material.projection, float(weight), carry=material.source
         )
         merl.write(tmp, table, overwrite=True)
+        readback.append(material.space.project(table).lab)
 
     return writer
 
@@ -76,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``brdfedit sweep``."""
     from ..fileio import write_files
     from ..functionals import ATTRIBUTES
-    from ..sweep import hull_stop, step_tables, sweep
+    from ..sweep import hull_stop, read_back, step_tables, sweep
 
     out = _apps.check_strip_args(args, [args.input])
     if args.attr not in ATTRIBUTES:
@@ -109,9 +113,16 @@ def run(args: argparse.Namespace) -> int:
     title = f"{material.name}\n{args.attr} -> {args.to:g}"
     strip = _apps.compose_strip([frames], [labels], [title], [[not s.reached for s in steps]])
     items = [(out, _apps.strip_writer(out, strip))]
+    readback: list[Any] = []
     if targets:
-        items += [(p, _binary_writer(material, s.lab)) for p, s in zip(targets, steps, strict=True)]
+        items += [
+            (p, _binary_writer(material, s.lab, readback))
+            for p, s in zip(targets, steps, strict=True)
+        ]
     write_files(items, overwrite=args.force, inputs=[args.input], folders=new_folders)
+    if targets:
+        # Each saved step is reported as its file reads (issue 19), not as the state.
+        steps = [read_back(s, lab, args.attr) for s, lab in zip(steps, readback, strict=True)]
     stop = hull_stop(steps)
     report = {
         "input": str(args.input),

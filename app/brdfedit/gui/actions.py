@@ -280,6 +280,9 @@ def bring_into_gamut(state: AppState, keep: Sequence[str] | str | None) -> int:
             raise InputError("no material is open")
         message = backend.bring_into_gamut(material, chosen)
         w.invalidate_table()
+        # Shown in full, wrapped, beside the gamut controls (the status bar cuts it).
+        index = int(material.history_index)
+        w.hand_over(lambda: setattr(state.doc, "gamut_report", (index, message)))
         return message
 
     return _submit(state, Job("gamut", job))
@@ -435,7 +438,7 @@ def save_to(state: AppState, path: str, overwrite: bool) -> int:
         material.save(target, overwrite=overwrite)
         backend.set_saved_path(material, target)
         w.hand_over(lambda: _saved(state, target))
-        return f"saved {target}"
+        return backend.saved_message(material, target)
 
     return _submit(state, Job("save", job))
 

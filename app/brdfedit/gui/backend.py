@@ -38,6 +38,7 @@ __all__ = [
     "open_material",
     "presets",
     "restore_history",
+    "saved_message",
     "saved_path_of",
     "set_colour",
     "set_saved_path",
@@ -200,7 +201,26 @@ def bring_into_gamut(material: Any, keep: Sequence[str] | str | None) -> str:
     result = material.bring_into_gamut(keep)
     if not result.moved:
         return "already inside the MERL gamut"
+    # The result is the saved file's read-back (Material.bring_into_gamut): what was
+    # kept and what not, as the file will show them.
     return f"into the MERL gamut (moved {result.distance:.3f} in x): {result.message}"
+
+
+#: Attribute differences below this do not show at the sliders' 3 decimals.
+_SHOWN = 5e-4
+
+
+def saved_message(material: Any, target: str) -> str:
+    """The status line after :meth:`Material.save` (worker thread): where, and what
+    re-opening the file reads where that differs from the state shown (the written
+    table's own projection, :meth:`Material.saved_info`)."""
+    saved = material.saved_info()["attributes"]
+    shown = material.attributes()
+    moved = [k for k in ATTRIBUTES if abs(saved[k] - shown[k]) >= _SHOWN]
+    if not moved:
+        return f"saved {target}; re-opened, it reads every attribute as shown"
+    reads = ", ".join(f"{DISPLAY_NAMES[k]} {saved[k]:.3f} (shown {shown[k]:.3f})" for k in moved)
+    return f"saved {target}; re-opened, it reads {reads}"
 
 
 def material_table(material: Any) -> NDArray[np.float32]:

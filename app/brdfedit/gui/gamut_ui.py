@@ -92,6 +92,13 @@ def gamut_notice(state: AppState) -> None:
     snap = state.snap
     if snap is None:
         return
+    report = state.doc.gamut_report
+    here = snap.history[snap.history_index] if snap.history else ""
+    if report is not None and report[0] == snap.history_index and here.startswith("into the"):
+        # The whole report of the mapping that made this state, wrapped (not cut).
+        imgui.push_text_wrap_pos(0.0)
+        imgui.text(report[1])
+        imgui.pop_text_wrap_pos()
     if snap.merl_distance > SHOW_DISTANCE:
         imgui.push_text_wrap_pos(0.0)
         imgui.text_colored(

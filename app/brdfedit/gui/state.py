@@ -194,6 +194,8 @@ class DocumentState:
     last_targets: dict[str, float] = field(default_factory=dict)
     gamut_keep_mode: GamutKeep | None = None
     gamut_keep: set[str] = field(default_factory=set)
+    #: The last "Bring into the MERL gamut": (history index it made, its full report).
+    gamut_report: tuple[int, str] | None = None
 
 
 @dataclass
