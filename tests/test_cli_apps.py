@@ -178,7 +178,8 @@ def test_sweep_strip_and_saved_steps(
     # Step 0 is the material itself, bit for bit; the last has the swept attribute.
     assert np.array_equal(merl.read(saved[0]).stored, nbrdf.preset(FABRIC).stored)
     last_info = main_json(capsys, "info", str(saved[-1]))
-    assert last_info["attributes"]["metallic"] == pytest.approx(values[-1], abs=0.01)
+    # A saved step is reported as its file reads (issue 19).
+    assert last_info["attributes"]["metallic"] == pytest.approx(values[-1], abs=1e-6)
     # Existing outputs are not overwritten without --force.
     before = out.stat().st_mtime_ns
     assert_one_line_error(capsys, [*args, *TINY], "exists")
@@ -188,7 +189,8 @@ def test_sweep_strip_and_saved_steps(
     # Without --save-dir only the strip is written.
     plain = main_json(capsys, *other, *TINY)
     assert plain["saved"] == [] and (tmp_path / "other.png").is_file()
-    assert [s["achieved"] for s in plain["steps"]] == pytest.approx(values, abs=1e-9)
+    # (Those are the steps' own values; the saved files read back within a little.)
+    assert [s["achieved"] for s in plain["steps"]] == pytest.approx(values, abs=0.01)
     assert out.stat().st_mtime_ns == before
 
 
@@ -249,6 +251,15 @@ def test_interpolate_rows_and_uniformity(
         steps = np.array(data["delta_e2000_steps"][row])
         assert steps.shape == (3,) and np.all(steps > 0)
         assert data["uniformity_cv"][row] == pytest.approx(steps.std() / steps.mean())
+        # ꟻLIP beside CIE 2000 (issue 19 part 6): one mean per step, in (0, 1].
+        flips = np.array(data["flip_steps"][row])
+        assert flips.shape == (3,) and np.all((flips > 0) & (flips <= 1))
+        assert data["uniformity_cv_flip"][row] == pytest.approx(flips.std() / flips.mean())
+    for metric, cvs in (
+        ("delta_e2000", data["uniformity_cv"]),
+        ("flip", data["uniformity_cv_flip"]),
+    ):
+        assert data["more_even"][metric] == min(cvs, key=cvs.__getitem__)
     xa, xb = np.array(data["linear"][0]["x"]), np.array(data["linear"][-1]["x"])
     for k, step in enumerate(data["linear"]):
         assert np.allclose(step["x"], (1 - k / 3) * xa + k / 3 * xb, atol=1e-12)

@@ -194,3 +194,20 @@ def test_uniformity_is_the_cv_of_the_steps() -> None:
         S.uniformity(grey[:1])
     with pytest.raises(InputError):
         S.frame_differences([grey[0], np.zeros((2, 2, 3), np.uint8)])
+
+
+def test_flip_differences_between_frames() -> None:
+    # Issue 19 part 6: ꟻLIP between successive frames. Identical frames differ by 0;
+    # black against white is about the largest difference ꟻLIP gives (near 1).
+    black = np.zeros((24, 24, 3), dtype=np.uint8)
+    white = np.full((24, 24, 3), 255, dtype=np.uint8)
+    steps = S.flip_differences([black, black, white])
+    assert steps[0] == 0.0 and steps[1] > 0.9
+    grey = np.full((24, 24, 3), 128, dtype=np.uint8)
+    half = S.flip_differences([black, grey, white])
+    assert 0.0 < half[0] < steps[1] and 0.0 < half[1] < steps[1]
+    assert S.uniformity_of(half) == pytest.approx(np.std(half) / np.mean(half))
+    with pytest.raises(InputError):
+        S.flip_differences([black])
+    with pytest.raises(InputError):
+        S.flip_differences([black, np.zeros((8, 8, 3), dtype=np.uint8)])
