@@ -123,6 +123,8 @@ def test_bring_into_gamut_keeping_a_chosen_attribute(
         seen["after"] = dict(state.snap.attributes)
         seen["message"] = state.snap.message
         seen["label"] = state.snap.history[-1]
+        seen["report"] = state.doc.gamut_report
+        seen["index"] = state.snap.history_index
 
     run_gui(body, source=str(outside_file))
     before, after = seen["before"], seen["after"]
@@ -130,3 +132,9 @@ def test_bring_into_gamut_keeping_a_chosen_attribute(
     # outside, with glossy well inside 0..1): it is kept within the gamut tolerance.
     assert abs(after["glossy"] - before["glossy"]) <= 0.01, seen["message"]
     assert "glossy" in seen["label"]
+    # Issue 19: the History says what the saved file keeps, and the whole report (not
+    # cut at 120 characters) is kept for the panel to show, wrapped, for this state.
+    index, report = seen["report"]
+    assert index == seen["index"] and "glossy" in report and "moved" in report
+    kept = "cannot be kept" not in report
+    assert ("not kept" in seen["label"]) != kept
