@@ -1,11 +1,10 @@
 """The package as shipped: its layout, and a wheel installed into a fresh venv.
 
 The ``packaging`` test builds the wheel and the sdist with ``python -m build``,
-installs the wheel (not editable) into a new virtual environment, and runs the
-installed ``brdfedit`` from a folder outside the checkout: ``--version``, ``info`` on a
-preset, ``datasets check``, a small ``render`` and ``gui --screenshot`` (under the
-display of the test run, e.g. Xvfb). It takes a few minutes (mostly installing the
-dependencies, from pip's cache when it has them).
+installs the wheel (not editable, at the lock's versions) into a new virtual
+environment, and runs the installed ``brdfedit`` from a folder outside the checkout:
+``--version``, ``info`` on a preset, ``datasets check``, a small ``render`` and
+``gui --screenshot`` (under the display of the test run, e.g. Xvfb).
 """
 
 from __future__ import annotations
@@ -93,7 +92,11 @@ def test_wheel_installs_into_a_fresh_venv_and_runs(tmp_path: Path, x_display: st
     exe = venv / "bin" / "brdfedit"
     env = {k: v for k, v in os.environ.items() if k not in {"PYTHONPATH", "VIRTUAL_ENV"}}
     env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
-    _run([str(py), "-m", "pip", "install", "-q", str(wheels[0])], tmp_path, env, BUILD_TIMEOUT_S)
+    # The wheel's dependencies are ranges; the versions installed are the lock's, as in
+    # the checkout (uv from the lock, with its cache: seconds, not minutes of pip).
+    uv = Path(sys.executable).with_name("uv")
+    install = [str(uv), "pip", "install", "-q", "--python", str(py), str(wheels[0])]
+    _run([*install, "-c", str(ROOT / "requirements-lock.txt")], tmp_path, env, BUILD_TIMEOUT_S)
 
     # Run from a folder with no checkout around it: the data come from the variable.
     work = tmp_path / "work"
