@@ -61,6 +61,7 @@ import numpy.typing as npt
 from . import strictjson
 from .colours import LUMINANCE
 from .errors import InputError
+from .consumer_fit import ConsumerFit
 from .fit import FitResult
 
 __all__ = [
@@ -112,8 +113,16 @@ def _rgb_texture(parent: ET.Element, name: str, values: npt.ArrayLike) -> None:
     ET.SubElement(texture, "boolean", name="unbounded", value="true")
 
 
-def mitsuba_bsdf(result: FitResult) -> ET.Element:
-    """The fit as a Mitsuba 3 ``<bsdf>`` element (see the module docstring)."""
+def mitsuba_bsdf(result: FitResult | ConsumerFit) -> ET.Element:
+    """The fit as a Mitsuba 3 ``<bsdf>`` element (see the module docstring).
+
+    A :class:`~brdfedit.consumer_fit.ConsumerFit` of the ``mitsuba`` target is written
+    as the plugin it was fitted to (``roughconductor`` or ``roughplastic``); a Lambert +
+    Cook–Torrance :class:`~brdfedit.fit.FitResult` as a blend of ``diffuse`` and
+    ``roughconductor``.
+    """
+    if isinstance(result, ConsumerFit):
+        return _consumer_bsdf(result)
     kd = np.asarray(result.diffuse, dtype=np.float64)
     ks = np.asarray(result.specular, dtype=np.float64)
     top_d, top_s = float(kd.max()), float(ks.max())
@@ -135,8 +144,29 @@ def mitsuba_bsdf(result: FitResult) -> ET.Element:
     return blend
 
 
+def _consumer_bsdf(result: ConsumerFit) -> ET.Element:
+    """A ``mitsuba`` consumer fit as its own plugin's element."""
+    if result.target != "mitsuba":
+        raise InputError(f"a {result.target} fit is not a Mitsuba BSDF")
+    p = result.params
+    bsdf = ET.Element("bsdf", type=result.plugin, id="material")
+    ET.SubElement(bsdf, "string", name="distribution", value=result.distribution)
+    ET.SubElement(bsdf, "float", name="alpha", value=f"{float(p['alpha']):.9g}")
+    if result.plugin == "roughconductor":
+        # Real indices per channel (k = 0): the fitted coloured F0 with its exact Fresnel.
+        ET.SubElement(bsdf, "rgb", name="eta", value=_rgb(p["eta"]))
+        ET.SubElement(bsdf, "rgb", name="k", value="0, 0, 0")
+        return bsdf
+    ET.SubElement(bsdf, "float", name="int_ior", value=f"{float(p['eta']):.9g}")
+    ET.SubElement(bsdf, "float", name="ext_ior", value="1")
+    ET.SubElement(bsdf, "boolean", name="nonlinear", value="false")
+    ET.SubElement(bsdf, "rgb", name="diffuse_reflectance", value=_rgb(p["diffuse_reflectance"]))
+    _rgb_texture(bsdf, "specular_reflectance", p["specular_reflectance"])
+    return bsdf
+
+
 def mitsuba_scene_xml(
-    result: FitResult,
+    result: FitResult | ConsumerFit,
     light: tuple[float, float, float] = (0.5, 0.5, 1.0),
     irradiance: float = 1.0,
     size: int = 256,
@@ -182,8 +212,13 @@ def mitsuba_scene_xml(
     ET.SubElement(emitter, "vector", name="direction", value=_rgb(direction))
     ET.SubElement(emitter, "rgb", name="irradiance", value=_rgb([irradiance] * 3))
     ET.indent(scene)
+    what = (
+        f"{result.plugin} ({result.distribution}) fit"
+        if isinstance(result, ConsumerFit)
+        else f"Lambert + {result.model} fit"
+    )
     comment = (
-        f"<!-- brdfedit export: Lambert + {result.model} fit "
+        f"<!-- brdfedit export: {what} "
         f"(relative error {result.relative_error:.4g}) of {result.source or 'a material'} -->\n"
     )
     return comment + ET.tostring(scene, encoding="unicode") + "\n"
@@ -192,8 +227,18 @@ def mitsuba_scene_xml(
 # ------------------------------------------------------------------------- glTF 2.0
 
 
-def gltf_material(result: FitResult) -> dict[str, Any]:
-    """baseColor (RGB), metallic and roughness for the fit (see the module docstring)."""
+def gltf_material(result: FitResult | ConsumerFit) -> dict[str, Any]:
+    """baseColor (RGB), metallic and roughness of a glTF fit, or mapped from a Lambert +
+    Cook–Torrance fit (see the module docstring)."""
+    if isinstance(result, ConsumerFit):
+        if result.target != "gltf":
+            raise InputError(f"a {result.target} fit is not a glTF material")
+        p = result.params
+        return {
+            "baseColorFactor": [min(max(float(v), 0.0), 1.0) for v in p["baseColorFactor"]],
+            "metallicFactor": min(max(float(p["metallicFactor"]), 0.0), 1.0),
+            "roughnessFactor": min(max(float(p["roughnessFactor"]), 0.0), 1.0),
+        }
     kd = np.asarray(result.diffuse, dtype=np.float64)
     s = np.asarray(result.specular, dtype=np.float64) * result.f0
     y_d, y_s = float(LUMINANCE @ kd), float(LUMINANCE @ s)
@@ -254,7 +299,7 @@ def uv_sphere(
     )
 
 
-def gltf_bytes(result: FitResult, binary: bool = True) -> bytes:
+def gltf_bytes(result: FitResult | ConsumerFit, binary: bool = True) -> bytes:
     """A glTF 2.0 asset (a UV sphere with the fit's material) as ``.glb`` or ``.gltf`` bytes."""
     try:
         import pygltflib as g
@@ -281,8 +326,9 @@ def gltf_bytes(result: FitResult, binary: bool = True) -> bytes:
         g.Accessor(bufferView=2, componentType=g.UNSIGNED_INT, count=tris.size, type=g.SCALAR),
     ]
     params = gltf_material(result)
+    what = result.plugin if isinstance(result, ConsumerFit) else result.model
     material = g.Material(
-        name=f"{result.source or 'brdfedit'} ({result.model} fit)",
+        name=f"{result.source or 'brdfedit'} ({what} fit)",
         pbrMetallicRoughness=g.PbrMetallicRoughness(
             baseColorFactor=[*params["baseColorFactor"], 1.0],
             metallicFactor=params["metallicFactor"],
@@ -327,7 +373,7 @@ def gltf_bytes(result: FitResult, binary: bool = True) -> bytes:
 # ------------------------------------------------------------------------ MaterialX
 
 
-def mtlx_document(result: FitResult) -> str:
+def mtlx_document(result: FitResult | ConsumerFit) -> str:
     """A MaterialX document (``standard_surface``) for the fit, validated, as XML text.
 
     Raises
@@ -339,17 +385,30 @@ def mtlx_document(result: FitResult) -> str:
         import MaterialX as mx
     except ImportError:
         raise _missing("materialx") from None
-    params = gltf_material(result)
+    if isinstance(result, ConsumerFit):
+        if result.target != "mtlx":
+            raise InputError(f"a {result.target} fit is not a MaterialX standard_surface")
+        p = result.params
+        base_color = [min(max(float(v), 0.0), 1.0) for v in p["base_color"]]
+        metalness = float(p["metalness"])
+        roughness = float(p["specular_roughness"])
+        ior = float(p["specular_IOR"])
+    else:
+        mapped = gltf_material(result)
+        base_color = mapped["baseColorFactor"]
+        metalness = mapped["metallicFactor"]
+        roughness = mapped["roughnessFactor"]
+        ior = eta_from_f0(GLTF_DIELECTRIC_F0)
     doc = mx.createDocument()
     shader = doc.addNode("standard_surface", "SR_brdfedit", mx.SURFACE_SHADER_TYPE_STRING)
     values: list[tuple[str, str, Any]] = [
         ("base", "float", 1.0),
-        ("base_color", "color3", mx.Color3(*params["baseColorFactor"])),
-        ("metalness", "float", params["metallicFactor"]),
+        ("base_color", "color3", mx.Color3(*base_color)),
+        ("metalness", "float", metalness),
         ("specular", "float", 1.0),
         ("specular_color", "color3", mx.Color3(1.0, 1.0, 1.0)),
-        ("specular_roughness", "float", params["roughnessFactor"]),
-        ("specular_IOR", "float", eta_from_f0(GLTF_DIELECTRIC_F0)),
+        ("specular_roughness", "float", roughness),
+        ("specular_IOR", "float", ior),
     ]
     for name, kind, value in values:
         shader.setInputValue(name, value, kind)

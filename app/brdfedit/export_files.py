@@ -20,15 +20,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import export, fileio, merl
+from .consumer_fit import ConsumerFit, consumer_fit
 from .errors import InputError
-from .fit import FitResult, fit
-from .merl_bsdf import lobe_from_fit, table_scene_xml
+from .fit import FitResult
+from .merl_bsdf import SamplingLobe, lobe_from_fit, table_scene_xml
 
 __all__ = [
     "SUFFIXES",
     "ExportWritten",
     "check_output",
     "content",
+    "sampling_lobe",
     "table_path_for",
     "write_export",
 ]
@@ -49,13 +51,14 @@ class ExportWritten:
     Attributes
     ----------
     fit
-        The fit the export was made from.
+        The fit the export was made from: the format's own model
+        (:func:`brdfedit.consumer_fit.consumer_fit`).
     paths
         The files written (the scene or document first; the table second, unless it
         was already in place).
     """
 
-    fit: FitResult
+    fit: ConsumerFit
     paths: tuple[Path, ...]
 
 
@@ -64,8 +67,18 @@ def table_path_for(out: str | os.PathLike[str]) -> Path:
     return Path(out).with_suffix(_TABLE_SUFFIX)
 
 
+def sampling_lobe(result: FitResult | ConsumerFit) -> SamplingLobe:
+    """The ``merl`` plugin's sampling lobe for a table scene, from a fit of the table."""
+    if isinstance(result, ConsumerFit):
+        return SamplingLobe(result.distribution, result.alpha, result.specular_probability())
+    return lobe_from_fit(result)
+
+
 def content(
-    fmt: str, result: FitResult, out: str | os.PathLike[str], table_filename: str | None = None
+    fmt: str,
+    result: FitResult | ConsumerFit,
+    out: str | os.PathLike[str],
+    table_filename: str | None = None,
 ) -> bytes:
     """The bytes of one export of ``result`` to ``out``.
 
@@ -84,7 +97,7 @@ def content(
     if fmt == "mitsuba":
         scene = export.mitsuba_scene_xml(result)
         if table_filename is not None:
-            scene = table_scene_xml(scene, table_filename, lobe_from_fit(result))
+            scene = table_scene_xml(scene, table_filename, sampling_lobe(result))
         return scene.encode("utf-8")
     if table_filename is not None:
         raise InputError(f"only Mitsuba scenes can render the table itself, not {fmt}")
@@ -215,10 +228,15 @@ def write_export(
             rewrite_table = False
         else:
             _check(table_path, overwrite)
-    if result is None:
-        result = fit(table, model, source=source)
-    files.append((path, content(fmt, result, path, table_name)))
+    # The format's own model fitted to the table, or to the given parameters' table (an
+    # analytic edit is a Lambert + Cook–Torrance model: its tabulation is what it means).
+    fitted = consumer_fit(
+        table if result is None else result.table(), fmt, model, source=source or (
+            result.source if result is not None else ""
+        )
+    )
+    files.append((path, content(fmt, fitted, path, table_name)))
     if rewrite_table:
         files.append((table_path, table))
     _write_all(files, overwrite, inputs)
-    return ExportWritten(fit=result, paths=tuple(p for p, _ in files))
+    return ExportWritten(fit=fitted, paths=tuple(p for p, _ in files))

@@ -362,6 +362,30 @@ class FitResult:
         values = self.evaluate(th, td, pd)
         return merl.MerlBRDF.from_rgb(np.moveaxis(values, -1, 0))
 
+    def at_bound(self) -> dict[str, str]:
+        """Parameters that ended at a bound of the fit's range: name → lower/upper.
+
+        Such a value is the best the model can do, not a measurement (e.g. F0 = 1 on a
+        metal whose peak a single lobe cannot reach).
+        """
+        out: dict[str, str] = {}
+        if self.roughness <= ALPHA_MIN * (1.0 + 1e-3):
+            out["roughness"] = "lower"
+        elif self.roughness >= ALPHA_MAX * (1.0 - 1e-3):
+            out["roughness"] = "upper"
+        if self.f0 >= 1.0 - 1e-3:
+            out["f0"] = "upper"
+        elif self.f0 <= 1e-3:
+            out["f0"] = "lower"
+        for name, values, top in (
+            ("diffuse", self.diffuse, DIFFUSE_MAX),
+            ("specular", self.specular, SPECULAR_MAX),
+        ):
+            for c, v in enumerate(values):
+                if v >= top * (1.0 - 1e-3):
+                    out[f"{name}[{c}]"] = "upper"
+        return out
+
     # ------------------------------------------------------------ lobes
     @property
     def alpha(self) -> float:
@@ -396,6 +420,7 @@ class FitResult:
             "seconds": float(self.seconds),
             "n_entries": int(self.n_entries),
             "source": self.source,
+            "at_bound": self.at_bound(),
             **({"extra": self.extra} if self.extra else {}),
         }
 

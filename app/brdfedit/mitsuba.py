@@ -25,24 +25,40 @@ from __future__ import annotations
 
 import importlib
 import logging
+import math
 import os
+import tempfile
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import numpy.typing as npt
+
 from . import merl
+from .colours import LUMINANCE
 from .errors import BrdfEditError, InputError
-from .merl_bsdf import PLUGIN_NAME, SamplingLobe, TableEvaluator, mixture_pdf
+from .merl_bsdf import PLUGIN_NAME, SamplingLobe, TableEvaluator, mixture_pdf, table_scene_xml
 from .render.texture import fit_lobe
 
 __all__ = [
+    "CHECK_SIZE",
+    "CHECK_SPP",
     "PLUGIN_NAME",
     "SUPPORTED_VARIANTS",
+    "ImageCheck",
     "MerlBSDF",
     "MitsubaUnavailableError",
+    "compare_images",
     "load_table",
     "pixel_centre_sensor",
     "register",
+    "check_fit",
+    "render_function_scene",
+    "render_scene_xml",
+    "table_render",
+    "render_table_scene",
     "sphere_scene",
 ]
 
@@ -305,3 +321,240 @@ def register() -> None:
 
 
 register()
+
+
+# ------------------------------------------------------------ judging a fit in image space
+
+#: Film side (pixels) and samples per pixel of the image-space check of a fit: small,
+#: so that a check costs about a second (the table's render calls Python per sample).
+CHECK_SIZE = 64
+CHECK_SPP = 4
+
+
+@dataclass(frozen=True)
+class ImageCheck:
+    """How a fit's render compares with the table's, on the same scene.
+
+    Attributes
+    ----------
+    flip
+        Mean ꟻLIP (NVIDIA's perceptual difference of rendered images, HDR mode, its
+        default exposure range from the table's render) over the whole image: 0 equal,
+        1 as different as can be.
+    energy_ratio
+        Sum of the fit render's luminance over the table render's (1 = same energy).
+    renderer
+        What rendered the fit (``"mitsuba scalar_rgb"``, or ``"closed form"`` for a
+        model no renderer here implements, evaluated per pixel on the same scene).
+    size, spp
+        Film side (pixels) and samples per pixel.
+    """
+
+    flip: float
+    energy_ratio: float
+    renderer: str
+    size: int
+    spp: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return {
+            "flip": float(self.flip),
+            "energy_ratio": float(self.energy_ratio),
+            "renderer": self.renderer,
+            "size": int(self.size),
+            "spp": int(self.spp),
+        }
+
+
+def compare_images(
+    table_image: npt.ArrayLike, fit_image: npt.ArrayLike
+) -> tuple[float, float]:
+    """(mean HDR-ꟻLIP, energy ratio) of a fit's render against the table's (linear RGB).
+
+    Both images are (h, w, 3), linear, ≥ 0; the table's is FLIP's reference.
+    """
+    import flip_evaluator
+
+    ref = np.ascontiguousarray(np.maximum(np.asarray(table_image, np.float32), 0.0))
+    test = np.ascontiguousarray(np.maximum(np.asarray(fit_image, np.float32), 0.0))
+    if ref.shape != test.shape or ref.ndim != 3 or ref.shape[-1] != 3:
+        raise InputError(f"images to compare must both be (h, w, 3), got {ref.shape}, {test.shape}")
+    e_ref = float(np.sum(ref @ LUMINANCE.astype(np.float32)))
+    e_test = float(np.sum(test @ LUMINANCE.astype(np.float32)))
+    ratio = e_test / e_ref if e_ref > 0 else (1.0 if e_test == 0 else math.inf)
+    if float(ref.max()) <= 0.0 and float(test.max()) <= 0.0:
+        return 0.0, ratio  # two black images (FLIP's exposure range is undefined)
+    _, mean, _ = flip_evaluator.evaluate(ref, test, "HDR", applyMagma=False)
+    return float(mean), ratio
+
+
+def render_scene_xml(scene_xml: str) -> Any:
+    """Render a Mitsuba 3 scene given as XML text (file names in it absolute).
+
+    Returns linear RGB, (h, w, 3) float64.
+    """
+    scene = mi.load_string(scene_xml)
+    return np.array(mi.render(scene), dtype=np.float64)
+
+
+def render_table_scene(
+    table: merl.MerlBRDF, scene_xml: str, lobe: SamplingLobe | None = None
+) -> Any:
+    """The table rendered through the ``merl`` plugin on a scene (``<bsdf id="material">``).
+
+    The table is written to a temporary MERL file, which the scene names (as
+    ``export --to mitsuba --table`` does beside its scene), and removed afterwards.
+    """
+    with tempfile.TemporaryDirectory(prefix="brdfedit-check-") as folder:
+        path = Path(folder) / "table.binary"
+        merl.write(path, table)
+        return render_scene_xml(table_scene_xml(scene_xml, str(path), lobe))
+
+
+# A BSDF evaluated by a Python function f(wi, wo) → RGB (sr⁻¹): the models no Mitsuba
+# plugin implements (glTF's, MaterialX's) rendered on the same scene, sampler and
+# integrator as the table. Scenes name the function by a key of this registry.
+_MODEL_PLUGIN = "brdfedit_model"
+_FUNCTIONS: dict[str, Any] = {}
+
+
+class _FunctionBSDF(mi.BSDF):
+    """``<bsdf type="brdfedit_model">`` with a ``key`` into the function registry."""
+
+    def __init__(self, props: Any) -> None:
+        mi.BSDF.__init__(self, props)
+        key = _prop(props, "key")
+        if key is None or str(key) not in _FUNCTIONS:
+            raise InputError(f"{_MODEL_PLUGIN} BSDF: unknown function key {key!r}")
+        self.function = _FUNCTIONS[str(key)]
+        flags = mi.BSDFFlags.GlossyReflection | mi.BSDFFlags.FrontSide
+        self.m_components = [flags]
+        self.m_flags = flags
+
+    def sample(
+        self, ctx: Any, si: Any, sample1: float, sample2: Any, active: bool = True
+    ) -> tuple[Any, Any]:
+        """Cosine-weighted sampling (used only by path tracing, not by the check)."""
+        bs = mi.BSDFSample3f()
+        if not active or si.wi.z <= 0.0:
+            return bs, mi.Color3f(0.0)
+        wo = mi.warp.square_to_cosine_hemisphere(sample2)
+        bs.wo, bs.pdf, bs.eta = wo, float(mi.warp.square_to_cosine_hemisphere_pdf(wo)), 1.0
+        bs.sampled_type = int(mi.BSDFFlags.GlossyReflection)
+        bs.sampled_component = 0
+        value = self.eval(ctx, si, wo, active)
+        scale = 1.0 / bs.pdf if bs.pdf > 0 else 0.0
+        return bs, value * scale
+
+    def eval(self, ctx: Any, si: Any, wo: Any, active: bool = True) -> Any:
+        """f(wi, wo)·cosθo; 0 below the horizon."""
+        if not active or si.wi.z <= 0.0 or wo.z <= 0.0:
+            return mi.Color3f(0.0)
+        f = self.function((si.wi.x, si.wi.y, si.wi.z), (wo.x, wo.y, wo.z))
+        c = float(wo.z)
+        return mi.Color3f(float(f[0]) * c, float(f[1]) * c, float(f[2]) * c)
+
+    def pdf(self, ctx: Any, si: Any, wo: Any, active: bool = True) -> float:
+        """Cosine-weighted density."""
+        return max(float(wo.z), 0.0) / math.pi
+
+    def eval_pdf(self, ctx: Any, si: Any, wo: Any, active: bool = True) -> tuple[Any, float]:
+        """:meth:`eval` and :meth:`pdf` together."""
+        return self.eval(ctx, si, wo, active), self.pdf(ctx, si, wo, active)
+
+    def traverse(self, callback: Any) -> None:
+        """Nothing is differentiable."""
+
+    def parameters_changed(self, keys: Any = None) -> None:
+        """No parameters to update."""
+
+
+mi.register_bsdf(_MODEL_PLUGIN, lambda props: _FunctionBSDF(props))
+
+
+def _replace_material(scene_xml: str, element: str) -> str:
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(scene_xml)
+    for index, child in enumerate(list(root)):
+        if child.tag == "bsdf" and child.get("id") == "material":
+            root.remove(child)
+            root.insert(index, ET.fromstring(element))
+            return ET.tostring(root, encoding="unicode")
+    raise InputError('scene has no top-level <bsdf id="material"> to replace')
+
+
+def render_function_scene(function: Any, scene_xml: str) -> Any:
+    """A scene (``<bsdf id="material">``) rendered with the BSDF f = ``function(wi, wo)``.
+
+    ``function`` takes two local unit directions (3-tuples) and returns RGB (sr⁻¹).
+    """
+    key = f"f{id(function)}"
+    _FUNCTIONS[key] = function
+    try:
+        element = f'<bsdf type="{_MODEL_PLUGIN}" id="material"><string name="key" value="{key}"/></bsdf>'
+        return render_scene_xml(_replace_material(scene_xml, element))
+    finally:
+        _FUNCTIONS.pop(key, None)
+
+
+def check_fit(
+    table: merl.MerlBRDF,
+    result: Any,
+    *,
+    size: int = CHECK_SIZE,
+    spp: int = CHECK_SPP,
+    table_image: Any = None,
+) -> ImageCheck:
+    """Judge a fit in image space: its render against the table's, on the export's scene.
+
+    The scene is :func:`brdfedit.export.mitsuba_scene_xml` at ``size`` pixels and ``spp``
+    samples: the table renders through the ``merl`` plugin; a ``mitsuba`` fit renders as
+    the Mitsuba plugin it was fitted to (what ``export --to mitsuba`` writes); a glTF or
+    MaterialX fit as its model evaluated per sample by a Python BSDF (no renderer of
+    those formats runs here), on the same scene, sampler and integrator.
+
+    Parameters
+    ----------
+    table
+        The material.
+    result
+        A :class:`brdfedit.consumer_fit.ConsumerFit`.
+    table_image
+        The table's render of this scene, if already made (it is the same for every
+        target).
+    """
+    from . import export
+
+    scene_xml = export.mitsuba_scene_xml(result, size=size, spp=spp) if result.target == "mitsuba" else None
+    base_xml = export.mitsuba_scene_xml(_any_mitsuba_fit(), size=size, spp=spp)
+    if table_image is None:
+        table_image = table_render(table, size=size, spp=spp)
+    if scene_xml is not None:
+        image = render_scene_xml(scene_xml)
+        renderer = f"mitsuba {mi.variant()} ({result.plugin})"
+    else:
+
+        def function(wi: Any, wo: Any) -> Any:
+            return result.evaluate_dirs(np.asarray(wi), np.asarray(wo))
+
+        image = render_function_scene(function, base_xml)
+        renderer = f"mitsuba {mi.variant()}, the {result.plugin} model as a Python BSDF"
+    flip, ratio = compare_images(table_image, image)
+    return ImageCheck(flip=flip, energy_ratio=ratio, renderer=renderer, size=size, spp=spp)
+
+
+def _any_mitsuba_fit() -> Any:
+    """A placeholder fit whose scene supplies the check's geometry (its BSDF is replaced)."""
+    from .fit import FitResult
+
+    return FitResult("ggx", np.full(3, 0.5), np.zeros(3), 0.5, 0.04)
+
+
+def table_render(table: merl.MerlBRDF, *, size: int = CHECK_SIZE, spp: int = CHECK_SPP) -> Any:
+    """The table through the ``merl`` plugin on the check's scene (see :func:`check_fit`)."""
+    from . import export
+
+    base_xml = export.mitsuba_scene_xml(_any_mitsuba_fit(), size=size, spp=spp)
+    return render_table_scene(table, base_xml)

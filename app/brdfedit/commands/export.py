@@ -1,7 +1,8 @@
 """``brdfedit export IN --to mitsuba|gltf|mtlx -o OUT``: a material for other renderers.
 
-The export is made from the analytic fit of IN (``brdfedit fit``); see
-:mod:`brdfedit.export` for how each format represents it.
+The export is a fit of IN to the format's own BRDF (:mod:`brdfedit.consumer_fit`: glTF's
+metallic-roughness, MaterialX's standard_surface, Mitsuba's roughconductor or
+roughplastic, whichever fits better); :mod:`brdfedit.export` writes it.
 """
 
 from __future__ import annotations
@@ -31,8 +32,9 @@ def register(subparsers: Any) -> None:
         subparsers,
         "export",
         run,
-        help="export a material (its analytic fit) to Mitsuba 3, glTF 2.0 or MaterialX",
-        description="Fit IN (a MERL file or a preset name) to Lambert + a microfacet lobe "
+        help="export a material (a fit of the format's own model) to Mitsuba 3, glTF 2.0 or "
+        "MaterialX",
+        description="Fit IN (a MERL file or a preset name) to the target format's own BRDF "
         "and write it as a Mitsuba 3 scene (.xml: the material on a sphere under a "
         "directional light), a glTF 2.0 sphere (.glb or .gltf) with a pbrMetallicRoughness "
         "material, or a MaterialX standard_surface (.mtlx).",
@@ -87,7 +89,9 @@ def run(args: argparse.Namespace) -> int:
         print_json(report)
     else:
         print(
-            f"{name}: {result.model} fit (relative error {result.relative_error:.4f}) "
+            f"{name}: {result.plugin} fit (relative error {result.relative_error:.4f}) "
             f"written as {args.to} to {out}"
         )
+        if result.at_bound:
+            print(f"  at a bound: {result.bound_note()}")
     return 0

@@ -73,6 +73,10 @@ def _print_fit(result: fit_module.FitResult, name: str, fitted: bool = True) -> 
         f" on {result.n_entries} entries"
     )
     print(f"  fit time        {result.seconds:.2f} s")
+    bounds = result.at_bound()
+    if bounds:
+        items = ", ".join(f"{k} at its {v} bound" for k, v in bounds.items())
+        print(f"  at a bound      {items} (the model's limit, not a measurement)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -112,8 +116,10 @@ def run(args: argparse.Namespace) -> int:
     table, name = open_source(args.input)
     result = fit_module.fit(table, args.model, use_cache=not args.no_cache, source=name)
     edit = _edit(args, result, parsed) if args.sets or args.hold else None
+    exports = _exports(table, args.model, name, not args.no_cache)
     if args.json:
         out = result.to_dict()
+        out["exports"] = exports
         out["input"] = str(args.input)
         out["wall_seconds"] = time.perf_counter() - t0
         if edit is not None:
@@ -121,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
         print_json(out)
     else:
         _print_fit(result, name)
+        _print_exports(exports)
         if edit is not None:
             print()
             _print_fit(fit_module.FitResult.from_dict(edit["params"]), f"{name}, edited", False)
@@ -134,6 +141,51 @@ def run(args: argparse.Namespace) -> int:
                 print(f"  {key:<10} {edit['before'][key]:.3f} -> {edit['after'][key]:.3f} (held)")
             print(f"  {edit['message']}")
     return 0
+
+
+def _exports(table: Any, model: str, name: str, use_cache: bool) -> dict[str, Any]:
+    """Each export target's own model fitted to the table, judged in image space.
+
+    ``check`` is the image-space check (:func:`brdfedit.mitsuba.check_fit`), or null
+    with ``check_skipped`` saying why (Mitsuba or ꟻLIP not installed).
+    """
+    from .. import consumer_fit
+
+    out: dict[str, Any] = {}
+    try:
+        from .. import mitsuba as bm
+
+        reference = bm.table_render(table)
+    except ImportError as exc:
+        bm, reference, why = None, None, str(exc)
+    for target in consumer_fit.TARGETS:
+        fitted = consumer_fit.consumer_fit(table, target, model, use_cache=use_cache, source=name)
+        entry = fitted.to_dict()
+        entry.pop("raw", None)
+        entry["params"] = {k: v for k, v in entry["params"].items() if k != "diffuse_factor"}
+        if bm is not None:
+            entry["check"] = bm.check_fit(table, fitted, table_image=reference).to_dict()
+        else:
+            entry["check"], entry["check_skipped"] = None, why
+        entry["at_bound_note"] = fitted.bound_note()
+        out[target] = entry
+    return out
+
+
+def _print_exports(exports: dict[str, Any]) -> None:
+    for target, entry in exports.items():
+        check = entry["check"]
+        judged = (
+            f"FLIP {check['flip']:.3f}, energy x{check['energy_ratio']:.2f}"
+            if check
+            else f"not judged in image space ({entry.get('check_skipped', '')})"
+        )
+        print(
+            f"  export {target:<8}{entry['plugin']:<21} relative error "
+            f"{entry['relative_error']:.4f}; {judged}"
+        )
+        if entry["at_bound_note"]:
+            print(f"    at a bound: {entry['at_bound_note']}")
 
 
 def _parse_targets(args: argparse.Namespace) -> list[tuple[str, float, bool]]:

@@ -56,6 +56,7 @@ __all__ = [
     "b_picture",
     "draw_controls",
     "enable",
+    "export_check",
     "export_menu",
     "export_to",
     "finish_export_path",
@@ -172,6 +173,8 @@ class FitView:
         The running fit, if any, and what it fits.
     error, failed
         Why the last fit failed (shown instead of the error figure), and what it fitted.
+    export_check
+        The Mitsuba export of the fitted table judged in image space (:func:`export_check`).
     """
 
     enabled: bool = False
@@ -186,6 +189,7 @@ class FitView:
     last_table_seq: int = 0
     table_changed_at: float = field(default_factory=time.perf_counter)
     analytic: AnalyticEdits = field(default_factory=AnalyticEdits)
+    export_check: dict[str, Any] | None = None
 
 
 def _background(
@@ -222,14 +226,37 @@ def view(state: AppState) -> FitView:
 # ---------------------------------------------------------------------- fitting
 
 
-def _fit_table(rgb: NDArray[np.float32], model: str) -> tuple[Any, NDArray[np.float32]]:
-    """Fit (background thread): the result and its float32 tabulation."""
+def _fit_table(
+    rgb: NDArray[np.float32], model: str
+) -> tuple[Any, NDArray[np.float32], dict[str, Any] | None]:
+    """Fit (background thread): the result, its float32 tabulation, and the Mitsuba
+    export's image-space check (:func:`export_check`; None without Mitsuba)."""
     from .. import fit, merl
 
     table = merl.MerlBRDF.from_rgb(np.asarray(rgb, dtype=np.float64))
     # Edited states are transient: keep them out of the fit cache.
     result = fit.fit(table, model, use_cache=False, source="editor")
-    return result, np.asarray(result.table().rgb, dtype=np.float32)
+    return result, np.asarray(result.table().rgb, dtype=np.float32), export_check(table, model)
+
+
+def export_check(table: Any, model: str) -> dict[str, Any] | None:
+    """The Mitsuba export's fit of ``table`` judged in image space (ꟻLIP, energy ratio).
+
+    None when Mitsuba or ꟻLIP is not installed (logged).
+    """
+    from .. import consumer_fit
+
+    try:
+        from .. import mitsuba as bm
+
+        fitted = consumer_fit.consumer_fit(table, "mitsuba", model, use_cache=False)
+        check = bm.check_fit(table, fitted).to_dict()
+    except ImportError as exc:
+        log.info("no image-space check of the export: %s", exc)
+        return None
+    check["plugin"] = fitted.plugin
+    check["at_bound"] = fitted.bound_note()
+    return check
 
 
 def enable(state: AppState) -> None:
@@ -251,7 +278,7 @@ def update(state: AppState) -> None:
         future, key = fv.pending, fv.pending_key
         fv.pending = fv.pending_key = None
         try:
-            result, table = future.result()
+            result, table, fv.export_check = future.result()
         except BrdfEditError as exc:
             fv.error, fv.failed = str(exc), key
             state.say(f"fit failed: {exc}")
@@ -326,6 +353,14 @@ def status_text(state: AppState) -> str:
     if fv.result is None:
         return f"fitting {fv.model}…"
     text = f"{fv.result.model.upper()} fit: error {_percent(fv.result)}"
+    check = fv.export_check
+    if check is not None:
+        text += (
+            f"; Mitsuba export ({check['plugin']}): ꟻLIP {check['flip']:.3f}, "
+            f"energy x{check['energy_ratio']:.2f}"
+        )
+        if check.get("at_bound"):
+            text += f" ({check['at_bound']})"
     current = state.snap is not None and fv.key == (
         state.snap.generation,
         fv.last_table_seq,
