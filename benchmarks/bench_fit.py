@@ -35,10 +35,27 @@ COMMON = 50_000
 
 #: The materials of the consumer test (tests/test_consumer_fits.py).
 CONSUMER_MATERIALS = (
-    "brass", "chrome", "aluminium", "nickel", "ss440", "alum-bronze", "steel",
-    "tungsten-carbide", "black-phenolic", "yellow-phenolic", "red-plastic", "gray-plastic",
-    "blue-acrylic", "green-acrylic", "white-fabric", "blue-fabric", "red-fabric",
-    "pink-fabric", "gold-metallic-paint", "blue-metallic-paint2", "white-paint",
+    "brass",
+    "chrome",
+    "aluminium",
+    "nickel",
+    "ss440",
+    "alum-bronze",
+    "steel",
+    "tungsten-carbide",
+    "black-phenolic",
+    "yellow-phenolic",
+    "red-plastic",
+    "gray-plastic",
+    "blue-acrylic",
+    "green-acrylic",
+    "white-fabric",
+    "blue-fabric",
+    "red-fabric",
+    "pink-fabric",
+    "gold-metallic-paint",
+    "blue-metallic-paint2",
+    "white-paint",
     "black-soft-plastic",
 )
 

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from brdfedit.consumer_fit import ConsumerFit
 from brdfedit.fit import FitResult
 from render_reference import ortho_sphere, to_local
 
@@ -43,7 +44,9 @@ def mitsuba_scalar_rgb() -> Any:
     return mitsuba
 
 
-def analytic_sphere(result: FitResult, size: int, light: tuple[float, ...]) -> np.ndarray:
+def analytic_sphere(
+    result: FitResult | ConsumerFit, size: int, light: tuple[float, ...]
+) -> np.ndarray:
     """f·cosθi on the orthographic sphere, the fit evaluated in closed form per pixel."""
     normals, inside, _ = ortho_sphere(size)
     n = np.where(inside[..., None], normals, [[0.0, 0.0, 1.0]])

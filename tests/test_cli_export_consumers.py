@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import base64
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -26,11 +25,11 @@ import numpy as np
 import pytest
 
 from brdfedit import cli, merl
-from brdfedit.fit import FitResult
+from brdfedit.consumer_fit import ConsumerFit
 from consumers import analytic_sphere, mitsuba_scalar_rgb, mtlx_read_and_validate, validate_gltf
 from render_reference import ggx_table, ortho_sphere, render_sphere_reference
 
-ALPHA = 0.15
+ALPHA = 0.15  # the table's
 #: The scene's light (direction towards it): export.mitsuba_scene_xml's default.
 SCENE_LIGHT = (0.5, 0.5, 1.0)
 RENDER_SIZE = 48
@@ -54,7 +53,8 @@ def export_cli(
     assert cli.main(args) == 0, capsys.readouterr().err
     report: dict[str, Any] = json.loads(capsys.readouterr().out)
     assert report["output"] == str(out) and out.is_file()
-    assert report["fit"]["roughness"] == pytest.approx(ALPHA, rel=1e-3)
+    # The format's own model fitted to the table (brdfedit.consumer_fit).
+    assert report["fit"]["target"] == fmt
     return report
 
 
@@ -84,8 +84,8 @@ def test_mitsuba_scene_from_the_cli_renders_the_fit(
     report = export_cli(capsys, table_file, "mitsuba", out)
     image = _render_small(out)
     assert image.shape == (RENDER_SIZE, RENDER_SIZE, 3) and np.all(np.isfinite(image))
-    # Mitsuba's exact Fresnel vs the fit's Schlick approximation: a small difference.
-    expected = analytic_sphere(FitResult.from_dict(report["fit"]), RENDER_SIZE, SCENE_LIGHT)
+    # The exported plugin renders the fitted model (its own Fresnel and shadowing).
+    expected = analytic_sphere(ConsumerFit.from_dict(report["fit"]), RENDER_SIZE, SCENE_LIGHT)
     assert _median_relative_error(image, expected) < MEDIAN_TOLERANCE
 
 
@@ -130,7 +130,7 @@ def test_gltf_from_the_cli_loads_and_validates(
     mapping = report["gltf_material"]
     assert pbr.baseColorFactor == pytest.approx([*mapping["baseColorFactor"], 1.0])
     assert pbr.metallicFactor == pytest.approx(mapping["metallicFactor"])
-    assert pbr.roughnessFactor == pytest.approx(math.sqrt(report["fit"]["roughness"]))
+    assert pbr.roughnessFactor == pytest.approx(report["fit"]["params"]["roughnessFactor"])
     positions = _gltf_positions(doc, blob)
     assert len(positions) > 100
     assert np.allclose(np.linalg.norm(positions, axis=1), 1.0, atol=1e-6)
@@ -144,10 +144,14 @@ def test_mtlx_from_the_cli_validates_with_the_standard_libraries(
     capsys: pytest.CaptureFixture[str], table_file: Path, tmp_path: Path
 ) -> None:
     out = tmp_path / "material.mtlx"
-    export_cli(capsys, table_file, "mtlx", out)
+    report = export_cli(capsys, table_file, "mtlx", out)
     doc, ok, message = mtlx_read_and_validate(out.read_text(encoding="utf-8"))
     assert ok, message
     shader = doc.getNode("SR_brdfedit")
     assert shader is not None and shader.getCategory() == "standard_surface"
-    assert shader.getInputValue("specular_roughness") == pytest.approx(math.sqrt(ALPHA), rel=1e-3)
+    fitted = report["fit"]["params"]
+    assert shader.getInputValue("specular_roughness") == pytest.approx(
+        fitted["specular_roughness"], rel=1e-5
+    )
+    assert shader.getInputValue("metalness") == pytest.approx(fitted["metalness"], rel=1e-5)
     assert [m.getName() for m in doc.getMaterialNodes()] == ["M_brdfedit"]

@@ -59,8 +59,10 @@ def test_cli_table_scene_renders_the_table_in_mitsuba(table_file: Path, tmp_path
     assert bsdf is not None and bsdf.get("type") == "merl"
     params = {child.get("name"): child.get("value") for child in bsdf}
     assert params["filename"] == "scene.binary"  # beside the scene, relative
-    assert params["distribution"] == report["fit"]["model"] == "ggx"
-    assert float(params["alpha"]) == pytest.approx(report["fit"]["roughness"], rel=1e-5)
+    # The sampling lobe is the Mitsuba fit's (its plugin's own model fitted to the table).
+    assert report["fit"]["target"] == "mitsuba"
+    assert params["distribution"] == report["fit"]["distribution"] == "ggx"
+    assert float(params["alpha"]) == pytest.approx(report["fit"]["params"]["alpha"], rel=1e-5)
     scene, img = _render_small(out, 48)
     assert type(scene.shapes()[0].bsdf()).__name__ == "MerlBSDF"
     ref, inside, radius = render_sphere_reference(merl.read(table_file).rgb, 48, SCENE_LIGHT)
@@ -117,5 +119,11 @@ def test_write_export_of_given_parameters(table_file: Path, tmp_path: Path) -> N
     params = FitResult("beckmann", np.full(3, 0.2), np.full(3, 0.5), 0.3, 0.9, source="edited")
     out = tmp_path / "edited.mtlx"
     written = export_files.write_export(merl.read(table_file), out, "mtlx", result=params)
-    assert written.fit is params and written.paths == (out,)
-    assert out.read_text(encoding="utf-8") == export.mtlx_document(params)
+    # The export is MaterialX's own model fitted to the given parameters' table, not to
+    # the material's: its diffuse is the parameters' 0.2, not the table's 0.9/0.6/0.3.
+    assert written.fit.target == "mtlx" and written.paths == (out,)
+    assert written.fit.source == "edited"
+    base = np.asarray(written.fit.params["base_color"])
+    metal = written.fit.params["metalness"]
+    assert np.allclose((1.0 - metal) * base, 0.2, atol=0.05), (base, metal)
+    assert out.read_text(encoding="utf-8") == export.mtlx_document(written.fit)

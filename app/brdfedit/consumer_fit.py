@@ -2,9 +2,10 @@
 
 Converting one Lambert + Cook–Torrance fit into every format afterwards loses the
 metal/dielectric split (brass came out of glTF as a dark plastic). Here each target's
-own model is fitted directly to the table, with the same loss as :mod:`brdfedit.fit`
-(cosine-weighted cube-root error on a fixed subsample of the valid entries, at the bin
-reference angles), from several starts, keeping the best:
+own model is fitted directly to the table: the cube-root error of :mod:`brdfedit.fit`
+on a fixed subsample of the valid entries (at the bin reference angles), weighted as a
+picture weighs them, cosθi·cosθo·sinθh·Δθh (:func:`_weights`), from several starts,
+keeping the best:
 
 ``gltf`` — glTF 2.0 ``pbrMetallicRoughness`` (the specification's Appendix B)::
 
@@ -67,9 +68,11 @@ __all__ = [
     "CONSUMER_ENTRIES",
     "IOR_MAX",
     "IOR_MIN",
+    "PURE_TOLERANCE",
     "MITSUBA_PLUGINS",
     "TARGETS",
     "ConsumerFit",
+    "InputError",
     "consumer_fit",
     "dielectric_fresnel",
     "eta_from_f0",
@@ -499,6 +502,24 @@ def _at_bounds(
     return out
 
 
+def _weights(geo: fit.EntrySample) -> npt.NDArray[np.float64]:
+    """Loss weights of the entries: what a picture of the material weighs them by.
+
+    A picture under one light sees one θd (every θd bin counts alike); within it, the
+    pixels of a shape spread over normals, i.e. over half vectors, by solid angle
+    (sinθh dθh, with the MERL θh bins' width 2i + 1 for θh ∝ i²), and each pixel's
+    radiance carries cosθi (the light) and its area cosθo (the view). So the weight is
+    cosθi·cosθo·sinθh·Δθh. Without it the densely binned specular peak (θh ∝ i²) and
+    the grazing entries outweigh the body of the lobe, and the fitted body comes out
+    too bright (gray-plastic by about 30 %).
+    """
+    if geo.index is None:
+        return geo.weights
+    ih = geo.index // (merl.SHAPE[1] * merl.SHAPE[2])
+    sin_h = np.sqrt(np.maximum(1.0 - geo.cos_h**2, 0.0))
+    return np.asarray(geo.weights * (2.0 * ih + 1.0) * np.maximum(sin_h, 1e-4))
+
+
 def _least_squares(
     model: _Model,
     rho: npt.NDArray[np.float64],
@@ -509,7 +530,8 @@ def _least_squares(
     free: npt.NDArray[np.bool_] | None = None,
 ) -> npt.NDArray[np.float64]:
     """The best of the starts (bounded trust-region least squares on the cube-root loss)."""
-    sqrt_w = np.sqrt(geo.weights / (3.0 * float(np.sum(geo.weights))))
+    w = _weights(geo)
+    sqrt_w = np.sqrt(w / (3.0 * float(np.sum(w))))
     target = np.cbrt(rho)
     lower = np.asarray(model.lower, dtype=np.float64)
     upper = np.asarray(model.upper, dtype=np.float64)
@@ -551,7 +573,9 @@ def _least_squares(
 
 def _params(target: str, plugin: str, x: npt.NDArray[np.float64]) -> dict[str, Any]:
     """The format's own parameter names and values of an optimiser vector."""
-    alpha = math.exp(float(x[4 if target in ("gltf", "mtlx") else (3 if plugin == "roughconductor" else 6)]))
+    alpha = math.exp(
+        float(x[4 if target in ("gltf", "mtlx") else (3 if plugin == "roughconductor" else 6)])
+    )
     if target == "gltf":
         return {
             "baseColorFactor": [float(v) for v in x[0:3]],
@@ -616,9 +640,9 @@ _NATURAL_BOUNDS: dict[str, set[tuple[str, str]]] = {
 }
 
 
-#: glTF and MaterialX: a pure dielectric or pure metal (metallic 0 or 1, as the glTF
-#: specification means the factor to be outside blends) is kept when its relative error
-#: is within this fraction of the free fit's.
+#: glTF and MaterialX: the free fit's metallic is rounded to 0 or 1 (the glTF
+#: specification means values between for blends at transitions) when the pure fit's
+#: relative error is within this fraction of the free fit's.
 PURE_TOLERANCE = 0.05
 
 
@@ -629,48 +653,39 @@ def _prefer_pure(
     distribution: str,
     x: npt.NDArray[np.float64],
 ) -> npt.NDArray[np.float64]:
-    """The free fit ``x``, or a pure (metallic 0 or 1) refit that is nearly as good.
+    """The free fit ``x``, or its metallic rounded to 0 or 1 when that fits nearly as well.
 
     A dark dielectric and a dark metal are nearly the same function (a metal of base
-    colour 0.03 against glTF's dielectric 0.04), so the free fit alone may call a black
-    plastic a metal; the metallic parameter is meant to be 0 or 1 outside blends.
+    colour 0.03 against glTF's dielectric 0.04), so a free fit may call a black plastic
+    a metal; but no metal reflects less at normal incidence than the dielectric does, so
+    such a "metal" is refitted as a pure dielectric.
     """
 
     def rel(p: npt.NDArray[np.float64]) -> float:
-        return fit.loss_terms(model.values(p, geo, distribution), data, geo.weights)[1]
+        return fit.loss_terms(model.values(p, geo, distribution), data, _weights(geo))[1]
 
     def dark_metal(p: npt.NDArray[np.float64]) -> bool:
-        # No metal reflects less at normal incidence than glTF's dielectric does: such a
-        # "metal" is a dielectric with a weak specular (a black plastic).
         return bool(p[3] > 0.5 and float(LUMINANCE @ p[0:3]) < GLTF_DIELECTRIC_F0)
 
-    free_rel = math.inf if dark_metal(x) else rel(x)
-    best, best_rel = x, math.inf
-    for m in (0.0, 1.0):
-        start = x.copy()
-        start[3] = m
+    def pure(m: float) -> npt.NDArray[np.float64]:
         mask = np.ones(x.size, dtype=bool)
         mask[3] = False
         lo = np.asarray(model.lower, dtype=np.float64)
         hi = np.asarray(model.upper, dtype=np.float64)
-        lo[3] = hi[3] = m  # held by the mask; bounds kept consistent
-        pure = _least_squares(
-            _Model(model.plugin, model.names, tuple(lo - 1e-6 * (~mask)), tuple(hi + 1e-6 * (~mask)),
-                   model.values, model.starts),
-            data,
-            geo,
-            distribution,
-            [start] + [np.array([*start[:3], m, math.log(a), *start[5:]]) for a in _ALPHA_STARTS],
-            free=mask,
-        )
-        pure[3] = m
-        if dark_metal(pure):
-            continue
-        r = rel(pure)
-        if r < best_rel:
-            best, best_rel = pure, r
-    if best_rel <= free_rel * (1.0 + PURE_TOLERANCE):
-        return best
+        lo[3], hi[3] = m - 1e-6, m + 1e-6  # held by the mask
+        held = _Model(model.plugin, model.names, tuple(lo), tuple(hi), model.values, model.starts)
+        start = x.copy()
+        start[3] = m
+        starts = [start] + [np.array([*start[:4], math.log(a), *start[5:]]) for a in _ALPHA_STARTS]
+        out = _least_squares(held, data, geo, distribution, starts, free=mask)
+        out[3] = m
+        return out
+
+    if dark_metal(x):
+        return pure(0.0)
+    rounded = pure(1.0 if x[3] >= 0.5 else 0.0)
+    if not dark_metal(rounded) and rel(rounded) <= rel(x) * (1.0 + PURE_TOLERANCE):
+        return rounded
     return x
 
 
@@ -707,7 +722,9 @@ def fit_target(
         raise InputError(f"unknown distribution {distribution!r} (known: {', '.join(fit.MODELS)})")
     data = np.maximum(np.asarray(rho, dtype=np.float64), 0.0)
     if data.shape != (3, geo.n) or geo.n < 16:
-        raise InputError(f"values must have shape (3, n >= 16) for {geo.n} entries, got {data.shape}")
+        raise InputError(
+            f"values must have shape (3, n >= 16) for {geo.n} entries, got {data.shape}"
+        )
     kd0 = np.clip(np.pi * np.percentile(data, 10, axis=1), 1e-3, 0.95)
     plugins = (target,) if target != "mitsuba" else MITSUBA_PLUGINS
     dist = distribution if target == "mitsuba" else "ggx"
@@ -719,14 +736,21 @@ def fit_target(
             x = _prefer_pure(model, data, geo, dist, x)
         params = _params(target, plugin, x)
         if plugin == "roughplastic" and exact_plastic:
+            # Mitsuba's diffuse factor for the fitted (α, η): refit everything with it,
+            # then the reflectances with the factor of the refitted (α, η), the one the
+            # export's plugin will use.
             factor = _mitsuba_factor(math.exp(float(x[6])), float(x[7]), dist)
-            if factor is not None:
-                free = np.array([True] * 6 + [False, False])
+            for free in (None, np.array([True] * 6 + [False, False])):
+                if factor is None:
+                    break
 
                 def exact(p: npt.NDArray[np.float64], factor: Any = factor) -> Any:
                     return _plastic_exact(p, geo, dist, factor)
 
                 x = _least_squares(model, data, geo, dist, [x], values=exact, free=free)
+                if free is None:
+                    factor = _mitsuba_factor(math.exp(float(x[6])), float(x[7]), dist)
+            if factor is not None:
                 params = _params(target, plugin, x)
                 params["diffuse_factor"] = factor
         bounds = _at_bounds(_BOUND_NAMES[plugin], x, model.lower, model.upper)
@@ -742,10 +766,8 @@ def fit_target(
             source=source,
         )
         values = trial.values(geo)
-        loss, rel = fit.loss_terms(values, data, geo.weights)
-        results.append(
-            ConsumerFit(**{**trial.__dict__, "error": loss, "relative_error": rel})
-        )
+        loss, rel = fit.loss_terms(values, data, _weights(geo))
+        results.append(ConsumerFit(**{**trial.__dict__, "error": loss, "relative_error": rel}))
     best = min(results, key=lambda r: r.error)
     candidates = {r.plugin: r.relative_error for r in results} if len(results) > 1 else {}
     return ConsumerFit(

@@ -1,7 +1,17 @@
 """Export a fitted analytic material to Mitsuba 3, glTF 2.0 and MaterialX.
 
-All three start from a :class:`brdfedit.fit.FitResult` (Lambert ρd + ks·Cook–Torrance
-lobe with roughness α and Schlick F0). How each target represents it:
+The exports write a :class:`brdfedit.consumer_fit.ConsumerFit`: the format's own BRDF
+fitted to the table (glTF's metallic-roughness, MaterialX's standard_surface, Mitsuba's
+``roughconductor`` or ``roughplastic``), so its parameters are written as they are: a
+glTF fit's baseColor, metallic and roughness; a MaterialX fit's base_color, metalness,
+specular_roughness and specular_IOR (base = specular = 1, white specular_color); a
+Mitsuba fit as its plugin (a conductor's real index per channel, k = 0; a plastic's
+int_ior, diffuse and specular reflectances, ``nonlinear`` off).
+
+The functions also take a Lambert + Cook–Torrance :class:`brdfedit.fit.FitResult`
+(ρd + ks·lobe with roughness α and Schlick F0), converted as below. That conversion is
+what main used to export, and it loses the metal/dielectric split (DESIGN §9.1): it is
+kept for the benchmark's "before" column and for callers holding such parameters.
 
 **Mitsuba 3** (scene XML, :func:`mitsuba_scene_xml`): a ``blendbsdf`` of weight w of a
 ``diffuse`` (reflectance ρd/(1 − w)) and a ``roughconductor`` (the fit's distribution,
@@ -60,8 +70,8 @@ import numpy.typing as npt
 
 from . import strictjson
 from .colours import LUMINANCE
-from .errors import InputError
 from .consumer_fit import ConsumerFit
+from .errors import InputError
 from .fit import FitResult
 
 __all__ = [

@@ -231,9 +231,10 @@ def write_export(
     # The format's own model fitted to the table, or to the given parameters' table (an
     # analytic edit is a Lambert + Cook–Torrance model: its tabulation is what it means).
     fitted = consumer_fit(
-        table if result is None else result.table(), fmt, model, source=source or (
-            result.source if result is not None else ""
-        )
+        table if result is None else result.table(),
+        fmt,
+        model,
+        source=source or (result.source if result is not None else ""),
     )
     files.append((path, content(fmt, fitted, path, table_name)))
     if rewrite_table:

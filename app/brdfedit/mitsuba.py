@@ -50,16 +50,16 @@ __all__ = [
     "ImageCheck",
     "MerlBSDF",
     "MitsubaUnavailableError",
+    "check_fit",
     "compare_images",
     "load_table",
     "pixel_centre_sensor",
     "register",
-    "check_fit",
     "render_function_scene",
     "render_scene_xml",
-    "table_render",
     "render_table_scene",
     "sphere_scene",
+    "table_render",
 ]
 
 log = logging.getLogger(__name__)
@@ -367,9 +367,7 @@ class ImageCheck:
         }
 
 
-def compare_images(
-    table_image: npt.ArrayLike, fit_image: npt.ArrayLike
-) -> tuple[float, float]:
+def compare_images(table_image: npt.ArrayLike, fit_image: npt.ArrayLike) -> tuple[float, float]:
     """(mean HDR-ꟻLIP, energy ratio) of a fit's render against the table's (linear RGB).
 
     Both images are (h, w, 3), linear, ≥ 0; the table's is FLIP's reference.
@@ -493,7 +491,9 @@ def render_function_scene(function: Any, scene_xml: str) -> Any:
     key = f"f{id(function)}"
     _FUNCTIONS[key] = function
     try:
-        element = f'<bsdf type="{_MODEL_PLUGIN}" id="material"><string name="key" value="{key}"/></bsdf>'
+        element = (
+            f'<bsdf type="{_MODEL_PLUGIN}" id="material"><string name="key" value="{key}"/></bsdf>'
+        )
         return render_scene_xml(_replace_material(scene_xml, element))
     finally:
         _FUNCTIONS.pop(key, None)
@@ -527,7 +527,9 @@ def check_fit(
     """
     from . import export
 
-    scene_xml = export.mitsuba_scene_xml(result, size=size, spp=spp) if result.target == "mitsuba" else None
+    scene_xml = (
+        export.mitsuba_scene_xml(result, size=size, spp=spp) if result.target == "mitsuba" else None
+    )
     base_xml = export.mitsuba_scene_xml(_any_mitsuba_fit(), size=size, spp=spp)
     if table_image is None:
         table_image = table_render(table, size=size, spp=spp)

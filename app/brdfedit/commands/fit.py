@@ -152,12 +152,14 @@ def _exports(table: Any, model: str, name: str, use_cache: bool) -> dict[str, An
     from .. import consumer_fit
 
     out: dict[str, Any] = {}
+    bm: Any = None
+    reference, why = None, ""
     try:
         from .. import mitsuba as bm
 
         reference = bm.table_render(table)
     except ImportError as exc:
-        bm, reference, why = None, None, str(exc)
+        bm, why = None, str(exc)
     for target in consumer_fit.TARGETS:
         fitted = consumer_fit.consumer_fit(table, target, model, use_cache=use_cache, source=name)
         entry = fitted.to_dict()

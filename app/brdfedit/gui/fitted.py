@@ -605,7 +605,8 @@ def export_to(state: AppState, key: str, path: str, overwrite: bool) -> int:
         files = " and ".join(str(p) for p in written.paths)
         if edited is not None:
             return f"exported {files} (the edited {edited.model} model)"
-        return f"exported {files} ({written.fit.model} fit, error {_percent(written.fit)})"
+        bound = f"; {written.fit.bound_note()}" if written.fit.at_bound else ""
+        return f"exported {files} ({written.fit.plugin} fit, error {_percent(written.fit)}{bound})"
 
     if state.worker is None:
         raise RuntimeError("the editor has not started")
