@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from brdfedit import consumer_fit, export, fit
+from brdfedit.errors import InputError
 
 N_ENTRIES = 3000
 
@@ -203,5 +204,39 @@ def test_round_trip_of_a_consumer_fit() -> None:
     result = consumer_fit.fit_target(_appendix_b(geo, (0.5, 0.4, 0.3), 1.0, 0.3), geo, "mtlx")
     again = consumer_fit.ConsumerFit.from_dict(result.to_dict())
     assert np.allclose(again.values(geo), result.values(geo))
-    with pytest.raises(consumer_fit.InputError):
+    with pytest.raises(InputError):
         consumer_fit.ConsumerFit.from_dict({"target": "gltf"})
+
+
+def test_image_comparison_figures() -> None:
+    pytest.importorskip("flip_evaluator", reason="flip-evaluator not installed")
+    _mitsuba()
+    from brdfedit.mitsuba import compare_images
+
+    rng = np.random.default_rng(3)
+    table = rng.random((32, 32, 3))
+    assert compare_images(table, table) == (0.0, 1.0)
+    flip, ratio = compare_images(table, 1.5 * table)
+    assert ratio == pytest.approx(1.5) and 0.0 < flip < 1.0
+    # A black table (e.g. an all-zero file): FLIP's exposure range comes from the fit's
+    # picture instead of aborting, and the energy ratio is infinite.
+    flip, ratio = compare_images(np.zeros_like(table), table)
+    assert 0.0 < flip <= 1.0 and ratio == math.inf
+
+
+def test_editor_fitted_view_judges_the_mitsuba_export() -> None:
+    """The Fitted-model view's figures are the image-space check of the Mitsuba export."""
+    _mitsuba()
+    from brdfedit import merl
+    from brdfedit import mitsuba as bm
+    from brdfedit.gui.fitted import export_check
+    from render_reference import ggx_table
+
+    table = merl.MerlBRDF.from_rgb(ggx_table(0.15, (0.1, 0.1, 0.1), (0.4, 0.2, 0.1)))
+    shown = export_check(table, "ggx")
+    assert shown is not None
+    fitted = consumer_fit.consumer_fit(table, "mitsuba", "ggx", use_cache=False)
+    check = bm.check_fit(table, fitted)
+    assert shown["plugin"] == fitted.plugin
+    assert shown["flip"] == pytest.approx(check.flip, abs=1e-6)
+    assert shown["energy_ratio"] == pytest.approx(check.energy_ratio, rel=1e-9)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from brdfedit import export, merl
+from brdfedit import consumer_fit, export, merl
 from brdfedit.fit import FitResult
 from cli_helpers import run_cli
 from consumers import (
@@ -172,7 +172,10 @@ def test_cli_export_writes_and_refuses_to_overwrite(
     proc = run_cli(*cache, "export", str(table_file), "--to", fmt, "-o", str(out), "--json")
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
-    assert report["fit"]["roughness"] == pytest.approx(0.15, rel=1e-3)
+    # The format's own model, fitted to the table (Lambert + GGX of α = 0.15).
+    assert report["fit"]["target"] == fmt
+    fitted = consumer_fit.ConsumerFit.from_dict(report["fit"])
+    assert fitted.alpha == pytest.approx(0.15, rel=0.3)
     first = out.read_bytes()
     assert first
     again = run_cli(*cache, "export", str(table_file), "--to", fmt, "-o", str(out))

@@ -123,7 +123,14 @@ def test_write_export_of_given_parameters(table_file: Path, tmp_path: Path) -> N
     # the material's: its diffuse is the parameters' 0.2, not the table's 0.9/0.6/0.3.
     assert written.fit.target == "mtlx" and written.paths == (out,)
     assert written.fit.source == "edited"
-    base = np.asarray(written.fit.params["base_color"])
-    metal = written.fit.params["metalness"]
-    assert np.allclose((1.0 - metal) * base, 0.2, atol=0.05), (base, metal)
+    from brdfedit import fit
+
+    geo = fit.EntrySample.from_index(fit.sample_entries(2000))
+    assert geo.index is not None
+    given = params.table().rgb.reshape(3, -1)[:, geo.index]
+    material = merl.read(table_file).rgb.reshape(3, -1)[:, geo.index]
+    values = written.fit.values(geo)
+    to_given = fit.loss_terms(values, given, geo.weights)[1]
+    to_material = fit.loss_terms(values, material, geo.weights)[1]
+    assert to_given < 0.5 * to_material, (to_given, to_material)
     assert out.read_text(encoding="utf-8") == export.mtlx_document(written.fit)

@@ -381,9 +381,20 @@ def compare_images(table_image: npt.ArrayLike, fit_image: npt.ArrayLike) -> tupl
     e_ref = float(np.sum(ref @ LUMINANCE.astype(np.float32)))
     e_test = float(np.sum(test @ LUMINANCE.astype(np.float32)))
     ratio = e_test / e_ref if e_ref > 0 else (1.0 if e_test == 0 else math.inf)
-    if float(ref.max()) <= 0.0 and float(test.max()) <= 0.0:
-        return 0.0, ratio  # two black images (FLIP's exposure range is undefined)
-    _, mean, _ = flip_evaluator.evaluate(ref, test, "HDR", applyMagma=False)
+    # Below this radiance (the scene's irradiance is 1) a picture is black: FLIP takes
+    # its exposure range from the reference, which a black one has not (the library
+    # aborts), so two black pictures are equal and a black table's range comes from
+    # the fit's picture.
+    black = 1e-8
+    if float(ref.max()) < black and float(test.max()) < black:
+        return 0.0, ratio
+    parameters: dict[str, Any] = {}
+    if float(ref.max()) < black:
+        _, _, found = flip_evaluator.evaluate(test, test, "HDR", applyMagma=False)
+        parameters = {
+            k: found[k] for k in ("startExposure", "stopExposure", "numExposures") if k in found
+        }
+    _, mean, _ = flip_evaluator.evaluate(ref, test, "HDR", applyMagma=False, parameters=parameters)
     return float(mean), ratio
 
 

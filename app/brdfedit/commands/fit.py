@@ -182,10 +182,13 @@ def _print_exports(exports: dict[str, Any]) -> None:
             if check
             else f"not judged in image space ({entry.get('check_skipped', '')})"
         )
-        print(
-            f"  export {target:<8}{entry['plugin']:<21} relative error "
-            f"{entry['relative_error']:.4f}; {judged}"
+        rel = entry["relative_error"]
+        error = (
+            f"relative error {rel:.4f}"
+            if rel is not None and math.isfinite(rel)
+            else "relative error undefined"
         )
+        print(f"  export {target:<8}{entry['plugin']:<21} {error}; {judged}")
         if entry["at_bound_note"]:
             print(f"    at a bound: {entry['at_bound_note']}")
 
