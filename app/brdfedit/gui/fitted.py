@@ -173,8 +173,9 @@ class FitView:
         The running fit, if any, and what it fits.
     error, failed
         Why the last fit failed (shown instead of the error figure), and what it fitted.
-    export_check
-        The Mitsuba export of the fitted table judged in image space (:func:`export_check`).
+    export_check, pending_check, pending_check_key, pending_rgb
+        The Mitsuba export of the fitted table judged in image space (:func:`export_check`),
+        the check running, the fit it belongs to and the table it checks.
     """
 
     enabled: bool = False
@@ -190,6 +191,9 @@ class FitView:
     table_changed_at: float = field(default_factory=time.perf_counter)
     analytic: AnalyticEdits = field(default_factory=AnalyticEdits)
     export_check: dict[str, Any] | None = None
+    pending_check: concurrent.futures.Future[Any] | None = None
+    pending_check_key: tuple[int, int, str] | None = None
+    pending_rgb: Any = None
 
 
 def _background(
@@ -226,26 +230,26 @@ def view(state: AppState) -> FitView:
 # ---------------------------------------------------------------------- fitting
 
 
-def _fit_table(
-    rgb: NDArray[np.float32], model: str
-) -> tuple[Any, NDArray[np.float32], dict[str, Any] | None]:
-    """Fit (background thread): the result, its float32 tabulation, and the Mitsuba
-    export's image-space check (:func:`export_check`; None without Mitsuba)."""
+def _fit_table(rgb: NDArray[np.float32], model: str) -> tuple[Any, NDArray[np.float32]]:
+    """Fit (background thread): the result and its float32 tabulation."""
     from .. import fit, merl
 
     table = merl.MerlBRDF.from_rgb(np.asarray(rgb, dtype=np.float64))
     # Edited states are transient: keep them out of the fit cache.
     result = fit.fit(table, model, use_cache=False, source="editor")
-    return result, np.asarray(result.table().rgb, dtype=np.float32), export_check(table, model)
+    return result, np.asarray(result.table().rgb, dtype=np.float32)
 
 
 def export_check(table: Any, model: str) -> dict[str, Any] | None:
     """The Mitsuba export's fit of ``table`` judged in image space (ꟻLIP, energy ratio).
 
+    ``table`` is a :class:`brdfedit.merl.MerlBRDF` or planar RGB (3, 90, 90, 180).
     None when Mitsuba or ꟻLIP is not installed (logged).
     """
-    from .. import consumer_fit
+    from .. import consumer_fit, merl
 
+    if not isinstance(table, merl.MerlBRDF):
+        table = merl.MerlBRDF.from_rgb(np.asarray(table, dtype=np.float64))
     try:
         from .. import mitsuba as bm
 
@@ -278,7 +282,7 @@ def update(state: AppState) -> None:
         future, key = fv.pending, fv.pending_key
         fv.pending = fv.pending_key = None
         try:
-            result, table, fv.export_check = future.result()
+            result, table = future.result()
         except BrdfEditError as exc:
             fv.error, fv.failed = str(exc), key
             state.say(f"fit failed: {exc}")
@@ -289,6 +293,23 @@ def update(state: AppState) -> None:
         else:
             fv.result, fv.table, fv.key, fv.error = result, table, key, None
             state.say(f"fitted {result.model}: relative error {_percent(result)}")
+            # Then the Mitsuba export of the same table, judged in image space (a few
+            # seconds more: the fit is shown first).
+            fv.export_check = None
+            if fv.pending_rgb is not None and key is not None:
+                fv.pending_check = _background("export check", export_check, fv.pending_rgb, key[2])
+                fv.pending_check_key = key
+    if fv.pending_check is not None and fv.pending_check.done():
+        future_check, check_key = fv.pending_check, fv.pending_check_key
+        fv.pending_check = fv.pending_check_key = None
+        fv.pending_rgb = None
+        try:
+            found = future_check.result()
+        except Exception:  # the check is extra information: a failure must not stop the view
+            log.exception("image-space check of the export failed")
+        else:
+            if check_key == fv.key:
+                fv.export_check = found
     if not fv.enabled:
         return
     taken = worker.take_table(0)
@@ -310,6 +331,7 @@ def update(state: AppState) -> None:
         # the UI thread, before the fit runs in the background.
         planar = rgb.planar() if isinstance(rgb, display.DisplayTable) else rgb
         fv.pending = _background("fit", _fit_table, planar, fv.model)
+        fv.pending_rgb = planar
     _update_analytic(state, fv)
 
 
