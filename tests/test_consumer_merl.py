@@ -47,6 +47,8 @@ DIELECTRICS = (
 OTHERS = ("gold-metallic-paint", "blue-metallic-paint2", "white-paint")
 MATERIALS = METALS + DIELECTRICS + OTHERS
 MEDIAN_FLIP, MAX_FLIP, ENERGY = 0.08, 0.15, 0.10
+# 22 tables tabulated, fitted twice and rendered twice through a Python BSDF.
+pytestmark = pytest.mark.slow
 
 
 @dataclass(frozen=True)
