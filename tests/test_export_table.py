@@ -59,8 +59,10 @@ def test_cli_table_scene_renders_the_table_in_mitsuba(table_file: Path, tmp_path
     assert bsdf is not None and bsdf.get("type") == "merl"
     params = {child.get("name"): child.get("value") for child in bsdf}
     assert params["filename"] == "scene.binary"  # beside the scene, relative
-    assert params["distribution"] == report["fit"]["model"] == "ggx"
-    assert float(params["alpha"]) == pytest.approx(report["fit"]["roughness"], rel=1e-5)
+    # The sampling lobe is the Mitsuba fit's (its plugin's own model fitted to the table).
+    assert report["fit"]["target"] == "mitsuba"
+    assert params["distribution"] == report["fit"]["distribution"] == "ggx"
+    assert float(params["alpha"]) == pytest.approx(report["fit"]["params"]["alpha"], rel=1e-5)
     scene, img = _render_small(out, 48)
     assert type(scene.shapes()[0].bsdf()).__name__ == "MerlBSDF"
     ref, inside, radius = render_sphere_reference(merl.read(table_file).rgb, 48, SCENE_LIGHT)
@@ -111,16 +113,31 @@ def test_write_export_checks_format_and_suffix(table_file: Path, tmp_path: Path)
 
 
 def test_write_export_of_given_parameters(table_file: Path, tmp_path: Path) -> None:
-    # The written file is read back with MaterialX and judged against what the given
-    # parameters mean in the metal/rough model (not against the exporter's own text):
-    # grey diffuse ρd = 0.2 and specular ks·F0 = 0.5·0.9 = 0.45, α = 0.3.
+    # The written file is read back with MaterialX and judged against the fit it holds
+    # (not against the exporter's own text), and that fit against the given parameters'
+    # table: grey diffuse ρd = 0.2 and specular ks·F0 = 0.5·0.9 = 0.45, α = 0.3.
     mx = pytest.importorskip("MaterialX", reason="MaterialX is not installed (the 'export' extra)")
     from brdfedit.fit import FitResult
 
     params = FitResult("beckmann", np.full(3, 0.2), np.full(3, 0.5), 0.3, 0.9, source="edited")
     out = tmp_path / "edited.mtlx"
     written = export_files.write_export(merl.read(table_file), out, "mtlx", result=params)
-    assert written.fit is params and written.paths == (out,)
+    # The export is MaterialX's own model fitted to the given parameters' table, not to
+    # the material's: its diffuse is the parameters' 0.2, not the table's 0.9/0.6/0.3.
+    assert written.fit.target == "mtlx" and written.paths == (out,)
+    assert written.fit.source == "edited"
+    from brdfedit import fit
+
+    geo = fit.EntrySample.from_index(fit.sample_entries(2000))
+    assert geo.index is not None
+    given = params.table().rgb.reshape(3, -1)[:, geo.index]
+    material = merl.read(table_file).rgb.reshape(3, -1)[:, geo.index]
+    values = written.fit.values(geo)
+    to_given = fit.loss_terms(values, given, geo.weights)[1]
+    to_material = fit.loss_terms(values, material, geo.weights)[1]
+    assert to_given < 0.5 * to_material, (to_given, to_material)
+    # The file, parsed by MaterialX itself, validates against its standard libraries and
+    # holds the fitted parameters (not the writer's text compared with itself).
     doc = mx.createDocument()
     mx.readFromXmlFile(doc, str(out))
     libraries = mx.createDocument()
@@ -139,12 +156,10 @@ def test_write_export_of_given_parameters(table_file: Path, tmp_path: Path) -> N
         read = shader.getInputValue(name)
         return np.array(read.asTuple()) if hasattr(read, "asTuple") else float(read)
 
-    base, metal = value("base_color"), value("metalness")
-    # Diffuse (1 − m)·base and normal-incidence specular 0.04·(1 − m) + m·base (glTF).
-    np.testing.assert_allclose((1.0 - metal) * base * value("base"), 0.2, rtol=1e-4)
-    np.testing.assert_allclose(0.04 * (1.0 - metal) + metal * base, 0.45, rtol=1e-4)
-    assert value("specular_roughness") ** 2 == pytest.approx(0.3, rel=1e-5)  # α = r²
-    eta = value("specular_IOR")
-    assert ((eta - 1.0) / (eta + 1.0)) ** 2 == pytest.approx(0.04, rel=1e-4)
+    fitted = written.fit.params
+    # MaterialX writes values with six significant digits.
+    np.testing.assert_allclose(value("base_color"), np.clip(fitted["base_color"], 0, 1), 1e-5)
+    for name in ("metalness", "specular_roughness", "specular_IOR"):
+        assert value(name) == pytest.approx(float(fitted[name]), rel=1e-5, abs=1e-6), name
+    assert value("base") == 1.0 and value("specular") == 1.0
     np.testing.assert_allclose(value("specular_color"), 1.0)
-    assert value("specular") == 1.0

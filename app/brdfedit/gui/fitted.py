@@ -56,6 +56,7 @@ __all__ = [
     "b_picture",
     "draw_controls",
     "enable",
+    "export_check",
     "export_menu",
     "export_to",
     "finish_export_path",
@@ -172,6 +173,9 @@ class FitView:
         The running fit, if any, and what it fits.
     error, failed
         Why the last fit failed (shown instead of the error figure), and what it fitted.
+    export_check, pending_check, pending_check_key, pending_rgb
+        The Mitsuba export of the fitted table judged in image space (:func:`export_check`),
+        the check running, the fit it belongs to and the table it checks.
     """
 
     enabled: bool = False
@@ -186,6 +190,10 @@ class FitView:
     last_table_seq: int = 0
     table_changed_at: float = field(default_factory=time.perf_counter)
     analytic: AnalyticEdits = field(default_factory=AnalyticEdits)
+    export_check: dict[str, Any] | None = None
+    pending_check: concurrent.futures.Future[Any] | None = None
+    pending_check_key: tuple[int, int, str] | None = None
+    pending_rgb: Any = None
 
 
 def _background(
@@ -232,6 +240,29 @@ def _fit_table(rgb: NDArray[np.float32], model: str) -> tuple[Any, NDArray[np.fl
     return result, np.asarray(result.table().rgb, dtype=np.float32)
 
 
+def export_check(table: Any, model: str) -> dict[str, Any] | None:
+    """The Mitsuba export's fit of ``table`` judged in image space (ꟻLIP, energy ratio).
+
+    ``table`` is a :class:`brdfedit.merl.MerlBRDF` or planar RGB (3, 90, 90, 180).
+    None when Mitsuba or ꟻLIP is not installed (logged).
+    """
+    from .. import consumer_fit, merl
+
+    if not isinstance(table, merl.MerlBRDF):
+        table = merl.MerlBRDF.from_rgb(np.asarray(table, dtype=np.float64))
+    try:
+        from .. import mitsuba as bm
+
+        fitted = consumer_fit.consumer_fit(table, "mitsuba", model, use_cache=False)
+        check = bm.check_fit(table, fitted).to_dict()
+    except ImportError as exc:
+        log.info("no image-space check of the export: %s", exc)
+        return None
+    check["plugin"] = fitted.plugin
+    check["at_bound"] = fitted.bound_note()
+    return check
+
+
 def enable(state: AppState) -> None:
     """Turn the fitted view on: fit at once, and show the A/B split (the user may then
     choose another A/B mode)."""
@@ -262,6 +293,23 @@ def update(state: AppState) -> None:
         else:
             fv.result, fv.table, fv.key, fv.error = result, table, key, None
             state.say(f"fitted {result.model}: relative error {_percent(result)}")
+            # Then the Mitsuba export of the same table, judged in image space (a few
+            # seconds more: the fit is shown first).
+            fv.export_check = None
+            if fv.pending_rgb is not None and key is not None:
+                fv.pending_check = _background("export check", export_check, fv.pending_rgb, key[2])
+                fv.pending_check_key = key
+    if fv.pending_check is not None and fv.pending_check.done():
+        future_check, check_key = fv.pending_check, fv.pending_check_key
+        fv.pending_check = fv.pending_check_key = None
+        fv.pending_rgb = None
+        try:
+            found = future_check.result()
+        except Exception:  # the check is extra information: a failure must not stop the view
+            log.exception("image-space check of the export failed")
+        else:
+            if check_key == fv.key:
+                fv.export_check = found
     if not fv.enabled:
         return
     taken = worker.take_table(0)
@@ -283,6 +331,7 @@ def update(state: AppState) -> None:
         # the UI thread, before the fit runs in the background.
         planar = rgb.planar() if isinstance(rgb, display.DisplayTable) else rgb
         fv.pending = _background("fit", _fit_table, planar, fv.model)
+        fv.pending_rgb = planar
     _update_analytic(state, fv)
 
 
@@ -326,6 +375,14 @@ def status_text(state: AppState) -> str:
     if fv.result is None:
         return f"fitting {fv.model}…"
     text = f"{fv.result.model.upper()} fit: error {_percent(fv.result)}"
+    check = fv.export_check
+    if check is not None:
+        text += (
+            f"; Mitsuba export ({check['plugin']}): ꟻLIP {check['flip']:.3f}, "
+            f"energy x{check['energy_ratio']:.2f}"
+        )
+        if check.get("at_bound"):
+            text += f" ({check['at_bound']})"
     current = state.snap is not None and fv.key == (
         state.snap.generation,
         fv.last_table_seq,
@@ -570,7 +627,8 @@ def export_to(state: AppState, key: str, path: str, overwrite: bool) -> int:
         files = " and ".join(str(p) for p in written.paths)
         if edited is not None:
             return f"exported {files} (the edited {edited.model} model)"
-        return f"exported {files} ({written.fit.model} fit, error {_percent(written.fit)})"
+        bound = f"; {written.fit.bound_note()}" if written.fit.at_bound else ""
+        return f"exported {files} ({written.fit.plugin} fit, error {_percent(written.fit)}{bound})"
 
     if state.worker is None:
         raise RuntimeError("the editor has not started")
