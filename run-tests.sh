@@ -11,4 +11,6 @@ export BRDFEDIT_REQUIRE_GL=1 BRDFEDIT_REQUIRE_ALL=1
 .venv/bin/ruff check app tests benchmarks scripts
 .venv/bin/ruff format --check app tests benchmarks scripts
 .venv/bin/mypy
-exec .venv/bin/python -m pytest -n auto --durations=15 "$@"
+# --dist loadfile: a module runs in one process, so its module-scoped fixtures (fits,
+# renders, solvers) are made once, not once per worker.
+exec .venv/bin/python -m pytest -n auto --dist loadfile --durations=15 "$@"
