@@ -10,8 +10,11 @@ cd "$(dirname "$0")/.."
 PY=${PYTHON:-.venv/bin/python}
 "$PY" -c "import PyInstaller" 2>/dev/null || "$PY" -m pip install -q 'pyinstaller>=6.0'
 
-work=build/pyinstaller
-rm -rf "$work" dist/brdfedit
+# BRDFEDIT_BUILD_DIR / BRDFEDIT_DIST_DIR put the build's scratch and the app elsewhere
+# (the packaging test builds into its own temporary folder).
+work=${BRDFEDIT_BUILD_DIR:-build/pyinstaller}
+dist=${BRDFEDIT_DIST_DIR:-dist}
+rm -rf "$work" "$dist/brdfedit"
 mkdir -p "$work"
 "$PY" -m pip wheel -q --no-deps -w "$work/wheel" .
 "$PY" -m pip install -q --no-deps --target "$work/pkg" "$work"/wheel/brdfedit-*.whl
@@ -20,7 +23,8 @@ case "$(uname -s)" in
   MINGW*|MSYS*|CYGWIN*) "$PY" packaging/make_icon.py --out build/icon.png --ico ;;
 esac
 # The wheel's copy comes first on the path, ahead of an editable install of the checkout.
-BRDFEDIT_PKG_DIR="$PWD/$work/pkg" PYTHONPATH="$PWD/$work/pkg" \
+pkg="$(realpath "$work/pkg")"
+BRDFEDIT_PKG_DIR="$pkg" PYTHONPATH="$pkg" \
   "$PY" -m PyInstaller --noconfirm --log-level WARN \
-  --distpath dist --workpath "$work/work" packaging/brdfedit.spec
-echo "built dist/brdfedit/brdfedit ($(du -sh dist/brdfedit | cut -f1))"
+  --distpath "$dist" --workpath "$work/work" packaging/brdfedit.spec
+echo "built $dist/brdfedit/brdfedit ($(du -sh "$dist/brdfedit" | cut -f1))"

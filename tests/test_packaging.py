@@ -6,6 +6,11 @@ installed ``brdfedit`` from a folder outside the checkout: ``--version``, ``info
 preset, ``datasets check``, a small ``render`` and ``gui --screenshot`` (under the
 display of the test run, e.g. Xvfb). It takes a few minutes (mostly installing the
 dependencies, from pip's cache when it has them).
+
+It also builds the standalone app with ``packaging/build.sh`` (PyInstaller, the ``app``
+extra) into a temporary folder and runs ``packaging/smoke.sh`` against it, which runs
+the app with no Python on PATH: ``--version``, ``info``, ``datasets check``, a render and
+the editor's screenshot; the pictures it keeps are checked here.
 """
 
 from __future__ import annotations
@@ -28,6 +33,9 @@ ROOT = Path(__file__).resolve().parents[1]
 #: Generous limits for the slow steps on a loaded two-core machine, seconds.
 BUILD_TIMEOUT_S = 600
 RUN_TIMEOUT_S = 600
+#: The standalone app's build (PyInstaller): about 2 min of CPU, 11 min wall measured
+#: on a loaded two-core machine.
+APP_BUILD_TIMEOUT_S = 1800
 
 
 def _pyproject() -> dict[str, object]:
@@ -148,5 +156,34 @@ def test_wheel_installs_into_a_fresh_venv_and_runs(tmp_path: Path) -> None:
         env,
     )
     window = np.asarray(Image.open(shot).convert("RGB"))
+    assert window.shape[0] >= 400 and window.shape[1] >= 600
+    assert window.std() > 5.0  # panels and a picture, not a blank window
+
+
+@pytest.mark.packaging
+def test_standalone_app_builds_and_passes_its_smoke_test(tmp_path: Path) -> None:
+    pytest.importorskip("PyInstaller", reason="needs the app extra (PyInstaller)")
+    env = dict(os.environ)
+    env.update(
+        PYTHON=sys.executable,
+        BRDFEDIT_BUILD_DIR=str(tmp_path / "build"),
+        BRDFEDIT_DIST_DIR=str(tmp_path / "dist"),
+        PIP_DISABLE_PIP_VERSION_CHECK="1",
+    )
+    _run(["bash", str(ROOT / "packaging" / "build.sh")], ROOT, env, APP_BUILD_TIMEOUT_S)
+    app = tmp_path / "dist" / "brdfedit" / "brdfedit"
+    assert app.is_file() and os.access(app, os.X_OK)
+    keep = tmp_path / "kept"
+    keep.mkdir()
+    env[config.DATASETS_ENV] = str(config.datasets_dir())
+    env["SMOKE_KEEP"] = str(keep)
+    out = _run(["bash", str(ROOT / "packaging" / "smoke.sh"), str(app)], tmp_path, env)
+    assert f"brdfedit {brdfedit.__version__}" in out.splitlines()
+    assert f"smoke: all passed ({app})" in out
+    sphere = np.asarray(Image.open(keep / "sphere.png").convert("RGB"), dtype=np.float64)
+    assert sphere.shape == (64, 64, 3)
+    centre = sphere[28:36, 28:36].mean(axis=(0, 1))
+    assert centre[2] > centre[0]  # a blue fabric looks blue where the sphere is
+    window = np.asarray(Image.open(keep / "window.png").convert("RGB"))
     assert window.shape[0] >= 400 and window.shape[1] >= 600
     assert window.std() > 5.0  # panels and a picture, not a blank window
