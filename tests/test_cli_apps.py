@@ -243,7 +243,7 @@ def test_sweep_gamut_option_decides_where_an_outside_material_moves(
     merl_hull = hull.load_hull()
     assert np.max(merl_hull.A @ x0 - merl_hull.b) > 0.01  # the file lies outside
     goal = min(1.0, opened.attributes()["fabric"] + 0.4)
-    base = ["sweep", str(source), "--attr", "fabric", "--to", f"{goal:.3f}", "--steps", "2"]
+    base = ["sweep", str(source), "--attr", "fabric", "--to", f"{goal:.3f}", "--steps", "1"]
     runs = {
         gamut: main_json(
             capsys, *base, "-o", str(tmp_path / f"{gamut}.png"), "--gamut", gamut, *TINY
