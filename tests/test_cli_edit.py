@@ -189,10 +189,36 @@ def test_metallic_target(metallic_edit: tuple[Path, dict[str, Any]]) -> None:
     assert inside_merl_hull(np.asarray(report["after"]["L"]) / 100.0)
     assert report["targets"] == {"metallic": 0.3}
     assert report["solve_ms"] > 0
-    # Attribute edits leave a and b alone.
+    assert report["colour"] == "keep" and report["others"] == "free"
+    assert out.is_file()
+
+
+def test_metallic_edit_keeps_the_colour_on_the_saved_file(
+    metallic_edit: tuple[Path, dict[str, Any]],
+) -> None:
+    # The albedo's a*, b* (CIELab of the cosine-weighted mean reflectance) of the file
+    # written, read back from disk, against the input's: within ΔE 1 (issue 20). The
+    # coordinates' own a and b had to move for that (the colour depends on L too).
+    from brdfedit.material import Material
+
+    out, report = metallic_edit
+    before = Material.open(NAME).colour()
+    after = Material.open(out).colour()
+    assert math.hypot(*(after[1:] - before[1:])) <= 1.0, (before, after)
+    assert report["after"]["a"] != report["before"]["a"]
+    assert report["colour_delta_e"] <= 0.05
+
+
+def test_colour_follow_leaves_a_and_b(folder: Path, ready: space.Space) -> None:
+    out = folder / "metallic-follow.binary"
+    args = ("--set", "metallic=0.3", "--colour", "follow", "--json")
+    proc = run_cli("edit", NAME, "-o", str(out), *args)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    # Attribute edits leave the coordinates' a and b alone with --colour follow.
     assert report["after"]["a"] == report["before"]["a"]
     assert report["after"]["b"] == report["before"]["b"]
-    assert out.is_file()
+    assert report["colour_delta_e"] is None
 
 
 def test_metallic_saved_file_shows_same_attributes(

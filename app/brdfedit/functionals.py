@@ -18,6 +18,8 @@ training data and the cross-validation).
 
 from __future__ import annotations
 
+import logging
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -31,21 +33,29 @@ from . import config, fileio
 from .constants import N_COMPONENTS
 from .errors import DatasetError, InputError
 
+_log = logging.getLogger(__name__)
+
 __all__ = [
     "ATTRIBUTES",
     "DISPLAY_NAMES",
+    "INTERVAL_FOLDS",
+    "INTERVAL_LEVEL",
     "PAPER_RECIPE",
     "RIDGE_ALPHAS",
     "TOOLTIPS",
+    "PredictionIntervals",
     "QuadraticRidge",
     "RBFNetworks",
     "RbfRecipe",
     "attribute_index",
     "check_attributes_file",
+    "conformal_half_widths",
     "fit_all",
     "fit_quadratic_ridge",
     "fit_rbf",
+    "load_intervals",
     "load_released",
+    "prediction_intervals",
 ]
 
 
@@ -637,3 +647,164 @@ def fit_quadratic_ridge(
     coef = coef_z / std
     intercept = ya.mean(axis=0) - coef @ mean
     return QuadraticRidge(intercept=intercept, coef=coef, alphas=best_alpha)
+
+
+# -- how sure a value is: calibrated prediction intervals ----------------------------------
+
+#: Nominal level of the prediction intervals (:func:`load_intervals`).
+INTERVAL_LEVEL = 0.9
+#: Folds of the cross-validation the intervals are calibrated on (the report's folds).
+INTERVAL_FOLDS = 10
+
+
+@dataclass(frozen=True)
+class PredictionIntervals:
+    """A prediction interval per attribute for the MOS a new rating study would give.
+
+    Split-conformal on the cross-validation folds of the paper's recipe: the
+    out-of-fold absolute errors ``|MOS − φ_oof(x)|`` of the 346 stimuli give, per
+    attribute, the half-width ``q`` (their ⌈(n + 1)·level⌉-th smallest), so the
+    interval of a material is ``φ(x) ± q`` (MOS units; the released networks are the
+    recipe trained on all stimuli). ``coverage`` is measured out of fold: the share
+    of each fold's stimuli inside the interval calibrated on the other folds.
+
+    Attributes
+    ----------
+    attributes
+        Keys, in :data:`ATTRIBUTES` order.
+    level
+        Nominal coverage (0.9).
+    half_width
+        ``(14,)`` half-widths ``q`` in MOS units (the 0..1 study scale).
+    coverage
+        ``(14,)`` out-of-fold coverage on the study data.
+    folds, seed
+        The cross-validation they come from (:func:`brdfedit.survey.kfold_splits`).
+    """
+
+    attributes: tuple[str, ...]
+    level: float
+    half_width: NDArray[np.float64]
+    coverage: NDArray[np.float64]
+    folds: int
+    seed: int
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain data (for JSON reports)."""
+        return {
+            "level": self.level,
+            "folds": self.folds,
+            "seed": self.seed,
+            "half_width": {
+                a: float(v) for a, v in zip(self.attributes, self.half_width, strict=True)
+            },
+            "coverage": {a: float(v) for a, v in zip(self.attributes, self.coverage, strict=True)},
+        }
+
+
+def conformal_half_widths(
+    errors: ArrayLike, folds: ArrayLike, level: float = INTERVAL_LEVEL
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Split-conformal half-widths and their out-of-fold coverage.
+
+    Parameters
+    ----------
+    errors
+        ``(n, m)`` out-of-fold absolute errors ``|y − ŷ_oof|``.
+    folds
+        ``(n,)`` fold index of each row.
+    level
+        Nominal coverage in (0, 1).
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        ``(m,)`` half-widths from all rows (the ⌈(n + 1)·level⌉-th smallest error,
+        the largest when that exceeds n), and ``(m,)`` coverage: the share of rows
+        whose error is within the half-width computed from the other folds' rows.
+    """
+    err = np.asarray(errors, dtype=np.float64)
+    fold = np.asarray(folds)
+    if err.ndim != 2 or fold.shape != (err.shape[0],):
+        raise InputError(f"errors (n, m) and folds (n,) expected, got {err.shape}, {fold.shape}")
+    if not 0.0 < level < 1.0:
+        raise InputError(f"level must be in (0, 1), got {level}")
+
+    def quantile(rows: NDArray[np.float64]) -> NDArray[np.float64]:
+        rank = min(math.ceil((len(rows) + 1) * level), len(rows))
+        return np.asarray(np.sort(rows, axis=0)[rank - 1])
+
+    inside = np.zeros(err.shape[1])
+    for f in np.unique(fold):
+        q = quantile(err[fold != f])
+        inside += np.sum(err[fold == f] <= q, axis=0)
+    return quantile(err), inside / err.shape[0]
+
+
+def _compute_intervals(level: float, folds: int, seed: int) -> PredictionIntervals:
+    from . import survey
+
+    x, y = survey.load_final_mtx()
+    predictions = np.full(y.shape, np.nan)
+    fold_of = np.zeros(len(x), dtype=np.int64)
+    for f, (train, test) in enumerate(survey.kfold_splits(len(x), folds, seed)):
+        predictions[test] = fit_all(x[train], y[train], PAPER_RECIPE).evaluate(x[test])
+        fold_of[test] = f
+    q, coverage = conformal_half_widths(np.abs(y - predictions), fold_of, level)
+    return PredictionIntervals(ATTRIBUTES, level, q, coverage, folds, seed)
+
+
+def prediction_intervals(
+    level: float = INTERVAL_LEVEL,
+    folds: int = INTERVAL_FOLDS,
+    seed: int = 0,
+    use_cache: bool = True,
+) -> PredictionIntervals:
+    """The calibrated intervals of the released functionals (see :class:`PredictionIntervals`).
+
+    Cross-validates the paper's recipe on ``_final_mtx.mat`` (the study's training
+    set, equal to the one rebuilt from the raw questionnaires): about 10 s on 2 cores,
+    so the result is cached in :func:`brdfedit.config.cache_dir` under a key hashing
+    that file, the settings and this module's source.
+
+    Raises
+    ------
+    DatasetError
+        If the study data is missing or malformed.
+    """
+    import hashlib
+    import inspect
+    import json
+
+    from . import survey
+
+    x, y = survey.load_final_mtx()
+    digest = hashlib.sha256()
+    for part in (x.tobytes(), y.tobytes(), repr((level, folds, seed, PAPER_RECIPE)).encode()):
+        digest.update(part)
+    digest.update(inspect.getsource(_compute_intervals).encode())
+    digest.update(inspect.getsource(conformal_half_widths).encode())
+    path = config.cache_dir() / f"intervals-{digest.hexdigest()[:16]}.json"
+    if use_cache and path.is_file():
+        try:
+            data = json.loads(path.read_text())
+            return PredictionIntervals(
+                ATTRIBUTES,
+                float(data["level"]),
+                np.asarray([data["half_width"][a] for a in ATTRIBUTES], dtype=np.float64),
+                np.asarray([data["coverage"][a] for a in ATTRIBUTES], dtype=np.float64),
+                int(data["folds"]),
+                int(data["seed"]),
+            )
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            _log.info("damaged intervals cache %s is recomputed (%s)", path, exc)
+    result = _compute_intervals(level, folds, seed)
+    if use_cache:
+        fileio.write_text(path, json.dumps(result.to_dict(), indent=1))
+    return result
+
+
+@lru_cache(maxsize=1)
+def load_intervals() -> PredictionIntervals:
+    """:func:`prediction_intervals` with the defaults (memoised)."""
+    return prediction_intervals()

@@ -43,6 +43,8 @@ if TYPE_CHECKING:
     from .hull import Hull
 
 __all__ = [
+    "COLOUR_MODES",
+    "KEEP_COLOUR_TOL",
     "MAX_AB_SHIFT",
     "READBACK_ATTRIBUTE_TOL",
     "READBACK_L_TOL",
@@ -80,6 +82,13 @@ CHROMA_TOL = 0.002
 CHROMA_REFUSE = 0.01
 #: Most secant steps :meth:`Material.set_chroma` takes (each computes one albedo).
 CHROMA_STEPS = 6
+
+#: The colour modes of an attribute edit (:meth:`Material.edit`).
+COLOUR_MODES = ("follow", "keep")
+#: ``colour="keep"`` restores the albedo's a*, b* to within this (CIELab units)…
+KEEP_COLOUR_TOL = 0.05
+#: … in at most this many Gauss-Newton steps (each one batched albedo of 11 states).
+KEEP_COLOUR_STEPS = 5
 
 log = logging.getLogger(__name__)
 
@@ -263,6 +272,17 @@ class EditResult:
     stopped_local
         Whether the edit stopped short of a target to stay within the trust radius of
         a material from outside the MERL gamut (the message says how far it needed).
+    others
+        The mode the other attributes moved in (``"free"`` or ``"still"``).
+    others_moved
+        Attribute → change ``ŷ(after) − ŷ(before)`` of each one neither set nor held:
+        what the edit cost the others.
+    held
+        The attributes held (``hold`` and the locks).
+    colour
+        ``"follow"`` or ``"keep"`` (see :meth:`Material.edit`).
+    colour_delta_e
+        With ``colour="keep"``: the albedo's remaining ΔE*ab in a*, b* (else None).
     """
 
     reached: dict[str, bool]
@@ -273,6 +293,16 @@ class EditResult:
     start_clamped: bool = False
     gamut: str = DEFAULT_GAMUT
     stopped_local: bool = False
+    others: str = "free"
+    others_moved: dict[str, float] = field(default_factory=dict)
+    held: tuple[str, ...] = ()
+    colour: str = "follow"
+    colour_delta_e: float | None = None
+
+    @property
+    def others_max(self) -> float:
+        """Largest ``|Δŷ|`` of the attributes neither set nor held (0.0 when none)."""
+        return max((abs(v) for v in self.others_moved.values()), default=0.0)
 
 
 def _attributes_backend() -> tuple[Any, Any, Any]:
@@ -302,6 +332,10 @@ class Material:
     path: Path | None = None
     #: Fixed share of the source's residual to keep, instead of the distance rule.
     residual_override: float | None = None
+    #: Locked attributes: every move of the material keeps them (the one lock rule,
+    #: :meth:`_keep_locks`): attribute edits hold them, and jumps, sweep steps and
+    #: contour walks are moved to the nearest point that keeps them.
+    locks: frozenset[str] = frozenset()
     projection: Projection = field(init=False)
     _history: list[HistoryEntry] = field(init=False, default_factory=list)
     _index: int = field(init=False, default=0)
@@ -395,6 +429,27 @@ class Material:
         values = hull.load_normalisation().normalise(nets.evaluate(point))
         return {k: float(v) for k, v in zip(functionals.ATTRIBUTES, values, strict=True)}
 
+    def attribute_intervals(self, x: npt.ArrayLike | None = None) -> dict[str, tuple[float, float]]:
+        """How sure each value is: the 90 % prediction interval of each attribute at x
+        (default: current) for the MOS a new rating study would give, normalised on the
+        MERL scale like :meth:`attributes` (:func:`brdfedit.functionals.load_intervals`:
+        calibrated out of fold on the study data).
+
+        Raises
+        ------
+        DatasetError
+            If the study data the intervals are calibrated on is missing.
+        """
+        functionals, hull, nets = _attributes_backend()
+        point = self.x if x is None else np.asarray(x, dtype=np.float64)
+        raw = nets.evaluate(point)
+        width = functionals.load_intervals().half_width
+        norm = hull.load_normalisation()
+        lo, hi = norm.normalise(raw - width), norm.normalise(raw + width)
+        return {
+            k: (float(a), float(b)) for k, a, b in zip(functionals.ATTRIBUTES, lo, hi, strict=True)
+        }
+
     # ----------------------------------------------------------------- edits
     def _push(self, label: str, lab: npt.NDArray[np.float64]) -> None:
         del self._history[self._index + 1 :]
@@ -403,12 +458,91 @@ class Material:
         self._history.append(HistoryEntry(label, np.array(lab, dtype=np.float64)))
         self._index += 1
 
+    def _locked(self, exclude: Sequence[str] = ()) -> tuple[str, ...]:
+        """The locks (sorted) less ``exclude``; an unknown name is an InputError."""
+        from .functionals import ATTRIBUTES
+
+        unknown = sorted(k for k in self.locks if k not in ATTRIBUTES)
+        if unknown:
+            raise InputError(
+                f"unknown locked attribute: {unknown[0]} (known: {', '.join(ATTRIBUTES)})"
+            )
+        return tuple(sorted(k for k in self.locks if k not in exclude))
+
+    def _keep_locks(
+        self, x: npt.ArrayLike, what: str, keep: Sequence[str] = ()
+    ) -> npt.NDArray[np.float64]:
+        """The lock rule for every move that is not an attribute edit: the point nearest
+        ``x`` (5,) that keeps the locked attributes (and ``keep``) at their current
+        values, within :data:`brdfedit.solver.LOCK_TOL`
+        (:meth:`brdfedit.solver.Solver.hold_near`, in the edit hull).
+
+        Raises
+        ------
+        InputError
+            When no nearby point keeps them (``what`` names the move): the material
+            is then unchanged.
+        """
+        point = np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
+        holds = tuple(dict.fromkeys([*self._locked(), *keep]))
+        if not holds:
+            return point
+        move = self.solver(DEFAULT_GAMUT).hold_near(self.x, point, holds)
+        if move.blocked or not move.held:
+            worst = max(move.drift, key=lambda k: move.drift[k])
+            raise InputError(
+                f"{what}: cannot keep {', '.join(holds)} there (the nearest point moves "
+                f"{worst} by {move.drift[worst]:.3f}); unlock an attribute or pick elsewhere"
+            )
+        if move.adjusted:
+            log.info(
+                "%s: moved %.3g from the request to keep %s",
+                what,
+                float(np.linalg.norm(move.x - point)),
+                ", ".join(holds),
+            )
+        return move.x
+
+    def _keep_colour(
+        self, lab: npt.NDArray[np.float64], goal: npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.float64]:
+        """``lab`` with its a and b moved so that the albedo's a*, b* are ``goal`` (2,),
+        L (and so every attribute) untouched: the rule of :meth:`shift_ab` (the 10 a/b
+        shifts fitted together, smallest change), by a few Gauss-Newton steps with a
+        finite-difference Jacobian from one batched albedo (11 states)."""
+        weight = self._residual_weight_at(lab[:, 0] / 100.0)
+        step = 1e-3
+        u = np.zeros(2 * N_COMPONENTS)
+
+        def colours(vs: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+            labs = np.repeat(lab[None], len(vs), axis=0)
+            labs[:, :, 1:] += vs.reshape(len(vs), N_COMPONENTS, 2)
+            with np.errstate(over="ignore", invalid="ignore"):
+                albedo = self.space.albedo(labs, self.projection, weight)
+            return np.asarray(srgb_to_cielab(albedo))[:, 1:]
+
+        for _ in range(KEEP_COLOUR_STEPS):
+            probes = np.vstack([u, u + step * np.eye(2 * N_COMPONENTS)])
+            ab = colours(probes)
+            r = ab[0] - goal
+            if not np.all(np.isfinite(ab)) or float(np.max(np.abs(r))) <= KEEP_COLOUR_TOL:
+                break
+            jac = (ab[1:] - ab[0]).T / step  # (2, 10)
+            # The smallest shift removing the error (damped minimum norm).
+            du = -jac.T @ np.linalg.solve(jac @ jac.T + _COLOUR_PENALTY * np.eye(2), r)
+            u = u + du
+        out = lab.copy()
+        out[:, 1:] += u.reshape(N_COMPONENTS, 2)
+        return out
+
     def edit(
         self,
         targets: Mapping[str, float],
         hold: Sequence[str] = (),
         relative: bool = False,
         gamut: str = DEFAULT_GAMUT,
+        others: str = "free",
+        colour: str = "follow",
     ) -> EditResult:
         """Set attributes to normalised targets, staying inside the edit hull.
 
@@ -419,7 +553,8 @@ class Material:
             ``relative``). Targets must lie in [0, 1] or, with ``gamut="own"``, in the
             attribute's :meth:`reachable_ranges`.
         hold
-            Attributes kept at their current values.
+            Attributes kept at their current values (the :attr:`locks` are held too,
+            except one that is itself a target).
         relative
             Interpret targets as deltas.
         gamut
@@ -429,13 +564,27 @@ class Material:
             requested change in x (it stops short otherwise, ``stopped_local``).
             ``"merl"``: move inside the MERL hull only; a start outside it is first
             moved to its nearest point (the message says so).
+        others
+            ``"free"`` (default): the other attributes move as the space's correlations
+            make them; ``"still"``: as little as the space allows
+            (:meth:`brdfedit.solver.Solver.solve`). :attr:`EditResult.others_moved`
+            says what the edit cost them either way.
+        colour
+            ``"follow"`` (default): the coordinates' a and b are left, so the albedo's
+            colour follows the lightness change; ``"keep"``: a and b are refitted so
+            that the albedo's a*, b* stay as they were (:meth:`shift_ab`'s rule), to
+            :data:`KEEP_COLOUR_TOL`. The attributes depend on L only: unchanged.
 
         Raises
         ------
         InputError
-            Unknown attribute or gamut, target out of range, an attribute both set and
-            held.
+            Unknown attribute, gamut, ``others`` or ``colour``, target out of range, an
+            attribute both set and held.
         """
+        if colour not in COLOUR_MODES:
+            raise InputError(
+                f"unknown colour mode {colour!r}; choose from {', '.join(COLOUR_MODES)}"
+            )
         if gamut not in GAMUTS:
             raise InputError(f"unknown gamut {gamut!r}; choose from {', '.join(GAMUTS)}")
         goal = dict(targets)
@@ -448,12 +597,25 @@ class Material:
         if not goal:
             return EditResult({}, {}, True, 0.0, "", gamut=gamut)
         goals: dict[str | int, float] = {k: v for k, v in goal.items()}
-        result = self.solver(gamut).solve(self.x, goals, hold=tuple(hold))
+        holds = tuple(dict.fromkeys([*hold, *self._locked(exclude=tuple(goal))]))
+        before = self.attributes() if goal else {}
+        result = self.solver(gamut).solve(self.x, goals, hold=holds, others=others)
         lab = self.lab
         lab[:, 0] = 100.0 * np.asarray(result.x, dtype=np.float64)
-        label = ", ".join(f"{k}={v:.3f}" for k, v in goal.items())
-        if hold:
-            label += f" (holding {', '.join(hold)})"
+        delta_e: float | None = None
+        if colour == "keep" and not np.array_equal(lab[:, 0], self.lab[:, 0]):
+            goal_ab = self.colour()[1:]
+            lab = self._keep_colour(lab, goal_ab)
+            delta_e = float(np.hypot(*(self.colour(lab)[1:] - goal_ab)))
+        # What happened, not only what was asked: "glossy 0.321 → 0.553, target 0.500".
+        label = "; ".join(
+            f"{k} {before[k]:.3f} → {result.achieved[k]:.3f}, target {v:.3f}"
+            for k, v in goal.items()
+        )
+        if holds:
+            label += f" (holding {', '.join(holds)})"
+        if others != "free":
+            label += f" [others {others}]"
         if gamut != DEFAULT_GAMUT:
             label += f" [{gamut} gamut]"
         self._push(label, lab)
@@ -466,6 +628,11 @@ class Material:
             start_clamped=bool(result.start_clamped),
             gamut=gamut,
             stopped_local=bool(getattr(result, "stopped_local", False)),
+            others=others,
+            others_moved=dict(getattr(result, "others_moved", {})),
+            held=holds,
+            colour=colour,
+            colour_delta_e=delta_e,
         )
 
     # ----------------------------------------------------------------- gamut
@@ -657,13 +824,21 @@ class Material:
             )
         return lab, back
 
-    def jump_to(self, x: npt.ArrayLike, label: str = "jump") -> bool:
+    def jump_to(self, x: npt.ArrayLike, label: str = "jump", keep: Sequence[str] = ()) -> bool:
         """Move to a point x (5,); a point outside the edit hull is moved to its nearest.
+
+        The locked attributes (and ``keep``) keep their values: the point becomes the
+        nearest one that keeps them (:meth:`_keep_locks`).
 
         Returns
         -------
         bool
             Whether x was inside :attr:`edit_hull`.
+
+        Raises
+        ------
+        InputError
+            For a point that is not finite, or when no point near it keeps the locks.
         """
         point = np.asarray(x, dtype=np.float64).reshape(N_COMPONENTS)
         if not np.all(np.isfinite(point)):
@@ -672,18 +847,34 @@ class Material:
         inside = bool(h.contains(point))
         if not inside:
             point = h.project(point)
+        point = self._keep_locks(point, label, keep)
         lab = self.lab
         lab[:, 0] = 100.0 * point
         self._push(label, lab)
         return inside
 
-    def set_lab(self, lab: npt.ArrayLike, label: str = "set coordinates") -> None:
-        """Set all coordinates directly (shape (5, 3)); no hull check."""
-        arr = np.asarray(lab, dtype=np.float64)
+    def set_lab(
+        self, lab: npt.ArrayLike, label: str = "set coordinates", keep: Sequence[str] = ()
+    ) -> None:
+        """Set all coordinates directly (shape (5, 3)); no hull check.
+
+        When the lightness changes, the locked attributes (and ``keep``) keep their
+        values: L becomes the nearest point that keeps them (:meth:`_keep_locks`; a
+        sweep step or a contour walk solved with the same locks is left as it is).
+
+        Raises
+        ------
+        InputError
+            For coordinates that are not a finite (5, 3) array, or when no point near
+            them keeps the locks.
+        """
+        arr = np.array(lab, dtype=np.float64)
         if arr.shape != (N_COMPONENTS, 3) or not np.all(np.isfinite(arr)):
             raise InputError(
                 f"coordinates must be a finite ({N_COMPONENTS}, 3) array, found {arr.shape}"
             )
+        if (self.locks or keep) and not np.array_equal(arr[:, 0], self.lab[:, 0]):
+            arr[:, 0] = 100.0 * self._keep_locks(arr[:, 0] / 100.0, label, keep)
         self._push(label, arr)
 
     def albedo(self, lab: npt.ArrayLike | None = None) -> npt.NDArray[np.float64]:
@@ -1088,6 +1279,13 @@ class Material:
         except (ImportError, AttributeError) as exc:
             log.info("attributes left out of the info: %s", exc)  # models not available
             return out
+        try:
+            out["attribute_intervals"] = {
+                k: [lo, hi] for k, (lo, hi) in self.attribute_intervals().items()
+            }
+            out["interval_level"] = float(_attributes_backend()[0].INTERVAL_LEVEL)
+        except (DatasetError, OSError) as exc:
+            log.info("attribute intervals left out of the info: %s", exc)
         # Of the current state (what a saved file would show); the source's own
         # distance is the property gamut_distance.
         distance = self.distance_to_merl_gamut()

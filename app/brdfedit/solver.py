@@ -57,8 +57,11 @@ from .hull import normalisation_ranges as _normalisation_ranges
 
 __all__ = [
     "LARGE_MOVE",
+    "LOCK_TOL",
+    "OTHERS_MODES",
     "TRUST_PER_UNIT",
     "TRUST_RADIUS_MIN",
+    "HeldMove",
     "SolveResult",
     "Solver",
     "TargetBounds",
@@ -89,6 +92,16 @@ _INSIDE_BALL_NUDGE = 0.05
 TRUST_PER_UNIT = 5.0
 #: Smallest trust radius (units of x), so that a tiny request may still move a little.
 TRUST_RADIUS_MIN = 0.01
+#: Largest change of a locked attribute any move may make (normalised units): the lock
+#: rule (:meth:`Solver.hold_near`) aims at the solver's internal accuracy (1e-4).
+LOCK_TOL = 0.005
+#: How the attributes neither set nor held may move in an edit: ``"free"`` (the nearest
+#: point in x attaining the targets: the others follow the correlations of the space)
+#: or ``"still"`` (the point attaining them that changes the others least, DESIGN §10).
+OTHERS_MODES = ("free", "still")
+#: Weight of ``‖x − x_s‖²`` against the others' squared change in the ``still``
+#: objective: breaks ties (directions that move no attribute) towards the start.
+_STILL_MU = 1e-4
 
 #: ``(lo, hi)`` bounds of the targets, each ``(n_attributes,)`` or a scalar.
 TargetBounds = tuple[ArrayLike, ArrayLike]
@@ -132,6 +145,11 @@ class SolveResult:
     stopped_local : bool
         Whether the point attaining the targets lay beyond ``trust_radius`` and the
         edit stopped at the best point within it.
+    others : str
+        The mode the attributes neither set nor held moved in (:data:`OTHERS_MODES`).
+    others_moved : dict of str to float
+        For each attribute neither set nor held, its change ``ŷ(x) − ŷ(start)``
+        (normalised): what the edit cost the others.
     """
 
     x: NDArray[np.float64]
@@ -148,6 +166,41 @@ class SolveResult:
     values: NDArray[np.float64] = field(default_factory=lambda: np.zeros(0))
     trust_radius: float | None = None
     stopped_local: bool = False
+    others: str = "free"
+    others_moved: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def others_max(self) -> float:
+        """Largest ``|Δŷ|`` of the attributes neither set nor held (0.0 when none)."""
+        return max((abs(v) for v in self.others_moved.values()), default=0.0)
+
+
+@dataclass(frozen=True)
+class HeldMove:
+    """Outcome of the lock rule (:meth:`Solver.hold_near`).
+
+    Attributes
+    ----------
+    x : ndarray, shape (5,)
+        The point to move to: the proposal itself when it keeps the held attributes,
+        else the nearest point to it that does (or the reference when none does).
+    held : bool
+        Whether every held attribute stays within :data:`LOCK_TOL` of its value at the
+        reference.
+    drift : dict of str to float
+        For each held attribute, ``|ŷ(x) − ŷ(reference)|`` (normalised).
+    adjusted : bool
+        Whether ``x`` differs from the proposal (the rule moved it).
+    blocked : bool
+        Whether no point keeping them was found near the proposal, so ``x`` is the
+        reference (the move cannot be made with these locks).
+    """
+
+    x: NDArray[np.float64]
+    held: bool
+    drift: dict[str, float]
+    adjusted: bool
+    blocked: bool = False
 
 
 class _Model:
@@ -455,6 +508,7 @@ class Solver:
         x0: ArrayLike,
         targets: Mapping[str | int, float],
         hold: Sequence[str | int] = (),
+        others: str = "free",
     ) -> SolveResult:
         """Move from ``x0`` so that the targeted attributes reach their targets.
 
@@ -467,7 +521,14 @@ class Solver:
             ``target_bounds``).
         hold
             Attributes (keys or indices) to keep at their value at the start
-            (within ``tol``).
+            (within ``tol``; in practice within 1e-4): hard constraints.
+        others
+            ``"free"`` (default): the nearest point in x attaining the targets, the
+            other attributes moving as the space's correlations make them.
+            ``"still"``: among the points attaining the targets (or, for a target out
+            of reach, the nearest reachable value the free edit found), the one that
+            minimises ``Σ_j (ŷ_j(x) − ŷ_j(start))²`` over the attributes neither set
+            nor held (DESIGN §10), inside the hull and the trust radius.
 
         Returns
         -------
@@ -477,9 +538,12 @@ class Solver:
         ------
         InputError
             For a target outside [0, 1] or not a number, an unknown attribute, an
-            attribute both set and held, or an ``x0`` that is not 5 finite numbers.
+            attribute both set and held, an unknown ``others`` mode, or an ``x0``
+            that is not 5 finite numbers.
         """
         t_begin = time.perf_counter()
+        if others not in OTHERS_MODES:
+            raise InputError(f"others must be one of {', '.join(OTHERS_MODES)}, got {others!r}")
         start = np.array(x0, dtype=np.float64)
         if start.shape != (N_COMPONENTS,) or not np.all(np.isfinite(start)):
             raise InputError(f"x0 must be {N_COMPONENTS} finite numbers, got shape {start.shape}")
@@ -508,6 +572,9 @@ class Solver:
             if radius is not None and float(np.linalg.norm(x - start)) > radius:
                 far = x
                 x, more = self._within(request, radius, far)
+                iterations += more
+            if others == "still":
+                x, more = self._still(request, x, radius)
                 iterations += more
         if not bool(hull.contains(x, 0.0)):
             x = hull.pull_inside(x)
@@ -559,6 +626,15 @@ class Solver:
                 notes.append(f"{name}: could not be held (moved by {d:.3f})")
         if not t_idx:
             notes.append("no targets: nothing to change")
+        start_values = self.values(start)
+        others_moved = {
+            names[i]: float(values[i] - start_values[i])
+            for i in range(len(names))
+            if i not in t_idx and i not in h_idx
+        }
+        if t_idx and others_moved:
+            worst = max(others_moved, key=lambda k: abs(others_moved[k]))
+            notes.append(f"others ({others}): largest change {worst} {others_moved[worst]:+.3f}")
         return SolveResult(
             x=x,
             reached=reached,
@@ -574,6 +650,227 @@ class Solver:
             values=values,
             trust_radius=radius,
             stopped_local=stopped,
+            others=others,
+            others_moved=others_moved,
+        )
+
+    def _still(
+        self, request: _Request, x_free: NDArray[np.float64], radius: float | None
+    ) -> tuple[NDArray[np.float64], int]:
+        """The ``still`` mode: from the free solution ``x_free``, the point attaining
+        the same target values (the targets, or the nearest reachable values where
+        the free edit stopped short) and the holds that changes the other attributes
+        least (``Σ_j (ŷ_j(x) − ŷ_j(start))² + μ‖x − start‖²``), inside the hull and the
+        trust ball. SLSQP from the free solution, from the linearised least-change
+        step and from the start; the free solution is kept when none does better."""
+        n_attr = len(self.attributes)
+        start, t_idx, h_idx = request.start, request.t_idx, request.h_idx
+        o_idx = [i for i in range(n_attr) if i not in t_idx and i not in h_idx]
+        if not o_idx:
+            return x_free, 0
+        nc = len(t_idx) + len(h_idx)
+        full = self._model(tuple(t_idx + h_idx + o_idx))
+        v_start = full.values(start).copy()
+        base = v_start[nc:]
+        free_values = full.values(x_free)
+        goal_t = np.where(
+            np.abs(free_values[: len(t_idx)] - request.y) <= _ACCURACY,
+            request.y,
+            free_values[: len(t_idx)],
+        )
+        goal = np.concatenate([goal_t, request.held_target])
+
+        def objective(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+            r = full.values(x)[nc:] - base
+            d = x - start
+            grad = 2.0 * (r @ full.jac(x)[nc:]) + 2.0 * _STILL_MU * d
+            return float(r @ r + _STILL_MU * (d @ d)), grad
+
+        cons: list[dict[str, Any]] = [
+            {
+                "type": "eq",
+                "fun": lambda x: full.values(x)[:nc] - goal,
+                "jac": lambda x: full.jac(x)[:nc],
+            }
+        ]
+        if radius is not None:
+            r2 = radius * radius
+            cons.append(
+                {
+                    "type": "ineq",
+                    "fun": lambda x: np.array([r2 - float((x - start) @ (x - start))]),
+                    "jac": lambda x: (-2.0 * (x - start))[None, :],
+                }
+            )
+
+        def feasible(x: NDArray[np.float64]) -> bool:
+            if float(np.max(np.abs(full.values(x)[:nc] - goal))) > _ACCURACY:
+                return False
+            if radius is not None and float(np.linalg.norm(x - start)) > radius * (1 + 1e-9):
+                return False
+            return bool(self.hull.contains(x, 0.0))
+
+        iterations = 0
+        best, best_value = x_free, objective(x_free)[0]
+        # Fast path: Gauss-Newton on the equality-constrained least squares (a KKT
+        # solve per step, ~0.1 ms) from the start and from the free solution. Its first
+        # step from the start is the linearised least-change step. Most small edits
+        # end inside the hull and the ball: no SLSQP needed.
+        found = False
+        for x_init in (start, x_free):
+            cand, steps = self._still_newton(full, nc, goal, base, start, x_init)
+            iterations += steps
+            if cand is None or not feasible(cand):
+                continue
+            found = True
+            value = objective(cand)[0]
+            if value < best_value:
+                best, best_value = cand, value
+        if found:
+            return best, iterations
+        # The least-change point touches the hull or the ball: SLSQP with both.
+        for x_init in (x_free,):
+            opt = self.hull.minimize(objective, x_init, cons, ftol=1e-12, maxiter=100)
+            iterations += opt.nit
+            cand = np.asarray(opt.x, dtype=np.float64)
+            if not feasible(cand):
+                continue
+            value = objective(cand)[0]
+            if value < best_value:
+                best, best_value = cand, value
+        return best, iterations
+
+    @staticmethod
+    def _still_newton(
+        full: _Model,
+        nc: int,
+        goal: NDArray[np.float64],
+        base: NDArray[np.float64],
+        start: NDArray[np.float64],
+        x_init: NDArray[np.float64],
+        max_steps: int = 12,
+    ) -> tuple[NDArray[np.float64] | None, int]:
+        """Gauss-Newton for ``min ‖ŷ_o(x) − base‖² + μ‖x − start‖²`` subject to
+        ``ŷ_c(x) = goal``, ignoring the hull: each step solves the KKT system of the
+        linearised problem. ``None`` when it does not converge."""
+        x = np.array(x_init, dtype=np.float64)
+        eye = _STILL_MU * np.eye(N_COMPONENTS)
+        zeros = np.zeros((nc, nc))
+        for step in range(1, max_steps + 1):
+            values, jac = full.values(x), full.jac(x)
+            c = values[:nc] - goal
+            r = values[nc:] - base
+            j_c, j_o = jac[:nc], jac[nc:]
+            kkt = np.block([[j_o.T @ j_o + eye, j_c.T], [j_c, zeros]])
+            rhs = np.concatenate([-(j_o.T @ r + _STILL_MU * (x - start)), -c])
+            try:
+                d = np.linalg.solve(kkt, rhs)[:N_COMPONENTS]
+            except np.linalg.LinAlgError:
+                return None, step
+            if not np.all(np.isfinite(d)):
+                return None, step
+            x = x + d
+            if float(np.max(np.abs(d))) < 1e-8:
+                return x, step
+        values = full.values(x)
+        if float(np.max(np.abs(values[:nc] - goal))) <= _ACCURACY:
+            return x, max_steps  # close enough: the objective is flat here
+        return None, max_steps
+
+    def hold_near(
+        self,
+        reference: ArrayLike,
+        proposal: ArrayLike,
+        hold: Sequence[str | int],
+    ) -> HeldMove:
+        """The lock rule: the point nearest ``proposal`` that keeps the attributes
+        ``hold`` at their values at ``reference``, inside the hull.
+
+        Every move of a material that is not an attribute edit (a pick in the space
+        view, a sweep step, a walk along an iso-contour, a jump) goes through this
+        rule with the material's locks, so that no action moves a locked attribute by
+        more than :data:`LOCK_TOL`. A proposal that keeps them already (within 1e-4)
+        is returned as it is.
+
+        Minimises ``‖x − proposal‖²`` subject to ``ŷ_h(x) = ŷ_h(reference)`` and
+        ``A·x ≤ b`` (the hull constraint is left out when ``reference`` itself lies
+        outside the hull, e.g. a state put there directly), by SLSQP from the
+        proposal and from the reference.
+
+        Returns
+        -------
+        HeldMove
+            ``held`` False (and ``x`` the reference, which keeps them trivially)
+            when no point keeping them was found.
+
+        Raises
+        ------
+        InputError
+            For an unknown attribute or points that are not 5 finite numbers.
+        """
+        ref = np.array(reference, dtype=np.float64)
+        prop = np.array(proposal, dtype=np.float64)
+        for name, point in (("reference", ref), ("proposal", prop)):
+            if point.shape != (N_COMPONENTS,) or not np.all(np.isfinite(point)):
+                raise InputError(f"{name} must be {N_COMPONENTS} finite numbers")
+        h_idx = list(dict.fromkeys(self._index(k) for k in hold))
+        if not h_idx:
+            return HeldMove(prop, True, {}, False)
+        names = [self.attributes[i] for i in h_idx]
+        model = self._model(tuple(h_idx))
+        goal = model.values(ref).copy()
+
+        def drift(x: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.asarray(np.abs(model.values(x) - goal))
+
+        if float(np.max(drift(prop))) <= _ACCURACY:
+            kept = dict(zip(names, drift(prop).tolist(), strict=True))
+            return HeldMove(prop, True, kept, False)
+
+        def distance(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+            d = x - prop
+            return float(d @ d), 2.0 * d
+
+        cons = [
+            {
+                "type": "eq",
+                "fun": lambda x: model.values(x) - goal,
+                "jac": lambda x: model.jac(x),
+            }
+        ]
+        in_hull = float(self.hull.violation(ref)) <= HULL_TOL
+        best, best_d = ref, float(np.sum((ref - prop) ** 2))
+        inits = [self.hull.pull_inside(prop) if in_hull else prop, ref]
+        for x_init in inits:
+            if in_hull:
+                cand = np.asarray(
+                    self.hull.minimize(distance, x_init, cons, ftol=1e-12, maxiter=100).x
+                )
+            else:
+                from scipy.optimize import minimize
+
+                cand = np.asarray(
+                    minimize(
+                        distance,
+                        x_init,
+                        jac=True,
+                        method="SLSQP",
+                        constraints=cons,
+                        options={"ftol": 1e-12, "maxiter": 100},
+                    ).x
+                )
+            if float(np.max(drift(cand))) > _ACCURACY:
+                continue
+            d2 = float(np.sum((cand - prop) ** 2))
+            if d2 < best_d:
+                best, best_d = cand, d2
+        final = drift(best)
+        return HeldMove(
+            np.asarray(best, dtype=np.float64),
+            bool(np.max(final) <= LOCK_TOL),
+            dict(zip(names, final.tolist(), strict=True)),
+            True,
+            blocked=best is ref,
         )
 
     def trust_radius(

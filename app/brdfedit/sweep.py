@@ -156,7 +156,12 @@ def _as_dict(values: npt.NDArray[np.float64]) -> dict[str, float]:
 
 
 def sweep(
-    material: Material, attr: str, to: float, steps: int, gamut: str = DEFAULT_GAMUT
+    material: Material,
+    attr: str,
+    to: float,
+    steps: int,
+    gamut: str = DEFAULT_GAMUT,
+    hold: Sequence[str] | None = None,
 ) -> list[SweepStep]:
     """Move ``attr`` of ``material`` to ``to`` in ``steps`` equal steps.
 
@@ -165,7 +170,8 @@ def sweep(
     an edit in ``gamut`` uses (:meth:`Material.solver`): by default a material from
     outside the MERL gamut moves in its own edit hull, locally, as ``brdfedit edit``
     moves it; ``"merl"`` first moves it to the MERL hull's nearest point. The material
-    itself is not changed.
+    itself is not changed. ``hold`` (default the material's locks but ``attr``) are
+    kept at their values at the start, as an edit holds them.
 
     Returns
     -------
@@ -182,6 +188,7 @@ def sweep(
     n = _check_steps(steps)
     solver = material.solver(gamut)
     column = ATTRIBUTES.index(key)
+    held = tuple(k for k in (sorted(material.locks) if hold is None else hold) if k != key)
     lab0 = material.lab
     x = material.x.copy()
     values = _values(x)
@@ -192,7 +199,7 @@ def sweep(
         # The solver accepts targets in [0, 1]; a start slightly outside (a material
         # beyond the hull's range) only affects the first targets.
         clipped = min(max(target, 0.0), 1.0)
-        result = solver.solve(x, {key: clipped})
+        result = solver.solve(x, {key: clipped}, hold=held)
         x = np.asarray(result.x, dtype=np.float64)
         values = np.asarray(result.values, dtype=np.float64)
         lab = lab0.copy()

@@ -59,6 +59,20 @@ def register(subparsers: Any) -> None:
         action="append",
         help="multiply the albedo's chroma C* (0 = grey, 1 = same; once)",
     )
+    parser.add_argument(
+        "--others",
+        choices=("free", "still"),
+        default="free",
+        help="free (default): the other attributes move as the space's correlations make "
+        "them; still: as little as the space allows (the table says what it cost them)",
+    )
+    parser.add_argument(
+        "--colour",
+        choices=("keep", "follow"),
+        default="keep",
+        help="keep (default): an attribute edit keeps the albedo's a*, b*; follow: the "
+        "colour follows the lightness change",
+    )
     add_gamut(parser)
     add_json(parser)
 
@@ -160,7 +174,13 @@ def run(args: argparse.Namespace) -> int:
     targets = _targets(
         args, before["attributes"], lambda name: material.solver(args.gamut).target_range(name)
     )
-    result = material.edit(targets, hold=args.hold, gamut=args.gamut) if targets else None
+    result = (
+        material.edit(
+            targets, hold=args.hold, gamut=args.gamut, others=args.others, colour=args.colour
+        )
+        if targets
+        else None
+    )
     if result is not None:
         # The saved file must read back as the edit (save() checks it too; the check is
         # remembered): a refusal here names the request it is about.
@@ -201,7 +221,20 @@ def run(args: argparse.Namespace) -> int:
         "gamut_distance": material.gamut_distance,
         "start_clamped": result.start_clamped if result else False,
         "stopped_local": result.stopped_local if result else False,
+        "others": args.others,
+        "others_moved": dict(result.others_moved) if result else {},
+        "others_max": result.others_max if result else 0.0,
+        "colour": args.colour,
+        "colour_delta_e": result.colour_delta_e if result else None,
     }
+    intervals = before.get("attribute_intervals")
+    if intervals is not None:
+        # A change smaller than the value's own uncertainty (half the 90 % interval).
+        report["within_uncertainty"] = {
+            name: abs(after["attributes"][name] - before["attributes"][name])
+            <= 0.5 * (intervals[name][1] - intervals[name][0])
+            for name in targets
+        }
     if args.json:
         print_json(report)
     else:
@@ -214,6 +247,14 @@ def run(args: argparse.Namespace) -> int:
         for name in args.hold:
             old, new = before["attributes"][name], after["attributes"][name]
             print(f"{name:<10} {old:.3f} -> {new:.3f} (held)")
+        for name, inside in report.get("within_uncertainty", {}).items():
+            if inside:
+                print(f"{name:<10} the change is within the model's uncertainty (90 % interval)")
+        if result is not None and result.others_moved:
+            worst = max(result.others_moved, key=lambda k: abs(result.others_moved[k]))
+            print(
+                f"others ({args.others}): largest change {worst} {result.others_moved[worst]:+.3f}"
+            )
         if report["message"]:
             print(report["message"])
         print(f"wrote {out}")

@@ -85,6 +85,8 @@ def start(state: AppState) -> None:
     mode = state.display_mode
     worker = MaterialWorker(backend.describe, lambda m: display.display_table(m, mode))
     worker.after_job = lambda material: _autosave(state, material)
+    # Every job carries the locks of when it was asked for (set.copy is atomic).
+    worker.locks_source = lambda: frozenset(state.doc.locks.copy())
     state.worker = worker
     source = state.initial_source
     recovered = (
@@ -247,12 +249,14 @@ def begin_edit(state: AppState, key: str, value: float, *, new_gesture: bool) ->
     low, high = reach.target_range(state.snap, key)
     targets = {key: float(np.clip(value, low, high))}
     gesture = f"edit-{state.doc.gesture}"
+    others = state.doc.others
+    colour = "keep" if state.doc.keep_colour else "follow"
 
     def job(material: Any, w: MaterialWorker) -> dict[str, Any]:
         if material is None:
             raise InputError("no material is open")
         w.begin_step(gesture)
-        fields = backend.edit(material, targets, hold)
+        fields = backend.edit(material, targets, hold, others=others, colour=colour)
         w.invalidate_table()
         w.record_path(gesture)
         return fields
@@ -353,16 +357,20 @@ def goto(state: AppState, index: int) -> None:
 
 
 def jump_to(state: AppState, x: Sequence[float] | NDArray[np.float64]) -> int:
-    """Move the material to the point ``x`` (5,) inside the hull."""
+    """Move the material to the point ``x`` (5,) inside the hull (the nearest point that
+    keeps the locked attributes: :meth:`brdfedit.material.Material.jump_to`)."""
     target = np.asarray(x, dtype=np.float64).copy()
     state.doc.gesture += 1
     gesture = f"jump-{state.doc.gesture}"
 
     def job(material: Any, w: MaterialWorker) -> str:
-        material.jump_to(target)
+        material.jump_to(target, "pick in the space view")
         w.invalidate_table()
         w.record_path(gesture)
-        return "moved to the picked point"
+        locks = sorted(getattr(material, "locks", ()))
+        return "moved to the picked point" + (
+            f" (nearest point keeping {', '.join(locks)})" if locks else ""
+        )
 
     return _submit(state, Job("jump", job))
 

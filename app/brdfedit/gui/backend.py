@@ -8,6 +8,7 @@ through the functions here, so a change of those APIs is one edit.
 from __future__ import annotations
 
 import functools
+import logging
 import os
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -16,8 +17,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import functionals, merl, nbrdf
-from ..errors import InputError
+from ..errors import BrdfEditError, InputError
 from ..gamut import INSIDE_TOL
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "ATTRIBUTES",
@@ -172,8 +175,18 @@ def describe(material: Any) -> dict[str, Any]:
         "colour": np.asarray(material.colour(), dtype=np.float64).copy(),
         "swatch": tuple(float(c) for c in material.swatch_srgb()),
         "saved_path": saved_path_of(material),
+        "intervals": _intervals_of(material),
         **describe_gamut(material),
     }
+
+
+def _intervals_of(material: Any) -> dict[str, tuple[float, float]]:
+    """The attributes' 90 % prediction intervals (normalised); empty without the study data."""
+    try:
+        return dict(material.attribute_intervals())
+    except (BrdfEditError, OSError, AttributeError) as exc:
+        log.info("no attribute intervals: %s", exc)
+        return {}
 
 
 def describe_gamut(material: Any) -> dict[str, Any]:
@@ -208,9 +221,16 @@ def material_table(material: Any) -> NDArray[np.float32]:
     return np.asarray(material.rgb_table(), dtype=np.float32)
 
 
-def edit(material: Any, targets: dict[str, float], hold: Sequence[str]) -> dict[str, Any]:
-    """Run one attribute edit; returns the snapshot fields it decides."""
-    result = material.edit(dict(targets), hold=tuple(hold))
+def edit(
+    material: Any,
+    targets: dict[str, float],
+    hold: Sequence[str],
+    others: str = "free",
+    colour: str = "follow",
+) -> dict[str, Any]:
+    """Run one attribute edit; returns the snapshot fields it decides (``others`` and
+    ``colour`` as for :meth:`brdfedit.material.Material.edit`)."""
+    result = material.edit(dict(targets), hold=tuple(hold), others=others, colour=colour)
     reached = dict(getattr(result, "reached", {}) or {})
     unreachable = tuple(k for k, ok in reached.items() if not ok)
     return {
@@ -219,6 +239,7 @@ def edit(material: Any, targets: dict[str, float], hold: Sequence[str]) -> dict[
         "inside_hull": bool(getattr(result, "inside_hull", True)),
         "stopped_local": bool(getattr(result, "stopped_local", False)),
         "solve_ms": float(getattr(result, "solve_ms", float("nan"))),
+        "others_moved": dict(getattr(result, "others_moved", {}) or {}),
     }
 
 

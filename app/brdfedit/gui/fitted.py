@@ -381,9 +381,11 @@ def _load_editor(model: str) -> Any:
     return analytic.AnalyticEditor(model)
 
 
-def _solve(editor: Any, params: Any, targets: dict[str, float]) -> tuple[Any, Any]:
-    """One analytic edit and its tabulation (background thread)."""
-    edit = editor.edit(params, targets)
+def _solve(
+    editor: Any, params: Any, targets: dict[str, float], hold: tuple[str, ...] = ()
+) -> tuple[Any, Any]:
+    """One analytic edit holding ``hold`` (the locks) and its tabulation (background thread)."""
+    edit = editor.edit(params, targets, hold)
     return edit, np.asarray(edit.params.table().rgb, dtype=np.float32)
 
 
@@ -422,7 +424,14 @@ def _update_analytic(state: AppState, fv: FitView) -> None:
         edits.queued, edits.message = None, ""
     if edits.queued and edits.pending is None:
         targets, edits.queued = edits.queued, None
-        edits.pending = _background("analytic", _solve, editor, edits.params, targets)
+        edits.pending = _background(
+            "analytic",
+            _solve,
+            editor,
+            edits.params,
+            targets,
+            tuple(sorted(k for k in state.doc.locks if k not in targets)),
+        )
 
 
 def _ensure_editor(fv: FitView) -> None:

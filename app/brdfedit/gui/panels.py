@@ -74,10 +74,87 @@ def attributes_panel(state: AppState) -> None:
         "space of measured materials. Tick the box on the left to hold an attribute."
     )
     gamut_ui.gamut_notice(state)
+    _edit_modes(state)
     imgui.separator()
     for key in backend.ATTRIBUTES:
         _attribute_row(state, key)
     _unreachable_note(state)
+    _uncertainty_note(state)
+
+
+#: The uncertainty band on each slider (distinct from the blue reach band): orange.
+INTERVAL_BAND = (255, 170, 60, 150)
+INTERVAL_BAND_HEIGHT = 3.0
+
+
+def _edit_modes(state: AppState) -> None:
+    """The toggles of how a slider edit moves the rest: keep the others, keep the colour."""
+    still = state.doc.others == "still"
+    changed, still = imgui.checkbox("Keep the others", still)
+    if changed:
+        state.doc.others = "still" if still else "free"
+    imgui.set_item_tooltip(
+        "On: a slider moves its own attribute and the others as little as the space "
+        "allows. Off (free): the others follow the correlations of the measured materials."
+    )
+    imgui.same_line()
+    _, state.doc.keep_colour = imgui.checkbox("Keep colour", state.doc.keep_colour)
+    imgui.set_item_tooltip(
+        "On: an attribute edit keeps the albedo's a*, b* (the attributes depend on "
+        "lightness only). Off: the colour follows the lightness change."
+    )
+
+
+def _draw_interval_band(state: AppState, key: str, span: tuple[float, float], label: str) -> None:
+    """Along the top of the last item (a slider over ``span`` labelled ``label``): the
+    value's 90 % prediction interval (``snap.intervals``, from
+    :meth:`brdfedit.material.Material.attribute_intervals`), recorded in
+    ``state.view.interval_bands``."""
+    snap = state.snap
+    if snap is None or key not in snap.intervals:
+        state.view.interval_bands.pop(key, None)
+        return
+    rect_min, rect_max = imgui.get_item_rect_min(), imgui.get_item_rect_max()
+    style = imgui.get_style()
+    frame_right = rect_max.x - imgui.calc_text_size(label).x - style.item_inner_spacing.x
+    inset = style.frame_padding.x * 0.5 + style.grab_min_size * 0.5
+    x0, x1 = rect_min.x + inset, frame_right - inset
+    low, high = span
+    width = max(high - low, 1e-9)
+
+    def to_x(v: float) -> float:
+        return x0 + (min(max(v, low), high) - low) / width * (x1 - x0)
+
+    lo, hi = snap.intervals[key]
+    left, right = to_x(lo), to_x(hi)
+    r, g, b, a = INTERVAL_BAND
+    colour = imgui.get_color_u32(imgui.ImVec4(r / 255.0, g / 255.0, b / 255.0, a / 255.0))
+    imgui.get_window_draw_list().add_rect_filled(
+        imgui.ImVec2(left, rect_min.y),
+        imgui.ImVec2(right, rect_min.y + INTERVAL_BAND_HEIGHT),
+        colour,
+    )
+    state.view.interval_bands[key] = (float(lo), float(hi), float(left), float(right))
+
+
+def _uncertainty_note(state: AppState) -> None:
+    """Flag the last edit when its change lies inside the value's own uncertainty."""
+    snap = state.snap
+    if snap is None or not snap.intervals:
+        return
+    for key in state.doc.last_targets:
+        start = state.doc.edit_start.get(key)
+        if start is None or key not in snap.intervals or key not in snap.attributes:
+            continue
+        lo, hi = snap.intervals[key]
+        change = snap.attributes[key] - start
+        if abs(change) > 1e-6 and abs(change) <= 0.5 * (hi - lo):
+            imgui.push_text_wrap_pos(0.0)
+            imgui.text_disabled(
+                f"{backend.DISPLAY_NAMES[key]} {change:+.3f}: within the model's uncertainty "
+                f"(90 % interval ±{0.5 * (hi - lo):.2f}, orange band)"
+            )
+            imgui.pop_text_wrap_pos()
 
 
 def _attribute_row(state: AppState, key: str) -> None:
@@ -105,10 +182,12 @@ def _attribute_row(state: AppState, key: str) -> None:
     activated = imgui.is_item_activated()
     deactivated = imgui.is_item_deactivated()
     gamut_ui.draw_reach_band(state, key, span, backend.DISPLAY_NAMES[key])
+    _draw_interval_band(state, key, span, backend.DISPLAY_NAMES[key])
     imgui.set_item_tooltip(
         backend.TOOLTIPS[key]
         + ("\nOutside the MERL scale 0..1." if off_scale else "")
         + _reach_tip(state, key)
+        + _interval_tip(state, key)
     )
     if locked:
         imgui.end_disabled()
@@ -116,6 +195,7 @@ def _attribute_row(state: AppState, key: str) -> None:
         state.view.active_attr = key
         state.view.slider_values[key] = value
         state.doc.new_gesture = True
+        state.doc.edit_start = {key: value}
     if moved and not locked:
         state.view.active_attr = key
         state.view.slider_values[key] = float(new)
@@ -125,6 +205,14 @@ def _attribute_row(state: AppState, key: str) -> None:
         state.view.active_attr = None
         state.doc.new_gesture = True
         actions.after_snapshot(state)
+
+
+def _interval_tip(state: AppState, key: str) -> str:
+    snap = state.snap
+    if snap is None or key not in snap.intervals:
+        return ""
+    low, high = snap.intervals[key]
+    return f"\nHow sure: a new rating study would give {low:.2f} to {high:.2f} (90 %, orange band)"
 
 
 def _reach_tip(state: AppState, key: str) -> str:

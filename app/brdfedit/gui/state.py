@@ -164,6 +164,9 @@ class ViewState:
     """How the material is shown: drags in progress, the A/B view, drawn views' caches."""
 
     slider_values: dict[str, float] = field(default_factory=dict)
+    #: Per attribute, the uncertainty band last drawn on its slider: the interval
+    #: (low, high, normalised) and its screen x (left, right).
+    interval_bands: dict[str, tuple[float, float, float, float]] = field(default_factory=dict)
     active_attr: str | None = None
     colour_active: str | None = None
     colour_value: float = 0.0
@@ -189,9 +192,15 @@ class DocumentState:
     """The open document beyond the material the worker owns."""
 
     locks: set[str] = field(default_factory=set)
+    #: How a slider edit moves the other attributes: "free" or "still" (keep the others).
+    others: str = "free"
+    #: Whether an attribute edit keeps the albedo's a*, b* (else the colour follows L).
+    keep_colour: bool = True
     gesture: int = 0
     new_gesture: bool = True
     last_targets: dict[str, float] = field(default_factory=dict)
+    #: The value of the attribute being edited when its gesture began.
+    edit_start: dict[str, float] = field(default_factory=dict)
     gamut_keep_mode: GamutKeep | None = None
     gamut_keep: set[str] = field(default_factory=set)
 

@@ -100,6 +100,11 @@ class Snapshot:
         The :class:`brdfedit.hull.Hull` edits move in (``None`` before the first open).
     saved_path
         The file the material was last saved to (``None``: not saved since opened).
+    intervals
+        Attribute → (low, high) 90 % prediction interval of its value (normalised, MERL
+        scale; empty without the study data): how sure the value is.
+    others_moved
+        Attribute → change of each attribute neither set nor held in the last edit.
     """
 
     seq: int
@@ -131,6 +136,8 @@ class Snapshot:
     reachable: dict[str, tuple[float, float]] = field(default_factory=dict)
     edit_hull: Any = None
     saved_path: str | None = None
+    intervals: dict[str, tuple[float, float]] = field(default_factory=dict)
+    others_moved: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(eq=False)
@@ -151,6 +158,11 @@ class Job:
         Filled in by :meth:`MaterialWorker.submit`.
     submitted
         ``time.perf_counter()`` when submitted.
+    locks
+        The locks the job runs with: every job gives them to the material before it
+        runs (:attr:`brdfedit.material.Material.locks`), so no action that moves the
+        material can forget them. Taken from :attr:`MaterialWorker.locks_source` at
+        submission unless set.
     """
 
     kind: str
@@ -158,6 +170,8 @@ class Job:
     coalesce: str = ""
     seq: int = 0
     submitted: float = 0.0
+    #: The locked attributes when submitted (filled in by :meth:`MaterialWorker.submit`).
+    locks: frozenset[str] | None = None
 
 
 class MaterialWorker:
@@ -201,6 +215,8 @@ class MaterialWorker:
         self._gesture_generation = 0
         #: Called with the material after each successful job (worker thread).
         self.after_job: Callable[[Any], None] | None = None
+        #: Gives the locked attributes when a job is submitted (any thread).
+        self.locks_source: Callable[[], frozenset[str]] | None = None
         self._original: tuple[int, Any] | None = None
         self._handovers: deque[tuple[int, Callable[[], None]]] = deque()
         self._thread = threading.Thread(target=self._loop, name="brdfedit-worker", daemon=True)
@@ -216,6 +232,8 @@ class MaterialWorker:
         int
             The job's sequence number.
         """
+        if job.locks is None and self.locks_source is not None:
+            job.locks = frozenset(self.locks_source())
         with self._cond:
             self._seq += 1
             job.seq = self._seq
@@ -382,6 +400,8 @@ class MaterialWorker:
             extra: dict[str, Any] = {}
             error: str | None = None
             try:
+                if job.locks is not None and hasattr(self.material, "locks"):
+                    self.material.locks = job.locks  # the one place locks reach the material
                 result = job.run(self.material, self)
                 if isinstance(result, dict):
                     extra = result
