@@ -196,12 +196,22 @@ def test_cli_report_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert cv["paper_recipe_mse"] == survey.cross_validate(10, 0)
     assert cv["mean"] == pytest.approx(np.mean(list(cv["paper_recipe_mse"].values())))
     assert list(cv["quadratic_ridge_mse"]) == list(ATTRIBUTES)
+    # Issue 20: 90 % intervals calibrated out of fold (0.88-0.92 for every attribute).
+    intervals = report["intervals"]
+    assert intervals["level"] == 0.9
+    assert list(intervals["coverage"]) == list(ATTRIBUTES)
+    assert all(0.88 <= v <= 0.92 for v in intervals["coverage"].values()), intervals
+    # A 90 % interval of errors with RMSE √MSE is about 2 · 1.645 · RMSE wide.
+    for key, width in intervals["median_width"].items():
+        rmse = np.sqrt(cv["paper_recipe_mse"][key])
+        assert 2.0 * 1.2 * rmse < width < 2.0 * 2.2 * rmse, key
 
 
 def test_cli_table_and_errors(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     assert cli.main(["functionals", "report", "--folds", "5"]) == 0
     out = capsys.readouterr().out
     assert "Sharpness of reflections" in out and "5-fold" in out
+    assert "coverage" in out and "prediction intervals" in out
     try:
         assert cli.main(["--datasets", str(tmp_path), "functionals", "report"]) == 2
     finally:

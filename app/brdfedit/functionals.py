@@ -257,7 +257,10 @@ class RBFNetworks:
         ``log g_i``), ``d phi / dx = sum_i w_i (theta_i - tbar) u_i`` where
         ``tbar = sum_i w_i theta_i``.
         """
-        x2, lead = self._flatten(x)
+        arr = np.asarray(x, dtype=np.float64)
+        if arr.shape == (N_COMPONENTS,):
+            return self._value_and_gradient_point(arr)
+        x2, lead = self._flatten(arr)
         n, m = x2.shape[0], self.n_networks
         values = np.empty((n, m))
         grads = np.empty((n, m, N_COMPONENTS))
@@ -274,6 +277,23 @@ class RBFNetworks:
                 - coeff.sum(axis=2)[:, :, None] * x2[sl][:, None, :]
             )
         return values.reshape(*lead, m), grads.reshape(*lead, m, N_COMPONENTS)
+
+    def _value_and_gradient_point(
+        self, x: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """:meth:`value_and_gradient` at one point ``(5,)``: the same formula with
+        ``c_i − x`` formed directly (an optimiser's inner loop: a few times faster than
+        the batched path's reshapes and einsums at n = 1)."""
+        diff = self.centers - x  # (m, k, 5)
+        exponent = -self.betas * np.sum(diff * diff, axis=2)
+        with np.errstate(invalid="ignore"):
+            g = np.exp(exponent - exponent.max(axis=1, keepdims=True))
+            w = g / g.sum(axis=1, keepdims=True)
+        th = self.theta[:, 1:]
+        tbar = np.sum(w * th, axis=1)
+        coeff = w * (th - tbar[:, None]) * (2.0 * self.betas)
+        grads = np.sum(coeff[:, :, None] * diff, axis=1)
+        return self.theta[:, 0] + tbar, grads
 
     def gradient(self, x: ArrayLike) -> NDArray[np.float64]:
         """Analytic gradients ``(..., m, 5)`` of all networks at ``x`` ``(..., 5)``."""

@@ -41,6 +41,7 @@ def build_report(folds: int = survey.DEFAULT_FOLDS, seed: int = 0) -> dict[str, 
     data = survey.training_set()
     paper = survey.cross_validate(folds, seed, fit=survey.paper_recipe, data=data)
     ridge = survey.cross_validate(folds, seed, fit=functionals.fit_quadratic_ridge, data=data)
+    intervals = functionals.prediction_intervals(folds=folds, seed=seed)
     return {
         "mos_max_abs_diff": float(np.max(np.abs(mos.scores - reference))),
         "n_questionnaires": mos.n_questionnaires,
@@ -57,6 +58,15 @@ def build_report(folds: int = survey.DEFAULT_FOLDS, seed: int = 0) -> dict[str, 
             "seed": seed,
             **with_mean("paper_recipe_mse", "mean", paper),
             **with_mean("quadratic_ridge_mse", "quadratic_ridge_mean", ridge),
+        },
+        # How sure each value is: split-conformal intervals on the same folds; their
+        # width is the same for every material, so the median width is 2 q.
+        "intervals": {
+            "level": intervals.level,
+            **with_mean("coverage", "coverage_mean", per_attribute(intervals.coverage)),
+            **with_mean(
+                "median_width", "median_width_mean", per_attribute(2 * intervals.half_width)
+            ),
         },
     }
 
@@ -80,6 +90,19 @@ def _print_table(report: dict[str, Any]) -> None:
         units=["MSE", f"{cv['folds']}-fold MSE", "MSE"],
     )
     print(f"(CV: shuffled KFold, seed {cv['seed']}, same folds for both models)")
+    iv = report["intervals"]
+    print()
+    print_attribute_table(
+        [
+            ("coverage", 10, iv["coverage"], iv["coverage_mean"]),
+            ("median width", 14, iv["median_width"], iv["median_width_mean"]),
+        ],
+        units=["out of fold", "MOS units"],
+    )
+    print(
+        f"({iv['level']:.0%} prediction intervals for a new study's MOS: split-conformal on "
+        "the paper recipe's CV folds; coverage from the other folds' calibration)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
