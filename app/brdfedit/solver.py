@@ -716,18 +716,14 @@ class Solver:
         # solve per step, ~0.1 ms) from the start and from the free solution. Its first
         # step from the start is the linearised least-change step. Most small edits
         # end inside the hull and the ball: no SLSQP needed.
-        found = False
         for x_init in (start, x_free):
             cand, steps = self._still_newton(full, nc, goal, base, start, x_init)
             iterations += steps
             if cand is None or not feasible(cand):
                 continue
-            found = True
             value = objective(cand)[0]
-            if value < best_value:
-                best, best_value = cand, value
-        if found:
-            return best, iterations
+            # The first feasible answer settles it (the second start rarely differs).
+            return (cand, iterations) if value < best_value else (best, iterations)
         # The least-change point touches the hull or the ball: SLSQP with both.
         for x_init in (x_free,):
             opt = self.hull.minimize(objective, x_init, cons, ftol=1e-12, maxiter=100)

@@ -63,9 +63,11 @@ def build_report(folds: int = survey.DEFAULT_FOLDS, seed: int = 0) -> dict[str, 
         # width is the same for every material, so the median width is 2 q.
         "intervals": {
             "level": intervals.level,
-            **with_mean("coverage", "coverage_mean", per_attribute(intervals.coverage)),
+            **with_mean("coverage", "coverage_mean", per_attribute(intervals.coverage.tolist())),
             **with_mean(
-                "median_width", "median_width_mean", per_attribute(2 * intervals.half_width)
+                "median_width",
+                "median_width_mean",
+                per_attribute((2 * intervals.half_width).tolist()),
             ),
         },
     }

@@ -241,8 +241,10 @@ def move_along_contour(state: AppState, direction: float) -> bool:
         # outside the hull is not pulled inside, which would change the held attribute).
         lab = material.lab
         lab[:, 0] = 100.0 * target
-        # The lock rule keeps the walked attribute as well as the locked ones.
-        material.set_lab(lab, label, keep=(attribute,))
+        # With locks, the lock rule keeps the walked attribute as well as the locked
+        # ones (the point then leaves the plane of the walk); without, the walk stays
+        # in its plane on the contour.
+        material.set_lab(lab, label, keep=(attribute,) if material.locks else ())
         w.invalidate_table()
         w.record_path(gesture)
         return f"moved {step.walked:.3f} along the contour, {name} held at {step.level:.3f}{note}"

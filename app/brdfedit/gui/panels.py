@@ -138,9 +138,19 @@ def _draw_interval_band(state: AppState, key: str, span: tuple[float, float], la
 
 
 def _uncertainty_note(state: AppState) -> None:
-    """Flag the last edit when its change lies inside the value's own uncertainty."""
+    """What the last edit cost the others, and a flag when its change lies inside the
+    value's own uncertainty."""
     snap = state.snap
-    if snap is None or not snap.intervals:
+    if snap is None:
+        return
+    if snap.others_moved and state.doc.last_targets:
+        worst = max(snap.others_moved, key=lambda k: abs(snap.others_moved[k]))
+        mode = "kept still" if state.doc.others == "still" else "free"
+        imgui.text_disabled(
+            f"Others ({mode}): largest change {backend.DISPLAY_NAMES[worst]} "
+            f"{snap.others_moved[worst]:+.3f}"
+        )
+    if not snap.intervals:
         return
     for key in state.doc.last_targets:
         start = state.doc.edit_start.get(key)
