@@ -209,6 +209,27 @@ def test_metallic_edit_keeps_the_colour_on_the_saved_file(
     assert report["colour_delta_e"] <= 0.05
 
 
+def test_others_still_moves_the_others_less(
+    folder: Path, metallic_edit: tuple[Path, dict[str, Any]]
+) -> None:
+    # The same edit with --others still: reached as well, and the other 13 attributes'
+    # squared change (what still minimises) no larger than the free edit's.
+    _, free = metallic_edit
+    out = folder / "metallic-still.binary"
+    proc = run_cli("edit", NAME, "-o", str(out), "--set", "metallic=0.3", "--others", "still")
+    assert proc.returncode == 0, proc.stderr
+    assert "others (still): largest change" in proc.stdout
+    still = info(out)
+    before = free["before"]["attributes"]
+
+    def cost(after: dict[str, float]) -> float:
+        return sum((after[k] - before[k]) ** 2 for k in before if k != "metallic")
+
+    assert abs(still["attributes"]["metallic"] - 0.3) <= TOL
+    assert cost(still["attributes"]) <= cost(free["after"]["attributes"]) + 1e-4
+    assert free["others"] == "free" and set(free["others_moved"]) == set(before) - {"metallic"}
+
+
 def test_colour_follow_leaves_a_and_b(folder: Path, ready: space.Space) -> None:
     out = folder / "metallic-follow.binary"
     args = ("--set", "metallic=0.3", "--colour", "follow", "--json")

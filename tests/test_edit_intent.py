@@ -278,3 +278,9 @@ def test_info_gives_each_attribute_its_interval(material) -> None:  # type: igno
         assert lo < value < hi
         assert hi - lo == pytest.approx(2 * q[i] * scale[i], rel=1e-9)
         assert value - lo == pytest.approx(hi - value, rel=1e-9)
+    # brdfedit info prints them beside the values.
+    from brdfedit.commands.info import format_info
+
+    text = format_info(info)
+    lo, hi = info["attribute_intervals"]["glossy"]
+    assert f"{lo:6.3f} .. {hi:6.3f}" in text and "90% interval" in text

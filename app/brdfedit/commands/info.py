@@ -40,10 +40,17 @@ def format_info(info: dict[str, Any]) -> str:
     for key in ("L", "a", "b"):
         lines.append(f"{key:<15} " + " ".join(f"{v:9.3f}" for v in info[key]))
     if "attributes" in info:
-        lines.append("attributes (normalised / raw):")
+        intervals = info.get("attribute_intervals", {})
+        level = f"   {info.get('interval_level', 0.9):.0%} interval" if intervals else ""
+        lines.append(f"attributes (normalised / raw){level}:")
         for key, value in info["attributes"].items():
             flag = "  (outside the MERL scale)" if not 0.0 <= value <= 1.0 else ""
-            lines.append(f"  {key:<10} {value:6.3f}   {info['attributes_raw'][key]:6.3f}{flag}")
+            sure = ""
+            if key in intervals:
+                sure = f"   {intervals[key][0]:6.3f} .. {intervals[key][1]:6.3f}"
+            lines.append(
+                f"  {key:<10} {value:6.3f}   {info['attributes_raw'][key]:6.3f}{sure}{flag}"
+            )
     if "gamut_distance" in info:
         where = (
             f"outside the MERL gamut by {info['gamut_distance']:.4f} (in x = L/100)"
