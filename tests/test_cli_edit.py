@@ -190,6 +190,10 @@ def test_metallic_target(metallic_edit: tuple[Path, dict[str, Any]]) -> None:
     assert report["targets"] == {"metallic": 0.3}
     assert report["solve_ms"] > 0
     assert report["colour"] == "keep" and report["others"] == "free"
+    # Flagged when the change lies inside the value's own 90 % interval (half its width).
+    lo, hi = report["before"]["attribute_intervals"]["metallic"]
+    change = abs(value - report["before"]["attributes"]["metallic"])
+    assert report["within_uncertainty"] == {"metallic": change <= 0.5 * (hi - lo)}
     assert out.is_file()
 
 

@@ -284,3 +284,24 @@ def test_info_gives_each_attribute_its_interval(material) -> None:  # type: igno
     text = format_info(info)
     lo, hi = info["attribute_intervals"]["glossy"]
     assert f"{lo:6.3f} .. {hi:6.3f}" in text and "90% interval" in text
+
+
+@needs_data
+def test_bringing_into_the_gamut_keeps_the_locks_too() -> None:
+    # The gamut map keeps the locked attributes along with those asked for: with a
+    # lock it reports the lock among the kept, and it moves that attribute less than
+    # the geometric nearest point does.
+    from brdfedit import synthetic
+    from brdfedit.material import Material
+
+    material = Material(source=synthetic.outside_material("lambert-white"), name="white")
+    before = material.attributes()
+    nearest = material.bring_into_gamut(None)
+    assert nearest.kept == {}
+    material.undo()
+    material.locks = frozenset({"bright"})
+    locked = material.bring_into_gamut(None)
+    assert set(locked.kept) == {"bright"}
+    assert abs(locked.after["bright"] - before["bright"]) <= abs(
+        nearest.after["bright"] - before["bright"]
+    )

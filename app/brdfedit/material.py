@@ -761,10 +761,16 @@ class Material:
             (undoable); a state already inside the MERL hull is left as it is.
         """
         from . import gamut, hull, solver
+        from .functionals import ATTRIBUTES
 
         merl_hull = hull.load_hull()
         default = solver.default_solver()
         start = self.x
+        locked = self._locked()
+        if locked:
+            # The locks are kept as well (softly: the MERL hull may not contain a point
+            # that keeps them exactly; the result says which were held within 0.01).
+            keep = tuple(dict.fromkeys([*gamut.parse_keep(keep, ATTRIBUTES), *locked]))
         result = gamut.map_into_gamut(start, keep, merl_hull, default)
         if result.moved:
             kept = gamut.parse_keep(keep, tuple(result.before))
