@@ -305,3 +305,23 @@ def test_bringing_into_the_gamut_keeps_the_locks_too() -> None:
     assert abs(locked.after["bright"] - before["bright"]) <= abs(
         nearest.after["bright"] - before["bright"]
     )
+
+
+def test_the_analytic_editor_holds_the_locks() -> None:
+    # The editor's analytic-model sliders solve with the window's locks as holds
+    # (gui.fitted._solve): the attribute a free edit moves most stays put when locked.
+    from brdfedit.gui import fitted
+    from test_analytic import _inside_template
+    from test_analytic import synthetic_editor as make_editor
+
+    editor = make_editor.__wrapped__()  # type: ignore[attr-defined]
+    start = _inside_template()
+    before = editor.attributes(start)
+    targets = {"glossy": min(before["glossy"] + 0.15, 0.95)}
+    free, _ = fitted._solve(editor, start, targets)
+    moved = {k: abs(free.attributes[k] - before[k]) for k in before if k != "glossy"}
+    lock = max(moved, key=lambda k: moved[k])
+    assert moved[lock] > 0.02
+    held, _ = fitted._solve(editor, start, targets, (lock,))
+    assert abs(held.attributes[lock] - before[lock]) <= 0.01
+    assert held.reached["glossy"] or "unreachable" in held.message
