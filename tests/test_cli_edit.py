@@ -189,11 +189,63 @@ def test_metallic_target(metallic_edit: tuple[Path, dict[str, Any]]) -> None:
     assert inside_merl_hull(np.asarray(report["after"]["L"]) / 100.0)
     assert report["targets"] == {"metallic": 0.3}
     assert report["solve_ms"] > 0
-    # Attribute edits leave a and b alone: the state's are the source's, and the report
-    # is the saved file's read-back (issue 19), a and b within its projection's noise.
+    assert report["colour"] == "keep" and report["others"] == "free"
+    # Flagged when the change lies inside the value's own 90 % interval (half its width).
+    lo, hi = report["before"]["attribute_intervals"]["metallic"]
+    change = abs(value - report["before"]["attributes"]["metallic"])
+    assert report["within_uncertainty"] == {"metallic": change <= 0.5 * (hi - lo)}
+    assert out.is_file()
+
+
+def test_metallic_edit_keeps_the_colour_on_the_saved_file(
+    metallic_edit: tuple[Path, dict[str, Any]],
+) -> None:
+    # The albedo's a*, b* (CIELab of the cosine-weighted mean reflectance) of the file
+    # written, read back from disk, against the input's: within ΔE 1 (issue 20). The
+    # coordinates' own a and b had to move for that (the colour depends on L too).
+    from brdfedit.material import Material
+
+    out, report = metallic_edit
+    before = Material.open(NAME).colour()
+    after = Material.open(out).colour()
+    assert math.hypot(*(after[1:] - before[1:])) <= 1.0, (before, after)
+    assert report["after"]["a"] != report["before"]["a"]
+    assert report["colour_delta_e"] <= 0.05
+
+
+def test_others_still_moves_the_others_less(
+    folder: Path, metallic_edit: tuple[Path, dict[str, Any]]
+) -> None:
+    # The same edit with --others still: reached as well, and the other 13 attributes'
+    # squared change (what still minimises) no larger than the free edit's.
+    _, free = metallic_edit
+    out = folder / "metallic-still.binary"
+    proc = run_cli("edit", NAME, "-o", str(out), "--set", "metallic=0.3", "--others", "still")
+    assert proc.returncode == 0, proc.stderr
+    assert "others (still): largest change" in proc.stdout
+    still = info(out)
+    before = free["before"]["attributes"]
+
+    def cost(after: dict[str, float]) -> float:
+        return sum((after[k] - before[k]) ** 2 for k in before if k != "metallic")
+
+    assert abs(still["attributes"]["metallic"] - 0.3) <= TOL
+    assert cost(still["attributes"]) <= cost(free["after"]["attributes"]) + 1e-4
+    assert free["others"] == "free" and set(free["others_moved"]) == set(before) - {"metallic"}
+
+
+def test_colour_follow_leaves_a_and_b(folder: Path, ready: space.Space) -> None:
+    out = folder / "metallic-follow.binary"
+    args = ("--set", "metallic=0.3", "--colour", "follow", "--json")
+    proc = run_cli("edit", NAME, "-o", str(out), *args)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    # Attribute edits leave the coordinates' a and b alone with --colour follow; the
+    # report is the saved file's read-back (issue 19), a and b within its projection's
+    # noise.
     np.testing.assert_allclose(report["after"]["a"], report["before"]["a"], rtol=0, atol=1e-3)
     np.testing.assert_allclose(report["after"]["b"], report["before"]["b"], rtol=0, atol=1e-3)
-    assert out.is_file()
+    assert report["colour_delta_e"] is None
 
 
 def test_metallic_saved_file_shows_same_attributes(
