@@ -549,7 +549,8 @@ def _write_files(
             current = target
             folder = target.parent
             remove_stale_temps(folder)
-            temps.append(_make_temp(folder))
+            with _signals_held():  # a signal between the two would leave the file behind
+                temps.append(_make_temp(folder))
             writer(temps[-1])
             _fsync_path(temps[-1])
         with _signals_held():
@@ -558,12 +559,24 @@ def _write_files(
         for folder in {t.parent for t in targets}:
             _fsync_path(folder, directory=True)
     except OSError as exc:
-        raise InputError(f"{current}: cannot write: {_os_reason(exc)}") from None
+        reason = _os_reason(exc)
+        if exc.errno is None and _disk_full(current.parent):
+            # numpy's short write ("196608 requested and 14304 written") gives no errno.
+            reason = f"{os.strerror(errno.ENOSPC)} ({reason})"
+        raise InputError(f"{current}: cannot write: {reason}") from None
     finally:
         for tmp in temps:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
     return targets
+
+
+def _disk_full(folder: Path) -> bool:
+    """Whether the file system of ``folder`` has no block left for this user."""
+    try:
+        return os.statvfs(folder).f_bavail == 0
+    except (OSError, AttributeError):
+        return False
 
 
 def _backup(target: Path) -> Path | None:

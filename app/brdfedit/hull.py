@@ -873,17 +873,9 @@ def normalisation_ranges(
     key = _cache_key(hull, functionals, keys) + "-" + settings
     path = config.cache_dir() / f"hull-ranges-{key}.json"
     if use_cache and path.is_file():
-        try:
-            data = json.loads(path.read_text())
-            return Normalisation(
-                tuple(data["attributes"]),
-                np.asarray(data["lo"], dtype=np.float64),
-                np.asarray(data["hi"], dtype=np.float64),
-                np.asarray(data["argmin"], dtype=np.float64),
-                np.asarray(data["argmax"], dtype=np.float64),
-            )
-        except (OSError, ValueError, KeyError) as exc:
-            _log.info("damaged ranges cache %s is recomputed (%s)", path, exc)
+        cached = _read_ranges(path, keys, int(np.size(hull.centre)))
+        if cached is not None:
+            return cached
     result, stats = _compute_ranges(hull, functionals, keys, n_random, n_best_starts, seed)
     if use_cache:
         payload = {
@@ -896,6 +888,26 @@ def normalisation_ranges(
         }
         _atomic_write_text(path, json.dumps(payload, indent=1))
     return result
+
+
+def _read_ranges(path: Path, keys: tuple[str, ...], dim: int) -> Normalisation | None:
+    """The ranges cached at ``path`` for ``keys`` over a ``dim``-dimensional hull, or
+    None (logged) when the file is unreadable or not such ranges: wrong attributes or
+    shapes, NaN/Inf, lo > hi (a tampered cache was used as it was)."""
+    try:
+        data = json.loads(path.read_text())
+        arrays = [np.asarray(data[k], dtype=np.float64) for k in ("lo", "hi", "argmin", "argmax")]
+        n = len(keys)
+        if tuple(data["attributes"]) != keys:
+            raise ValueError("other attributes")
+        if [a.shape for a in arrays] != [(n,), (n,), (n, dim), (n, dim)]:
+            raise ValueError(f"shapes {[a.shape for a in arrays]}")
+        if not all(np.all(np.isfinite(a)) for a in arrays) or np.any(arrays[0] > arrays[1]):
+            raise ValueError("values not finite, or lo > hi")
+        return Normalisation(keys, *arrays)
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        _log.info("damaged ranges cache %s is recomputed (%s)", path, exc)
+        return None
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
