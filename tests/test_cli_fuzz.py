@@ -516,9 +516,7 @@ def _numeric_argv(option: str, value: str, folder: Path, source: str) -> list[st
 
 
 @pytest.mark.parametrize(("option", "value"), _numeric_cases(24))
-def test_extreme_number_for_an_option(
-    warm: None, tmp_path: Path, option: str, value: str
-) -> None:
+def test_extreme_number_for_an_option(warm: None, tmp_path: Path, option: str, value: str) -> None:
     source = tmp_path / "in.binary"
     source.write_bytes(VALID)
     argv = _numeric_argv(option, value, tmp_path, str(source))
@@ -680,7 +678,7 @@ def test_empty_string_for_every_option(warm: None, tmp_path: Path) -> None:
                 value = str(next(iter(action.choices))) if action.choices else value
                 argv += [action.option_strings[-1], value]
         argv += [f"{option}="]
-        status, out, err = _run_quietly(argv)
+        status, _, err = _run_quietly(argv)
         assert status == 2, (argv, status, err)
         lines = err.strip().splitlines()
         assert len(lines) == 1 and "Traceback" not in err, (argv, err)
@@ -733,7 +731,7 @@ def test_outputs_on_full_and_read_only_file_systems(
             ["sweep", str(source), "--attr", "glossy", "--to", "0.5", "--steps", "1",
              "-o", str(tmp_path / "s.png"), "--save-dir", str(folder / "steps"), *fast],
         ):  # fmt: skip
-            status, out, err = _run_quietly(argv)
+            status, _, err = _run_quietly(argv)
             lines = err.strip().splitlines()
             assert status == 2 and len(lines) == 1, (argv, status, err)
             assert str(folder) in lines[0], (argv, lines)

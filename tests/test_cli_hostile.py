@@ -446,3 +446,30 @@ def test_fit_runs_without_a_fits_cache_folder(tmp_path: Path, lambert_file: Path
     timeless = [{k: v for k, v in r.to_dict().items() if k != "seconds"} for r in (result, again)]
     assert timeless[0] == timeless[1]
     assert (cache / "fits").read_text() == "in the way"
+
+
+# ------------------------------------------------------------ JSON text
+
+
+def test_non_utf8_file_name_is_valid_json(tmp_path: Path, lambert_file: Path) -> None:
+    # The name reached the JSON as lone surrogates ("nonutf\\udcff\\udcfe"), which a
+    # strict UTF-8 parser rejects; the bytes are now written as the text "\\xff\\xfe".
+    name = os.fsdecode(b"nonutf\xff\xfe.binary")
+    path = tmp_path / name
+    path.write_bytes(lambert_file.read_bytes())
+    status, out, err = run_main("info", str(path), "--json")
+    assert status == 0, err
+    data = json.loads(out.encode("utf-8").decode("utf-8", "strict"))
+    assert data["name"] == "nonutf\\xff\\xfe"  # backslash, x, two hex digits per byte
+    for text in _strings(data):
+        text.encode("utf-8", "strict")  # no lone surrogate anywhere
+
+
+def _strings(data: object) -> list[str]:
+    if isinstance(data, str):
+        return [data]
+    if isinstance(data, dict):
+        return [s for k, v in data.items() for s in (*_strings(k), *_strings(v))]
+    if isinstance(data, list):
+        return [s for v in data for s in _strings(v)]
+    return []

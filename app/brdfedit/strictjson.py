@@ -6,6 +6,12 @@ whole document. brdfedit uses NaN for "not computed" (for example the error of a
 edited fit, which was never fitted), so such values are written as ``null`` here and the
 encoder runs with ``allow_nan=False``, so that a non-finite number can never slip
 through another way.
+
+Text is made valid Unicode too: a file name that is not UTF-8 reaches Python as lone
+surrogates (``os.fsdecode``'s surrogateescape), which :mod:`json` writes as ``"\udcff"``,
+an escape strict UTF-8 parsers reject. Such bytes are written as the text ``\xff``
+(a backslash, ``x`` and two hex digits), so the name stays readable and its bytes can be
+told; any other lone surrogate becomes U+FFFD.
 """
 
 from __future__ import annotations
@@ -33,11 +39,35 @@ def to_strict(data: Any) -> Any:
     """
     if isinstance(data, float):
         return data if math.isfinite(data) else None
+    if isinstance(data, str):
+        return _valid_text(data)
     if isinstance(data, Mapping):
-        return {key: to_strict(value) for key, value in data.items()}
+        return {
+            _valid_text(key) if isinstance(key, str) else key: to_strict(value)
+            for key, value in data.items()
+        }
     if isinstance(data, list | tuple):
         return [to_strict(value) for value in data]
     return data
+
+
+def _valid_text(text: str) -> str:
+    """``text`` without lone surrogates (see the module docstring)."""
+    try:
+        text.encode("utf-8")
+        return text
+    except UnicodeEncodeError:
+        pass
+    out = []
+    for char in text:
+        code = ord(char)
+        if 0xDC80 <= code <= 0xDCFF:  # a byte that surrogateescape kept
+            out.append(f"\\x{code - 0xDC00:02x}")
+        elif 0xD800 <= code <= 0xDFFF:
+            out.append("\ufffd")
+        else:
+            out.append(char)
+    return "".join(out)
 
 
 def dumps(data: Any, *, indent: int | None = None, compact: bool = False) -> str:
