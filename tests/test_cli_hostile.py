@@ -473,3 +473,18 @@ def _strings(data: object) -> list[str]:
     if isinstance(data, list):
         return [s for v in data for s in _strings(v)]
     return []
+
+
+def test_fit_of_near_zero_data_prints_a_short_relative_error(tmp_path: Path) -> None:
+    # Every value 1e-300: the relative error (over the data's cube-root RMS) was printed
+    # with 97 digits.
+    path = _table_file(tmp_path / "dark.binary", 1e-300)
+    status, out, err = run_main("fit", str(path), "--no-cache")
+    assert status == 0, err
+    (line,) = [x for x in out.splitlines() if "relative" in x]
+    number = line.split("relative ")[1].split()[0]
+    assert len(number) <= 12, line
+    status, out_json, _ = run_main("fit", str(path), "--no-cache", "--json")
+    expected = json.loads(out_json)["relative_error"]
+    if expected is not None:
+        assert float(number) == pytest.approx(expected, rel=1e-3)

@@ -64,7 +64,8 @@ def _print_fit(result: fit_module.FitResult, name: str, fitted: bool = True) -> 
         return
     # The relative error divides by the data's cube-root RMS: undefined for black data.
     relative = (
-        f"relative {result.relative_error:.4f}"
+        # .4g, not .4f: data near 1e-300 give a relative error near 1e93 (97 digits).
+        f"relative {result.relative_error:.4g}"
         if math.isfinite(result.relative_error)
         else "relative error undefined (the data are black)"
     )
