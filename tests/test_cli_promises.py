@@ -234,6 +234,8 @@ def test_compare_huge_values_no_warning(tmp_path: Path) -> None:
 
     import numpy as np
 
+    # Values beyond merl.MAX_VALUE (1e12 sr^-1) are refused on read (issue 23): 1e300
+    # is one line; the largest allowed values compare with finite numbers.
     huge = tmp_path / "huge.binary"
     with huge.open("wb") as fh:
         np.array([90, 90, 180], dtype="<i4").tofile(fh)
@@ -241,12 +243,18 @@ def test_compare_huge_values_no_warning(tmp_path: Path) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         status, out, err = run_main("compare", str(huge), "chrome", "--json")
+    one_line(status, err, "huge.binary", "within ±1e+12 sr^-1")
+    assert [str(w.message) for w in caught] == [] and out == ""
+    bright = tmp_path / "bright.binary"
+    with bright.open("wb") as fh:
+        np.array([90, 90, 180], dtype="<i4").tofile(fh)
+        np.full(3 * 90 * 90 * 180, 1e12 * 1500 / 1.66, dtype="<f8").tofile(fh)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        status, out, err = run_main("compare", str(bright), "chrome", "--json")
     assert status == 0, err
     assert [str(w.message) for w in caught] == [] and "Warning" not in err
     assert "Infinity" not in out and "NaN" not in out
     data = json.loads(out)
     for key in ("rmse", "cosine_weighted_rmse", "cube_root"):
-        assert np.isfinite(data[key]) and data[key] > 1e90
-    assert data["delta_e2000"] is None and "overflows" in data["delta_e2000_undefined"]
-    status, text, err = run_main("compare", str(huge), "chrome")
-    assert status == 0 and err == "" and "ΔE2000 of albedo colours   undefined:" in text
+        assert np.isfinite(data[key]) and data[key] > 1e3
