@@ -42,6 +42,26 @@ def pytest_configure(config: pytest.Config) -> None:
     )
 
 
+def _missing(longrepr: object) -> str:
+    reason = longrepr[2] if isinstance(longrepr, tuple) else str(longrepr)
+    return (
+        f"{REQUIRE_ALL_ENV}=1: this would be skipped, so something it needs is missing "
+        f"here: {reason.removeprefix('Skipped: ')}"
+    )
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_make_collect_report(
+    collector: pytest.Collector,
+) -> Iterator[None] | pytest.CollectReport:
+    """A module skipped as a whole (``importorskip`` at its top) fails in the same mode."""
+    report: pytest.CollectReport = yield
+    if require_all() and report.skipped:
+        report.outcome = "failed"
+        report.longrepr = _missing(report.longrepr)
+    return report
+
+
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_makereport(
     item: pytest.Item, call: pytest.CallInfo[None]
@@ -53,13 +73,8 @@ def pytest_runtest_makereport(
         and not hasattr(report, "wasxfail")
         and item.get_closest_marker("skip_allowed") is None
     ):
-        longrepr = report.longrepr
-        reason = longrepr[2] if isinstance(longrepr, tuple) else str(longrepr)
         report.outcome = "failed"
-        report.longrepr = (
-            f"{REQUIRE_ALL_ENV}=1: this test would be skipped, so something it needs is "
-            f"missing here: {reason.removeprefix('Skipped: ')}"
-        )
+        report.longrepr = _missing(report.longrepr)
     return report
 
 

@@ -470,6 +470,19 @@ _EXTREMES = ["1e308", "-1e308", "1.7976931348623157e308", "5e-324", "-5e-324", "
              "nan", "inf", "-inf", "179.9999", "4294967296", "-1", "0", "1e-7"]  # fmt: skip
 
 
+def status_would_run(option: str, value: str) -> bool:
+    """Whether ``value`` is a valid value of a report option (the report would run)."""
+    try:
+        number = int(value)
+    except ValueError:
+        return False
+    if option.endswith("--folds"):
+        return 2 <= number <= 100
+    if option.endswith("--seed"):
+        return 0 <= number < 2**32
+    return 2 <= number <= 512  # analysis --resolution
+
+
 def _numeric_cases(n: int) -> list[tuple[str, str]]:
     import random
 
@@ -481,7 +494,15 @@ def _numeric_cases(n: int) -> list[tuple[str, str]]:
         "functionals --seed", "analysis --resolution", "interpolate --steps",
     ]  # fmt: skip
     rng = random.Random(SEED)
-    return sorted({(rng.choice(options), rng.choice(_EXTREMES)) for _ in range(4 * n)})[:n]
+    drawn = {(rng.choice(options), rng.choice(_EXTREMES)) for _ in range(4 * n)}
+    # A valid value of a report option runs the whole report (minutes): not a hostile
+    # case, so it is not drawn (rather than drawn and skipped).
+    hostile = {
+        (o, v)
+        for o, v in drawn
+        if not (o.startswith(("functionals", "analysis")) and status_would_run(o, v))
+    }
+    return sorted(hostile)[:n]
 
 
 def _numeric_argv(option: str, value: str, folder: Path, source: str) -> list[str]:
@@ -520,8 +541,6 @@ def test_extreme_number_for_an_option(warm: None, tmp_path: Path, option: str, v
     source = tmp_path / "in.binary"
     source.write_bytes(VALID)
     argv = _numeric_argv(option, value, tmp_path, str(source))
-    if option.startswith(("functionals", "analysis")) and status_would_run(option, value):
-        pytest.skip("a valid value runs the whole report (minutes): not a hostile case")
     before = _snapshot(tmp_path)
     status, _, err = _run_quietly(argv)
     assert status in (0, 2), (argv, status, err)
@@ -531,19 +550,6 @@ def test_extreme_number_for_an_option(warm: None, tmp_path: Path, option: str, v
         assert option.split()[1].split("-intensity")[0] in err or "error" in err, (argv, err)
         assert _snapshot(tmp_path) == before, argv
     assert _temps(tmp_path) == []
-
-
-def status_would_run(option: str, value: str) -> bool:
-    """Whether ``value`` is a valid value of a report option (the report would run)."""
-    try:
-        number = int(value)
-    except ValueError:
-        return False
-    if option.endswith("--folds"):
-        return 2 <= number <= 100
-    if option.endswith("--seed"):
-        return 0 <= number < 2**32
-    return 2 <= number <= 512  # analysis --resolution
 
 
 # ----------------------------------------------- tampered cache files of each kind
@@ -691,6 +697,7 @@ def test_empty_string_for_every_option(warm: None, tmp_path: Path) -> None:
 
 @pytest.fixture()
 def small_mounts(tmp_path: Path) -> Any:
+    # Root-only: the test using it is marked skip_allowed.
     """A full and a read-only tmpfs (root and mount(8) only; else skipped)."""
     import shutil
     import subprocess
@@ -715,6 +722,7 @@ def small_mounts(tmp_path: Path) -> Any:
         subprocess.run(["umount", str(folder)], check=False)
 
 
+@pytest.mark.skip_allowed(reason="root-only: mounting a small tmpfs needs root")
 def test_outputs_on_full_and_read_only_file_systems(
     warm: None, tmp_path: Path, small_mounts: tuple[Path, Path]
 ) -> None:
