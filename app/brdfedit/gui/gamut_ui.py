@@ -13,6 +13,7 @@ Only the UI thread calls these; the mapping itself runs as a worker job
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from imgui_bundle import imgui
@@ -31,6 +32,7 @@ __all__ = [
     "KEEP_ARGUMENT",
     "draw_reach_band",
     "gamut_notice",
+    "slider_track",
 ]
 
 WARN = imgui.ImVec4(1.0, 0.72, 0.3, 1.0)
@@ -55,12 +57,9 @@ def _pack(rgba: tuple[int, int, int, int]) -> int:
     return (a << 24) | (b << 16) | (g << 8) | r
 
 
-def draw_reach_band(state: AppState, key: str, span: tuple[float, float], label: str) -> None:
-    """Under the last item (a slider over ``span`` labelled ``label``): the reachable
-    band, and ticks at the MERL scale's 0 and 1 when the slider spans more."""
-    snap = state.snap
-    if snap is None or key not in snap.reachable:
-        return
+def slider_track(span: tuple[float, float], label: str) -> Callable[[float], float]:
+    """For the last item (a slider over ``span`` labelled ``label``): the screen x of
+    a value on its track, where the grab's centre would be (clamped to the span)."""
     rect_min, rect_max = imgui.get_item_rect_min(), imgui.get_item_rect_max()
     style = imgui.get_style()
     # The item rectangle includes the label on the right of the frame.
@@ -74,6 +73,18 @@ def draw_reach_band(state: AppState, key: str, span: tuple[float, float], label:
     def to_x(v: float) -> float:
         return x0 + (min(max(v, low), high) - low) / width * (x1 - x0)
 
+    return to_x
+
+
+def draw_reach_band(state: AppState, key: str, span: tuple[float, float], label: str) -> None:
+    """Under the last item (a slider over ``span`` labelled ``label``): the reachable
+    band, and ticks at the MERL scale's 0 and 1 when the slider spans more."""
+    snap = state.snap
+    if snap is None or key not in snap.reachable:
+        return
+    rect_min, rect_max = imgui.get_item_rect_min(), imgui.get_item_rect_max()
+    low, high = span
+    to_x = slider_track(span, label)
     draw = imgui.get_window_draw_list()
     reach_low, reach_high = snap.reachable[key]
     y1 = rect_max.y

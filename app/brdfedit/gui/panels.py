@@ -115,17 +115,8 @@ def _draw_interval_band(state: AppState, key: str, span: tuple[float, float], la
     if snap is None or key not in snap.intervals:
         state.view.interval_bands.pop(key, None)
         return
-    rect_min, rect_max = imgui.get_item_rect_min(), imgui.get_item_rect_max()
-    style = imgui.get_style()
-    frame_right = rect_max.x - imgui.calc_text_size(label).x - style.item_inner_spacing.x
-    inset = style.frame_padding.x * 0.5 + style.grab_min_size * 0.5
-    x0, x1 = rect_min.x + inset, frame_right - inset
-    low, high = span
-    width = max(high - low, 1e-9)
-
-    def to_x(v: float) -> float:
-        return x0 + (min(max(v, low), high) - low) / width * (x1 - x0)
-
+    rect_min = imgui.get_item_rect_min()
+    to_x = gamut_ui.slider_track(span, label)
     lo, hi = snap.intervals[key]
     left, right = to_x(lo), to_x(hi)
     r, g, b, a = INTERVAL_BAND
