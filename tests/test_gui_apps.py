@@ -248,7 +248,8 @@ def test_similar_presets_rank_the_material_first_and_open_on_click(
 
     run_gui(body)
     ranking = seen["ranking"]
-    expected = similar(Material.open("blue-fabric"), top=SIMILAR_TOP)
+    # The panel lists the material itself first (include_self), as a reference row.
+    expected = similar(Material.open("blue-fabric"), top=SIMILAR_TOP, include_self=True)
     assert [name for name, _ in ranking] == [name for name, _ in expected]
     np.testing.assert_allclose([d for _, d in ranking], [d for _, d in expected], atol=1e-9)
     assert ranking[0] == ("blue-fabric", pytest.approx(0.0, abs=1e-12))

@@ -10,13 +10,9 @@ from typing import Any
 
 import pytest
 
-import test_gui
 from brdfedit import collection, merl, nbrdf
 from test_gui import _settled, _wait, gui, run_gui
-
-# The display and folder fixtures of test_gui (None where a conftest provides them).
-x_display = getattr(test_gui, "x_display", None)
-user_dirs = getattr(test_gui, "user_dirs", None)
+from test_gui import user_dirs as user_dirs  # a fixture, re-exported for this module
 
 
 @gui

@@ -189,14 +189,15 @@ def _read_slider(pixels: np.ndarray, frame: tuple[int, int, int, int]) -> dict[s
     height, drawn over everything.
     """
     x0, y0, x1, y1 = frame
-    # The item's rectangle holds the label too: the frame ends where its top border does.
-    # (The ticks cross the border: a gap of a few columns does not end it.)
-    border = pixels[y0, x0:x1].astype(np.float64)
-    end = EDGE
-    for c in np.flatnonzero(np.abs(border - border[EDGE]).max(axis=1) <= 8.0).tolist():
-        if end < c <= end + 3:
-            end = c
-    x1 = x0 + end + EDGE
+    # The item's rectangle holds the label too: the frame ends where the window's
+    # background shows between it and the label, in the frame's middle row (its top
+    # rows carry the prediction-interval band, its bottom ones the reach band).
+    middle = pixels[(y0 + y1) // 2, x0:x1].astype(np.float64)
+    background = pixels[(y0 + y1) // 2, min(x1 + 2, pixels.shape[1] - 1)].astype(np.float64)
+    # (The frame's fill differs from the background by a few levels only.)
+    plain = np.abs(middle - background).max(axis=1) <= 1.0
+    end = next((c for c in range(4 * EDGE, len(plain) - 2) if plain[c : c + 3].all()), len(plain))
+    x1 = x0 + end
     rgb = pixels[y0:y1, x0:x1].astype(np.float64)
 
     def lifted(row: np.ndarray) -> np.ndarray:

@@ -12,7 +12,6 @@ import pytest
 from brdfedit.gui.settings import Settings
 from test_gui import _plot_to_screen, _settled, _wait, run_gui
 from test_gui import user_dirs as user_dirs  # fixtures, re-exported for this module
-from test_gui import x_display as x_display
 from test_gui_apps import _show
 
 gui = pytest.mark.gui

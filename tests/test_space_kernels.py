@@ -201,12 +201,21 @@ def test_read_project_rejects_a_nonfinite_value(
         merl.read(path)
 
 
-def test_read_of_a_huge_finite_file_is_accepted(tmp_path: Path) -> None:
-    # Blocks whose sum overflows are checked value by value, not rejected.
-    data = np.full(3 * merl.N_ENTRIES, 1e308)
-    path = tmp_path / "huge.binary"
-    path.write_bytes(np.array(merl.SHAPE, "<i4").tobytes() + data.astype("<f8").tobytes())
-    assert np.all(merl.read(path).stored == 1e308)
+def test_read_accepts_values_up_to_the_physical_bound_and_refuses_beyond(
+    tmp_path: Path,
+) -> None:
+    # The bound is on physical values (stored × the channel's scale): a file just under
+    # the bound in every channel reads whole; one entry 1 % beyond it is refused.
+    scale = np.asarray(merl.SCALE, dtype=np.float64).reshape(3, 1)
+    stored = np.broadcast_to(0.999999 * merl.MAX_VALUE / scale, (3, merl.N_ENTRIES)).copy()
+    path = tmp_path / "bright.binary"
+    header = np.array(merl.SHAPE, "<i4").tobytes()
+    path.write_bytes(header + stored.astype("<f8").tobytes())
+    np.testing.assert_array_equal(merl.read(path).stored.reshape(3, -1), stored)
+    stored[2, 12345] *= 1.01
+    path.write_bytes(header + stored.astype("<f8").tobytes())
+    with pytest.raises(MerlFormatError, match=r"bright\.binary: bad values.*found 1\.01e\+12"):
+        merl.read(path)
 
 
 def test_read_project_folds_a_360_bin_file(built: Space, tmp_path: Path) -> None:

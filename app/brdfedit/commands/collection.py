@@ -49,7 +49,9 @@ def register(subparsers: Any) -> None:
     add.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     add_json(add)
     show = sub.add_parser("list", help="list the materials and their status")
-    show.add_argument("--search", metavar="TEXT", default="", help="only names/paths holding TEXT")
+    show.add_argument(
+        "--search", metavar="TEXT", default=None, help="only names/paths holding TEXT"
+    )
     add_json(show)
     remove = sub.add_parser("remove", help="forget materials (their files are left alone)")
     remove.add_argument("specs", nargs="+", metavar="PATH|NAME", help="entries to forget")

@@ -107,7 +107,7 @@ def _edit_modes(state: AppState) -> None:
 
 
 def _draw_interval_band(state: AppState, key: str, span: tuple[float, float], label: str) -> None:
-    """Along the top of the last item (a slider over ``span`` labelled ``label``): the
+    """Just above the last item (a slider over ``span`` labelled ``label``): the
     value's 90 % prediction interval (``snap.intervals``, from
     :meth:`brdfedit.material.Material.attribute_intervals`), recorded in
     ``state.view.interval_bands``."""
@@ -121,9 +121,11 @@ def _draw_interval_band(state: AppState, key: str, span: tuple[float, float], la
     left, right = to_x(lo), to_x(hi)
     r, g, b, a = INTERVAL_BAND
     colour = imgui.get_color_u32(imgui.ImVec4(r / 255.0, g / 255.0, b / 255.0, a / 255.0))
+    # In the gap just above the frame: over the frame it would hide its border, the
+    # scale's ticks and the grab's top.
     imgui.get_window_draw_list().add_rect_filled(
-        imgui.ImVec2(left, rect_min.y),
-        imgui.ImVec2(right, rect_min.y + INTERVAL_BAND_HEIGHT),
+        imgui.ImVec2(left, rect_min.y - INTERVAL_BAND_HEIGHT),
+        imgui.ImVec2(right, rect_min.y),
         colour,
     )
     state.view.interval_bands[key] = (float(lo), float(hi), float(left), float(right))
