@@ -481,9 +481,14 @@ def test_fit_of_near_zero_data_prints_a_short_relative_error(tmp_path: Path) -> 
     path = _table_file(tmp_path / "dark.binary", 1e-300)
     status, out, err = run_main("fit", str(path), "--no-cache")
     assert status == 0, err
-    (line,) = [x for x in out.splitlines() if "relative" in x]
+    # The fit's own line and each export's line (issue 19) give a relative error.
+    lines = [x for x in out.splitlines() if "relative" in x]
+    assert lines and "cube-root loss" in lines[0], out
+    for line in lines:
+        shown = line.split("relative ")[1].removeprefix("error ").split()[0].rstrip(";")
+        assert len(shown) <= 12 or shown == "undefined", line
+    line = lines[0]
     number = line.split("relative ")[1].split()[0]
-    assert len(number) <= 12, line
     status, out_json, _ = run_main("fit", str(path), "--no-cache", "--json")
     expected = json.loads(out_json)["relative_error"]
     if expected is not None:

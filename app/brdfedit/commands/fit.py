@@ -185,7 +185,7 @@ def _print_exports(exports: dict[str, Any]) -> None:
         )
         rel = entry["relative_error"]
         error = (
-            f"relative error {rel:.4f}"
+            f"relative error {rel:.4g}"
             if rel is not None and math.isfinite(rel)
             else "relative error undefined"
         )
